@@ -1,0 +1,1 @@
+//! The REST/JSON and WebSocket API (the only axum code).

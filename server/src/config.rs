@@ -1,0 +1,1 @@
+//! Server configuration (TOML) and its defaults: the embedded simulated warehouse.

@@ -1,0 +1,1 @@
+//! The thesis's experiments reproduced in simulation (`convoy experiment`).

@@ -1,0 +1,1 @@
+//! The fleet runtime: robots, routes, formations, the control loop task and telemetry.

@@ -1,0 +1,20 @@
+//! Convoy: fleet control for overhead-camera-tracked differential-drive warehouse robots.
+//!
+//! The map of the code is `docs/ARCHITECTURE.md`. Pure cores (`map`, `plan`, `control`,
+//! `link::protocol`) carry no tokio, axum or OpenCV; I/O lives at the edges (`vision` is the
+//! only OpenCV code, `api` the only axum code).
+
+pub mod api;
+pub mod config;
+pub mod control;
+pub mod experiment;
+pub mod fleet;
+pub mod link;
+pub mod map;
+pub mod plan;
+pub mod plot;
+pub mod pose;
+pub mod recording;
+pub mod sim;
+pub mod store;
+pub mod vision;

@@ -1,0 +1,1 @@
+//! The simulated camera: renders ArUco frames of the floor from the true poses.

@@ -1,0 +1,1 @@
+//! A simulated robot microcontroller on a pseudo-terminal, speaking the serial protocol.

@@ -1,0 +1,1 @@
+//! The simulated physical world: robots integrating the unicycle model from wheel speeds.
