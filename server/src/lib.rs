@@ -15,6 +15,7 @@ pub mod plan;
 pub mod plot;
 pub mod pose;
 pub mod recording;
+pub mod safety;
 pub mod sim;
 pub mod store;
 pub mod vision;

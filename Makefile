@@ -1,0 +1,47 @@
+# Convoy — two set-up commands: `make run` and `make test` (see README.md).
+# Everything builds in the `release` profile only, so the OpenCV bindings compile once.
+
+SHELL := /bin/bash
+.DEFAULT_GOAL := run
+CARGO ?= cargo
+# Debian packages the build and the tests need; installed only when absent.
+APT_PACKAGES := pkg-config clang libclang-dev libopencv-dev libopencv-contrib-dev \
+                fonts-dejavu-core chromium
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+BIN := target/release/convoy
+
+.PHONY: run test deps build lint bench clean
+
+## Install what is missing (apt packages only when absent).
+deps:
+	@missing=""; for p in $(APT_PACKAGES); do \
+	  dpkg-query -W -f='$${Status}' $$p 2>/dev/null | grep -q "ok installed" || missing="$$missing $$p"; \
+	done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing:$$missing"; \
+	  $(SUDO) apt-get update -qq && DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq $$missing; \
+	fi
+
+## Build the server (release profile).
+build: deps
+	$(CARGO) build --release --bin convoy
+
+## Start the embedded simulated warehouse and print the dashboard URL.
+run: build
+	$(BIN) plan --map maps/nav-8x15.map --from 1,6 --to 13,1
+
+## Run every test.
+test: deps
+	$(CARGO) test --release --workspace
+
+## fmt + clippy (same profile as the tests).
+lint:
+	$(CARGO) fmt --all -- --check
+	$(CARGO) clippy --release --workspace --all-targets -- -D warnings
+
+## Criterion benchmarks (planner vs pathfinding, control tick, vision).
+bench: deps
+	$(CARGO) bench -p convoy
+
+clean:
+	$(CARGO) clean

@@ -1,0 +1,1 @@
+//! Safety: the per-tick collision guard and the barrier-certificate velocity filter.
