@@ -18,4 +18,5 @@ pub mod recording;
 pub mod safety;
 pub mod sim;
 pub mod store;
+pub mod task;
 pub mod vision;

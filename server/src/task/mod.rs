@@ -1,0 +1,1 @@
+//! Tasks: delivery (and return) jobs for formations, their states and the queue policy.
