@@ -1,0 +1,660 @@
+//! The serial wire protocol between the host and a robot's microcontroller (pure: no I/O).
+//!
+//! The byte-level specification, rates and the watchdog are in `api-spec/serial-protocol.md`;
+//! this module is its reference implementation, used by both the host link
+//! ([`crate::link::serial`]) and the simulated robot ([`crate::sim::robot`]).
+//!
+//! A frame on the wire is `0x00 ‖ COBS(body) ‖ 0x00`, where
+//! `body = version ‖ kind ‖ seq (u16 LE) ‖ payload ‖ crc16 (u16 LE)` and the CRC is
+//! CRC-16/CCITT-FALSE over `version ‖ kind ‖ seq ‖ payload`. COBS removes every zero byte from
+//! the body, so `0x00` only ever delimits frames: a receiver resynchronises on the next zero
+//! after any garbage, and the leading delimiter guarantees that a valid frame following garbage
+//! is recovered.
+
+use std::time::Duration;
+
+/// Protocol version carried in every frame; a receiver drops frames of any other version.
+pub const PROTOCOL_VERSION: u8 = 1;
+
+/// The frame delimiter byte (COBS guarantees it never occurs inside a frame).
+pub const DELIMITER: u8 = 0x00;
+
+/// Largest body (version, kind, seq, payload, CRC) any frame of this version carries.
+pub const MAX_BODY_LEN: usize = 4 + MAX_PAYLOAD_LEN + 2;
+
+/// Largest payload of this version (the status payload).
+pub const MAX_PAYLOAD_LEN: usize = 11;
+
+/// Largest COBS-encoded body; a receiver discards longer runs between delimiters.
+pub const MAX_ENCODED_LEN: usize = MAX_BODY_LEN + MAX_BODY_LEN / 254 + 1;
+
+/// Largest complete frame on the wire, delimiters included.
+pub const MAX_FRAME_LEN: usize = MAX_ENCODED_LEN + 2;
+
+/// Rate at which the host sends wheel-speed commands: the control rate (50 Hz).
+pub const COMMAND_PERIOD: Duration = Duration::from_millis(20);
+
+/// Longest silence the host allows itself: when no command was sent for this long it sends a
+/// heartbeat, so an idle link still carries ≥ 5 frames per second.
+pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(200);
+
+/// A robot sets both wheel speeds to zero when no valid [`Message::Command`] arrived for this
+/// long (heartbeats keep the link alive but do not feed this watchdog).
+pub const WATCHDOG_TIMEOUT: Duration = Duration::from_millis(500);
+
+/// The link speed of the thesis robots (Bluetooth serial on an ATmega328).
+pub const DEFAULT_BAUD: u32 = 115_200;
+
+/// Wire code of [`Message::Command`].
+const KIND_COMMAND: u8 = 0x01;
+/// Wire code of [`Message::Heartbeat`].
+const KIND_HEARTBEAT: u8 = 0x02;
+/// Wire code of [`Message::Status`].
+const KIND_STATUS: u8 = 0x81;
+
+/// Wheel speeds on the wire: signed milli-radians per second (±32.767 rad/s, 0.001 rad/s steps).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct WireWheelSpeeds {
+    /// Left wheel speed ω_l in mrad/s.
+    pub left_mrad_s: i16,
+    /// Right wheel speed ω_r in mrad/s.
+    pub right_mrad_s: i16,
+}
+
+impl WireWheelSpeeds {
+    /// Quantises wheel speeds in rad/s to the wire unit, saturating at ±32.767 rad/s.
+    /// A non-finite speed becomes 0 (stop) rather than an arbitrary value.
+    pub fn from_rad_s(left: f64, right: f64) -> Self {
+        Self {
+            left_mrad_s: rad_s_to_mrad_s(left),
+            right_mrad_s: rad_s_to_mrad_s(right),
+        }
+    }
+
+    /// The left wheel speed in rad/s.
+    pub fn left_rad_s(self) -> f64 {
+        f64::from(self.left_mrad_s) / 1000.0
+    }
+
+    /// The right wheel speed in rad/s.
+    pub fn right_rad_s(self) -> f64 {
+        f64::from(self.right_mrad_s) / 1000.0
+    }
+}
+
+/// Converts rad/s to saturated mrad/s; NaN maps to 0.
+fn rad_s_to_mrad_s(speed: f64) -> i16 {
+    if !speed.is_finite() {
+        return if speed.is_nan() {
+            0
+        } else if speed > 0.0 {
+            i16::MAX
+        } else {
+            i16::MIN
+        };
+    }
+    // `as` saturates float-to-int conversions, which is the behaviour we want.
+    (speed * 1000.0).round() as i16
+}
+
+/// Why the robot's wheels are in their current state (reported in [`RobotStatus`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WatchdogState {
+    /// Valid commands arrive; the wheels follow the last one.
+    #[default]
+    Running,
+    /// No valid command for [`WATCHDOG_TIMEOUT`]: the wheels are stopped.
+    Tripped,
+}
+
+/// The robot's report, sent in reply to every valid frame it receives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RobotStatus {
+    /// Sequence number of the last valid host frame received (the acknowledgement).
+    pub ack_seq: u16,
+    /// Watchdog state.
+    pub watchdog: WatchdogState,
+    /// Wheel speeds the robot is applying now (zero while the watchdog is tripped).
+    pub applied: WireWheelSpeeds,
+    /// Valid host frames received since power-up (wrapping).
+    pub frames_ok: u16,
+    /// Malformed host frames dropped since power-up (wrapping).
+    pub frames_malformed: u16,
+}
+
+/// A protocol message, independent of framing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Message {
+    /// Host → robot: set the wheel speeds (feeds the robot's watchdog).
+    Command(WireWheelSpeeds),
+    /// Host → robot: keep-alive when there is no command to send (does not feed the watchdog).
+    Heartbeat,
+    /// Robot → host: acknowledgement and state.
+    Status(RobotStatus),
+}
+
+/// A decoded frame: the sender's sequence number and the message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Frame {
+    /// The sender's frame counter (wrapping, one per frame sent in that direction).
+    pub seq: u16,
+    /// The message carried.
+    pub message: Message,
+}
+
+/// Why a received frame was dropped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum FrameError {
+    /// More bytes between delimiters than any valid frame has.
+    #[error("frame longer than {MAX_ENCODED_LEN} bytes")]
+    TooLong,
+    /// The COBS encoding is inconsistent (a code byte points past the end).
+    #[error("invalid COBS encoding")]
+    BadCobs,
+    /// The body is shorter than version, kind, seq and CRC.
+    #[error("frame too short ({0} bytes)")]
+    TooShort(usize),
+    /// The CRC does not match the body.
+    #[error("CRC mismatch")]
+    BadCrc,
+    /// A protocol version this implementation does not speak.
+    #[error("unsupported protocol version {0}")]
+    BadVersion(u8),
+    /// An unknown message kind.
+    #[error("unknown message kind 0x{0:02x}")]
+    UnknownKind(u8),
+    /// The payload length does not fit the message kind.
+    #[error("payload of {len} bytes for message kind 0x{kind:02x}")]
+    BadLength {
+        /// Message kind.
+        kind: u8,
+        /// Payload length received.
+        len: usize,
+    },
+}
+
+/// CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final XOR); the check value
+/// of `b"123456789"` is `0x29B1`.
+pub fn crc16_ccitt(bytes: &[u8]) -> u16 {
+    let mut crc: u16 = 0xFFFF;
+    for &byte in bytes {
+        crc ^= u16::from(byte) << 8;
+        for _ in 0..8 {
+            crc = if crc & 0x8000 != 0 {
+                (crc << 1) ^ 0x1021
+            } else {
+                crc << 1
+            };
+        }
+    }
+    crc
+}
+
+/// Appends the COBS encoding of `data` to `out` (no delimiter).
+fn cobs_encode(data: &[u8], out: &mut Vec<u8>) {
+    let mut code_index = out.len();
+    out.push(0);
+    let mut code: u8 = 1;
+    for &byte in data {
+        if byte == 0 {
+            out[code_index] = code;
+            code_index = out.len();
+            out.push(0);
+            code = 1;
+        } else {
+            out.push(byte);
+            code += 1;
+            if code == 0xFF {
+                out[code_index] = code;
+                code_index = out.len();
+                out.push(0);
+                code = 1;
+            }
+        }
+    }
+    out[code_index] = code;
+}
+
+/// Decodes one COBS block (no delimiters) into `out`.
+fn cobs_decode(data: &[u8], out: &mut Vec<u8>) -> Result<(), FrameError> {
+    out.clear();
+    let mut i = 0;
+    while i < data.len() {
+        let code = usize::from(data[i]);
+        if code == 0 || i + code > data.len() {
+            return Err(FrameError::BadCobs);
+        }
+        out.extend_from_slice(&data[i + 1..i + code]);
+        i += code;
+        if code < 0xFF && i < data.len() {
+            out.push(0);
+        }
+    }
+    Ok(())
+}
+
+/// Encodes a frame, delimiters included, appending to `out`.
+pub fn encode_into(frame: &Frame, out: &mut Vec<u8>) {
+    let mut body = [0u8; MAX_BODY_LEN];
+    body[0] = PROTOCOL_VERSION;
+    body[2..4].copy_from_slice(&frame.seq.to_le_bytes());
+    let payload_len = match frame.message {
+        Message::Command(speeds) => {
+            body[1] = KIND_COMMAND;
+            body[4..6].copy_from_slice(&speeds.left_mrad_s.to_le_bytes());
+            body[6..8].copy_from_slice(&speeds.right_mrad_s.to_le_bytes());
+            4
+        }
+        Message::Heartbeat => {
+            body[1] = KIND_HEARTBEAT;
+            0
+        }
+        Message::Status(status) => {
+            body[1] = KIND_STATUS;
+            body[4..6].copy_from_slice(&status.ack_seq.to_le_bytes());
+            body[6] = match status.watchdog {
+                WatchdogState::Running => 0,
+                WatchdogState::Tripped => 1,
+            };
+            body[7..9].copy_from_slice(&status.applied.left_mrad_s.to_le_bytes());
+            body[9..11].copy_from_slice(&status.applied.right_mrad_s.to_le_bytes());
+            body[11..13].copy_from_slice(&status.frames_ok.to_le_bytes());
+            body[13..15].copy_from_slice(&status.frames_malformed.to_le_bytes());
+            11
+        }
+    };
+    let crc_at = 4 + payload_len;
+    let crc = crc16_ccitt(&body[..crc_at]);
+    body[crc_at..crc_at + 2].copy_from_slice(&crc.to_le_bytes());
+    out.push(DELIMITER);
+    cobs_encode(&body[..crc_at + 2], out);
+    out.push(DELIMITER);
+}
+
+/// Encodes a frame into a new buffer, delimiters included.
+pub fn encode(frame: &Frame) -> Vec<u8> {
+    let mut out = Vec::with_capacity(MAX_FRAME_LEN);
+    encode_into(frame, &mut out);
+    out
+}
+
+/// Reads a little-endian u16 at `at` (the caller has checked the length).
+fn u16_at(bytes: &[u8], at: usize) -> u16 {
+    u16::from_le_bytes([bytes[at], bytes[at + 1]])
+}
+
+/// Reads a little-endian i16 at `at` (the caller has checked the length).
+fn i16_at(bytes: &[u8], at: usize) -> i16 {
+    i16::from_le_bytes([bytes[at], bytes[at + 1]])
+}
+
+/// Parses a decoded body (version, kind, seq, payload, CRC) into a frame.
+pub fn parse_body(body: &[u8]) -> Result<Frame, FrameError> {
+    if body.len() < 6 {
+        return Err(FrameError::TooShort(body.len()));
+    }
+    let crc_at = body.len() - 2;
+    if crc16_ccitt(&body[..crc_at]) != u16_at(body, crc_at) {
+        return Err(FrameError::BadCrc);
+    }
+    if body[0] != PROTOCOL_VERSION {
+        return Err(FrameError::BadVersion(body[0]));
+    }
+    let kind = body[1];
+    let seq = u16_at(body, 2);
+    let payload = &body[4..crc_at];
+    let expected_len = match kind {
+        KIND_COMMAND => 4,
+        KIND_HEARTBEAT => 0,
+        KIND_STATUS => 11,
+        other => return Err(FrameError::UnknownKind(other)),
+    };
+    if payload.len() != expected_len {
+        return Err(FrameError::BadLength {
+            kind,
+            len: payload.len(),
+        });
+    }
+    let message = match kind {
+        KIND_COMMAND => Message::Command(WireWheelSpeeds {
+            left_mrad_s: i16_at(payload, 0),
+            right_mrad_s: i16_at(payload, 2),
+        }),
+        KIND_HEARTBEAT => Message::Heartbeat,
+        _ => Message::Status(RobotStatus {
+            ack_seq: u16_at(payload, 0),
+            watchdog: if payload[2] == 0 {
+                WatchdogState::Running
+            } else {
+                WatchdogState::Tripped
+            },
+            applied: WireWheelSpeeds {
+                left_mrad_s: i16_at(payload, 3),
+                right_mrad_s: i16_at(payload, 5),
+            },
+            frames_ok: u16_at(payload, 7),
+            frames_malformed: u16_at(payload, 9),
+        }),
+    };
+    Ok(Frame { seq, message })
+}
+
+/// Counters kept by a [`Decoder`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct DecoderCounters {
+    /// Frames decoded and accepted.
+    pub frames: u64,
+    /// Non-empty runs between delimiters that were dropped (garbage, corruption, bad CRC...).
+    pub malformed: u64,
+    /// Bytes discarded as part of malformed runs.
+    pub discarded_bytes: u64,
+}
+
+/// Incremental frame decoder: feed it bytes as they arrive, in any chunking; it yields every
+/// valid frame, drops and counts everything else, and resynchronises on the next delimiter.
+/// Memory is bounded by [`MAX_ENCODED_LEN`] whatever the input.
+#[derive(Debug, Default)]
+pub struct Decoder {
+    /// Bytes of the current run (since the last delimiter).
+    pending: Vec<u8>,
+    /// The current run already exceeded [`MAX_ENCODED_LEN`]; skip to the next delimiter.
+    overflowed: bool,
+    /// Length of the overflowed run so far.
+    overflow_len: u64,
+    /// Scratch buffer for the COBS-decoded body.
+    body: Vec<u8>,
+    /// Counters.
+    counters: DecoderCounters,
+}
+
+/// One decoder outcome: a valid frame, or a dropped run and why.
+pub type DecodeResult = Result<Frame, FrameError>;
+
+impl Decoder {
+    /// A decoder with empty state and zero counters.
+    pub fn new() -> Self {
+        Self {
+            pending: Vec::with_capacity(MAX_ENCODED_LEN),
+            body: Vec::with_capacity(MAX_BODY_LEN),
+            ..Self::default()
+        }
+    }
+
+    /// The counters so far.
+    pub fn counters(&self) -> DecoderCounters {
+        self.counters
+    }
+
+    /// Feeds bytes; calls `on_result` for each frame completed by them (valid or dropped).
+    pub fn push(&mut self, bytes: &[u8], mut on_result: impl FnMut(DecodeResult)) {
+        for &byte in bytes {
+            if byte != DELIMITER {
+                if self.overflowed {
+                    self.overflow_len += 1;
+                } else if self.pending.len() == MAX_ENCODED_LEN {
+                    self.overflowed = true;
+                    self.overflow_len = self.pending.len() as u64 + 1;
+                    self.pending.clear();
+                } else {
+                    self.pending.push(byte);
+                }
+                continue;
+            }
+            if self.overflowed {
+                self.overflowed = false;
+                self.counters.malformed += 1;
+                self.counters.discarded_bytes += self.overflow_len;
+                self.overflow_len = 0;
+                on_result(Err(FrameError::TooLong));
+                continue;
+            }
+            if self.pending.is_empty() {
+                // Back-to-back delimiters (inter-frame fill) carry nothing.
+                continue;
+            }
+            let result =
+                cobs_decode(&self.pending, &mut self.body).and_then(|()| parse_body(&self.body));
+            match result {
+                Ok(_) => self.counters.frames += 1,
+                Err(_) => {
+                    self.counters.malformed += 1;
+                    self.counters.discarded_bytes += self.pending.len() as u64;
+                }
+            }
+            self.pending.clear();
+            on_result(result);
+        }
+    }
+
+    /// Feeds bytes and returns only the valid frames (dropped runs are still counted).
+    pub fn push_frames(&mut self, bytes: &[u8]) -> Vec<Frame> {
+        let mut frames = Vec::new();
+        self.push(bytes, |result| {
+            if let Ok(frame) = result {
+                frames.push(frame);
+            }
+        });
+        frames
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn to_hex(bytes: &[u8]) -> String {
+        bytes
+            .iter()
+            .map(|b| format!("{b:02X}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+
+    #[test]
+    fn crc_matches_the_ccitt_false_check_value() {
+        assert_eq!(crc16_ccitt(b"123456789"), 0x29B1);
+    }
+
+    /// The worked examples of `api-spec/serial-protocol.md`, byte for byte.
+    #[test]
+    fn encoding_matches_the_spec_examples() {
+        let command = Frame {
+            seq: 0x0102,
+            message: Message::Command(WireWheelSpeeds::from_rad_s(1.5, -0.25)),
+        };
+        assert_eq!(
+            to_hex(&encode(&command)),
+            "00 0B 01 01 02 01 DC 05 06 FF 0A 57 00"
+        );
+        let heartbeat = Frame {
+            seq: 0x0103,
+            message: Message::Heartbeat,
+        };
+        assert_eq!(to_hex(&encode(&heartbeat)), "00 07 01 02 03 01 66 D9 00");
+        let status = Frame {
+            seq: 7,
+            message: Message::Status(RobotStatus {
+                ack_seq: 0x0102,
+                watchdog: WatchdogState::Running,
+                applied: WireWheelSpeeds::from_rad_s(1.5, -0.25),
+                frames_ok: 42,
+                frames_malformed: 1,
+            }),
+        };
+        assert_eq!(
+            to_hex(&encode(&status)),
+            "00 04 01 81 07 03 02 01 06 DC 05 06 FF 2A 02 01 03 B1 2C 00"
+        );
+    }
+
+    #[test]
+    fn wheel_speeds_quantise_and_saturate() {
+        let speeds = WireWheelSpeeds::from_rad_s(6.0, -6.0004);
+        assert_eq!(speeds.left_mrad_s, 6000);
+        assert_eq!(speeds.right_mrad_s, -6000);
+        assert_eq!(
+            WireWheelSpeeds::from_rad_s(100.0, -100.0).left_mrad_s,
+            i16::MAX
+        );
+        assert_eq!(
+            WireWheelSpeeds::from_rad_s(100.0, -100.0).right_mrad_s,
+            i16::MIN
+        );
+        let bad = WireWheelSpeeds::from_rad_s(f64::NAN, f64::NEG_INFINITY);
+        assert_eq!(bad.left_mrad_s, 0);
+        assert_eq!(bad.right_mrad_s, i16::MIN);
+    }
+
+    #[test]
+    fn corrupted_byte_is_counted_and_the_next_frame_recovered() {
+        // seq 0x0101 and these speeds contain no zero byte, so byte 6 is payload, not COBS code.
+        let first = Frame {
+            seq: 0x0101,
+            message: Message::Command(WireWheelSpeeds::from_rad_s(2.0, 3.0)),
+        };
+        let second = Frame {
+            seq: 2,
+            message: Message::Heartbeat,
+        };
+        let mut bytes = encode(&first);
+        bytes[6] ^= 0x40; // flip a bit inside the payload
+        bytes.extend(encode(&second));
+        let mut decoder = Decoder::new();
+        let mut results = Vec::new();
+        decoder.push(&bytes, |r| results.push(r));
+        assert_eq!(results, vec![Err(FrameError::BadCrc), Ok(second)]);
+        assert_eq!(decoder.counters().malformed, 1);
+        assert_eq!(decoder.counters().frames, 1);
+    }
+
+    #[test]
+    fn overlong_run_is_dropped_with_bounded_memory() {
+        let mut decoder = Decoder::new();
+        let junk = vec![0x55u8; 10_000];
+        let mut results = Vec::new();
+        decoder.push(&junk, |r| results.push(r));
+        assert!(results.is_empty());
+        assert!(decoder.pending.capacity() <= 2 * MAX_ENCODED_LEN);
+        let frame = Frame {
+            seq: 9,
+            message: Message::Heartbeat,
+        };
+        decoder.push(&encode(&frame), |r| results.push(r));
+        assert_eq!(results, vec![Err(FrameError::TooLong), Ok(frame)]);
+        assert_eq!(decoder.counters().discarded_bytes, 10_000);
+    }
+
+    #[test]
+    fn wrong_version_and_unknown_kind_are_rejected() {
+        // Hand-build bodies with a correct CRC but bad fields.
+        for (body, expected) in [
+            (vec![2u8, KIND_HEARTBEAT, 0, 0], FrameError::BadVersion(2)),
+            (vec![1u8, 0x7E, 0, 0], FrameError::UnknownKind(0x7E)),
+            (
+                vec![1u8, KIND_COMMAND, 0, 0, 1],
+                FrameError::BadLength {
+                    kind: KIND_COMMAND,
+                    len: 1,
+                },
+            ),
+        ] {
+            let mut full = body.clone();
+            full.extend(crc16_ccitt(&body).to_le_bytes());
+            let mut wire = vec![0];
+            cobs_encode(&full, &mut wire);
+            wire.push(0);
+            let mut decoder = Decoder::new();
+            let mut results = Vec::new();
+            decoder.push(&wire, |r| results.push(r));
+            assert_eq!(results, vec![Err(expected)]);
+        }
+    }
+
+    fn arb_speeds() -> impl Strategy<Value = WireWheelSpeeds> {
+        (any::<i16>(), any::<i16>()).prop_map(|(l, r)| WireWheelSpeeds {
+            left_mrad_s: l,
+            right_mrad_s: r,
+        })
+    }
+
+    fn arb_frame() -> impl Strategy<Value = Frame> {
+        let message = prop_oneof![
+            arb_speeds().prop_map(Message::Command),
+            Just(Message::Heartbeat),
+            (
+                any::<u16>(),
+                any::<bool>(),
+                arb_speeds(),
+                any::<u16>(),
+                any::<u16>()
+            )
+                .prop_map(|(ack_seq, tripped, applied, ok, bad)| {
+                    Message::Status(RobotStatus {
+                        ack_seq,
+                        watchdog: if tripped {
+                            WatchdogState::Tripped
+                        } else {
+                            WatchdogState::Running
+                        },
+                        applied,
+                        frames_ok: ok,
+                        frames_malformed: bad,
+                    })
+                }),
+        ];
+        (any::<u16>(), message).prop_map(|(seq, message)| Frame { seq, message })
+    }
+
+    proptest! {
+        #[test]
+        fn encode_decode_round_trip(frames in proptest::collection::vec(arb_frame(), 1..20),
+                                    chunk in 1usize..40) {
+            let mut wire = Vec::new();
+            for frame in &frames {
+                encode_into(frame, &mut wire);
+            }
+            prop_assert!(frames.iter().all(|f| encode(f).len() <= MAX_FRAME_LEN));
+            let mut decoder = Decoder::new();
+            let mut decoded = Vec::new();
+            for piece in wire.chunks(chunk) {
+                decoded.extend(decoder.push_frames(piece));
+            }
+            prop_assert_eq!(&decoded, &frames);
+            prop_assert_eq!(decoder.counters().malformed, 0);
+        }
+
+        #[test]
+        fn garbage_never_panics_and_later_frames_are_recovered(
+            garbage in proptest::collection::vec(any::<u8>(), 0..600),
+            frames in proptest::collection::vec(arb_frame(), 1..8),
+            chunk in 1usize..64,
+        ) {
+            let mut wire = garbage.clone();
+            for frame in &frames {
+                encode_into(frame, &mut wire);
+            }
+            let mut decoder = Decoder::new();
+            let mut decoded = Vec::new();
+            for piece in wire.chunks(chunk) {
+                decoded.extend(decoder.push_frames(piece));
+            }
+            // Garbage may (with ~2^-16 odds per run) decode to a frame of its own, so check
+            // that the valid frames are the tail of what was decoded.
+            prop_assert!(decoded.len() >= frames.len());
+            prop_assert_eq!(&decoded[decoded.len() - frames.len()..], &frames[..]);
+            let garbage_runs = garbage.split(|&b| b == 0).filter(|run| !run.is_empty()).count();
+            prop_assert!(decoder.counters().malformed as usize <= garbage_runs);
+            prop_assert!(decoder.pending.len() <= MAX_ENCODED_LEN);
+        }
+
+        #[test]
+        fn pure_garbage_never_panics(garbage in proptest::collection::vec(any::<u8>(), 0..2000)) {
+            let mut decoder = Decoder::new();
+            let mut results = 0usize;
+            decoder.push(&garbage, |_| results += 1);
+            let counters = decoder.counters();
+            prop_assert_eq!((counters.frames + counters.malformed) as usize, results);
+        }
+    }
+}
