@@ -467,6 +467,14 @@ mod tests {
             to_hex(&encode(&command)),
             "00 0B 01 01 02 01 DC 05 06 FF 0A 57 00"
         );
+        let stop = Frame {
+            seq: 0,
+            message: Message::Command(WireWheelSpeeds::default()),
+        };
+        assert_eq!(
+            to_hex(&encode(&stop)),
+            "00 03 01 01 01 01 01 01 01 03 8C CE 00"
+        );
         let heartbeat = Frame {
             seq: 0x0103,
             message: Message::Heartbeat,
@@ -486,6 +494,17 @@ mod tests {
             to_hex(&encode(&status)),
             "00 04 01 81 07 03 02 01 06 DC 05 06 FF 2A 02 01 03 B1 2C 00"
         );
+    }
+
+    /// The sizes `api-spec/serial-protocol.md` states.
+    #[test]
+    fn frame_sizes_match_the_spec() {
+        assert_eq!(MAX_ENCODED_LEN, 18);
+        let command = Message::Command(WireWheelSpeeds::from_rad_s(1.0, 1.0));
+        let status = Message::Status(RobotStatus::default());
+        for (message, wire_len) in [(command, 13), (Message::Heartbeat, 9), (status, 20)] {
+            assert_eq!(encode(&Frame { seq: 0, message }).len(), wire_len);
+        }
     }
 
     #[test]
