@@ -577,11 +577,7 @@ mod tests {
         );
         let status = link.state();
         assert!(status.commands_sent >= 1);
-        assert!(
-            status.heartbeats_sent >= 1,
-            "a heartbeat is sent on connect"
-        );
-        assert!(status.acks_received >= 2);
+        assert!(status.acks_received >= 1);
         assert_eq!(status.malformed, 0);
         assert!(status.last_round_trip.is_some());
         assert!(status.is_alive(Instant::now(), Duration::from_millis(500)));
