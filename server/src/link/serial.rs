@@ -225,7 +225,9 @@ impl LinkHandle {
     }
 }
 
-/// Spawns the link task for one robot on the current tokio runtime.
+/// Spawns the link task for one robot on the current tokio runtime (like `tokio::spawn`, it
+/// must be called from within a runtime). The task stops when `cancel` fires or every
+/// [`LinkHandle`] clone is dropped; either way it first commands the robot to stop.
 pub fn spawn_link(cfg: LinkConfig, cancel: CancellationToken) -> LinkHandle {
     let (commands, commands_rx) = watch::channel(None);
     let (writes, _) = broadcast::channel(WRITE_RECORD_CAPACITY);
@@ -744,7 +746,33 @@ mod tests {
     }
 
     #[tokio::test]
-    async fn missing_port_is_offline_until_it_appears() {
+    async fn dropping_every_handle_stops_the_task_and_the_robot() {
+        let robot = SimRobot::spawn(6).unwrap();
+        let (link, _cancel) = connect(&robot);
+        assert!(
+            eventually(Duration::from_secs(2), || link.state().state
+                == LinkState::Online)
+            .await
+        );
+        link.send(2.0, 2.0, Instant::now());
+        assert!(eventually(Duration::from_secs(1), || robot.wheel_command().left == 2.0).await);
+        let mut status = link.subscribe_status();
+        drop(link);
+        tokio::time::timeout(Duration::from_secs(1), async {
+            while status.changed().await.is_ok() {}
+        })
+        .await
+        .expect("the link task ends when its handles are gone");
+        assert_eq!(status.borrow().state, LinkState::Offline);
+        assert!(
+            eventually(Duration::from_millis(100), || robot.wheel_command().left
+                == 0.0)
+            .await
+        );
+    }
+
+    #[tokio::test]
+    async fn missing_port_stays_offline_and_send_never_blocks() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("no-such-port");
         let cancel = CancellationToken::new();

@@ -93,6 +93,9 @@ pub enum SimRobotError {
     /// The link is cut, so nothing can be injected.
     #[error("the link is cut")]
     Cut,
+    /// [`SimRobot::spawn`] was called outside a tokio runtime.
+    #[error("a simulated robot must be spawned inside a tokio runtime")]
+    NoRuntime,
 }
 
 /// Requests to the robot's task.
@@ -163,6 +166,8 @@ fn open_pty(link: &Path) -> Result<Pty, SimRobotError> {
 impl SimRobot {
     /// Creates the pty and symlink and spawns the robot's task on the current tokio runtime.
     pub fn spawn(id: u32) -> Result<SimRobot, SimRobotError> {
+        let runtime =
+            tokio::runtime::Handle::try_current().map_err(|_| SimRobotError::NoRuntime)?;
         let n = NEXT_DIR.fetch_add(1, Ordering::Relaxed);
         let dir = std::env::temp_dir().join(format!("convoy-sim-{}-{n}", std::process::id()));
         std::fs::create_dir_all(&dir).map_err(|source| SimRobotError::Symlink {
@@ -196,7 +201,7 @@ impl SimRobot {
             watchdog: WatchdogState::Tripped,
             last_command: None,
         };
-        tokio::spawn(task.run());
+        runtime.spawn(task.run());
         Ok(SimRobot {
             id,
             port_path,
@@ -502,6 +507,11 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn spawning_outside_a_runtime_is_an_error() {
+        assert!(matches!(SimRobot::spawn(6), Err(SimRobotError::NoRuntime)));
     }
 
     #[tokio::test]
