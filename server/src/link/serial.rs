@@ -610,6 +610,10 @@ mod tests {
             after - before
         );
         assert!(robot.counters().heartbeats >= after - 1);
+        // Never commanded: the robot reports its watchdog tripped, which the host can see.
+        let reported = link.state().last_robot_status.unwrap();
+        assert_eq!(reported.watchdog, WatchdogState::Tripped);
+        assert_eq!(reported.applied, WireWheelSpeeds::default());
         assert!(
             link.state()
                 .is_alive(Instant::now(), Duration::from_millis(300))
