@@ -775,6 +775,28 @@ mod tests {
         );
     }
 
+    #[test]
+    fn handles_are_shareable_across_tasks() {
+        fn assert_send_sync<T: Send + Sync>() {}
+        assert_send_sync::<LinkHandle>();
+        assert_send_sync::<SimRobot>();
+    }
+
+    #[tokio::test]
+    async fn a_path_that_is_not_a_tty_is_offline_with_a_clear_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("not-a-tty");
+        std::fs::write(&path, b"hello").unwrap();
+        let cancel = CancellationToken::new();
+        let link = spawn_link(LinkConfig::with_default_baud(8, &path), cancel.clone());
+        assert!(eventually(Duration::from_secs(1), || link.state().last_error.is_some()).await);
+        let status = link.state();
+        assert_eq!(status.state, LinkState::Offline);
+        assert!(status.last_error.unwrap().contains("not-a-tty"));
+        cancel.cancel();
+        link.stopped().await;
+    }
+
     #[tokio::test]
     async fn missing_port_stays_offline_and_send_never_blocks() {
         let dir = tempfile::tempdir().unwrap();
