@@ -174,4 +174,33 @@ mod tests {
         assert!(msg.contains("bad.map: line 5, column 2"), "{msg}");
         assert!(load(dir.path().join("missing.map")).is_err());
     }
+
+    #[test]
+    fn shipped_thesis_maps_match_the_text() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../maps/");
+        let five = load(format!("{dir}thesis-5x5.map")).unwrap();
+        assert_eq!(
+            (five.width(), five.height(), five.blocked_count()),
+            (5, 5, 10)
+        );
+        // Obstacles {B, C, E, J, L, Q, R, S, W, X}, letters A..Y row by row.
+        for letter in "BCEJLQRSWX".bytes() {
+            let i = (letter - b'A') as u32;
+            assert!(
+                five.is_blocked(Cell::new(i % 5, i / 5)),
+                "{}",
+                letter as char
+            );
+        }
+        let nav = load(format!("{dir}nav-8x15.map")).unwrap();
+        assert_eq!(
+            (nav.width(), nav.height(), nav.blocked_count()),
+            (15, 8, 66)
+        );
+        // The thesis's start x(0) = 1, y(0) = 6 is the centre of station `start`.
+        let start = nav.station("start").unwrap();
+        assert!(nav.is_free(start));
+        assert_eq!(nav.cell_center_m(start), Point::new(1.0, 6.0));
+        assert!(nav.is_free(nav.station("goal").unwrap()));
+    }
 }

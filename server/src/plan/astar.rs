@@ -538,3 +538,204 @@ pub fn astar(
 ) -> Result<Option<Path>, PlanError> {
     Planner::new().find(grid, start, goal, opts, None)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::reference::{arb_grid, assert_valid_path, free_cell, reference_cost};
+    use proptest::prelude::*;
+
+    fn thesis_map() -> Grid {
+        crate::map::load(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../maps/thesis-5x5.map"
+        ))
+        .unwrap()
+    }
+
+    /// Letters A..Y row by row, as in the thesis's Fig. 2.3.
+    fn letters(cells: &[Cell]) -> String {
+        cells
+            .iter()
+            .map(|c| (b'A' + (c.y * 5 + c.x) as u8) as char)
+            .collect()
+    }
+
+    #[test]
+    fn worked_example_cost_8_one_of_the_two_shortest() {
+        let g = thesis_map();
+        let (a, y) = (g.station("A").unwrap(), g.station("Y").unwrap());
+        for h in [
+            Heuristic::Manhattan,
+            Heuristic::Euclidean,
+            Heuristic::Octile,
+        ] {
+            let opts = PlanOptions::new(Connectivity::Four, h);
+            let p = astar(&g, a, y, &opts).unwrap().unwrap();
+            assert_eq!(p.cost, 8.0);
+            let route = letters(&p.cells);
+            assert!(route == "AFGHINOTY" || route == "AFGHMNOTY", "{h}: {route}");
+        }
+    }
+
+    #[test]
+    fn bad_queries_are_typed_errors() {
+        let g = thesis_map();
+        let o = PlanOptions::default();
+        let a = Cell::new(0, 0);
+        assert_eq!(
+            astar(&g, Cell::new(5, 0), a, &o),
+            Err(PlanError::StartOutside {
+                cell: Cell::new(5, 0),
+                width: 5,
+                height: 5
+            })
+        );
+        assert!(matches!(
+            astar(&g, a, Cell::new(0, 9), &o),
+            Err(PlanError::GoalOutside { .. })
+        ));
+        assert_eq!(
+            astar(&g, Cell::new(1, 0), a, &o),
+            Err(PlanError::StartBlocked(Cell::new(1, 0)))
+        );
+        assert_eq!(
+            astar(&g, a, Cell::new(2, 0), &o),
+            Err(PlanError::GoalBlocked(Cell::new(2, 0)))
+        );
+        let bad = PlanOptions::new(Connectivity::Eight, Heuristic::Manhattan);
+        assert!(matches!(
+            astar(&g, a, a, &bad),
+            Err(PlanError::InadmissibleHeuristic { .. })
+        ));
+        let msg = astar(&g, Cell::new(1, 0), a, &o).unwrap_err().to_string();
+        assert_eq!(msg, "start cell (1, 0) is blocked");
+    }
+
+    #[test]
+    fn no_path_is_none_and_start_equals_goal_is_zero() {
+        let g = thesis_map();
+        let o = PlanOptions::default();
+        // D (3, 0) is walled in by C, E and the blocked... no: D connects to I. Use a wall.
+        let mut walled = g.clone();
+        walled.set_blocked(Cell::new(0, 1), true).unwrap();
+        assert_eq!(
+            astar(&walled, Cell::new(0, 0), Cell::new(4, 4), &o),
+            Ok(None)
+        );
+        let p = astar(&g, Cell::new(3, 1), Cell::new(3, 1), &o)
+            .unwrap()
+            .unwrap();
+        assert_eq!((p.cells, p.cost), (vec![Cell::new(3, 1)], 0.0));
+    }
+
+    #[test]
+    fn eight_connected_takes_diagonals_but_never_cuts_corners() {
+        let open = Grid::new("o", 3, 3).unwrap();
+        let o8 = PlanOptions::for_connectivity(Connectivity::Eight);
+        let p = astar(&open, Cell::new(0, 0), Cell::new(2, 2), &o8)
+            .unwrap()
+            .unwrap();
+        assert_eq!(p.cells.len(), 3);
+        assert!((p.cost - 2.0 * SQRT_2).abs() < 1e-12);
+        let mut corner = Grid::new("c", 2, 2).unwrap();
+        corner.set_blocked(Cell::new(1, 0), true).unwrap();
+        let p = astar(&corner, Cell::new(0, 0), Cell::new(1, 1), &o8)
+            .unwrap()
+            .unwrap();
+        assert_eq!(
+            p.cells,
+            vec![Cell::new(0, 0), Cell::new(0, 1), Cell::new(1, 1)]
+        );
+        assert_eq!(p.cost, 2.0);
+    }
+
+    #[test]
+    fn extra_blocked_cells_are_avoided() {
+        let g = thesis_map();
+        let o = PlanOptions::default();
+        let mut extra = CellSet::for_grid(&g);
+        extra.insert(Cell::new(3, 1)); // I: forces the way through M.
+        let mut planner = Planner::new();
+        let p = planner
+            .find(&g, Cell::new(0, 0), Cell::new(4, 4), &o, Some(&extra))
+            .unwrap()
+            .unwrap();
+        assert_eq!(letters(&p.cells), "AFGHMNOTY");
+        extra.insert(Cell::new(2, 2));
+        assert_eq!(
+            planner.find(&g, Cell::new(0, 0), Cell::new(4, 4), &o, Some(&extra)),
+            Ok(None)
+        );
+        extra.insert(Cell::new(0, 0));
+        assert_eq!(
+            planner.find(&g, Cell::new(0, 0), Cell::new(3, 0), &o, Some(&extra)),
+            Ok(None)
+        );
+        let other = CellSet::with_size(4, 4);
+        assert!(matches!(
+            planner.find(&g, Cell::new(0, 0), Cell::new(3, 0), &o, Some(&other)),
+            Err(PlanError::SizeMismatch { .. })
+        ));
+    }
+
+    #[test]
+    fn options_parse_and_serialise() {
+        assert_eq!("8".parse::<Connectivity>(), Ok(Connectivity::Eight));
+        assert_eq!("four".parse::<Connectivity>(), Ok(Connectivity::Four));
+        assert!("6".parse::<Connectivity>().is_err());
+        assert_eq!("Octile".parse::<Heuristic>(), Ok(Heuristic::Octile));
+        assert!("chebyshev".parse::<Heuristic>().is_err());
+        let o = PlanOptions::new(Connectivity::Eight, Heuristic::Euclidean);
+        let json = serde_json::to_string(&o).unwrap();
+        assert_eq!(json, r#"{"connectivity":"8","heuristic":"euclidean"}"#);
+        assert_eq!(serde_json::from_str::<PlanOptions>(&json).unwrap(), o);
+        let alias: PlanOptions = serde_json::from_str(r#"{"connectivity":"eight"}"#).unwrap();
+        assert_eq!(alias.connectivity, Connectivity::Eight);
+        assert_eq!(alias.heuristic, Heuristic::Manhattan);
+    }
+
+    fn all_options() -> Vec<PlanOptions> {
+        vec![
+            PlanOptions::new(Connectivity::Four, Heuristic::Manhattan),
+            PlanOptions::new(Connectivity::Four, Heuristic::Euclidean),
+            PlanOptions::new(Connectivity::Four, Heuristic::Octile),
+            PlanOptions::new(Connectivity::Eight, Heuristic::Octile),
+            PlanOptions::new(Connectivity::Eight, Heuristic::Euclidean),
+        ]
+    }
+
+    proptest! {
+        /// A* cost equals BFS (4-connected) / Dijkstra (8-connected) on random grids, the
+        /// path is a valid move sequence whose cost is the reported one, and one reused
+        /// planner gives the same answers as fresh ones.
+        #[test]
+        fn astar_matches_reference(
+            grid in arb_grid(24),
+            queries in proptest::collection::vec((0.0f64..1.0, 0.0f64..1.0), 1..6),
+        ) {
+            let mut planner = Planner::new();
+            for (ps, pg) in queries {
+                let (Some(s), Some(t)) = (free_cell(&grid, ps), free_cell(&grid, pg)) else {
+                    continue;
+                };
+                for o in all_options() {
+                    let want = reference_cost(&grid, None, s, t, o.connectivity);
+                    let got = planner.find(&grid, s, t, &o, None).unwrap();
+                    match (want, &got) {
+                        (None, None) => {}
+                        (Some(w), Some(p)) => {
+                            prop_assert!((p.cost - w).abs() < 1e-9, "{o:?}: {} vs {w}", p.cost);
+                            prop_assert_eq!(p.cells.first(), Some(&s));
+                            prop_assert_eq!(p.cells.last(), Some(&t));
+                            assert_valid_path(&grid, None, &p.cells, o.connectivity);
+                            prop_assert!((Path::cost_of(&p.cells) - p.cost).abs() < 1e-12);
+                        }
+                        _ => prop_assert!(false, "{o:?}: reference {want:?}, astar {got:?}"),
+                    }
+                    prop_assert_eq!(astar(&grid, s, t, &o).unwrap(), got);
+                }
+            }
+        }
+    }
+}

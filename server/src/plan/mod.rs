@@ -13,3 +13,6 @@ pub use astar::{Connectivity, Heuristic, Path, PlanError, PlanOptions, Planner, 
 pub use cellset::CellSet;
 pub use reservations::{Direction, Reservations, ReservedRoute, Route, RouteId};
 pub use trim::{DEFAULT_TRIM_M, trim_corners, waypoints_m};
+
+#[cfg(test)]
+mod reference;

@@ -196,3 +196,139 @@ impl Reservations {
         self.routes.is_empty()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::astar::Connectivity;
+    use crate::plan::reference::{arb_grid, assert_valid_path, free_cell, reference_cost};
+    use proptest::prelude::*;
+
+    #[test]
+    fn second_route_avoids_the_first_and_release_frees_it() {
+        // Two parallel corridors (rows 0 and 2) joined at both ends by column 0 and 4.
+        let mut g = Grid::new("loop", 5, 3).unwrap();
+        for x in 1..4 {
+            g.set_blocked(Cell::new(x, 1), true).unwrap();
+        }
+        let o = PlanOptions::default();
+        let mut r = Reservations::new(&g);
+        let first = r
+            .reserve(&g, Cell::new(1, 0), Cell::new(3, 0), &o)
+            .unwrap()
+            .unwrap();
+        assert_eq!(first.cost, 2.0);
+        assert!(r.is_reserved(Cell::new(2, 0)));
+        assert_eq!(r.owner(Cell::new(2, 0)), Some(first.id));
+        // Crossing the reserved row is impossible; the lower corridor is free.
+        let second = r
+            .reserve(&g, Cell::new(1, 2), Cell::new(3, 2), &o)
+            .unwrap()
+            .unwrap();
+        assert_ne!(second.id, first.id);
+        assert!(second.cells.iter().all(|c| !first.cells.contains(c)));
+        // A start on a reserved cell gets no route.
+        assert_eq!(
+            r.reserve(&g, Cell::new(2, 0), Cell::new(0, 0), &o),
+            Ok(None)
+        );
+        // From the left end to the right end both corridors are held: no route.
+        assert_eq!(
+            r.reserve(&g, Cell::new(0, 1), Cell::new(4, 1), &o),
+            Ok(None)
+        );
+        assert_eq!(r.release(first.id), Some(first.clone()));
+        assert!(!r.is_reserved(Cell::new(2, 0)));
+        assert_eq!(r.release(first.id), None);
+        let third = r
+            .reserve(&g, Cell::new(0, 1), Cell::new(4, 1), &o)
+            .unwrap()
+            .unwrap();
+        assert_eq!(third.cost, 6.0);
+        assert_eq!(r.len(), 2);
+    }
+
+    #[test]
+    fn a_route_is_driven_both_ways() {
+        let g = Grid::new("o", 4, 1).unwrap();
+        let mut r = Reservations::new(&g);
+        let route = r
+            .reserve(
+                &g,
+                Cell::new(0, 0),
+                Cell::new(3, 0),
+                &PlanOptions::default(),
+            )
+            .unwrap()
+            .unwrap();
+        let back = route.reversed();
+        assert_eq!(back.start(), Some(Cell::new(3, 0)));
+        assert_eq!(back.goal(), Some(Cell::new(0, 0)));
+        assert_eq!((back.id, back.cost), (route.id, route.cost));
+        assert_eq!(route.cells_in(Direction::Backward), back.cells);
+        assert_eq!(route.cells_in(Direction::Forward), route.cells);
+        assert_eq!(back.reversed(), route);
+    }
+
+    #[test]
+    fn grid_of_another_size_is_an_error() {
+        let g = Grid::new("a", 4, 4).unwrap();
+        let other = Grid::new("b", 5, 4).unwrap();
+        let mut r = Reservations::new(&g);
+        assert!(matches!(
+            r.reserve(
+                &other,
+                Cell::new(0, 0),
+                Cell::new(1, 0),
+                &PlanOptions::default()
+            ),
+            Err(PlanError::SizeMismatch { .. })
+        ));
+    }
+
+    proptest! {
+        /// Routes reserved in priority order never share a cell, each is optimal given the
+        /// earlier reservations, and releasing routes frees exactly their cells.
+        #[test]
+        fn reserved_routes_never_share_a_cell(
+            grid in arb_grid(20),
+            requests in proptest::collection::vec((0.0f64..1.0, 0.0f64..1.0), 1..8),
+            eight in any::<bool>(),
+        ) {
+            let conn = if eight { Connectivity::Eight } else { Connectivity::Four };
+            let o = PlanOptions::for_connectivity(conn);
+            let mut r = Reservations::new(&grid);
+            let mut held: Vec<Route> = Vec::new();
+            for (ps, pg) in requests {
+                let (Some(s), Some(t)) = (free_cell(&grid, ps), free_cell(&grid, pg)) else {
+                    continue;
+                };
+                let before = r.reserved_cells().clone();
+                let want = reference_cost(&grid, Some(&before), s, t, conn);
+                match r.reserve(&grid, s, t, &o).unwrap() {
+                    Some(route) => {
+                        let w = want.expect("reference finds a route too");
+                        prop_assert!((route.cost - w).abs() < 1e-9);
+                        assert_valid_path(&grid, Some(&before), &route.cells, conn);
+                        held.push(route);
+                    }
+                    None => prop_assert_eq!(want, None),
+                }
+            }
+            for (i, a) in held.iter().enumerate() {
+                for b in &held[i + 1..] {
+                    prop_assert!(a.cells.iter().all(|c| !b.cells.contains(c)));
+                }
+            }
+            let total: usize = held.iter().map(|h| h.cells.len()).sum();
+            prop_assert_eq!(r.reserved_cells().len(), total);
+            for h in held.iter().step_by(2) {
+                prop_assert!(r.release(h.id).is_some());
+                prop_assert!(h.cells.iter().all(|&c| !r.is_reserved(c)));
+            }
+            for h in held.iter().skip(1).step_by(2) {
+                prop_assert!(h.cells.iter().all(|&c| r.owner(c) == Some(h.id)));
+            }
+        }
+    }
+}

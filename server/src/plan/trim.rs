@@ -66,3 +66,141 @@ pub fn waypoints_m(grid: &Grid, cells: &[Cell], des: f64) -> Vec<Point> {
     let centres: Vec<Point> = cells.iter().map(|&c| grid.cell_center_m(c)).collect();
     trim_corners(&centres, des)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::astar::{Connectivity, PlanOptions, astar};
+    use crate::plan::reference::{arb_grid, free_cell};
+    use proptest::prelude::*;
+
+    fn close(a: &[Point], b: &[Point]) -> bool {
+        a.len() == b.len() && a.iter().zip(b).all(|(p, q)| p.distance(*q) < 1e-12)
+    }
+
+    #[test]
+    fn a_corner_becomes_two_points_straight_points_stay() {
+        let p = |x, y| Point::new(x, y);
+        let l = [p(0.0, 0.0), p(1.0, 0.0), p(2.0, 0.0), p(2.0, 1.0)];
+        let t = trim_corners(&l, 0.25);
+        assert!(close(
+            &t,
+            &[
+                p(0.0, 0.0),
+                p(1.0, 0.0),
+                p(1.75, 0.0),
+                p(2.0, 0.25),
+                p(2.0, 1.0)
+            ]
+        ));
+        // `des` is clamped to half of the shorter adjacent segment.
+        let t = trim_corners(&l, 5.0);
+        assert!(close(
+            &t,
+            &[
+                p(0.0, 0.0),
+                p(1.0, 0.0),
+                p(1.5, 0.0),
+                p(2.0, 0.5),
+                p(2.0, 1.0)
+            ]
+        ));
+        // No trimming for des = 0, NaN, and short inputs; repeated points dropped.
+        assert!(close(&trim_corners(&l, 0.0), &l));
+        assert!(close(&trim_corners(&l, f64::NAN), &l));
+        assert!(close(
+            &trim_corners(&[p(0.0, 0.0), p(0.0, 0.0), p(1.0, 1.0)], 0.3),
+            &[p(0.0, 0.0), p(1.0, 1.0)]
+        ));
+        assert!(trim_corners(&[], 0.3).is_empty());
+    }
+
+    #[test]
+    fn a_staircase_becomes_a_diagonal() {
+        let p = |x, y| Point::new(x, y);
+        let stairs = [p(0.0, 0.0), p(1.0, 0.0), p(1.0, 1.0), p(2.0, 1.0)];
+        let t = trim_corners(&stairs, 0.5);
+        assert!(close(
+            &t,
+            &[
+                p(0.0, 0.0),
+                p(0.5, 0.0),
+                p(1.0, 0.5),
+                p(1.5, 1.0),
+                p(2.0, 1.0)
+            ]
+        ));
+    }
+
+    #[test]
+    fn waypoints_of_the_worked_example_are_in_metres() {
+        let g = crate::map::load(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../maps/thesis-5x5.map"
+        ))
+        .unwrap();
+        let p = astar(
+            &g,
+            Cell::new(0, 0),
+            Cell::new(4, 4),
+            &PlanOptions::default(),
+        )
+        .unwrap()
+        .unwrap();
+        let w = waypoints_m(&g, &p.cells, 0.1);
+        assert_eq!(w.first(), Some(&g.cell_center_m(Cell::new(0, 0))));
+        assert_eq!(w.last(), Some(&g.cell_center_m(Cell::new(4, 4))));
+        // Corners: F, H or I/M..., each replaced by two points; 9 cells, 4 corners at least.
+        assert!(w.len() > p.cells.len());
+        assert!((w[0].x - 0.1765).abs() < 1e-9 && (w[0].y - 4.5 * 0.353).abs() < 1e-9);
+    }
+
+    /// Turning angle at every interior point, radians.
+    fn turns(w: &[Point]) -> Vec<f64> {
+        w.windows(3)
+            .map(|t| {
+                let (a, b) = (
+                    (t[1].x - t[0].x, t[1].y - t[0].y),
+                    (t[2].x - t[1].x, t[2].y - t[1].y),
+                );
+                let cos = (a.0 * b.0 + a.1 * b.1) / (a.0.hypot(a.1) * b.0.hypot(b.1));
+                cos.clamp(-1.0, 1.0).acos()
+            })
+            .collect()
+    }
+
+    proptest! {
+        /// Trimmed routes have no 90° corner (every turn is at most 45°), and every
+        /// waypoint and every point along the trimmed polyline lies in a free cell.
+        #[test]
+        fn trimmed_waypoints_have_no_right_angle_and_stay_free(
+            grid in arb_grid(20),
+            ps in 0.0f64..1.0,
+            pg in 0.0f64..1.0,
+            des_cells in 0.01f64..1.5,
+            eight in any::<bool>(),
+        ) {
+            let (Some(s), Some(t)) = (free_cell(&grid, ps), free_cell(&grid, pg)) else {
+                return Ok(());
+            };
+            let conn = if eight { Connectivity::Eight } else { Connectivity::Four };
+            let Some(path) = astar(&grid, s, t, &PlanOptions::for_connectivity(conn)).unwrap() else {
+                return Ok(());
+            };
+            let w = waypoints_m(&grid, &path.cells, des_cells * grid.cell_size_m());
+            prop_assert_eq!(w.first(), Some(&grid.cell_center_m(s)));
+            prop_assert_eq!(w.last(), Some(&grid.cell_center_m(t)));
+            for a in turns(&w) {
+                prop_assert!(a <= std::f64::consts::FRAC_PI_4 + 1e-6, "turn of {} deg", a.to_degrees());
+            }
+            for seg in w.windows(2) {
+                for k in 0..=8 {
+                    let f = k as f64 / 8.0;
+                    let q = Point::new(seg[0].x + f * (seg[1].x - seg[0].x), seg[0].y + f * (seg[1].y - seg[0].y));
+                    let cell = grid.cell_at_m(q);
+                    prop_assert!(cell.is_some_and(|c| grid.is_free(c)), "{q:?} in {cell:?}");
+                }
+            }
+        }
+    }
+}
