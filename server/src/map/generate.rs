@@ -136,6 +136,29 @@ pub fn shipped_warehouses() -> Result<Vec<Grid>, GridError> {
         .collect()
 }
 
+/// `count` random (start, goal) pairs of distinct free cells, reproducible from `seed`
+/// (ChaCha8). Empty when the grid has fewer than two free cells.
+pub fn random_free_pairs(grid: &Grid, count: usize, seed: u64) -> Vec<(Cell, Cell)> {
+    use rand::{Rng, SeedableRng};
+    let free: Vec<Cell> = (0..grid.len())
+        .map(|i| grid.cell_of_index(i))
+        .filter(|&c| grid.is_free(c))
+        .collect();
+    if free.len() < 2 {
+        return Vec::new();
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut out = Vec::with_capacity(count);
+    while out.len() < count {
+        let a = free[rng.random_range(0..free.len())];
+        let b = free[rng.random_range(0..free.len())];
+        if a != b {
+            out.push((a, b));
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -155,6 +178,20 @@ mod tests {
         assert!(g.is_free(Cell::new(36, 2)) && g.is_free(Cell::new(26, 4)));
         assert!(g.is_blocked(Cell::new(37, 2)) && g.is_blocked(Cell::new(134, 60)));
         assert!(g.is_free(Cell::new(135, 60)));
+    }
+
+    #[test]
+    fn random_pairs_are_free_distinct_and_reproducible() {
+        let g = warehouse("w", &WarehouseLayout::BENCHMARK).unwrap();
+        let a = random_free_pairs(&g, 50, 7);
+        assert_eq!(a.len(), 50);
+        assert!(
+            a.iter()
+                .all(|&(s, t)| s != t && g.is_free(s) && g.is_free(t))
+        );
+        assert_eq!(a, random_free_pairs(&g, 50, 7));
+        assert_ne!(a, random_free_pairs(&g, 50, 8));
+        assert!(random_free_pairs(&Grid::new("one", 1, 1).unwrap(), 3, 1).is_empty());
     }
 
     #[test]

@@ -252,21 +252,60 @@ pub enum PlanError {
     },
 }
 
+/// Integer cost of a straight move in the scaled searches (2³²).
+const STRAIGHT: u64 = 1 << 32;
+/// Integer cost of a diagonal move: ⌈√2 · 2³²⌉. Rounding up keeps the Euclidean heuristic
+/// admissible; the error (< 2⁻³² per move) cannot reorder two different real costs
+/// `a + b√2` unless a path has tens of thousands of diagonal moves.
+const DIAGONAL: u64 = 6_074_001_000;
+
+/// A heuristic in integer cost units for absolute offsets in cells.
+trait Estimate {
+    fn estimate(&self, dx: u64, dy: u64) -> u64;
+}
+
+/// Manhattan in scaled units.
+struct ScaledManhattan;
+impl Estimate for ScaledManhattan {
+    #[inline(always)]
+    fn estimate(&self, dx: u64, dy: u64) -> u64 {
+        (dx + dy) * STRAIGHT
+    }
+}
+
+/// Octile in scaled units: exact on an open 8-connected grid.
+struct ScaledOctile;
+impl Estimate for ScaledOctile {
+    #[inline(always)]
+    fn estimate(&self, dx: u64, dy: u64) -> u64 {
+        let (lo, hi) = if dx < dy { (dx, dy) } else { (dy, dx) };
+        (hi - lo) * STRAIGHT + lo * DIAGONAL
+    }
+}
+
+/// Euclidean in scaled units, rounded down (and one unit less, against float rounding),
+/// which keeps it admissible and consistent.
+struct ScaledEuclidean;
+impl Estimate for ScaledEuclidean {
+    #[inline(always)]
+    fn estimate(&self, dx: u64, dy: u64) -> u64 {
+        let e = ((dx * dx + dy * dy) as f64).sqrt() * STRAIGHT as f64;
+        (e as u64).saturating_sub(1)
+    }
+}
+
 /// An open-list entry; the heap's maximum is the smallest `f`, then the largest `g`.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Open {
-    f: f64,
-    g: f64,
+    f: u64,
+    g: u64,
     node: u32,
 }
 
 impl Ord for Open {
     #[inline]
     fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .f
-            .total_cmp(&self.f)
-            .then_with(|| self.g.total_cmp(&other.g))
+        other.f.cmp(&self.f).then_with(|| self.g.cmp(&other.g))
     }
 }
 
@@ -277,22 +316,21 @@ impl PartialOrd for Open {
     }
 }
 
-impl PartialEq for Open {
-    fn eq(&self, other: &Self) -> bool {
-        self.cmp(other) == Ordering::Equal
-    }
-}
-
-impl Eq for Open {}
-
 /// A reusable A* search: keeps its per-cell buffers between queries (any map size).
+///
+/// Costs are exact integers inside the search: unit moves for 4-connected Manhattan
+/// (searched with a bucket queue, one LIFO bucket per `f` value, which prefers the most
+/// recently reached — deepest — node among equal `f`), `2³²`-scaled moves otherwise
+/// (binary heap, ties towards larger `g`). Exact integer ties are what make the
+/// larger-`g` tie-break effective; the reported [`Path::cost`] is computed from the moves.
 #[derive(Debug, Clone, Default)]
 pub struct Planner {
-    g: Vec<f64>,
+    g: Vec<u64>,
     parent: Vec<u32>,
     stamp: Vec<u32>,
     generation: u32,
-    open: BinaryHeap<Open>,
+    heap: BinaryHeap<Open>,
+    buckets: Vec<Vec<u32>>,
     expanded: usize,
 }
 
@@ -362,54 +400,48 @@ impl Planner {
             }));
         }
         self.begin(grid.len());
-        let (gx, gy) = (goal.x as f64, goal.y as f64);
-        let h = opts.heuristic;
         let blocked = grid.blocked_cells();
-        let s = grid.index(start);
-        let t = grid.index(goal);
-        let found = match (opts.connectivity, blocked_extra) {
-            (Connectivity::Four, None) => self.search::<false>(
-                width,
-                height,
-                s,
-                t,
-                |i| !blocked[i],
-                |x, y| h.estimate((x as f64 - gx).abs(), (y as f64 - gy).abs()),
-            ),
-            (Connectivity::Four, Some(e)) => self.search::<false>(
-                width,
-                height,
-                s,
-                t,
-                |i| !blocked[i] && !e.contains_index(i),
-                |x, y| h.estimate((x as f64 - gx).abs(), (y as f64 - gy).abs()),
-            ),
-            (Connectivity::Eight, None) => self.search::<true>(
-                width,
-                height,
-                s,
-                t,
-                |i| !blocked[i],
-                |x, y| h.estimate((x as f64 - gx).abs(), (y as f64 - gy).abs()),
-            ),
-            (Connectivity::Eight, Some(e)) => self.search::<true>(
-                width,
-                height,
-                s,
-                t,
-                |i| !blocked[i] && !e.contains_index(i),
-                |x, y| h.estimate((x as f64 - gx).abs(), (y as f64 - gy).abs()),
-            ),
+        let q = Query {
+            width,
+            height,
+            start: grid.index(start),
+            goal: grid.index(goal),
+        };
+        use Connectivity::{Eight, Four};
+        use Heuristic::{Euclidean, Manhattan, Octile};
+        let found = match blocked_extra {
+            None => {
+                let free = |i: usize| !blocked[i];
+                match (opts.connectivity, opts.heuristic) {
+                    (Four, Manhattan) => self.search_buckets(&q, free),
+                    (Four, Euclidean) => self.search_heap::<false>(&q, free, ScaledEuclidean),
+                    (Four, Octile) => self.search_heap::<false>(&q, free, ScaledOctile),
+                    (Eight, Euclidean) => self.search_heap::<true>(&q, free, ScaledEuclidean),
+                    (Eight, Octile) => self.search_heap::<true>(&q, free, ScaledOctile),
+                    (Eight, Manhattan) => self.search_heap::<true>(&q, free, ScaledManhattan),
+                }
+            }
+            Some(e) => {
+                let free = |i: usize| !blocked[i] && !e.contains_index(i);
+                match (opts.connectivity, opts.heuristic) {
+                    (Four, Manhattan) => self.search_buckets(&q, free),
+                    (Four, Euclidean) => self.search_heap::<false>(&q, free, ScaledEuclidean),
+                    (Four, Octile) => self.search_heap::<false>(&q, free, ScaledOctile),
+                    (Eight, Euclidean) => self.search_heap::<true>(&q, free, ScaledEuclidean),
+                    (Eight, Octile) => self.search_heap::<true>(&q, free, ScaledOctile),
+                    (Eight, Manhattan) => self.search_heap::<true>(&q, free, ScaledManhattan),
+                }
+            }
         };
         if !found {
             return Ok(None);
         }
         let mut cells = Vec::new();
-        let mut at = t;
+        let mut at = q.goal;
         // A parent chain is at most one entry per cell long; the bound guards the loop.
         for _ in 0..grid.len() {
             cells.push(grid.cell_of_index(at));
-            if at == s {
+            if at == q.start {
                 break;
             }
             at = self.parent[at] as usize;
@@ -423,7 +455,7 @@ impl Planner {
     fn begin(&mut self, n: usize) {
         if self.stamp.len() != n {
             self.stamp = vec![0; n];
-            self.g = vec![0.0; n];
+            self.g = vec![0; n];
             self.parent = vec![0; n];
             self.generation = 0;
         }
@@ -434,36 +466,35 @@ impl Planner {
         }
     }
 
-    /// The search proper; returns whether the goal was reached. `free(i)` says whether the
-    /// cell with index `i` may be entered, `heur(x, y)` estimates the cost from (x, y).
+    /// A* with a binary heap and scaled integer costs; returns whether the goal was
+    /// reached. `free(i)` says whether the cell with index `i` may be entered.
     #[inline(always)]
-    fn search<const EIGHT: bool>(
+    fn search_heap<const EIGHT: bool>(
         &mut self,
-        width: u32,
-        height: u32,
-        start: usize,
-        goal: usize,
+        q: &Query,
         free: impl Fn(usize) -> bool,
-        heur: impl Fn(u32, u32) -> f64,
+        heur: impl Estimate,
     ) -> bool {
         let generation = self.generation;
-        let w = width as usize;
+        let (width, height, w) = (q.width, q.height, q.width as usize);
+        let (gx, gy) = ((q.goal % w) as u64, (q.goal / w) as u64);
+        let h = |x: u32, y: u32| heur.estimate((x as u64).abs_diff(gx), (y as u64).abs_diff(gy));
         let Planner {
             g: gs,
             parent,
             stamp,
-            open,
+            heap: open,
             expanded,
             ..
         } = self;
         open.clear();
-        stamp[start] = generation;
-        gs[start] = 0.0;
-        parent[start] = start as u32;
+        stamp[q.start] = generation;
+        gs[q.start] = 0;
+        parent[q.start] = q.start as u32;
         open.push(Open {
-            f: heur((start % w) as u32, (start / w) as u32),
-            g: 0.0,
-            node: start as u32,
+            f: h((q.start % w) as u32, (q.start / w) as u32),
+            g: 0,
+            node: q.start as u32,
         });
         macro_rules! relax {
             ($from:expr, $ng:expr, $i:expr, $x:expr, $y:expr) => {{
@@ -473,7 +504,7 @@ impl Planner {
                     gs[i] = ng;
                     parent[i] = $from;
                     open.push(Open {
-                        f: ng + heur($x, $y),
+                        f: ng + h($x, $y),
                         g: ng,
                         node: i as u32,
                     });
@@ -485,7 +516,7 @@ impl Planner {
             if g > gs[n] {
                 continue;
             }
-            if n == goal {
+            if n == q.goal {
                 return true;
             }
             *expanded += 1;
@@ -495,7 +526,7 @@ impl Planner {
             let west = x > 0 && free(n - 1);
             let south = y + 1 < height && free(n + w);
             let north = y > 0 && free(n - w);
-            let ng = g + 1.0;
+            let ng = g + STRAIGHT;
             if east {
                 relax!(node, ng, n + 1, x + 1, y);
             }
@@ -509,7 +540,7 @@ impl Planner {
                 relax!(node, ng, n - w, x, y - 1);
             }
             if EIGHT {
-                let nd = g + SQRT_2;
+                let nd = g + DIAGONAL;
                 if south && east && free(n + w + 1) {
                     relax!(node, nd, n + w + 1, x + 1, y + 1);
                 }
@@ -526,6 +557,93 @@ impl Planner {
         }
         false
     }
+
+    /// A* for 4-connected unit moves with the Manhattan heuristic, using a bucket queue:
+    /// bucket `k` holds the nodes with `f = h(start) + k`, each bucket a LIFO stack. The
+    /// heuristic is consistent, so the smallest non-empty bucket never moves backwards.
+    fn search_buckets(&mut self, q: &Query, free: impl Fn(usize) -> bool) -> bool {
+        let generation = self.generation;
+        let (width, height, w) = (q.width, q.height, q.width as usize);
+        let (gx, gy) = (q.goal % w, q.goal / w);
+        let h = |x: u32, y: u32| (x as usize).abs_diff(gx) + (y as usize).abs_diff(gy);
+        let Planner {
+            g: gs,
+            parent,
+            stamp,
+            buckets,
+            expanded,
+            ..
+        } = self;
+        let f0 = h((q.start % w) as u32, (q.start / w) as u32);
+        stamp[q.start] = generation;
+        gs[q.start] = 0;
+        parent[q.start] = q.start as u32;
+        if buckets.is_empty() {
+            buckets.push(Vec::new());
+        }
+        buckets[0].push(q.start as u32);
+        let mut top = 0usize; // highest bucket that may hold entries
+        let mut cur = 0usize;
+        let mut found = false;
+        macro_rules! relax {
+            ($from:expr, $ng:expr, $i:expr, $x:expr, $y:expr) => {{
+                let (i, ng) = ($i, $ng);
+                if stamp[i] != generation || ng < gs[i] {
+                    stamp[i] = generation;
+                    gs[i] = ng;
+                    parent[i] = $from;
+                    let k = ng as usize + h($x, $y) - f0;
+                    if k >= buckets.len() {
+                        buckets.resize_with(k + 1, Vec::new);
+                    }
+                    buckets[k].push(i as u32);
+                    top = top.max(k);
+                }
+            }};
+        }
+        'search: while cur <= top {
+            while let Some(node) = buckets[cur].pop() {
+                let n = node as usize;
+                let x = node % width;
+                let y = node / width;
+                let g = gs[n];
+                if g as usize + h(x, y) != f0 + cur {
+                    continue; // stale: the node was reached more cheaply since
+                }
+                if n == q.goal {
+                    found = true;
+                    break 'search;
+                }
+                *expanded += 1;
+                let ng = g + 1;
+                if x + 1 < width && free(n + 1) {
+                    relax!(node, ng, n + 1, x + 1, y);
+                }
+                if x > 0 && free(n - 1) {
+                    relax!(node, ng, n - 1, x - 1, y);
+                }
+                if y + 1 < height && free(n + w) {
+                    relax!(node, ng, n + w, x, y + 1);
+                }
+                if y > 0 && free(n - w) {
+                    relax!(node, ng, n - w, x, y - 1);
+                }
+            }
+            cur += 1;
+        }
+        for b in buckets.iter_mut().take(top + 1).skip(cur.min(top + 1)) {
+            b.clear();
+        }
+        found
+    }
+}
+
+/// The cell indices and map size of one query.
+struct Query {
+    width: u32,
+    height: u32,
+    start: usize,
+    goal: usize,
 }
 
 /// One-shot A*: an optimal path from `start` to `goal`, `Ok(None)` when there is none.
