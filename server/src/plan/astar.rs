@@ -813,6 +813,42 @@ mod tests {
         assert_eq!(alias.heuristic, Heuristic::Manhattan);
     }
 
+    /// `maps/warehouse-161x63.scen` holds the benchmark's 200 queries (seed 2026) with
+    /// their 4-connected optimal costs. `CONVOY_REGENERATE_MAPS=1` rewrites it.
+    #[test]
+    fn committed_benchmark_scenario_matches_generator() {
+        use crate::map::generate::{WarehouseLayout, random_free_pairs, warehouse};
+        use crate::map::movingai::{ScenarioQuery, parse_scen, write_scen};
+        let g = warehouse("warehouse-161x63", &WarehouseLayout::BENCHMARK).unwrap();
+        let mut planner = Planner::new();
+        let queries: Vec<ScenarioQuery> = random_free_pairs(&g, 200, 2026)
+            .into_iter()
+            .enumerate()
+            .map(|(i, (s, t))| {
+                let p = planner
+                    .find(&g, s, t, &PlanOptions::default(), None)
+                    .unwrap();
+                ScenarioQuery {
+                    bucket: (i / 10) as u32,
+                    map: "warehouse-161x63.map".into(),
+                    map_width: g.width(),
+                    map_height: g.height(),
+                    start: s,
+                    goal: t,
+                    optimal_length: p.map_or(0.0, |p| p.cost),
+                    line: i + 2,
+                }
+            })
+            .collect();
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../maps/warehouse-161x63.scen");
+        if std::env::var_os("CONVOY_REGENERATE_MAPS").is_some() {
+            std::fs::write(path, write_scen(&queries)).unwrap();
+        }
+        let text = std::fs::read_to_string(path).unwrap();
+        assert_eq!(text, write_scen(&queries));
+        assert_eq!(parse_scen(&text).unwrap(), queries);
+    }
+
     fn all_options() -> Vec<PlanOptions> {
         vec![
             PlanOptions::new(Connectivity::Four, Heuristic::Manhattan),
