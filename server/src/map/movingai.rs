@@ -109,7 +109,9 @@ pub fn parse_map(text: &str, name: &str) -> Result<Grid, MapError> {
             format!("expected `map`, found `{map_line}`"),
         ));
     }
-    let mut grid = Grid::new(name, width, height)?;
+    // Rows are validated before the grid is allocated, so a header declaring a huge map
+    // over a short file is an error, not a huge allocation.
+    let mut blocked: Vec<bool> = Vec::new();
     let mut rows = 0u32;
     let mut last_line = map_no;
     for (n, line) in it {
@@ -133,16 +135,14 @@ pub fn parse_map(text: &str, name: &str) -> Result<Grid, MapError> {
                     format!("row is longer than the declared width {width}"),
                 ));
             }
-            let Some(blocked) = blocked_of_char(c) else {
+            let Some(b) = blocked_of_char(c) else {
                 return Err(MapError::syntax(
                     n,
                     col + 1,
                     format!("invalid map character {c:?} (free: . G S, blocked: @ O T W)"),
                 ));
             };
-            if blocked {
-                grid.set_blocked(Cell::new(count, rows), true)?;
-            }
+            blocked.push(b);
             count += 1;
         }
         if count < width {
@@ -160,6 +160,11 @@ pub fn parse_map(text: &str, name: &str) -> Result<Grid, MapError> {
             1,
             format!("map has {rows} rows, the header declares {height}"),
         ));
+    }
+    let mut grid = Grid::new(name, width, height)?;
+    for (i, _) in blocked.iter().enumerate().filter(|(_, b)| **b) {
+        let cell = grid.cell_of_index(i);
+        grid.set_blocked(cell, true)?;
     }
     Ok(grid)
 }
@@ -360,6 +365,12 @@ mod tests {
         assert!(parse_map("", "t").is_err());
         let msg = parse_map(bad_char, "t").unwrap_err().to_string();
         assert!(msg.contains("line 6, column 2"), "{msg}");
+    }
+
+    #[test]
+    fn huge_declared_size_over_a_short_file_is_an_error() {
+        let text = "type octile\nheight 65536\nwidth 65536\nmap\n..\n";
+        assert_eq!(syntax_at(parse_map(text, "t").unwrap_err()), (5, 3));
     }
 
     #[test]
