@@ -734,7 +734,7 @@ mod tests {
     fn no_path_is_none_and_start_equals_goal_is_zero() {
         let g = thesis_map();
         let o = PlanOptions::default();
-        // D (3, 0) is walled in by C, E and the blocked... no: D connects to I. Use a wall.
+        // Blocking F walls A in: A's other neighbour B is an obstacle.
         let mut walled = g.clone();
         walled.set_blocked(Cell::new(0, 1), true).unwrap();
         assert_eq!(

@@ -150,7 +150,7 @@ mod tests {
         let w = waypoints_m(&g, &p.cells, 0.1);
         assert_eq!(w.first(), Some(&g.cell_center_m(Cell::new(0, 0))));
         assert_eq!(w.last(), Some(&g.cell_center_m(Cell::new(4, 4))));
-        // Corners: F, H or I/M..., each replaced by two points; 9 cells, 4 corners at least.
+        // The 9-cell route has corners, each replaced by two points, so it gains points.
         assert!(w.len() > p.cells.len());
         assert!((w[0].x - 0.1765).abs() < 1e-9 && (w[0].y - 4.5 * 0.353).abs() < 1e-9);
     }
