@@ -28,7 +28,7 @@ build: deps
 
 ## Start the embedded simulated warehouse and print the dashboard URL.
 run: build
-	$(BIN) plan --map maps/nav-8x15.map --from 1,6 --to 13,1
+	$(BIN) plan --map maps/warehouse-161x63.map --from 0,31 --to 160,31
 
 ## Run every test.
 test: deps
