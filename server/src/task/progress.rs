@@ -1,0 +1,167 @@
+//! The phases of a delivery (to the pickup, to the drop-off, back) and how far along it is.
+
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+/// One leg of a task's trip.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// From where the leader stands to the pickup (`from`).
+    ToPickup,
+    /// From the pickup to the drop-off (`to`) along the reserved route.
+    ToDropoff,
+    /// Back from the drop-off to the pickup along the same reserved route, driven in reverse
+    /// order (the thesis's delivery-and-return, §3 "a reserved route can be driven both ways").
+    Return,
+}
+
+/// How far a task is: which phase, and how many of the phase's route points were reached.
+///
+/// `fraction` weights every phase equally (a phase counts `reached / total` of its share);
+/// it is a display figure, not a distance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct Progress {
+    phases: Vec<Phase>,
+    current: usize,
+    reached: usize,
+    total: usize,
+    fraction: f64,
+}
+
+/// A progress update that does not fit the progress so far.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ProgressError {
+    /// More points reached than the phase has.
+    #[error("{reached} route points reached of {total}")]
+    TooManyReached {
+        /// Points reached.
+        reached: usize,
+        /// Points in the phase.
+        total: usize,
+    },
+    /// Every phase is already done.
+    #[error("every phase of the task is already done")]
+    AllPhasesDone,
+}
+
+impl Progress {
+    /// The progress of a new task: at the start of [`Phase::ToPickup`]; a [`Phase::Return`]
+    /// leg only with `return_trip`.
+    pub fn new(return_trip: bool) -> Self {
+        let mut phases = vec![Phase::ToPickup, Phase::ToDropoff];
+        if return_trip {
+            phases.push(Phase::Return);
+        }
+        Self {
+            phases,
+            current: 0,
+            reached: 0,
+            total: 0,
+            fraction: 0.0,
+        }
+    }
+
+    /// The planned legs, in order.
+    pub fn phases(&self) -> &[Phase] {
+        &self.phases
+    }
+
+    /// The leg being driven, or `None` when every leg is done.
+    pub fn phase(&self) -> Option<Phase> {
+        self.phases.get(self.current).copied()
+    }
+
+    /// Route points reached in the current leg, and the leg's point count.
+    pub fn waypoints(&self) -> (usize, usize) {
+        (self.reached, self.total)
+    }
+
+    /// Overall progress in [0, 1].
+    pub fn fraction(&self) -> f64 {
+        self.fraction
+    }
+
+    /// Whether every leg is done.
+    pub fn is_done(&self) -> bool {
+        self.current >= self.phases.len()
+    }
+
+    /// Records that `reached` of the current leg's `total` route points were reached.
+    pub fn set_waypoints(&mut self, reached: usize, total: usize) -> Result<(), ProgressError> {
+        if self.is_done() {
+            return Err(ProgressError::AllPhasesDone);
+        }
+        if reached > total {
+            return Err(ProgressError::TooManyReached { reached, total });
+        }
+        self.reached = reached;
+        self.total = total;
+        self.update_fraction();
+        Ok(())
+    }
+
+    /// Ends the current leg; returns the next one (`None` after the last).
+    pub fn finish_phase(&mut self) -> Result<Option<Phase>, ProgressError> {
+        if self.is_done() {
+            return Err(ProgressError::AllPhasesDone);
+        }
+        self.current += 1;
+        self.reached = 0;
+        self.total = 0;
+        self.update_fraction();
+        Ok(self.phase())
+    }
+
+    fn update_fraction(&mut self) {
+        let n = self.phases.len() as f64;
+        let within = if self.total == 0 {
+            0.0
+        } else {
+            self.reached as f64 / self.total as f64
+        };
+        self.fraction = ((self.current as f64 + within) / n).min(1.0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn phases_follow_the_trip() {
+        let mut p = Progress::new(true);
+        assert_eq!(
+            p.phases(),
+            &[Phase::ToPickup, Phase::ToDropoff, Phase::Return]
+        );
+        assert_eq!(p.phase(), Some(Phase::ToPickup));
+        p.set_waypoints(2, 4).unwrap();
+        assert!((p.fraction() - 0.5 / 3.0).abs() < 1e-12);
+        assert_eq!(p.finish_phase(), Ok(Some(Phase::ToDropoff)));
+        p.set_waypoints(10, 10).unwrap();
+        assert!((p.fraction() - 2.0 / 3.0).abs() < 1e-12);
+        assert_eq!(p.finish_phase(), Ok(Some(Phase::Return)));
+        assert_eq!(p.finish_phase(), Ok(None));
+        assert!(p.is_done());
+        assert_eq!(p.fraction(), 1.0);
+        assert_eq!(p.finish_phase(), Err(ProgressError::AllPhasesDone));
+        assert_eq!(p.set_waypoints(0, 1), Err(ProgressError::AllPhasesDone));
+    }
+
+    #[test]
+    fn no_return_leg_without_return_trip_and_bad_counts_refused() {
+        let mut p = Progress::new(false);
+        assert_eq!(p.phases(), &[Phase::ToPickup, Phase::ToDropoff]);
+        assert_eq!(
+            p.set_waypoints(5, 4),
+            Err(ProgressError::TooManyReached {
+                reached: 5,
+                total: 4
+            })
+        );
+        assert_eq!(p.fraction(), 0.0);
+        p.finish_phase().unwrap();
+        assert_eq!(p.finish_phase(), Ok(None));
+    }
+}

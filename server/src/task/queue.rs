@@ -1,0 +1,529 @@
+//! The queue policy: which queued tasks may start now, and why the others wait.
+//!
+//! One pass ([`plan_starts`]) looks at the queued tasks in priority order (larger first), then
+//! submission order (smaller id first), against a snapshot of the fleet ([`FleetView`]):
+//!
+//! 1. The task's pickup and drop-off cells must not lie in a reserved route, nor be the
+//!    pickup/drop-off of a task started earlier in the same pass.
+//! 2. Named robots must all be online, free, and not held by a task ahead; a count needs that
+//!    many free, unheld robots (the nearest to the pickup are chosen).
+//! 3. A task that starts claims its robots and cells for the rest of the pass. A task that
+//!    waits *holds* the free robots it would use (its named robots, or the nearest free ones
+//!    for a count), so tasks behind it cannot take them and it is not starved; tasks behind it
+//!    that need other robots and other cells still start.
+//!
+//! The starts come back in pass order, which is also the priority order in which the runtime
+//! must plan their routes (the thesis's Algorithm 2: earlier routes reserve first).
+
+use super::record::TaskId;
+use super::selection::select_nearest_by;
+use super::spec::{ResolvedSpec, RobotChoice};
+use crate::map::{Cell, Grid};
+use crate::pose::Point;
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt;
+use utoipa::ToSchema;
+
+/// What a robot is doing, as the queue policy sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "status")]
+pub enum RobotStatus {
+    /// Online, in no formation, at this position (world frame, metres).
+    Free {
+        /// Where the robot stands.
+        position: Point,
+    },
+    /// In a formation (of a task, or one created directly over the API).
+    Busy {
+        /// The task it works for, if any.
+        task: Option<TaskId>,
+    },
+    /// Its link is down or its pose is stale.
+    Offline,
+}
+
+/// A snapshot of the fleet for one queue pass.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct FleetView {
+    /// Every robot the fleet knows, by id.
+    pub robots: BTreeMap<u32, RobotStatus>,
+    /// Cells of every reserved route, by route id.
+    pub reserved: BTreeMap<u64, BTreeSet<Cell>>,
+}
+
+/// A queued task as the policy needs it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QueueEntry {
+    /// The task.
+    pub task: TaskId,
+    /// Its spec resolved against the map in use.
+    pub spec: ResolvedSpec,
+}
+
+/// Why a queued task does not start yet. Shown to clients (`Display` gives the sentence).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum WaitReason {
+    /// Named robots are in other formations.
+    RobotsBusy {
+        /// The busy robots.
+        robots: Vec<u32>,
+    },
+    /// Named robots are offline or unknown to the fleet.
+    RobotsOffline {
+        /// The offline robots.
+        robots: Vec<u32>,
+    },
+    /// Named robots are free but held for a task ahead in the queue.
+    RobotsHeld {
+        /// The held robots.
+        robots: Vec<u32>,
+        /// The task holding them.
+        task: TaskId,
+    },
+    /// Fewer free robots than the count asks for.
+    NotEnoughFreeRobots {
+        /// Robots asked for.
+        needed: usize,
+        /// Free robots not held for tasks ahead.
+        free: usize,
+    },
+    /// The pickup or drop-off lies in a reserved route.
+    CellsReserved {
+        /// The route reserving them.
+        route: u64,
+        /// The task's cells in that route, `[column, row]`.
+        cells: Vec<[u32; 2]>,
+    },
+    /// The pickup or drop-off is also that of a task starting in the same pass.
+    CellsClaimed {
+        /// The starting task.
+        task: TaskId,
+        /// The shared cells, `[column, row]`.
+        cells: Vec<[u32; 2]>,
+    },
+    /// Planning found no route that avoids the reserved cells (set by the runtime).
+    NoFreeRoute,
+}
+
+fn list<T: fmt::Display>(items: &[T]) -> String {
+    items
+        .iter()
+        .map(|i| i.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+fn cells(cells: &[[u32; 2]]) -> String {
+    list(
+        &cells
+            .iter()
+            .map(|c| format!("[{}, {}]", c[0], c[1]))
+            .collect::<Vec<_>>(),
+    )
+}
+
+fn pair(c: Cell) -> [u32; 2] {
+    [c.x, c.y]
+}
+
+fn robots_word(n: usize) -> &'static str {
+    if n == 1 { "robot" } else { "robots" }
+}
+
+impl fmt::Display for WaitReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            WaitReason::RobotsBusy { robots } => {
+                write!(f, "{} {} busy", robots_word(robots.len()), list(robots))
+            }
+            WaitReason::RobotsOffline { robots } => {
+                write!(f, "{} {} offline", robots_word(robots.len()), list(robots))
+            }
+            WaitReason::RobotsHeld { robots, task } => write!(
+                f,
+                "{} {} held for task {task}, queued ahead",
+                robots_word(robots.len()),
+                list(robots)
+            ),
+            WaitReason::NotEnoughFreeRobots { needed, free } => {
+                write!(f, "needs {needed} free robots, {free} free")
+            }
+            WaitReason::CellsReserved { route, cells: c } => {
+                write!(f, "cells {} reserved by route {route}", cells(c))
+            }
+            WaitReason::CellsClaimed { task, cells: c } => {
+                write!(f, "cells {} used by task {task}, starting now", cells(c))
+            }
+            WaitReason::NoFreeRoute => f.write_str("no route avoids the reserved cells"),
+        }
+    }
+}
+
+/// The outcome of a queue pass for one task.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Decision {
+    /// Start it with these robots (named ones as given; a count's nearest first). Order them
+    /// with [`crate::task::order_along_route`] once the route is known.
+    Start {
+        /// The task.
+        task: TaskId,
+        /// Its robots.
+        robots: Vec<u32>,
+    },
+    /// It waits.
+    Wait {
+        /// The task.
+        task: TaskId,
+        /// Why.
+        reason: WaitReason,
+    },
+}
+
+/// A distance for [`plan_starts`]: Euclidean from the robot to the centre of `target` on `grid`.
+pub fn euclidean_on(grid: &Grid) -> impl FnMut(Point, Cell) -> Option<f64> + '_ {
+    move |p, target| Some(p.distance(grid.cell_center_m(target)))
+}
+
+/// One queue pass (see the module doc): a decision for every entry, in pass order.
+/// `distance(robot_position, pickup)` ranks free robots for count tasks (`None` = cannot
+/// reach); [`euclidean_on`] is the default.
+pub fn plan_starts(
+    entries: &[QueueEntry],
+    fleet: &FleetView,
+    mut distance: impl FnMut(Point, Cell) -> Option<f64>,
+) -> Vec<Decision> {
+    let mut order: Vec<&QueueEntry> = entries.iter().collect();
+    order.sort_by(|a, b| {
+        b.spec
+            .priority
+            .cmp(&a.spec.priority)
+            .then(a.task.cmp(&b.task))
+    });
+    // Robots taken by starts in this pass, robots held by waiting tasks, and cells of starts.
+    let mut claimed: BTreeSet<u32> = BTreeSet::new();
+    let mut held: BTreeMap<u32, TaskId> = BTreeMap::new();
+    let mut claimed_cells: BTreeMap<Cell, TaskId> = BTreeMap::new();
+    let mut decisions = Vec::with_capacity(order.len());
+
+    for entry in order {
+        let task = entry.task;
+        let ends: Vec<Cell> = [entry.spec.from, entry.spec.to].into();
+        let free_here = |id: u32, claimed: &BTreeSet<u32>| -> Option<Point> {
+            match fleet.robots.get(&id) {
+                Some(RobotStatus::Free { position }) if !claimed.contains(&id) => Some(*position),
+                _ => None,
+            }
+        };
+
+        // Robots: what this task would use, and why it cannot have them.
+        let (wanted, robot_block): (Vec<u32>, Option<WaitReason>) = match &entry.spec.robots {
+            RobotChoice::Ids(ids) => {
+                let offline: Vec<u32> = ids
+                    .iter()
+                    .copied()
+                    .filter(|id| matches!(fleet.robots.get(id), None | Some(RobotStatus::Offline)))
+                    .collect();
+                let busy: Vec<u32> = ids
+                    .iter()
+                    .copied()
+                    .filter(|id| {
+                        matches!(fleet.robots.get(id), Some(RobotStatus::Busy { .. }))
+                            || claimed.contains(id)
+                    })
+                    .collect();
+                let held_by: Vec<(u32, TaskId)> = ids
+                    .iter()
+                    .filter_map(|id| held.get(id).map(|t| (*id, *t)))
+                    .collect();
+                let block = if !offline.is_empty() {
+                    Some(WaitReason::RobotsOffline { robots: offline })
+                } else if !busy.is_empty() {
+                    Some(WaitReason::RobotsBusy { robots: busy })
+                } else if let Some(&(_, holder)) = held_by.first() {
+                    Some(WaitReason::RobotsHeld {
+                        robots: held_by
+                            .iter()
+                            .filter(|(_, t)| *t == holder)
+                            .map(|(id, _)| *id)
+                            .collect(),
+                        task: holder,
+                    })
+                } else {
+                    None
+                };
+                let wanted = ids
+                    .iter()
+                    .copied()
+                    .filter(|id| free_here(*id, &claimed).is_some() && !held.contains_key(id))
+                    .collect();
+                (wanted, block)
+            }
+            RobotChoice::Count(n) => {
+                let candidates: Vec<(u32, Point)> = fleet
+                    .robots
+                    .keys()
+                    .filter(|id| !held.contains_key(id))
+                    .filter_map(|&id| free_here(id, &claimed).map(|p| (id, p)))
+                    .collect();
+                let chosen =
+                    select_nearest_by(&candidates, *n, |_, p| distance(p, entry.spec.from));
+                let block = (chosen.len() < *n).then_some(WaitReason::NotEnoughFreeRobots {
+                    needed: *n,
+                    free: chosen.len(),
+                });
+                (chosen, block)
+            }
+        };
+
+        // Cells: reserved routes first, then the ends of tasks started in this pass.
+        let reserved_block = fleet.reserved.iter().find_map(|(route, set)| {
+            let hit: Vec<Cell> = ends.iter().copied().filter(|c| set.contains(c)).collect();
+            (!hit.is_empty()).then_some(WaitReason::CellsReserved {
+                route: *route,
+                cells: hit.into_iter().map(pair).collect(),
+            })
+        });
+        let claimed_block = || {
+            let hit: Vec<(Cell, TaskId)> = ends
+                .iter()
+                .filter_map(|c| claimed_cells.get(c).map(|t| (*c, *t)))
+                .collect();
+            hit.first().map(|&(_, t)| WaitReason::CellsClaimed {
+                task: t,
+                cells: hit
+                    .iter()
+                    .filter(|(_, o)| *o == t)
+                    .map(|(c, _)| pair(*c))
+                    .collect(),
+            })
+        };
+        let block = reserved_block.or_else(claimed_block).or(robot_block);
+
+        match block {
+            Some(reason) => {
+                for id in wanted {
+                    held.entry(id).or_insert(task);
+                }
+                decisions.push(Decision::Wait { task, reason });
+            }
+            None => {
+                claimed.extend(wanted.iter().copied());
+                for c in ends {
+                    claimed_cells.entry(c).or_insert(task);
+                }
+                decisions.push(Decision::Start {
+                    task,
+                    robots: wanted,
+                });
+            }
+        }
+    }
+    decisions
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::task::Topology;
+
+    fn grid() -> Grid {
+        Grid::new("q", 12, 6).unwrap()
+    }
+
+    fn entry(
+        task: TaskId,
+        priority: i32,
+        from: [u32; 2],
+        to: [u32; 2],
+        robots: RobotChoice,
+    ) -> QueueEntry {
+        QueueEntry {
+            task,
+            spec: ResolvedSpec {
+                from: Cell::new(from[0], from[1]),
+                to: Cell::new(to[0], to[1]),
+                robots,
+                topology: Topology::Unidirectional,
+                offset_m: 0.25,
+                return_trip: false,
+                priority,
+            },
+        }
+    }
+
+    fn free_at(g: &Grid, c: [u32; 2]) -> RobotStatus {
+        RobotStatus::Free {
+            position: g.cell_center_m(Cell::new(c[0], c[1])),
+        }
+    }
+
+    fn fleet(g: &Grid) -> FleetView {
+        let mut f = FleetView::default();
+        f.robots.insert(1, free_at(g, [0, 0]));
+        f.robots.insert(2, free_at(g, [5, 0]));
+        f.robots.insert(3, free_at(g, [10, 0]));
+        f.robots.insert(4, free_at(g, [11, 5]));
+        f
+    }
+
+    #[test]
+    fn priority_then_submission_order_and_nearest_robots() {
+        let g = grid();
+        let f = fleet(&g);
+        let entries = [
+            entry(1, 0, [1, 1], [2, 1], RobotChoice::Count(1)),
+            entry(2, 5, [10, 1], [10, 3], RobotChoice::Count(2)),
+            entry(3, 0, [4, 4], [5, 4], RobotChoice::Count(1)),
+        ];
+        let d = plan_starts(&entries, &f, euclidean_on(&g));
+        assert_eq!(
+            d,
+            vec![
+                // Priority 5 first: robots 3 (at [10,0]) and 4 (at [11,5]) are nearest [10,1].
+                Decision::Start {
+                    task: 2,
+                    robots: vec![3, 4]
+                },
+                Decision::Start {
+                    task: 1,
+                    robots: vec![1]
+                },
+                Decision::Start {
+                    task: 3,
+                    robots: vec![2]
+                },
+            ]
+        );
+    }
+
+    #[test]
+    fn busy_offline_and_reserved_give_readable_reasons() {
+        let g = grid();
+        let mut f = fleet(&g);
+        f.robots.insert(2, RobotStatus::Busy { task: Some(9) });
+        f.robots.insert(3, RobotStatus::Busy { task: None });
+        f.robots.insert(4, RobotStatus::Offline);
+        f.reserved
+            .insert(4, [Cell::new(7, 2), Cell::new(7, 3)].into());
+        let entries = [
+            entry(1, 0, [0, 2], [1, 2], RobotChoice::Ids(vec![1, 2, 3])),
+            entry(2, 0, [0, 3], [1, 3], RobotChoice::Ids(vec![4])),
+            entry(3, 0, [7, 3], [8, 3], RobotChoice::Count(1)),
+            entry(4, 0, [0, 4], [1, 4], RobotChoice::Count(2)),
+        ];
+        let d = plan_starts(&entries, &f, euclidean_on(&g));
+        let reasons: Vec<String> = d
+            .iter()
+            .map(|d| match d {
+                Decision::Wait { reason, .. } => reason.to_string(),
+                Decision::Start { task, .. } => format!("start {task}"),
+            })
+            .collect();
+        assert_eq!(
+            reasons,
+            vec![
+                "robots 2, 3 busy",
+                "robot 4 offline",
+                "cells [7, 3] reserved by route 4",
+                // Robot 1 is held for task 1 (queued ahead), so none is free for task 4.
+                "needs 2 free robots, 0 free",
+            ]
+        );
+    }
+
+    #[test]
+    fn a_waiting_task_holds_its_robots_against_tasks_behind_it() {
+        let g = grid();
+        let mut f = fleet(&g);
+        f.robots.insert(2, RobotStatus::Busy { task: Some(9) });
+        let entries = [
+            // Needs 1 and 2; 2 is busy, so it waits and holds robot 1.
+            entry(1, 3, [0, 2], [1, 2], RobotChoice::Ids(vec![1, 2])),
+            // Wants robot 1 too: held for task 1.
+            entry(2, 0, [0, 3], [1, 3], RobotChoice::Ids(vec![1])),
+            // A count of one takes a robot task 1 does not need (4, at [11,5], is nearest [9,4]).
+            entry(3, 0, [9, 4], [9, 5], RobotChoice::Count(1)),
+        ];
+        let d = plan_starts(&entries, &f, euclidean_on(&g));
+        assert_eq!(
+            d[1],
+            Decision::Wait {
+                task: 2,
+                reason: WaitReason::RobotsHeld {
+                    robots: vec![1],
+                    task: 1
+                }
+            }
+        );
+        assert_eq!(
+            d[2],
+            Decision::Start {
+                task: 3,
+                robots: vec![4]
+            }
+        );
+        let held = WaitReason::RobotsHeld {
+            robots: vec![1],
+            task: 1,
+        };
+        assert_eq!(held.to_string(), "robot 1 held for task 1, queued ahead");
+    }
+
+    #[test]
+    fn same_pass_starts_do_not_share_robots_or_end_cells() {
+        let g = grid();
+        let f = fleet(&g);
+        let entries = [
+            entry(1, 0, [0, 1], [3, 1], RobotChoice::Ids(vec![1])),
+            entry(2, 0, [3, 1], [6, 1], RobotChoice::Ids(vec![2])),
+            entry(3, 0, [8, 1], [9, 1], RobotChoice::Ids(vec![1])),
+            entry(4, 0, [8, 2], [9, 2], RobotChoice::Count(3)),
+        ];
+        let d = plan_starts(&entries, &f, euclidean_on(&g));
+        assert_eq!(
+            d[0],
+            Decision::Start {
+                task: 1,
+                robots: vec![1]
+            }
+        );
+        assert_eq!(
+            d[1],
+            Decision::Wait {
+                task: 2,
+                reason: WaitReason::CellsClaimed {
+                    task: 1,
+                    cells: vec![[3, 1]]
+                }
+            }
+        );
+        assert_eq!(
+            d[2],
+            Decision::Wait {
+                task: 3,
+                reason: WaitReason::RobotsBusy { robots: vec![1] }
+            }
+        );
+        // Robot 2 is held by waiting task 2; robots 3, 4 are free: 2 of 3.
+        assert_eq!(
+            d[3],
+            Decision::Wait {
+                task: 4,
+                reason: WaitReason::NotEnoughFreeRobots { needed: 3, free: 2 }
+            }
+        );
+    }
+
+    #[test]
+    fn wait_reasons_serialise_with_a_kind_tag() {
+        let r = WaitReason::CellsReserved {
+            route: 4,
+            cells: vec![[1, 2]],
+        };
+        let j = serde_json::to_value(&r).unwrap();
+        assert_eq!(j["kind"], "cells_reserved");
+        assert_eq!(serde_json::from_value::<WaitReason>(j).unwrap(), r);
+    }
+}
