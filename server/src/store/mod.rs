@@ -1,1 +1,25 @@
 //! SQLite persistence with versioned migrations.
+//!
+//! One file (default [`DEFAULT_PATH`], `./data/convoy.db`) in WAL mode holds what the server
+//! must not lose: the map in use, routes and their reservations, formations, tasks, run
+//! summaries and run recordings (CSV chunks). The schema evolves by the numbered steps in
+//! [`MIGRATIONS`], tracked by `PRAGMA user_version`. Opening refuses, without writing, a file
+//! that is not SQLite, is corrupt, belongs to another application or comes from a newer
+//! Convoy. The fleet runtime commits every accepted command here *before* acknowledging it,
+//! and calls [`Store::recover`] at start-up.
+
+mod db;
+mod error;
+mod records;
+mod schema;
+
+pub use db::{DEFAULT_PATH, Durability, Store, StoreOptions, Writer};
+pub use error::StoreError;
+pub use records::{
+    FORMATION_PAUSED, FORMATION_RUNNING, FormationRecord, MapRecord, Recovered, RouteRecord,
+    RunRecord,
+};
+pub use schema::{APPLICATION_ID, MIGRATIONS, Migration, latest_version, migrate_to};
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,867 @@
+//! The SQLite database: opening (with the checks that refuse a corrupt, foreign or newer
+//! file untouched), transactions, and reads and writes per entity.
+
+use super::error::StoreError;
+use super::records::{
+    FORMATION_PAUSED, FORMATION_RUNNING, FormationRecord, MapRecord, Recovered, RouteRecord,
+    RunRecord,
+};
+use super::schema::{APPLICATION_ID, latest_version, migrate_to, user_version};
+use crate::task::{
+    PauseCause, Progress, Task, TaskEvent, TaskId, TaskSpec, TaskState, TaskTimes, WaitReason,
+};
+use rusqlite::{Connection, ErrorCode, OpenFlags, OptionalExtension, Row, TransactionBehavior};
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// Where the database lives when no path is configured.
+pub const DEFAULT_PATH: &str = "./data/convoy.db";
+
+/// How hard a commit waits for the disk (`PRAGMA synchronous`, in WAL mode).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Durability {
+    /// `FULL`: every commit fsyncs the WAL before returning. A command acknowledged after its
+    /// commit survives a process kill *and* an OS crash or power cut. The default: the server
+    /// commits on client commands and task events, a few per second at most.
+    #[default]
+    Full,
+    /// `NORMAL`: commits reach the OS but the WAL is fsynced only at checkpoints. Survives a
+    /// process kill (`kill -9`); an OS crash or power cut may lose the last commits.
+    Normal,
+}
+
+/// How to open the store.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StoreOptions {
+    /// The database file; its parent directory is created if missing.
+    pub path: PathBuf,
+    /// Commit durability.
+    pub durability: Durability,
+}
+
+impl Default for StoreOptions {
+    fn default() -> Self {
+        Self {
+            path: PathBuf::from(DEFAULT_PATH),
+            durability: Durability::default(),
+        }
+    }
+}
+
+/// The Convoy database. One connection; not `Sync` — the fleet runtime owns it (behind a
+/// mutex or on its own task) and commits every accepted command before acknowledging it.
+#[derive(Debug)]
+pub struct Store {
+    conn: Connection,
+    path: PathBuf,
+}
+
+fn classify(path: &Path, e: rusqlite::Error) -> StoreError {
+    let detail = e.to_string();
+    match e.sqlite_error_code() {
+        Some(ErrorCode::NotADatabase) => StoreError::NotADatabase {
+            path: path.to_path_buf(),
+            detail,
+        },
+        Some(ErrorCode::DatabaseCorrupt) => StoreError::Corrupt {
+            path: path.to_path_buf(),
+            detail,
+        },
+        _ => StoreError::Sqlite(e),
+    }
+}
+
+/// Read-only checks before anything is written: the file must be SQLite, intact, Convoy's
+/// (or empty) and not newer than this build.
+fn check_existing(conn: &Connection, path: &Path) -> Result<(), StoreError> {
+    let version = user_version(conn).map_err(|e| classify(path, e))?;
+    let problems: Vec<String> = (|| {
+        let mut stmt = conn.prepare("PRAGMA quick_check")?;
+        let rows = stmt.query_map([], |r| r.get::<_, String>(0))?;
+        rows.collect::<rusqlite::Result<Vec<String>>>()
+    })()
+    .map_err(|e| classify(path, e))?;
+    if problems != ["ok"] {
+        return Err(StoreError::Corrupt {
+            path: path.to_path_buf(),
+            detail: problems.join("; "),
+        });
+    }
+    let app_id: i32 = conn
+        .pragma_query_value(None, "application_id", |r| r.get(0))
+        .map_err(|e| classify(path, e))?;
+    let objects: i64 = conn
+        .query_row("SELECT count(*) FROM sqlite_schema", [], |r| r.get(0))
+        .map_err(|e| classify(path, e))?;
+    let empty = version == 0 && app_id == 0 && objects == 0;
+    if !empty && app_id != APPLICATION_ID {
+        return Err(StoreError::Foreign {
+            path: path.to_path_buf(),
+            detail: format!(
+                "application_id {app_id:#x}, schema version {version}, {objects} schema objects"
+            ),
+        });
+    }
+    if version > latest_version() {
+        return Err(StoreError::FutureSchema {
+            path: path.to_path_buf(),
+            found: version,
+            supported: latest_version(),
+        });
+    }
+    Ok(())
+}
+
+fn int(what: &'static str, value: u64) -> Result<i64, StoreError> {
+    i64::try_from(value).map_err(|_| StoreError::OutOfRange { what, value })
+}
+
+fn opt_int(what: &'static str, value: Option<u64>) -> Result<Option<i64>, StoreError> {
+    value.map(|v| int(what, v)).transpose()
+}
+
+fn uint(what: &str, value: i64) -> Result<u64, StoreError> {
+    u64::try_from(value).map_err(|_| StoreError::Decode {
+        what: what.to_string(),
+        detail: format!("negative value {value}"),
+    })
+}
+
+fn opt_uint(what: &str, value: Option<i64>) -> Result<Option<u64>, StoreError> {
+    value.map(|v| uint(what, v)).transpose()
+}
+
+fn to_json<T: Serialize + ?Sized>(what: &str, value: &T) -> Result<String, StoreError> {
+    serde_json::to_string(value).map_err(|source| StoreError::Json {
+        what: what.to_string(),
+        source,
+    })
+}
+
+fn from_json<T: DeserializeOwned>(what: &str, text: &str) -> Result<T, StoreError> {
+    serde_json::from_str(text).map_err(|source| StoreError::Json {
+        what: what.to_string(),
+        source,
+    })
+}
+
+// ---- rows -----------------------------------------------------------------------------
+
+const TASK_COLUMNS: &str = "id, spec, state, progress, robots, route_ids, submitted_ms, \
+     updated_ms, started_ms, finished_ms, failure, pause_cause, wait_reason";
+
+/// A task row as raw column values (decoded outside the rusqlite closure so JSON and enum
+/// errors stay typed).
+struct TaskRow {
+    id: i64,
+    spec: String,
+    state: String,
+    progress: String,
+    robots: String,
+    route_ids: String,
+    submitted_ms: i64,
+    updated_ms: i64,
+    started_ms: Option<i64>,
+    finished_ms: Option<i64>,
+    failure: Option<String>,
+    pause_cause: Option<String>,
+    wait_reason: Option<String>,
+}
+
+impl TaskRow {
+    fn read(r: &Row<'_>) -> rusqlite::Result<Self> {
+        Ok(Self {
+            id: r.get(0)?,
+            spec: r.get(1)?,
+            state: r.get(2)?,
+            progress: r.get(3)?,
+            robots: r.get(4)?,
+            route_ids: r.get(5)?,
+            submitted_ms: r.get(6)?,
+            updated_ms: r.get(7)?,
+            started_ms: r.get(8)?,
+            finished_ms: r.get(9)?,
+            failure: r.get(10)?,
+            pause_cause: r.get(11)?,
+            wait_reason: r.get(12)?,
+        })
+    }
+
+    fn decode(self) -> Result<Task, StoreError> {
+        let id = uint("task id", self.id)?;
+        let w = |col: &str| format!("task {id} column {col}");
+        let state = TaskState::from_name(&self.state).ok_or_else(|| StoreError::Decode {
+            what: w("state"),
+            detail: format!("unknown state {:?}", self.state),
+        })?;
+        Ok(Task {
+            id,
+            spec: from_json::<TaskSpec>(&w("spec"), &self.spec)?,
+            state,
+            progress: from_json::<Progress>(&w("progress"), &self.progress)?,
+            robots: from_json(&w("robots"), &self.robots)?,
+            route_ids: from_json(&w("route_ids"), &self.route_ids)?,
+            times: TaskTimes {
+                submitted_ms: uint(&w("submitted_ms"), self.submitted_ms)?,
+                updated_ms: uint(&w("updated_ms"), self.updated_ms)?,
+                started_ms: opt_uint(&w("started_ms"), self.started_ms)?,
+                finished_ms: opt_uint(&w("finished_ms"), self.finished_ms)?,
+            },
+            failure: self.failure,
+            pause_cause: self
+                .pause_cause
+                .map(|p| from_json::<PauseCause>(&w("pause_cause"), &p))
+                .transpose()?,
+            wait_reason: self
+                .wait_reason
+                .map(|p| from_json::<WaitReason>(&w("wait_reason"), &p))
+                .transpose()?,
+        })
+    }
+}
+
+fn read_tasks(
+    conn: &Connection,
+    filter: &str,
+    params: &[&dyn rusqlite::ToSql],
+) -> Result<Vec<Task>, StoreError> {
+    let sql = format!("SELECT {TASK_COLUMNS} FROM tasks {filter} ORDER BY id");
+    let mut stmt = conn.prepare(&sql)?;
+    let rows = stmt
+        .query_map(params, TaskRow::read)?
+        .collect::<rusqlite::Result<Vec<_>>>()?;
+    rows.into_iter().map(TaskRow::decode).collect()
+}
+
+fn read_task(conn: &Connection, id: TaskId) -> Result<Option<Task>, StoreError> {
+    Ok(read_tasks(conn, "WHERE id = ?1", &[&int("task id", id)?])?
+        .into_iter()
+        .next())
+}
+
+fn read_map(conn: &Connection) -> Result<Option<MapRecord>, StoreError> {
+    let row = conn
+        .query_row(
+            "SELECT name, movingai, sidecar, updated_ms FROM map_in_use WHERE id = 1",
+            [],
+            |r| {
+                Ok((
+                    r.get::<_, String>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, String>(2)?,
+                    r.get::<_, i64>(3)?,
+                ))
+            },
+        )
+        .optional()?;
+    row.map(|(name, movingai, sidecar, updated)| {
+        Ok(MapRecord {
+            name,
+            movingai,
+            sidecar,
+            updated_ms: uint("map updated_ms", updated)?,
+        })
+    })
+    .transpose()
+}
+
+type RouteRow = (i64, String, String, f64, bool, Option<i64>, i64);
+
+fn read_routes(
+    conn: &Connection,
+    filter: &str,
+    params: &[&dyn rusqlite::ToSql],
+) -> Result<Vec<RouteRecord>, StoreError> {
+    let sql = format!(
+        "SELECT id, cells, waypoints_m, cost, reserved, task_id, created_ms FROM routes {filter} \
+         ORDER BY id"
+    );
+    let mut stmt = conn.prepare(&sql)?;
+    let rows = stmt
+        .query_map(params, |r| {
+            Ok((
+                r.get(0)?,
+                r.get(1)?,
+                r.get(2)?,
+                r.get(3)?,
+                r.get(4)?,
+                r.get(5)?,
+                r.get(6)?,
+            ))
+        })?
+        .collect::<rusqlite::Result<Vec<RouteRow>>>()?;
+    rows.into_iter()
+        .map(|(id, cells, waypoints, cost, reserved, task_id, created)| {
+            let id = uint("route id", id)?;
+            let w = |col: &str| format!("route {id} column {col}");
+            Ok(RouteRecord {
+                id,
+                cells: from_json(&w("cells"), &cells)?,
+                waypoints_m: from_json(&w("waypoints_m"), &waypoints)?,
+                cost,
+                reserved,
+                task_id: opt_uint(&w("task_id"), task_id)?,
+                created_ms: uint(&w("created_ms"), created)?,
+            })
+        })
+        .collect()
+}
+
+type FormationRow = (i64, Option<i64>, Option<i64>, String, String, i64);
+
+fn read_formations(
+    conn: &Connection,
+    filter: &str,
+    params: &[&dyn rusqlite::ToSql],
+) -> Result<Vec<FormationRecord>, StoreError> {
+    let sql = format!(
+        "SELECT id, route_id, task_id, state, spec, updated_ms FROM formations {filter} ORDER BY id"
+    );
+    let mut stmt = conn.prepare(&sql)?;
+    let rows = stmt
+        .query_map(params, |r| {
+            Ok((
+                r.get(0)?,
+                r.get(1)?,
+                r.get(2)?,
+                r.get(3)?,
+                r.get(4)?,
+                r.get(5)?,
+            ))
+        })?
+        .collect::<rusqlite::Result<Vec<FormationRow>>>()?;
+    rows.into_iter()
+        .map(|(id, route_id, task_id, state, spec, updated)| {
+            let id = uint("formation id", id)?;
+            let w = |col: &str| format!("formation {id} column {col}");
+            Ok(FormationRecord {
+                id,
+                route_id: opt_uint(&w("route_id"), route_id)?,
+                task_id: opt_uint(&w("task_id"), task_id)?,
+                state,
+                spec: from_json(&w("spec"), &spec)?,
+                updated_ms: uint(&w("updated_ms"), updated)?,
+            })
+        })
+        .collect()
+}
+
+type RunRow = (i64, Option<i64>, Option<i64>, i64, Option<i64>, String);
+
+fn read_runs(
+    conn: &Connection,
+    filter: &str,
+    params: &[&dyn rusqlite::ToSql],
+) -> Result<Vec<RunRecord>, StoreError> {
+    let sql = format!(
+        "SELECT id, formation_id, task_id, started_ms, finished_ms, summary FROM runs {filter} \
+         ORDER BY id"
+    );
+    let mut stmt = conn.prepare(&sql)?;
+    let rows = stmt
+        .query_map(params, |r| {
+            Ok((
+                r.get(0)?,
+                r.get(1)?,
+                r.get(2)?,
+                r.get(3)?,
+                r.get(4)?,
+                r.get(5)?,
+            ))
+        })?
+        .collect::<rusqlite::Result<Vec<RunRow>>>()?;
+    rows.into_iter()
+        .map(|(id, formation_id, task_id, started, finished, summary)| {
+            let id = uint("run id", id)?;
+            let w = |col: &str| format!("run {id} column {col}");
+            Ok(RunRecord {
+                id,
+                formation_id: opt_uint(&w("formation_id"), formation_id)?,
+                task_id: opt_uint(&w("task_id"), task_id)?,
+                started_ms: uint(&w("started_ms"), started)?,
+                finished_ms: opt_uint(&w("finished_ms"), finished)?,
+                summary: from_json(&w("summary"), &summary)?,
+            })
+        })
+        .collect()
+}
+
+fn read_recording(conn: &Connection, run_id: u64) -> Result<Option<String>, StoreError> {
+    let id = int("run id", run_id)?;
+    let exists: bool = conn.query_row(
+        "SELECT EXISTS (SELECT 1 FROM runs WHERE id = ?1)",
+        [id],
+        |r| r.get(0),
+    )?;
+    if !exists {
+        return Ok(None);
+    }
+    let mut stmt = conn.prepare("SELECT csv FROM run_recordings WHERE run_id = ?1 ORDER BY seq")?;
+    let chunks = stmt
+        .query_map([id], |r| r.get::<_, String>(0))?
+        .collect::<rusqlite::Result<Vec<_>>>()?;
+    Ok(Some(chunks.concat()))
+}
+
+// ---- store ----------------------------------------------------------------------------
+
+impl Store {
+    /// Opens (creating if needed) the database at `path` with [`Durability::Full`].
+    pub fn open(path: impl AsRef<Path>) -> Result<Store, StoreError> {
+        Store::open_with(&StoreOptions {
+            path: path.as_ref().to_path_buf(),
+            durability: Durability::default(),
+        })
+    }
+
+    /// Opens (creating if needed) the database, then migrates it to the latest schema.
+    ///
+    /// Before writing anything it checks, read-only, that an existing file is an SQLite
+    /// database ([`StoreError::NotADatabase`]), passes `PRAGMA quick_check`
+    /// ([`StoreError::Corrupt`]), is a Convoy database or empty ([`StoreError::Foreign`]) and
+    /// is not from a newer schema ([`StoreError::FutureSchema`]); a refused file is left
+    /// byte-for-byte untouched. Then: WAL journal, the chosen `synchronous`, foreign keys on.
+    pub fn open_with(options: &StoreOptions) -> Result<Store, StoreError> {
+        let path = options.path.clone();
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|source| StoreError::CreateDir {
+                path: dir.to_path_buf(),
+                source,
+            })?;
+        }
+        let mut conn = Connection::open_with_flags(
+            &path,
+            OpenFlags::SQLITE_OPEN_READ_WRITE
+                | OpenFlags::SQLITE_OPEN_CREATE
+                | OpenFlags::SQLITE_OPEN_NO_MUTEX,
+        )
+        .map_err(|e| classify(&path, e))?;
+        conn.busy_timeout(Duration::from_secs(5))?;
+        check_existing(&conn, &path)?;
+        let mode: String = conn
+            .pragma_update_and_check(None, "journal_mode", "WAL", |r| r.get(0))
+            .map_err(|e| classify(&path, e))?;
+        if !mode.eq_ignore_ascii_case("wal") {
+            return Err(StoreError::Decode {
+                what: "journal_mode".into(),
+                detail: format!("SQLite kept journal mode {mode:?} instead of WAL"),
+            });
+        }
+        let sync = match options.durability {
+            Durability::Full => "FULL",
+            Durability::Normal => "NORMAL",
+        };
+        conn.pragma_update(None, "synchronous", sync)?;
+        conn.pragma_update(None, "foreign_keys", "ON")?;
+        migrate_to(&mut conn, latest_version())?;
+        Ok(Store { conn, path })
+    }
+
+    /// The database file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The schema version of the open database (always the latest after [`Store::open`]).
+    pub fn schema_version(&self) -> Result<u32, StoreError> {
+        Ok(user_version(&self.conn)?)
+    }
+
+    /// Runs `f` in one `BEGIN IMMEDIATE` transaction: committed if `f` returns `Ok`, rolled
+    /// back (nothing written) if it returns `Err`. Use it to make several changes atomic, e.g.
+    /// reserve a task's routes, store its formation and move it to `running` together.
+    pub fn write<T>(
+        &mut self,
+        f: impl FnOnce(&mut Writer<'_>) -> Result<T, StoreError>,
+    ) -> Result<T, StoreError> {
+        let tx = self
+            .conn
+            .transaction_with_behavior(TransactionBehavior::Immediate)?;
+        let mut writer = Writer { tx };
+        let out = f(&mut writer)?;
+        writer.tx.commit()?;
+        Ok(out)
+    }
+
+    // -- reads
+
+    /// The map in use, if one was stored.
+    pub fn map(&self) -> Result<Option<MapRecord>, StoreError> {
+        read_map(&self.conn)
+    }
+
+    /// One route.
+    pub fn route(&self, id: u64) -> Result<Option<RouteRecord>, StoreError> {
+        Ok(
+            read_routes(&self.conn, "WHERE id = ?1", &[&int("route id", id)?])?
+                .into_iter()
+                .next(),
+        )
+    }
+
+    /// Every route, by id.
+    pub fn routes(&self) -> Result<Vec<RouteRecord>, StoreError> {
+        read_routes(&self.conn, "", &[])
+    }
+
+    /// One formation.
+    pub fn formation(&self, id: u64) -> Result<Option<FormationRecord>, StoreError> {
+        Ok(
+            read_formations(&self.conn, "WHERE id = ?1", &[&int("formation id", id)?])?
+                .into_iter()
+                .next(),
+        )
+    }
+
+    /// Every formation, by id.
+    pub fn formations(&self) -> Result<Vec<FormationRecord>, StoreError> {
+        read_formations(&self.conn, "", &[])
+    }
+
+    /// One task.
+    pub fn task(&self, id: TaskId) -> Result<Option<Task>, StoreError> {
+        read_task(&self.conn, id)
+    }
+
+    /// Every task, by id (= submission order).
+    pub fn tasks(&self) -> Result<Vec<Task>, StoreError> {
+        read_tasks(&self.conn, "", &[])
+    }
+
+    /// The tasks in `state`, by id.
+    pub fn tasks_in(&self, state: TaskState) -> Result<Vec<Task>, StoreError> {
+        read_tasks(&self.conn, "WHERE state = ?1", &[&state.as_str()])
+    }
+
+    /// One run's summary record.
+    pub fn run(&self, id: u64) -> Result<Option<RunRecord>, StoreError> {
+        Ok(
+            read_runs(&self.conn, "WHERE id = ?1", &[&int("run id", id)?])?
+                .into_iter()
+                .next(),
+        )
+    }
+
+    /// Every run, by id.
+    pub fn runs(&self) -> Result<Vec<RunRecord>, StoreError> {
+        read_runs(&self.conn, "", &[])
+    }
+
+    /// A run's recording: its CSV chunks concatenated in order (`""` if none yet), or `None`
+    /// when there is no such run.
+    pub fn recording(&self, run_id: u64) -> Result<Option<String>, StoreError> {
+        read_recording(&self.conn, run_id)
+    }
+
+    // -- single writes (each its own transaction)
+
+    /// Stores the map in use (replacing the previous one).
+    pub fn put_map(&mut self, map: &MapRecord) -> Result<(), StoreError> {
+        self.write(|w| w.put_map(map))
+    }
+
+    /// Inserts or replaces a route.
+    pub fn put_route(&mut self, route: &RouteRecord) -> Result<(), StoreError> {
+        self.write(|w| w.put_route(route))
+    }
+
+    /// Deletes a route (releasing its reservation); `false` if there was none.
+    pub fn delete_route(&mut self, id: u64) -> Result<bool, StoreError> {
+        self.write(|w| w.delete_route(id))
+    }
+
+    /// Inserts or replaces a formation.
+    pub fn put_formation(&mut self, formation: &FormationRecord) -> Result<(), StoreError> {
+        self.write(|w| w.put_formation(formation))
+    }
+
+    /// Deletes a formation; `false` if there was none.
+    pub fn delete_formation(&mut self, id: u64) -> Result<bool, StoreError> {
+        self.write(|w| w.delete_formation(id))
+    }
+
+    /// Accepts a new task: assigns the next id and stores it queued.
+    pub fn insert_task(&mut self, spec: &TaskSpec, at_ms: u64) -> Result<Task, StoreError> {
+        self.write(|w| w.insert_task(spec, at_ms))
+    }
+
+    /// Inserts or replaces a task as given.
+    pub fn put_task(&mut self, task: &Task) -> Result<(), StoreError> {
+        self.write(|w| w.put_task(task))
+    }
+
+    /// Applies a life-cycle event to a stored task in one transaction; an illegal event is
+    /// [`StoreError::Transition`] and writes nothing.
+    pub fn update_task(
+        &mut self,
+        id: TaskId,
+        event: &TaskEvent,
+        at_ms: u64,
+    ) -> Result<Task, StoreError> {
+        self.write(|w| w.update_task(id, event, at_ms))
+    }
+
+    /// Inserts or replaces a run record.
+    pub fn put_run(&mut self, run: &RunRecord) -> Result<(), StoreError> {
+        self.write(|w| w.put_run(run))
+    }
+
+    /// Appends a CSV chunk to a run's recording; returns the chunk's sequence number.
+    pub fn append_recording(&mut self, run_id: u64, csv: &str) -> Result<u64, StoreError> {
+        self.write(|w| w.append_recording(run_id, csv))
+    }
+
+    /// After a restart: in one transaction, pauses every running task (cause `restart`:
+    /// robots may have moved) and formation, puts planning tasks back in the queue, then
+    /// returns everything needed to rebuild the runtime.
+    pub fn recover(&mut self, at_ms: u64) -> Result<Recovered, StoreError> {
+        self.write(|w| {
+            let mut paused_tasks = Vec::new();
+            let mut requeued_tasks = Vec::new();
+            for mut task in read_tasks(&w.tx, "WHERE state IN ('running', 'planning')", &[])? {
+                if task.state == TaskState::Running {
+                    task.apply(
+                        &TaskEvent::Pause {
+                            cause: PauseCause::Restart,
+                        },
+                        at_ms,
+                    )?;
+                    paused_tasks.push(task.id);
+                } else {
+                    task.apply(&TaskEvent::Wait, at_ms)?;
+                    requeued_tasks.push(task.id);
+                }
+                w.put_task(&task)?;
+            }
+            let mut paused_formations = Vec::new();
+            for mut f in read_formations(&w.tx, "WHERE state = ?1", &[&FORMATION_RUNNING])? {
+                f.state = FORMATION_PAUSED.to_string();
+                f.updated_ms = at_ms;
+                w.put_formation(&f)?;
+                paused_formations.push(f.id);
+            }
+            Ok(Recovered {
+                map: read_map(&w.tx)?,
+                routes: read_routes(&w.tx, "", &[])?,
+                formations: read_formations(&w.tx, "", &[])?,
+                tasks: read_tasks(&w.tx, "", &[])?,
+                runs: read_runs(&w.tx, "", &[])?,
+                paused_tasks,
+                requeued_tasks,
+                paused_formations,
+            })
+        })
+    }
+}
+
+/// Writes inside one transaction (see [`Store::write`]); also reads, seeing the
+/// transaction's own uncommitted changes.
+pub struct Writer<'c> {
+    tx: rusqlite::Transaction<'c>,
+}
+
+impl Writer<'_> {
+    /// Stores the map in use (replacing the previous one).
+    pub fn put_map(&mut self, map: &MapRecord) -> Result<(), StoreError> {
+        self.tx.execute(
+            "INSERT OR REPLACE INTO map_in_use (id, name, movingai, sidecar, updated_ms) \
+             VALUES (1, ?1, ?2, ?3, ?4)",
+            rusqlite::params![
+                map.name,
+                map.movingai,
+                map.sidecar,
+                int("map updated_ms", map.updated_ms)?
+            ],
+        )?;
+        Ok(())
+    }
+
+    /// Inserts or replaces a route.
+    pub fn put_route(&mut self, r: &RouteRecord) -> Result<(), StoreError> {
+        let w = format!("route {}", r.id);
+        self.tx.execute(
+            "INSERT OR REPLACE INTO routes (id, cells, waypoints_m, cost, reserved, task_id, \
+             created_ms) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
+            rusqlite::params![
+                int("route id", r.id)?,
+                to_json(&w, &r.cells)?,
+                to_json(&w, &r.waypoints_m)?,
+                r.cost,
+                r.reserved,
+                opt_int("task id", r.task_id)?,
+                int("route created_ms", r.created_ms)?
+            ],
+        )?;
+        Ok(())
+    }
+
+    /// Deletes a route; `false` if there was none.
+    pub fn delete_route(&mut self, id: u64) -> Result<bool, StoreError> {
+        Ok(self
+            .tx
+            .execute("DELETE FROM routes WHERE id = ?1", [int("route id", id)?])?
+            > 0)
+    }
+
+    /// Inserts or replaces a formation.
+    pub fn put_formation(&mut self, f: &FormationRecord) -> Result<(), StoreError> {
+        self.tx.execute(
+            "INSERT OR REPLACE INTO formations (id, route_id, task_id, state, spec, updated_ms) \
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+            rusqlite::params![
+                int("formation id", f.id)?,
+                opt_int("route id", f.route_id)?,
+                opt_int("task id", f.task_id)?,
+                f.state,
+                to_json(&format!("formation {}", f.id), &f.spec)?,
+                int("formation updated_ms", f.updated_ms)?
+            ],
+        )?;
+        Ok(())
+    }
+
+    /// Deletes a formation; `false` if there was none.
+    pub fn delete_formation(&mut self, id: u64) -> Result<bool, StoreError> {
+        Ok(self.tx.execute(
+            "DELETE FROM formations WHERE id = ?1",
+            [int("formation id", id)?],
+        )? > 0)
+    }
+
+    /// Accepts a new task: assigns the next id (never reused) and stores it queued.
+    pub fn insert_task(&mut self, spec: &TaskSpec, at_ms: u64) -> Result<Task, StoreError> {
+        let mut task = Task::new(0, spec.clone(), at_ms);
+        self.tx.execute(
+            "INSERT INTO tasks (spec, state, progress, robots, route_ids, submitted_ms, \
+             updated_ms) VALUES (?1, ?2, ?3, '[]', '[]', ?4, ?4)",
+            rusqlite::params![
+                to_json("new task spec", &task.spec)?,
+                task.state.as_str(),
+                to_json("new task progress", &task.progress)?,
+                int("task submitted_ms", at_ms)?
+            ],
+        )?;
+        task.id = uint("task id", self.tx.last_insert_rowid())?;
+        Ok(task)
+    }
+
+    /// Inserts or replaces a task as given.
+    pub fn put_task(&mut self, t: &Task) -> Result<(), StoreError> {
+        let w = format!("task {}", t.id);
+        self.tx.execute(
+            &format!(
+                "INSERT OR REPLACE INTO tasks ({TASK_COLUMNS}) VALUES \
+                 (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13)"
+            ),
+            rusqlite::params![
+                int("task id", t.id)?,
+                to_json(&w, &t.spec)?,
+                t.state.as_str(),
+                to_json(&w, &t.progress)?,
+                to_json(&w, &t.robots)?,
+                to_json(&w, &t.route_ids)?,
+                int("task submitted_ms", t.times.submitted_ms)?,
+                int("task updated_ms", t.times.updated_ms)?,
+                opt_int("task started_ms", t.times.started_ms)?,
+                opt_int("task finished_ms", t.times.finished_ms)?,
+                t.failure,
+                t.pause_cause.map(|p| to_json(&w, &p)).transpose()?,
+                t.wait_reason.as_ref().map(|r| to_json(&w, r)).transpose()?
+            ],
+        )?;
+        Ok(())
+    }
+
+    /// Reads a task, seeing this transaction's changes.
+    pub fn task(&self, id: TaskId) -> Result<Option<Task>, StoreError> {
+        read_task(&self.tx, id)
+    }
+
+    /// Applies a life-cycle event to a stored task; returns the updated task.
+    pub fn update_task(
+        &mut self,
+        id: TaskId,
+        event: &TaskEvent,
+        at_ms: u64,
+    ) -> Result<Task, StoreError> {
+        let mut task = self
+            .task(id)?
+            .ok_or(StoreError::NotFound { entity: "task", id })?;
+        task.apply(event, at_ms)?;
+        self.put_task(&task)?;
+        Ok(task)
+    }
+
+    /// Reads a task, lets `f` change it (assign robots and routes, progress, wait reason),
+    /// stores it with `updated_ms = at_ms`, and returns it.
+    pub fn modify_task(
+        &mut self,
+        id: TaskId,
+        at_ms: u64,
+        f: impl FnOnce(&mut Task),
+    ) -> Result<Task, StoreError> {
+        let mut task = self
+            .task(id)?
+            .ok_or(StoreError::NotFound { entity: "task", id })?;
+        f(&mut task);
+        task.id = id;
+        task.times.updated_ms = at_ms;
+        self.put_task(&task)?;
+        Ok(task)
+    }
+
+    /// Inserts or replaces a run record.
+    pub fn put_run(&mut self, r: &RunRecord) -> Result<(), StoreError> {
+        self.tx.execute(
+            "INSERT OR REPLACE INTO runs (id, formation_id, task_id, started_ms, finished_ms, \
+             summary) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+            rusqlite::params![
+                int("run id", r.id)?,
+                opt_int("formation id", r.formation_id)?,
+                opt_int("task id", r.task_id)?,
+                int("run started_ms", r.started_ms)?,
+                opt_int("run finished_ms", r.finished_ms)?,
+                to_json(&format!("run {}", r.id), &r.summary)?
+            ],
+        )?;
+        Ok(())
+    }
+
+    /// Appends a CSV chunk to a run's recording (the first chunk should start with the
+    /// header line); returns the chunk's sequence number. [`StoreError::NotFound`] if the run
+    /// is not stored.
+    pub fn append_recording(&mut self, run_id: u64, csv: &str) -> Result<u64, StoreError> {
+        let id = int("run id", run_id)?;
+        let exists: bool = self.tx.query_row(
+            "SELECT EXISTS (SELECT 1 FROM runs WHERE id = ?1)",
+            [id],
+            |r| r.get(0),
+        )?;
+        if !exists {
+            return Err(StoreError::NotFound {
+                entity: "run",
+                id: run_id,
+            });
+        }
+        let seq: i64 = self.tx.query_row(
+            "SELECT COALESCE(MAX(seq) + 1, 0) FROM run_recordings WHERE run_id = ?1",
+            [id],
+            |r| r.get(0),
+        )?;
+        self.tx.execute(
+            "INSERT INTO run_recordings (run_id, seq, csv) VALUES (?1, ?2, ?3)",
+            rusqlite::params![id, seq, csv],
+        )?;
+        uint("recording seq", seq)
+    }
+}
+
+#[cfg(test)]
+impl Store {
+    /// The raw connection, for tests that inspect pragmas.
+    pub(crate) fn conn_for_tests(&self) -> &Connection {
+        &self.conn
+    }
+}

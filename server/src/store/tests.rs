@@ -1,0 +1,652 @@
+//! Store tests on real SQLite files in temporary directories.
+
+use super::*;
+use crate::map::Cell;
+use crate::pose::Point;
+use crate::task::{
+    PauseCause, Place, RobotChoice, TaskEvent, TaskSpec, TaskState, Topology, WaitReason,
+};
+use rusqlite::Connection;
+use serde_json::json;
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+fn spec(n: u32) -> TaskSpec {
+    TaskSpec {
+        from: Place::Cell([n % 7, 1]),
+        to: Place::Station(format!("dock-{n}")),
+        robots: if n.is_multiple_of(2) {
+            RobotChoice::Count(2)
+        } else {
+            RobotChoice::Ids(vec![1, n])
+        },
+        topology: Topology::Bidirectional,
+        offset_m: 0.2,
+        return_trip: n.is_multiple_of(3),
+        priority: n as i32 - 2,
+    }
+}
+
+fn route(id: u64, task_id: Option<u64>) -> RouteRecord {
+    RouteRecord {
+        id,
+        cells: vec![Cell::new(1, 1), Cell::new(2, 1), Cell::new(2, 2)],
+        waypoints_m: vec![Point::new(0.5, 0.7), Point::new(0.9, 0.3)],
+        cost: 2.0,
+        reserved: true,
+        task_id,
+        created_ms: 1_700_000_000_123,
+    }
+}
+
+fn formation(id: u64, state: &str) -> FormationRecord {
+    FormationRecord {
+        id,
+        route_id: Some(4),
+        task_id: Some(1),
+        state: state.into(),
+        spec: json!({"members": [{"robot_id": 2, "offset_m": 0.0}, {"robot_id": 1, "offset_m": -0.25}],
+                     "topology": "bidirectional"}),
+        updated_ms: 55,
+    }
+}
+
+fn bytes(path: &Path) -> Vec<u8> {
+    std::fs::read(path).unwrap()
+}
+
+#[test]
+fn open_creates_the_directory_and_sets_wal_and_latest_schema() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("nested/data/convoy.db");
+    let store = Store::open(&path).unwrap();
+    assert!(path.exists());
+    assert_eq!(store.path(), path);
+    assert_eq!(store.schema_version().unwrap(), latest_version());
+    assert_eq!(latest_version(), 2);
+    drop(store);
+    let conn = Connection::open(&path).unwrap();
+    let mode: String = conn
+        .pragma_query_value(None, "journal_mode", |r| r.get(0))
+        .unwrap();
+    assert_eq!(mode, "wal");
+    let app: i32 = conn
+        .pragma_query_value(None, "application_id", |r| r.get(0))
+        .unwrap();
+    assert_eq!(app, APPLICATION_ID);
+    assert_eq!(DEFAULT_PATH, "./data/convoy.db");
+}
+
+#[test]
+fn durability_sets_synchronous() {
+    let dir = tempfile::tempdir().unwrap();
+    for (durability, want) in [(Durability::Full, 2), (Durability::Normal, 1)] {
+        let store = Store::open_with(&StoreOptions {
+            path: dir.path().join("s.db"),
+            durability,
+        })
+        .unwrap();
+        let got: i64 = store
+            .conn_for_tests()
+            .pragma_query_value(None, "synchronous", |r| r.get(0))
+            .unwrap();
+        assert_eq!(got, want, "{durability:?}");
+    }
+}
+
+#[test]
+fn reopening_keeps_everything_and_is_idempotent() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("c.db");
+    let mut s = Store::open(&path).unwrap();
+    let t = s.insert_task(&spec(3), 10).unwrap();
+    drop(s);
+    let s = Store::open(&path).unwrap();
+    assert_eq!(s.schema_version().unwrap(), latest_version());
+    assert_eq!(s.tasks().unwrap(), vec![t]);
+}
+
+#[test]
+fn map_round_trip_replaces_the_map_in_use() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = Store::open(dir.path().join("m.db")).unwrap();
+    assert_eq!(s.map().unwrap(), None);
+    let mut m = MapRecord {
+        name: "env1".into(),
+        movingai: "type octile\nheight 1\nwidth 2\nmap\n.@\n".into(),
+        sidecar: "cell_size_m = 0.353\n[stations]\ndock-a = [0, 0]\n".into(),
+        updated_ms: 7,
+    };
+    s.put_map(&m).unwrap();
+    assert_eq!(s.map().unwrap(), Some(m.clone()));
+    m.name = "env2".into();
+    m.updated_ms = 8;
+    s.put_map(&m).unwrap();
+    assert_eq!(s.map().unwrap(), Some(m));
+}
+
+#[test]
+fn route_and_formation_round_trips() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = Store::open(dir.path().join("r.db")).unwrap();
+    let r4 = route(4, Some(1));
+    let mut r5 = route(5, None);
+    r5.reserved = false;
+    s.put_route(&r4).unwrap();
+    s.put_route(&r5).unwrap();
+    assert_eq!(s.route(4).unwrap(), Some(r4.clone()));
+    assert_eq!(s.routes().unwrap(), vec![r4.clone(), r5.clone()]);
+    assert!(s.delete_route(5).unwrap());
+    assert!(!s.delete_route(5).unwrap());
+    assert_eq!(s.routes().unwrap(), vec![r4]);
+
+    let f = formation(2, "created");
+    s.put_formation(&f).unwrap();
+    assert_eq!(s.formation(2).unwrap(), Some(f.clone()));
+    let mut g = f.clone();
+    g.state = "running".into();
+    s.put_formation(&g).unwrap();
+    assert_eq!(s.formations().unwrap(), vec![g]);
+    assert!(s.delete_formation(2).unwrap());
+    assert_eq!(s.formation(2).unwrap(), None);
+}
+
+#[test]
+fn task_round_trips_with_every_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = Store::open(dir.path().join("t.db")).unwrap();
+    let a = s.insert_task(&spec(1), 100).unwrap();
+    let b = s.insert_task(&spec(2), 101).unwrap();
+    assert_eq!((a.id, b.id), (1, 2));
+    assert_eq!(a.state, TaskState::Queued);
+    assert_eq!(s.task(1).unwrap(), Some(a.clone()));
+
+    let b = s
+        .write(|w| {
+            w.modify_task(2, 150, |t| {
+                t.wait_reason = Some(WaitReason::RobotsBusy { robots: vec![2, 3] });
+            })?;
+            w.update_task(2, &TaskEvent::Plan, 160)?;
+            w.modify_task(2, 170, |t| {
+                t.robots = vec![3, 1];
+                t.route_ids = vec![4, 9];
+                t.progress.set_waypoints(1, 5).unwrap();
+            })?;
+            w.update_task(2, &TaskEvent::Start, 180)?;
+            w.update_task(
+                2,
+                &TaskEvent::Pause {
+                    cause: PauseCause::Estop,
+                },
+                190,
+            )
+        })
+        .unwrap();
+    assert_eq!(b.state, TaskState::Paused);
+    assert_eq!(b.times.started_ms, Some(180));
+    assert_eq!(b.wait_reason, None, "planning clears the wait reason");
+    assert_eq!(s.task(2).unwrap(), Some(b.clone()));
+
+    let failed = s
+        .update_task(
+            1,
+            &TaskEvent::Fail {
+                reason: "no route".into(),
+            },
+            200,
+        )
+        .unwrap();
+    assert_eq!(s.tasks().unwrap(), vec![failed.clone(), b.clone()]);
+    assert_eq!(s.tasks_in(TaskState::Paused).unwrap(), vec![b]);
+    assert_eq!(s.tasks_in(TaskState::Failed).unwrap(), vec![failed]);
+    let w = s.task(2).unwrap().unwrap();
+    assert_eq!(w.robots, vec![3, 1]);
+    assert_eq!(w.progress.waypoints(), (1, 5));
+}
+
+#[test]
+fn wait_reason_round_trips() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = Store::open(dir.path().join("w.db")).unwrap();
+    s.insert_task(&spec(4), 1).unwrap();
+    let reason = WaitReason::CellsReserved {
+        route: 4,
+        cells: vec![[1, 2]],
+    };
+    let r = reason.clone();
+    s.write(|w| w.modify_task(1, 2, move |t| t.wait_reason = Some(r)))
+        .unwrap();
+    assert_eq!(s.task(1).unwrap().unwrap().wait_reason, Some(reason));
+}
+
+#[test]
+fn illegal_event_is_a_typed_error_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = Store::open(dir.path().join("i.db")).unwrap();
+    let t = s.insert_task(&spec(1), 1).unwrap();
+    let err = s.update_task(1, &TaskEvent::Resume, 2).unwrap_err();
+    assert!(matches!(err, StoreError::Transition(_)), "{err:?}");
+    assert_eq!(err.to_string(), "cannot resume a task that is queued");
+    assert_eq!(s.task(1).unwrap(), Some(t));
+    let err = s.update_task(99, &TaskEvent::Cancel, 2).unwrap_err();
+    assert!(matches!(
+        err,
+        StoreError::NotFound {
+            entity: "task",
+            id: 99
+        }
+    ));
+}
+
+#[test]
+fn a_failed_write_rolls_back_every_change() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = Store::open(dir.path().join("rb.db")).unwrap();
+    s.insert_task(&spec(1), 1).unwrap();
+    let err = s
+        .write(|w| {
+            w.put_route(&route(4, Some(1)))?;
+            w.update_task(1, &TaskEvent::Plan, 2)?;
+            // Illegal: planning → completed.
+            w.update_task(1, &TaskEvent::Complete, 3)
+        })
+        .unwrap_err();
+    assert!(matches!(err, StoreError::Transition(_)));
+    assert_eq!(s.routes().unwrap(), vec![]);
+    assert_eq!(s.task(1).unwrap().unwrap().state, TaskState::Queued);
+}
+
+#[test]
+fn out_of_range_ids_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = Store::open(dir.path().join("o.db")).unwrap();
+    let err = s.put_route(&route(u64::MAX, None)).unwrap_err();
+    assert!(matches!(
+        err,
+        StoreError::OutOfRange {
+            what: "route id",
+            ..
+        }
+    ));
+}
+
+#[test]
+fn run_and_recording_round_trips() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = Store::open(dir.path().join("run.db")).unwrap();
+    let mut run = RunRecord {
+        id: 3,
+        formation_id: Some(2),
+        task_id: None,
+        started_ms: 1000,
+        finished_ms: None,
+        summary: json!({}),
+    };
+    s.put_run(&run).unwrap();
+    assert_eq!(s.recording(3).unwrap(), Some(String::new()));
+    let header = "t,robot,x,y,theta,v,omega,e_x,e_y,e_theta,omega_l,omega_r\n";
+    assert_eq!(
+        s.append_recording(3, &format!("{header}0.0,1,0,0,0,0,0,0,0,0,0,0\n"))
+            .unwrap(),
+        0
+    );
+    assert_eq!(
+        s.append_recording(3, "0.1,1,0.01,0,0,0.1,0,0,0,0,0.5,0.5\n")
+            .unwrap(),
+        1
+    );
+    assert_eq!(
+        s.recording(3).unwrap().unwrap(),
+        format!("{header}0.0,1,0,0,0,0,0,0,0,0,0,0\n0.1,1,0.01,0,0,0.1,0,0,0,0,0.5,0.5\n")
+    );
+    run.finished_ms = Some(46_630);
+    run.summary = json!({"completion_s": 45.63, "rms_e_x": [0.01, 0.02], "faults": []});
+    s.put_run(&run).unwrap();
+    assert_eq!(s.run(3).unwrap(), Some(run.clone()));
+    assert_eq!(s.runs().unwrap(), vec![run]);
+    assert_eq!(s.recording(8).unwrap(), None);
+    assert!(matches!(
+        s.append_recording(8, "x\n").unwrap_err(),
+        StoreError::NotFound {
+            entity: "run",
+            id: 8
+        }
+    ));
+}
+
+#[test]
+fn migrates_from_version_1_keeping_its_data() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("v1.db");
+    {
+        let mut conn = Connection::open(&path).unwrap();
+        assert_eq!(migrate_to(&mut conn, 1).unwrap(), 1);
+        // A task and a route as version 1 wrote them (no wait_reason column yet).
+        let t = crate::task::Task::new(1, spec(5), 42);
+        conn.execute(
+            "INSERT INTO tasks (id, spec, state, progress, robots, route_ids, submitted_ms, \
+             updated_ms) VALUES (1, ?1, 'queued', ?2, '[]', '[]', 42, 42)",
+            rusqlite::params![
+                serde_json::to_string(&t.spec).unwrap(),
+                serde_json::to_string(&t.progress).unwrap()
+            ],
+        )
+        .unwrap();
+        conn.execute(
+            "INSERT INTO routes VALUES (4, '[{\"x\":1,\"y\":1}]', '[]', 0.0, 1, 1, 5)",
+            [],
+        )
+        .unwrap();
+        let has_runs: i64 = conn
+            .query_row(
+                "SELECT count(*) FROM sqlite_schema WHERE name = 'runs'",
+                [],
+                |r| r.get(0),
+            )
+            .unwrap();
+        assert_eq!(has_runs, 0);
+    }
+    let mut s = Store::open(&path).unwrap();
+    assert_eq!(s.schema_version().unwrap(), 2);
+    let t = s.task(1).unwrap().unwrap();
+    assert_eq!(t.spec, spec(5));
+    assert_eq!(t.wait_reason, None);
+    assert_eq!(s.route(4).unwrap().unwrap().cells, vec![Cell::new(1, 1)]);
+    s.put_run(&RunRecord {
+        id: 1,
+        formation_id: None,
+        task_id: Some(1),
+        started_ms: 1,
+        finished_ms: None,
+        summary: json!(null),
+    })
+    .unwrap();
+    assert_eq!(s.runs().unwrap().len(), 1);
+}
+
+#[test]
+fn a_future_schema_is_refused_and_left_untouched() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("future.db");
+    let mut s = Store::open(&path).unwrap();
+    s.insert_task(&spec(1), 1).unwrap();
+    drop(s);
+    {
+        let conn = Connection::open(&path).unwrap();
+        conn.pragma_update(None, "user_version", 3).unwrap();
+    }
+    let before = bytes(&path);
+    let err = Store::open(&path).unwrap_err();
+    match &err {
+        StoreError::FutureSchema {
+            found, supported, ..
+        } => assert_eq!((*found, *supported), (3, 2)),
+        other => panic!("expected FutureSchema, got {other:?}"),
+    }
+    let msg = err.to_string();
+    assert!(
+        msg.contains("schema version 3") && msg.contains("supports") && msg.contains("untouched"),
+        "{msg}"
+    );
+    assert_eq!(bytes(&path), before);
+}
+
+#[test]
+fn a_file_that_is_not_sqlite_is_refused_and_left_untouched() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("notes.db");
+    let text: Vec<u8> = (0..5000u32)
+        .flat_map(|i| format!("line {i} of someone's notes\n").into_bytes())
+        .collect();
+    std::fs::write(&path, &text).unwrap();
+    let err = Store::open(&path).unwrap_err();
+    assert!(matches!(err, StoreError::NotADatabase { .. }), "{err:?}");
+    assert!(err.to_string().contains("not an SQLite database"), "{err}");
+    assert_eq!(bytes(&path), text);
+}
+
+#[test]
+fn a_corrupt_database_is_refused_and_left_untouched() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("corrupt.db");
+    let mut s = Store::open(&path).unwrap();
+    s.write(|w| {
+        for n in 0..300 {
+            w.insert_task(&spec(n), n as u64)?;
+        }
+        Ok(())
+    })
+    .unwrap();
+    drop(s);
+    let mut data = bytes(&path);
+    assert!(data.len() > 8 * 4096, "{} bytes", data.len());
+    // Scribble over pages 3..6 (page 1 keeps a valid header, so SQLite opens the file).
+    for b in &mut data[2 * 4096..6 * 4096] {
+        *b = 0xA5;
+    }
+    std::fs::write(&path, &data).unwrap();
+    let err = Store::open(&path).unwrap_err();
+    assert!(matches!(err, StoreError::Corrupt { .. }), "{err:?}");
+    assert!(err.to_string().contains("is corrupt"), "{err}");
+    assert_eq!(bytes(&path), data);
+}
+
+#[test]
+fn another_applications_database_is_refused_and_left_untouched() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("other.db");
+    {
+        let conn = Connection::open(&path).unwrap();
+        conn.execute_batch("CREATE TABLE invoices (id INTEGER PRIMARY KEY, total REAL);")
+            .unwrap();
+    }
+    let before = bytes(&path);
+    let err = Store::open(&path).unwrap_err();
+    assert!(matches!(err, StoreError::Foreign { .. }), "{err:?}");
+    assert_eq!(bytes(&path), before);
+}
+
+#[test]
+fn an_empty_file_is_initialised() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("empty.db");
+    std::fs::write(&path, b"").unwrap();
+    let s = Store::open(&path).unwrap();
+    assert_eq!(s.schema_version().unwrap(), latest_version());
+}
+
+#[test]
+fn recover_pauses_running_work_and_requeues_planning() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("rec.db");
+    let mut s = Store::open(&path).unwrap();
+    s.write(|w| {
+        for n in 1..=4 {
+            w.insert_task(&spec(n), n as u64)?;
+        }
+        // 1 queued; 2 planning; 3 running with a reserved route and formation; 4 completed.
+        w.update_task(2, &TaskEvent::Plan, 10)?;
+        w.update_task(3, &TaskEvent::Plan, 10)?;
+        w.put_route(&route(4, Some(3)))?;
+        w.modify_task(3, 11, |t| {
+            t.robots = vec![2, 1];
+            t.route_ids = vec![4];
+        })?;
+        w.update_task(3, &TaskEvent::Start, 12)?;
+        w.put_formation(&formation(1, FORMATION_RUNNING))?;
+        w.put_formation(&formation(2, "completed"))?;
+        w.update_task(4, &TaskEvent::Plan, 10)?;
+        w.update_task(4, &TaskEvent::Start, 11)?;
+        w.update_task(4, &TaskEvent::Complete, 12)?;
+        Ok(())
+    })
+    .unwrap();
+    drop(s);
+
+    let mut s = Store::open(&path).unwrap();
+    let r = s.recover(500).unwrap();
+    assert_eq!(r.paused_tasks, vec![3]);
+    assert_eq!(r.requeued_tasks, vec![2]);
+    assert_eq!(r.paused_formations, vec![1]);
+    let states: Vec<TaskState> = r.tasks.iter().map(|t| t.state).collect();
+    assert_eq!(
+        states,
+        vec![
+            TaskState::Queued,
+            TaskState::Queued,
+            TaskState::Paused,
+            TaskState::Completed
+        ]
+    );
+    assert_eq!(r.tasks[2].pause_cause, Some(PauseCause::Restart));
+    assert_eq!(r.tasks[2].robots, vec![2, 1]);
+    assert_eq!(r.tasks[2].times.updated_ms, 500);
+    assert_eq!(r.routes, vec![route(4, Some(3))]);
+    assert_eq!(r.formations[0].state, FORMATION_PAUSED);
+    assert_eq!(r.formations[1].state, "completed");
+    // The recovery itself is persisted, and a second one finds nothing to change.
+    drop(s);
+    let mut s = Store::open(&path).unwrap();
+    assert_eq!(s.task(3).unwrap().unwrap().state, TaskState::Paused);
+    let again = s.recover(600).unwrap();
+    assert!(again.paused_tasks.is_empty() && again.requeued_tasks.is_empty());
+    assert_eq!(again.tasks, r.tasks);
+    // The paused task resumes.
+    assert_eq!(
+        s.update_task(3, &TaskEvent::Resume, 700).unwrap().state,
+        TaskState::Running
+    );
+}
+
+const CRASH_CHILD_ENV: &str = "CONVOY_STORE_CRASH_CHILD_DB";
+
+/// The writer side of the crash test: commits tasks in a loop and reports each commit on
+/// stdout after it returns, until killed (bounded so an orphan ends by itself).
+fn crash_child(path: &Path) {
+    use std::io::Write;
+    let mut s = Store::open(path).expect("child opens the store");
+    let mut out = std::io::stdout().lock();
+    for n in 0..20_000u32 {
+        let (task, route) = s
+            .write(|w| {
+                let t = w.insert_task(&spec(n), u64::from(n))?;
+                let mut route = None;
+                match n % 3 {
+                    0 => {}
+                    1 => {
+                        w.update_task(t.id, &TaskEvent::Plan, u64::from(n))?;
+                        let r = crate::store::tests::route(t.id + 1000, Some(t.id));
+                        w.put_route(&r)?;
+                        w.modify_task(t.id, u64::from(n), |t| t.route_ids = vec![r.id])?;
+                        w.update_task(t.id, &TaskEvent::Start, u64::from(n))?;
+                        route = Some(r.id);
+                    }
+                    _ => {
+                        w.update_task(t.id, &TaskEvent::Plan, u64::from(n))?;
+                    }
+                }
+                Ok((w.task(t.id)?.expect("just written"), route))
+            })
+            .expect("child commit");
+        writeln!(
+            out,
+            "committed {} {} {}",
+            task.id,
+            task.state,
+            route.map_or(0, |r| r)
+        )
+        .expect("child stdout");
+        out.flush().expect("child flush");
+    }
+}
+
+#[test]
+fn kill_9_mid_write_loses_no_committed_task() {
+    if let Some(path) = std::env::var_os(CRASH_CHILD_ENV) {
+        crash_child(Path::new(&path));
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("crash.db");
+    let mut child = Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "store::tests::kill_9_mid_write_loses_no_committed_task",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env(CRASH_CHILD_ENV, &path)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut reader = BufReader::new(child.stdout.take().unwrap());
+    let mut committed: Vec<(u64, String, u64)> = Vec::new();
+    let mut line = String::new();
+    let mut killed = false;
+    loop {
+        line.clear();
+        if reader.read_line(&mut line).unwrap() == 0 {
+            break;
+        }
+        if let Some(rest) = line.trim().strip_prefix("committed ") {
+            let f: Vec<&str> = rest.split(' ').collect();
+            committed.push((
+                f[0].parse().unwrap(),
+                f[1].to_string(),
+                f[2].parse().unwrap(),
+            ));
+            if committed.len() == 150 && !killed {
+                child.kill().unwrap(); // SIGKILL on Unix: no clean shutdown.
+                killed = true;
+            }
+        }
+    }
+    let status = child.wait().unwrap();
+    use std::os::unix::process::ExitStatusExt;
+    assert_eq!(
+        status.signal(),
+        Some(9),
+        "child must die by SIGKILL: {status:?}"
+    );
+    assert!(
+        committed.len() >= 150,
+        "{} commits reported",
+        committed.len()
+    );
+
+    let mut s = Store::open(&path).unwrap();
+    let tasks = s.tasks().unwrap();
+    assert!(tasks.len() >= committed.len());
+    for (id, state, route_id) in &committed {
+        let t = s
+            .task(*id)
+            .unwrap()
+            .unwrap_or_else(|| panic!("task {id} lost"));
+        assert_eq!(t.state.as_str(), state, "task {id}");
+        assert_eq!(t.spec, spec((*id - 1) as u32), "task {id}");
+        if *route_id != 0 {
+            let r = s.route(*route_id).unwrap().expect("reservation kept");
+            assert!(r.reserved && r.task_id == Some(*id));
+            assert_eq!(t.route_ids, vec![*route_id]);
+        }
+    }
+    let running: Vec<u64> = committed
+        .iter()
+        .filter(|c| c.1 == "running")
+        .map(|c| c.0)
+        .collect();
+    assert!(!running.is_empty());
+    let r = s.recover(1).unwrap();
+    for id in &running {
+        let t = r.tasks.iter().find(|t| t.id == *id).unwrap();
+        assert_eq!(t.state, TaskState::Paused, "task {id}");
+        assert_eq!(t.pause_cause, Some(PauseCause::Restart));
+    }
+    assert!(
+        r.tasks
+            .iter()
+            .all(|t| t.state != TaskState::Running && t.state != TaskState::Planning)
+    );
+}
