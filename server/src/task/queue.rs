@@ -15,9 +15,9 @@
 //! The starts come back in pass order, which is also the priority order in which the runtime
 //! must plan their routes (the thesis's Algorithm 2: earlier routes reserve first).
 
-use super::record::TaskId;
+use super::record::{Task, TaskId};
 use super::selection::select_nearest_by;
-use super::spec::{ResolvedSpec, RobotChoice};
+use super::spec::{ResolvedSpec, RobotChoice, TaskError};
 use crate::map::{Cell, Grid};
 use crate::pose::Point;
 use serde::{Deserialize, Serialize};
@@ -59,6 +59,17 @@ pub struct QueueEntry {
     pub task: TaskId,
     /// Its spec resolved against the map in use.
     pub spec: ResolvedSpec,
+}
+
+impl QueueEntry {
+    /// The entry for a stored task, its spec resolved against the map in use and the fleet's
+    /// robot ids (the map may have changed since the task was accepted).
+    pub fn from_task(task: &Task, grid: &Grid, fleet: &BTreeSet<u32>) -> Result<Self, TaskError> {
+        Ok(Self {
+            task: task.id,
+            spec: task.spec.validate(grid, fleet)?,
+        })
+    }
 }
 
 /// Why a queued task does not start yet. Shown to clients (`Display` gives the sentence).
@@ -147,9 +158,11 @@ impl fmt::Display for WaitReason {
                 robots_word(robots.len()),
                 list(robots)
             ),
-            WaitReason::NotEnoughFreeRobots { needed, free } => {
-                write!(f, "needs {needed} free robots, {free} free")
-            }
+            WaitReason::NotEnoughFreeRobots { needed, free } => write!(
+                f,
+                "needs {needed} free {}, {free} free",
+                robots_word(*needed)
+            ),
             WaitReason::CellsReserved { route, cells: c } => {
                 write!(f, "cells {} reserved by route {route}", cells(c))
             }
@@ -514,6 +527,133 @@ mod tests {
                 reason: WaitReason::NotEnoughFreeRobots { needed: 3, free: 2 }
             }
         );
+    }
+
+    #[test]
+    fn a_waiting_count_task_holds_the_nearest_free_robots() {
+        let g = grid();
+        let mut f = fleet(&g);
+        f.robots.insert(4, RobotStatus::Busy { task: Some(9) });
+        let entries = [
+            // Priority 2 needs 4 robots; 3 are free: it waits and holds 1, 2, 3.
+            entry(1, 2, [0, 1], [1, 1], RobotChoice::Count(4)),
+            // A single-robot task behind it gets none of them.
+            entry(2, 0, [6, 4], [7, 4], RobotChoice::Count(1)),
+        ];
+        let d = plan_starts(&entries, &f, euclidean_on(&g));
+        assert_eq!(
+            d,
+            vec![
+                Decision::Wait {
+                    task: 1,
+                    reason: WaitReason::NotEnoughFreeRobots { needed: 4, free: 3 }
+                },
+                Decision::Wait {
+                    task: 2,
+                    reason: WaitReason::NotEnoughFreeRobots { needed: 1, free: 0 }
+                },
+            ]
+        );
+        if let Decision::Wait { reason, .. } = &d[1] {
+            assert_eq!(reason.to_string(), "needs 1 free robot, 0 free");
+        }
+        // When robot 4 comes free, task 1 starts first and task 2 still waits.
+        f.robots.insert(4, free_at(&g, [11, 5]));
+        let d = plan_starts(&entries, &f, euclidean_on(&g));
+        assert!(matches!(&d[0], Decision::Start { task: 1, robots } if robots.len() == 4));
+        assert!(matches!(d[1], Decision::Wait { task: 2, .. }));
+    }
+
+    #[test]
+    fn entries_come_from_stored_tasks() {
+        let g = grid();
+        let spec: crate::task::TaskSpec =
+            serde_json::from_str(r#"{"from": [1, 1], "to": [3, 1], "robots": [2]}"#).unwrap();
+        let fleet_ids: BTreeSet<u32> = [1, 2].into();
+        let e = QueueEntry::from_task(&Task::new(5, spec.clone(), 0), &g, &fleet_ids).unwrap();
+        assert_eq!(
+            (e.task, e.spec.from, e.spec.to),
+            (5, Cell::new(1, 1), Cell::new(3, 1))
+        );
+        let small = Grid::new("s", 2, 2).unwrap();
+        assert_eq!(
+            QueueEntry::from_task(&Task::new(5, spec, 0), &small, &fleet_ids)
+                .unwrap_err()
+                .code(),
+            "cell_outside_map"
+        );
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn starts_never_share_robots_and_use_only_free_ones(
+            statuses in proptest::collection::vec(0u8..4, 1..8),
+            tasks in proptest::collection::vec(
+                (-2i32..3, 0u32..12, 0u32..6, 0u32..12, 0u32..6, proptest::bool::ANY, 1usize..4),
+                0..10,
+            ),
+            reserved in proptest::collection::vec((0u32..12, 0u32..6), 0..6),
+        ) {
+            let g = grid();
+            let mut f = FleetView::default();
+            for (i, s) in statuses.iter().enumerate() {
+                let id = i as u32 + 1;
+                let st = match s {
+                    0 | 1 => free_at(&g, [(i as u32 * 3) % 12, i as u32 % 6]),
+                    2 => RobotStatus::Busy { task: None },
+                    _ => RobotStatus::Offline,
+                };
+                f.robots.insert(id, st);
+            }
+            f.reserved.insert(77, reserved.iter().map(|&(x, y)| Cell::new(x, y)).collect());
+            let entries: Vec<QueueEntry> = tasks
+                .iter()
+                .enumerate()
+                .map(|(i, &(p, fx, fy, tx, ty, by_id, n))| {
+                    let robots = if by_id {
+                        RobotChoice::Ids((1..=n as u32).collect())
+                    } else {
+                        RobotChoice::Count(n)
+                    };
+                    entry(i as u64 + 1, p, [fx, fy], [tx, ty], robots)
+                })
+                .collect();
+            let d = plan_starts(&entries, &f, euclidean_on(&g));
+            proptest::prop_assert_eq!(d.len(), entries.len());
+            let mut used = BTreeSet::new();
+            let mut ends = BTreeSet::new();
+            for dec in &d {
+                if let Decision::Start { task, robots } = dec {
+                    let e = entries.iter().find(|e| e.task == *task).unwrap();
+                    proptest::prop_assert_eq!(robots.len(), e.spec.robot_count());
+                    for r in robots {
+                        proptest::prop_assert!(used.insert(*r), "robot {} twice", r);
+                        proptest::prop_assert!(
+                            matches!(f.robots.get(r), Some(RobotStatus::Free { .. })),
+                            "robot {} not free", r
+                        );
+                    }
+                    for c in [e.spec.from, e.spec.to] {
+                        proptest::prop_assert!(!f.reserved[&77].contains(&c));
+                        proptest::prop_assert!(ends.insert(c) || e.spec.from == e.spec.to);
+                    }
+                }
+            }
+            // Pass order is priority (desc) then id (asc).
+            let keys: Vec<(i32, u64)> = d
+                .iter()
+                .map(|dec| {
+                    let t = match dec {
+                        Decision::Start { task, .. } | Decision::Wait { task, .. } => *task,
+                    };
+                    let e = entries.iter().find(|e| e.task == t).unwrap();
+                    (-e.spec.priority, t)
+                })
+                .collect();
+            let mut sorted = keys.clone();
+            sorted.sort();
+            proptest::prop_assert_eq!(keys, sorted);
+        }
     }
 
     #[test]
