@@ -73,6 +73,27 @@ fn classify(path: &Path, e: rusqlite::Error) -> StoreError {
     }
 }
 
+/// How long opening waits for another process's lock on the database.
+const LOCK_WAIT: Duration = Duration::from_millis(500);
+
+/// Turns "database is locked/busy" into [`StoreError::InUse`].
+fn in_use(path: &Path, e: StoreError) -> StoreError {
+    let busy = |err: &rusqlite::Error| {
+        matches!(
+            err.sqlite_error_code(),
+            Some(ErrorCode::DatabaseBusy | ErrorCode::DatabaseLocked)
+        )
+    };
+    match &e {
+        StoreError::Sqlite(err) | StoreError::Migration { source: err, .. } if busy(err) => {
+            StoreError::InUse {
+                path: path.to_path_buf(),
+            }
+        }
+        _ => e,
+    }
+}
+
 /// Read-only checks before anything is written: the file must be SQLite, intact, Convoy's
 /// (or empty) and not newer than this build.
 fn check_existing(conn: &Connection, path: &Path) -> Result<(), StoreError> {
@@ -438,11 +459,15 @@ impl Store {
                 | OpenFlags::SQLITE_OPEN_NO_MUTEX,
         )
         .map_err(|e| classify(&path, e))?;
-        conn.busy_timeout(Duration::from_secs(5))?;
-        check_existing(&conn, &path)?;
+        // One server per database: the exclusive lock taken below is held until the store is
+        // dropped (released by the OS if the process dies), and in exclusive mode WAL needs no
+        // shared-memory file. A second opener gives up after LOCK_WAIT.
+        conn.pragma_update(None, "locking_mode", "EXCLUSIVE")?;
+        conn.busy_timeout(LOCK_WAIT)?;
+        check_existing(&conn, &path).map_err(|e| in_use(&path, e))?;
         let mode: String = conn
             .pragma_update_and_check(None, "journal_mode", "WAL", |r| r.get(0))
-            .map_err(|e| classify(&path, e))?;
+            .map_err(|e| in_use(&path, classify(&path, e)))?;
         if !mode.eq_ignore_ascii_case("wal") {
             return Err(StoreError::Decode {
                 what: "journal_mode".into(),
@@ -455,7 +480,10 @@ impl Store {
         };
         conn.pragma_update(None, "synchronous", sync)?;
         conn.pragma_update(None, "foreign_keys", "ON")?;
-        migrate_to(&mut conn, latest_version())?;
+        migrate_to(&mut conn, latest_version()).map_err(|e| in_use(&path, e))?;
+        // Take the write lock now (a no-op transaction), not at the first command.
+        conn.execute_batch("BEGIN IMMEDIATE; COMMIT;")
+            .map_err(|e| in_use(&path, StoreError::Sqlite(e)))?;
         Ok(Store { conn, path })
     }
 

@@ -57,6 +57,12 @@ pub enum StoreError {
         /// The latest version this build knows.
         supported: u32,
     },
+    /// Another process (another Convoy server) has the database open.
+    #[error("database {path} is in use by another process (another Convoy server?)")]
+    InUse {
+        /// The file.
+        path: PathBuf,
+    },
     /// A migration step failed (rolled back: the database keeps the previous version).
     #[error("schema migration to version {version} ({description}) failed: {source}")]
     Migration {

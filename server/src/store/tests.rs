@@ -448,6 +448,20 @@ fn another_applications_database_is_refused_and_left_untouched() {
 }
 
 #[test]
+fn a_second_store_on_the_same_file_is_refused_while_the_first_is_open() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("locked.db");
+    let mut first = Store::open(&path).unwrap();
+    let err = Store::open(&path).unwrap_err();
+    assert!(matches!(err, StoreError::InUse { .. }), "{err:?}");
+    assert!(err.to_string().contains("in use"), "{err}");
+    // The first store is unaffected; once it is closed the file opens again.
+    let t = first.insert_task(&spec(1), 1).unwrap();
+    drop(first);
+    assert_eq!(Store::open(&path).unwrap().tasks().unwrap(), vec![t]);
+}
+
+#[test]
 fn an_empty_file_is_initialised() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("empty.db");
