@@ -21,5 +21,13 @@ pub use records::{
 };
 pub use schema::{APPLICATION_ID, MIGRATIONS, Migration, latest_version, migrate_to};
 
+/// Milliseconds since the Unix epoch now (0 if the clock is before 1970): the timestamps the
+/// store and [`crate::task::Task`] keep.
+pub fn now_ms() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_millis()).unwrap_or(u64::MAX))
+}
+
 #[cfg(test)]
 mod tests;

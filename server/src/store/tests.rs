@@ -79,6 +79,19 @@ fn open_creates_the_directory_and_sets_wal_and_latest_schema() {
 }
 
 #[test]
+fn store_can_move_to_another_thread() {
+    fn send<T: Send>() {}
+    send::<Store>();
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = Store::open(dir.path().join("thread.db")).unwrap();
+    let t = std::thread::spawn(move || s.insert_task(&spec(1), now_ms()).unwrap())
+        .join()
+        .unwrap();
+    // 2026-01-01 < now < 2100-01-01.
+    assert!(t.times.submitted_ms > 1_767_225_600_000 && t.times.submitted_ms < 4_102_444_800_000);
+}
+
+#[test]
 fn durability_sets_synchronous() {
     let dir = tempfile::tempdir().unwrap();
     for (durability, want) in [(Durability::Full, 2), (Durability::Normal, 1)] {
