@@ -1,0 +1,220 @@
+//! The capture task: a dedicated OS thread (OpenCV types are `Send`, not `Sync`) that pulls
+//! frames from a [`FrameSource`], tracks the markers and publishes the latest pose set on a
+//! `tokio::sync::watch` channel (works with or without a runtime; slow readers skip frames).
+
+use super::VisionError;
+use super::aruco::{self, Frame};
+use super::overlay::{self, OverlayScene};
+use super::source::FrameSource;
+use super::tracker::Tracker;
+use crate::pose::Pose;
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+use tokio::sync::watch;
+
+/// One robot seen in a frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotObservation {
+    /// Fleet robot id (from the marker map).
+    pub robot_id: u32,
+    /// The marker's id.
+    pub marker_id: u32,
+    /// Pose on the floor, world frame (metres, radians).
+    pub pose: Pose,
+    /// The marker's corners in pixels (TL, TR, BR, BL of the marker).
+    pub corners_px: [[f32; 2]; 4],
+}
+
+/// The robots seen in one frame. Robots not seen in this frame are absent from `robots`.
+#[derive(Debug, Clone)]
+pub struct PoseFrame {
+    /// Frame number from the start of capture (0 = no frame yet).
+    pub seq: u64,
+    /// When the source captured the frame.
+    pub captured_at: Instant,
+    /// Time spent detecting, milliseconds.
+    pub detect_ms: f64,
+    /// Whether this frame was searched in full (not only in tracking windows).
+    pub full_search: bool,
+    /// Robots seen in this frame, by robot id.
+    pub robots: Vec<RobotObservation>,
+    /// Robot id → `captured_at` of the last frame it was seen in (for pose ages).
+    pub last_seen: BTreeMap<u32, Instant>,
+}
+
+impl PoseFrame {
+    /// The empty frame published before the first capture.
+    pub fn empty() -> Self {
+        Self {
+            seq: 0,
+            captured_at: Instant::now(),
+            detect_ms: 0.0,
+            full_search: false,
+            robots: Vec::new(),
+            last_seen: BTreeMap::new(),
+        }
+    }
+
+    /// The observation of a robot in this frame, if seen.
+    pub fn robot(&self, robot_id: u32) -> Option<&RobotObservation> {
+        self.robots.iter().find(|r| r.robot_id == robot_id)
+    }
+
+    /// A robot's pose age at `now`: `now −` the capture time of the last frame it was seen
+    /// in; `None` if never seen.
+    pub fn pose_age(&self, robot_id: u32, now: Instant) -> Option<Duration> {
+        self.last_seen
+            .get(&robot_id)
+            .map(|t| now.saturating_duration_since(*t))
+    }
+}
+
+/// The capture thread's state.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CaptureStatus {
+    /// Capturing.
+    Running,
+    /// The source ended (video file) or [`CaptureHandle::stop`] was called.
+    Stopped,
+    /// The source or the detector failed; capture stopped.
+    Failed(String),
+}
+
+/// Options of the capture thread.
+#[derive(Debug, Clone)]
+pub struct CaptureOptions {
+    /// Publish a JPEG of the frame with detected markers drawn every this many frames
+    /// (0 = never).
+    pub jpeg_every: u32,
+    /// JPEG quality, 1–100.
+    pub jpeg_quality: u8,
+}
+
+impl Default for CaptureOptions {
+    fn default() -> Self {
+        Self {
+            jpeg_every: 0,
+            jpeg_quality: 75,
+        }
+    }
+}
+
+/// A running capture thread. Dropping it stops the thread (without waiting).
+pub struct CaptureHandle {
+    /// The latest pose set.
+    pub poses: watch::Receiver<PoseFrame>,
+    /// The latest overlay JPEG (if [`CaptureOptions::jpeg_every`] > 0).
+    pub jpeg: watch::Receiver<Option<Arc<Vec<u8>>>>,
+    /// Running / stopped / failed.
+    pub status: watch::Receiver<CaptureStatus>,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl CaptureHandle {
+    /// Asks the thread to stop and waits for it (at most one frame).
+    pub fn stop(mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for CaptureHandle {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+    }
+}
+
+/// Starts capturing from `source` on a new thread named `convoy-capture`.
+pub fn spawn_capture(
+    source: Box<dyn FrameSource>,
+    tracker: Tracker,
+    options: CaptureOptions,
+) -> Result<CaptureHandle, VisionError> {
+    let (pose_tx, poses) = watch::channel(PoseFrame::empty());
+    let (jpeg_tx, jpeg) = watch::channel(None);
+    let (status_tx, status) = watch::channel(CaptureStatus::Running);
+    let stop = Arc::new(AtomicBool::new(false));
+    let stop_flag = Arc::clone(&stop);
+    let thread = std::thread::Builder::new()
+        .name("convoy-capture".into())
+        .spawn(move || {
+            let outcome = capture_loop(source, tracker, options, &stop_flag, &pose_tx, &jpeg_tx);
+            let _ = status_tx.send(match outcome {
+                Ok(()) => CaptureStatus::Stopped,
+                Err(e) => CaptureStatus::Failed(e.to_string()),
+            });
+        })
+        .map_err(|e| VisionError::Thread(e.to_string()))?;
+    Ok(CaptureHandle {
+        poses,
+        jpeg,
+        status,
+        stop,
+        thread: Some(thread),
+    })
+}
+
+fn capture_loop(
+    mut source: Box<dyn FrameSource>,
+    mut tracker: Tracker,
+    options: CaptureOptions,
+    stop: &AtomicBool,
+    pose_tx: &watch::Sender<PoseFrame>,
+    jpeg_tx: &watch::Sender<Option<Arc<Vec<u8>>>>,
+) -> Result<(), VisionError> {
+    let mut seq = 0u64;
+    let mut last_seen = BTreeMap::new();
+    while !stop.load(Ordering::SeqCst) {
+        let Some(captured) = source.next_frame()? else {
+            return Ok(());
+        };
+        let started = Instant::now();
+        let result = tracker.process(&captured.frame)?;
+        let detect_ms = started.elapsed().as_secs_f64() * 1e3;
+        seq += 1;
+        for r in &result.robots {
+            last_seen.insert(r.robot_id, captured.captured_at);
+        }
+        if options.jpeg_every > 0
+            && seq % options.jpeg_every as u64 == 1 % options.jpeg_every as u64
+        {
+            let bytes = overlay_jpeg(
+                &captured.frame,
+                &tracker,
+                &result.robots,
+                options.jpeg_quality,
+            )?;
+            jpeg_tx.send_replace(Some(Arc::new(bytes)));
+        }
+        pose_tx.send_replace(PoseFrame {
+            seq,
+            captured_at: captured.captured_at,
+            detect_ms,
+            full_search: result.full_search,
+            robots: result.robots,
+            last_seen: last_seen.clone(),
+        });
+    }
+    Ok(())
+}
+
+fn overlay_jpeg(
+    frame: &Frame,
+    tracker: &Tracker,
+    robots: &[RobotObservation],
+    quality: u8,
+) -> Result<Vec<u8>, VisionError> {
+    let scene = OverlayScene {
+        robots: robots.to_vec(),
+        axis_length_m: 0.1,
+        ..OverlayScene::default()
+    };
+    let drawn = aruco::draw_overlay(frame, &overlay::shapes(tracker.model(), &scene))?;
+    drawn.encode_jpeg(quality)
+}
