@@ -1,0 +1,47 @@
+//! Criterion bench of ArUco tracking on 1280×720 rendered frames of four moving robots:
+//! full-frame detection with OpenCV's defaults vs the tracker (windows + periodic full
+//! search). The same frames as `convoy bench vision`; accuracy is asserted once up front.
+
+use convoy::vision::benchmark::{render_moving_frames, run_vision_bench};
+use convoy::vision::{CameraModel, DetectorTuning, MarkerDetector, Tracker, TrackerConfig};
+use criterion::{Criterion, criterion_group, criterion_main};
+use std::hint::black_box;
+
+fn vision(c: &mut Criterion) {
+    let report = run_vision_bench(60).expect("benchmark frames render and track");
+    assert!(report.position_error_m_max <= 0.01, "{report:?}");
+    assert!(report.heading_error_deg_max <= 2.0, "{report:?}");
+
+    let model = CameraModel::default();
+    let frames = render_moving_frames(300, model).expect("frames render");
+    let mut group = c.benchmark_group("vision_1280x720_4_robots");
+    let reference =
+        MarkerDetector::new(Default::default(), DetectorTuning::OpenCvDefaults).expect("detector");
+    let mut k = 0;
+    group.bench_function("full_frame_opencv_defaults", |b| {
+        b.iter(|| {
+            let (frame, _) = &frames[k % frames.len()];
+            k += 1;
+            let found = reference.detect(frame, None).expect("detect");
+            assert_eq!(found.len(), 4);
+            black_box(found)
+        })
+    });
+    let mut tracker = Tracker::new(TrackerConfig::default(), model).expect("tracker");
+    let mut k = 0;
+    group.bench_function("tracked", |b| {
+        b.iter(|| {
+            let (frame, _) = &frames[k % frames.len()];
+            k += 1;
+            black_box(tracker.process(frame).expect("track"))
+        })
+    });
+    group.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(30);
+    targets = vision
+}
+criterion_main!(benches);

@@ -1,0 +1,131 @@
+//! The vision benchmark behind `convoy bench vision` and `benches/vision.rs`: four robots
+//! driving through the simulated camera's 1280×720 view; every frame is detected once in
+//! full with OpenCV's default parameters (the reference) and once by the [`Tracker`]
+//! (search windows, tuned parameters), and the tracker's poses are checked against truth.
+
+use super::VisionError;
+use super::aruco::{DetectorTuning, Frame, MarkerDetector};
+use super::camera_model::CameraModel;
+use super::tracker::{Tracker, TrackerConfig};
+use crate::pose::{Pose, wrap_angle};
+use crate::sim::camera::{SimCamera, SimCameraConfig, StaticTruth};
+use serde::Serialize;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// The numbers `convoy bench vision --json` prints (field order is the output order).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct VisionBenchReport {
+    /// Frame size, e.g. `"1280x720"`.
+    pub frame: String,
+    /// Robots in every frame.
+    pub robots: usize,
+    /// Median full-frame `detect_markers` time with OpenCV's default parameters, ms.
+    pub full_frame_ms_median: f64,
+    /// Median tracker time per frame (windows + periodic full search), ms.
+    pub tracked_ms_median: f64,
+    /// Worst tracked position error over all robots and frames, metres.
+    pub position_error_m_max: f64,
+    /// Worst tracked heading error, degrees.
+    pub heading_error_deg_max: f64,
+}
+
+/// The true marker poses of robot `i` (of 4) at frame `k`: each drives its own loop
+/// (ellipse) through the field of view at ≈ 0.3 m/s, turning as it goes, at 30 fps.
+pub fn moving_robot_poses(k: usize) -> Vec<(u32, Pose)> {
+    let t = k as f64 / 30.0;
+    (0..4u32)
+        .map(|i| {
+            let fi = i as f64;
+            let (cx, cy) = (0.8 + 0.8 * fi, 0.6 + 0.35 * (fi % 2.0) + 0.2);
+            let (rx, ry) = (0.3, 0.35);
+            let w = 0.3 / 0.33 * if i % 2 == 0 { 1.0 } else { -1.0 };
+            let phase = w * t + fi;
+            let x = cx + rx * phase.cos();
+            let y = cy + ry * phase.sin();
+            // Heading along the velocity of the ellipse.
+            let theta = (w * ry * phase.cos()).atan2(-w * rx * phase.sin());
+            (i, Pose::new(x, y, theta))
+        })
+        .collect()
+}
+
+/// Pre-renders `frames` frames of [`moving_robot_poses`] through `model` (noise σ = 2,
+/// blur σ = 0.5 px, as a real camera), with their true poses.
+pub fn render_moving_frames(
+    frames: usize,
+    model: CameraModel,
+) -> Result<Vec<(Frame, Vec<(u32, Pose)>)>, VisionError> {
+    let config = SimCameraConfig {
+        paced: false,
+        model,
+        noise_sigma: 2.0,
+        blur_sigma: 0.5,
+        ..SimCameraConfig::default()
+    };
+    let mut camera = SimCamera::new(config, Arc::new(StaticTruth::default()))?;
+    (0..frames)
+        .map(|k| {
+            let truth = moving_robot_poses(k);
+            Ok((camera.render(&truth)?, truth))
+        })
+        .collect()
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+/// Runs the benchmark over `frames` rendered frames (rendering is not timed). A robot the
+/// tracker misses counts as an error of infinity (the report then shows it).
+pub fn run_vision_bench(frames: usize) -> Result<VisionBenchReport, VisionError> {
+    let model = CameraModel::default();
+    let rendered = render_moving_frames(frames.max(1), model)?;
+    let reference = MarkerDetector::new(Default::default(), DetectorTuning::OpenCvDefaults)?;
+    let mut tracker = Tracker::new(TrackerConfig::default(), model)?;
+    let mut full_ms = Vec::with_capacity(rendered.len());
+    let mut tracked_ms = Vec::with_capacity(rendered.len());
+    let (mut pos_max, mut heading_max) = (0.0f64, 0.0f64);
+    for (frame, truth) in &rendered {
+        let t0 = Instant::now();
+        let found = reference.detect(frame, None)?;
+        full_ms.push(t0.elapsed().as_secs_f64() * 1e3);
+        std::hint::black_box(found);
+        let t1 = Instant::now();
+        let seen = tracker.process(frame)?;
+        tracked_ms.push(t1.elapsed().as_secs_f64() * 1e3);
+        for (marker_id, pose) in truth {
+            match seen.robots.iter().find(|r| r.marker_id == *marker_id) {
+                Some(r) => {
+                    pos_max = pos_max.max(r.pose.point().distance(pose.point()));
+                    heading_max =
+                        heading_max.max(wrap_angle(r.pose.theta - pose.theta).abs().to_degrees());
+                }
+                None => {
+                    pos_max = f64::INFINITY;
+                    heading_max = f64::INFINITY;
+                }
+            }
+        }
+    }
+    let (w, h) = rendered
+        .first()
+        .map_or((0, 0), |(f, _)| (f.width(), f.height()));
+    Ok(VisionBenchReport {
+        frame: format!("{w}x{h}"),
+        robots: 4,
+        full_frame_ms_median: median(full_ms),
+        tracked_ms_median: median(tracked_ms),
+        position_error_m_max: pos_max,
+        heading_error_deg_max: heading_max,
+    })
+}
