@@ -164,13 +164,13 @@ impl SimCamera {
                             .clamp(1.0, MAX_MARKER_CELL_PX as f64) as u32
                     });
             let key = (id, cell_px);
-            if !self.markers.contains_key(&key) {
-                let img = aruco::render_marker(c.dictionary, id, cell_px, QUIET_CELLS)?;
-                self.markers.insert(key, img);
-            }
-            let Some(img) = self.markers.get(&key) else {
-                continue;
-            };
+            let img =
+                match self.markers.entry(key) {
+                    std::collections::btree_map::Entry::Occupied(e) => e.into_mut(),
+                    std::collections::btree_map::Entry::Vacant(e) => e.insert(
+                        aruco::render_marker(c.dictionary, id, cell_px, QUIET_CELLS)?,
+                    ),
+                };
             let floor = floor_corners(&pose, side * padded);
             let mut quad = [crate::pose::Point::default(); 4];
             let mut visible = true;
@@ -468,8 +468,10 @@ mod tests {
 
     #[test]
     fn bad_config_is_rejected() {
-        let mut c = SimCameraConfig::default();
-        c.fps = 0.0;
+        let c = SimCameraConfig {
+            fps: 0.0,
+            ..SimCameraConfig::default()
+        };
         assert!(matches!(
             SimCamera::new(c, Arc::new(StaticTruth::default())),
             Err(VisionError::InvalidConfig(_))

@@ -125,7 +125,7 @@ impl Frame {
 
     /// Gaussian blur with standard deviation `sigma` pixels (no-op for `sigma <= 0`).
     pub fn blur(&mut self, sigma: f64) -> Result<()> {
-        if !(sigma > 0.0) {
+        if sigma.is_nan() || sigma <= 0.0 {
             return Ok(());
         }
         let mut out = Mat::default();
@@ -549,8 +549,11 @@ pub fn draw_overlay(frame: &Frame, shapes: &[Shape]) -> Result<Frame> {
     if !fills.is_empty() {
         let mut layer = out.try_clone()?;
         for s in fills {
-            if let Shape::Filled { corners, colour } = s {
-                if corners.len() >= 3 && finite(corners) {
+            if let Shape::Filled { corners, colour } = s
+                && corners.len() >= 3
+                && finite(corners)
+            {
+                {
                     let pts: Vector<core::Point> = corners.iter().map(|p| cv_point(*p)).collect();
                     imgproc::fill_convex_poly(&mut layer, &pts, bgr(*colour), imgproc::LINE_AA, 0)?;
                 }

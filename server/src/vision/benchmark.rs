@@ -30,6 +30,9 @@ pub struct VisionBenchReport {
     pub heading_error_deg_max: f64,
 }
 
+/// A rendered frame and the true `(marker id, pose)` of every robot in it.
+pub type RenderedFrame = (Frame, Vec<(u32, Pose)>);
+
 /// The true marker poses of robot `i` (of 4) at frame `k`: each drives its own loop
 /// (ellipse) through the field of view at ≈ 0.3 m/s, turning as it goes, at 30 fps.
 pub fn moving_robot_poses(k: usize) -> Vec<(u32, Pose)> {
@@ -55,7 +58,7 @@ pub fn moving_robot_poses(k: usize) -> Vec<(u32, Pose)> {
 pub fn render_moving_frames(
     frames: usize,
     model: CameraModel,
-) -> Result<Vec<(Frame, Vec<(u32, Pose)>)>, VisionError> {
+) -> Result<Vec<RenderedFrame>, VisionError> {
     let config = SimCameraConfig {
         paced: false,
         model,

@@ -218,3 +218,106 @@ fn overlay_jpeg(
     let drawn = aruco::draw_overlay(frame, &overlay::shapes(tracker.model(), &scene))?;
     drawn.encode_jpeg(quality)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::camera::{SimCamera, SimCameraConfig, TruthSource};
+    use crate::vision::{CameraModel, TrackerConfig};
+    use std::sync::Mutex;
+
+    /// Truth that the test can move while the camera runs.
+    struct MovableTruth(Mutex<Vec<(u32, Pose)>>);
+
+    impl TruthSource for MovableTruth {
+        fn marker_poses(&self) -> Vec<(u32, Pose)> {
+            self.0.lock().map(|v| v.clone()).unwrap_or_default()
+        }
+    }
+
+    fn wait_for(
+        rx: &mut watch::Receiver<PoseFrame>,
+        what: impl Fn(&PoseFrame) -> bool,
+    ) -> PoseFrame {
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            let f = rx.borrow_and_update().clone();
+            if what(&f) {
+                return f;
+            }
+            assert!(Instant::now() < deadline, "timed out; last frame {f:?}");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    #[test]
+    fn capture_thread_publishes_paced_poses_and_forgets_vanished_robots() {
+        let truth = Arc::new(MovableTruth(Mutex::new(vec![
+            (0, Pose::new(1.0, 1.0, 0.5)),
+            (1, Pose::new(2.5, 1.2, -2.0)),
+        ])));
+        let config = SimCameraConfig {
+            fps: 50.0,
+            ..SimCameraConfig::default()
+        };
+        let model = config.model;
+        let camera = SimCamera::new(config, truth.clone()).unwrap();
+        let tracker = Tracker::new(TrackerConfig::default(), model).unwrap();
+        let options = CaptureOptions {
+            jpeg_every: 2,
+            jpeg_quality: 70,
+        };
+        let started = Instant::now();
+        let handle = spawn_capture(Box::new(camera), tracker, options).unwrap();
+        let mut poses = handle.poses.clone();
+        let f = wait_for(&mut poses, |f| f.seq >= 10);
+        // Paced at 50 fps: 10 frames take at least ~180 ms.
+        assert!(
+            started.elapsed() >= Duration::from_millis(170),
+            "{:?}",
+            started.elapsed()
+        );
+        assert_eq!(f.robots.len(), 2);
+        let r1 = f.robot(1).unwrap();
+        assert!(r1.pose.point().distance(crate::pose::Point::new(1.0, 1.0)) < 0.01);
+        assert!(f.pose_age(1, Instant::now()).unwrap() < Duration::from_millis(500));
+        assert!(f.detect_ms > 0.0);
+        // Robot 2's marker vanishes: later frames omit it, its age grows.
+        truth.0.lock().unwrap().truncate(1);
+        let later = wait_for(&mut poses, |g| g.seq > f.seq + 2 && g.robot(2).is_none());
+        assert!(later.robot(1).is_some());
+        let vanished_at = later.last_seen[&2];
+        assert!(later.captured_at > vanished_at);
+        // JPEG of the overlay frame.
+        let jpeg = handle.jpeg.borrow().clone().expect("a JPEG was published");
+        assert_eq!(&jpeg[..2], &[0xFF, 0xD8]);
+        let decoded = crate::vision::Frame::decode_gray(&jpeg).unwrap();
+        assert_eq!((decoded.width(), decoded.height()), (1280, 720));
+        let status = handle.status.clone();
+        handle.stop();
+        assert_eq!(*status.borrow(), CaptureStatus::Stopped);
+    }
+
+    #[test]
+    fn ended_source_stops_capture() {
+        struct Empty;
+        impl FrameSource for Empty {
+            fn next_frame(&mut self) -> Result<Option<super::super::CapturedFrame>, VisionError> {
+                Ok(None)
+            }
+            fn name(&self) -> String {
+                "empty".into()
+            }
+        }
+        let tracker = Tracker::new(TrackerConfig::default(), CameraModel::default()).unwrap();
+        let handle = spawn_capture(Box::new(Empty), tracker, CaptureOptions::default()).unwrap();
+        let mut status = handle.status.clone();
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while *status.borrow_and_update() == CaptureStatus::Running {
+            assert!(Instant::now() < deadline);
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert_eq!(*status.borrow(), CaptureStatus::Stopped);
+        assert_eq!(handle.poses.borrow().seq, 0);
+    }
+}

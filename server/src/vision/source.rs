@@ -102,3 +102,55 @@ impl FrameSource for VideoFileSource {
         self.path.display().to_string()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pose::Pose;
+    use crate::sim::camera::{SimCamera, SimCameraConfig, StaticTruth};
+    use crate::vision::aruco::VideoWriter;
+    use crate::vision::{CameraModel, Tracker, TrackerConfig};
+    use std::sync::Arc;
+
+    #[test]
+    fn recorded_video_replays_through_the_tracker() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("clip.avi");
+        let config = SimCameraConfig {
+            paced: false,
+            ..SimCameraConfig::default()
+        };
+        let mut cam = SimCamera::new(config, Arc::new(StaticTruth::default())).unwrap();
+        let mut writer = VideoWriter::create(&path, 1280, 720, 30.0).unwrap();
+        for k in 0..5 {
+            let poses = [(0, Pose::new(1.0 + 0.02 * k as f64, 1.0, 0.3))];
+            writer.write(&cam.render(&poses).unwrap()).unwrap();
+        }
+        drop(writer);
+        let mut source = VideoFileSource::open(&path, false).unwrap();
+        let mut tracker = Tracker::new(TrackerConfig::default(), CameraModel::default()).unwrap();
+        let mut n = 0;
+        while let Some(f) = source.next_frame().unwrap() {
+            let seen = tracker.process(&f.frame).unwrap();
+            let r = seen
+                .robots
+                .first()
+                .expect("marker seen in the replayed frame");
+            assert!((r.pose.x - (1.0 + 0.02 * n as f64)).abs() < 0.01, "{r:?}");
+            n += 1;
+        }
+        assert_eq!(n, 5);
+    }
+
+    #[test]
+    fn missing_sources_are_typed_errors() {
+        assert!(matches!(
+            VideoFileSource::open(Path::new("/nonexistent/clip.avi"), true),
+            Err(VisionError::SourceUnavailable(_))
+        ));
+        assert!(matches!(
+            CameraSource::open(99, 1280, 720, 30.0),
+            Err(VisionError::SourceUnavailable(_))
+        ));
+    }
+}

@@ -140,7 +140,7 @@ impl Tracker {
     pub fn process(&mut self, frame: &Frame) -> Result<TrackResult, VisionError> {
         let every = self.config.full_search_every.max(1) as u64;
         let missing = self.tracks.len() < self.robot_of_marker.len();
-        let periodic = self.frames % every == 0
+        let periodic = self.frames.is_multiple_of(every)
             || (missing && self.frames_since_full + 1 >= self.config.reacquire_every.max(1) as u64);
         self.frames += 1;
         let mut found: BTreeMap<u32, MarkerCorners> = BTreeMap::new();
