@@ -56,6 +56,11 @@ fn vision(args: VisionArgs) -> anyhow::Result<ExitCode> {
             report.tracked_ms_median
         );
         println!(
+            "tracked mean {:.3} ms, {:.1} % of frames searched in full",
+            report.tracked_ms_mean,
+            100.0 * report.full_search_fraction
+        );
+        println!(
             "tracked accuracy: position error max {:.4} m, heading error max {:.3} deg",
             report.position_error_m_max, report.heading_error_deg_max
         );

@@ -24,6 +24,12 @@ pub struct VisionBenchReport {
     pub full_frame_ms_median: f64,
     /// Median tracker time per frame (windows + periodic full search), ms.
     pub tracked_ms_median: f64,
+    /// Mean tracker time per frame, ms (includes the periodic full searches; not in the JSON).
+    #[serde(skip)]
+    pub tracked_ms_mean: f64,
+    /// Fraction of frames searched in full by the tracker (not in the JSON).
+    #[serde(skip)]
+    pub full_search_fraction: f64,
     /// Worst tracked position error over all robots and frames, metres.
     pub position_error_m_max: f64,
     /// Worst tracked heading error, degrees.
@@ -98,6 +104,7 @@ pub fn run_vision_bench(frames: usize) -> Result<VisionBenchReport, VisionError>
     let mut full_ms = Vec::with_capacity(rendered.len());
     let mut tracked_ms = Vec::with_capacity(rendered.len());
     let (mut pos_max, mut heading_max) = (0.0f64, 0.0f64);
+    let mut full_searches = 0usize;
     for (frame, truth) in &rendered {
         let t0 = Instant::now();
         let found = reference.detect(frame, None)?;
@@ -106,6 +113,7 @@ pub fn run_vision_bench(frames: usize) -> Result<VisionBenchReport, VisionError>
         let t1 = Instant::now();
         let seen = tracker.process(frame)?;
         tracked_ms.push(t1.elapsed().as_secs_f64() * 1e3);
+        full_searches += usize::from(seen.full_search);
         for (marker_id, pose) in truth {
             match seen.robots.iter().find(|r| r.marker_id == *marker_id) {
                 Some(r) => {
@@ -127,8 +135,56 @@ pub fn run_vision_bench(frames: usize) -> Result<VisionBenchReport, VisionError>
         frame: format!("{w}x{h}"),
         robots: 4,
         full_frame_ms_median: median(full_ms),
+        tracked_ms_mean: tracked_ms.iter().sum::<f64>() / tracked_ms.len().max(1) as f64,
+        full_search_fraction: full_searches as f64 / rendered.len() as f64,
         tracked_ms_median: median(tracked_ms),
         position_error_m_max: pos_max,
         heading_error_deg_max: heading_max,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn report_has_the_issue_json_keys_and_accuracy() {
+        let report = run_vision_bench(20).unwrap();
+        let json = serde_json::to_value(&report).unwrap();
+        let keys: Vec<&str> = json
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(|k| k.as_str())
+            .collect();
+        let mut expected = vec![
+            "frame",
+            "robots",
+            "full_frame_ms_median",
+            "tracked_ms_median",
+            "position_error_m_max",
+            "heading_error_deg_max",
+        ];
+        let mut sorted = keys.clone();
+        sorted.sort_unstable();
+        expected.sort_unstable();
+        assert_eq!(sorted, expected);
+        assert_eq!(report.frame, "1280x720");
+        assert!(report.position_error_m_max <= 0.01, "{report:?}");
+        assert!(report.heading_error_deg_max <= 2.0, "{report:?}");
+        assert!(report.tracked_ms_median > 0.0 && report.full_frame_ms_median > 0.0);
+    }
+
+    #[test]
+    fn moving_robots_stay_in_view_and_apart() {
+        for k in 0..600 {
+            let poses = moving_robot_poses(k);
+            for (i, (_, p)) in poses.iter().enumerate() {
+                assert!(p.x > 0.1 && p.x < 3.9 && p.y > 0.1 && p.y < 2.1, "{p:?}");
+                for (_, q) in &poses[i + 1..] {
+                    assert!(p.point().distance(q.point()) > 0.15, "{p:?} {q:?}");
+                }
+            }
+        }
+    }
 }
