@@ -41,7 +41,7 @@ fn vision(c: &mut Criterion) {
 
 criterion_group! {
     name = benches;
-    config = Criterion::default().sample_size(30);
+    config = Criterion::default().sample_size(30).without_plots();
     targets = vision
 }
 criterion_main!(benches);

@@ -10,7 +10,7 @@ use convoy::pose::{Point, Pose};
 use convoy::sim::camera::{SimCamera, SimCameraConfig, StaticTruth};
 use convoy::vision::overlay::{self, OverlayScene};
 use convoy::vision::{CameraModel, Tracker, TrackerConfig, aruco};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 
@@ -55,7 +55,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 }
 
 fn snapshot(args: SnapshotArgs) -> anyhow::Result<ExitCode> {
-    let grid = load_movingai(&args.map)?;
+    let grid = convoy::map::load(&args.map)?;
     let robots = if args.robots.is_empty() {
         default_robots(&grid)
     } else {
@@ -111,6 +111,13 @@ fn snapshot(args: SnapshotArgs) -> anyhow::Result<ExitCode> {
         seen.robots.len(),
         robots.len()
     );
+    if seen.robots.len() < robots.len() {
+        let (w, h) = grid.size_m();
+        println!(
+            "  note: robots outside the camera's view are not seen (map {w:.2} m x {h:.2} m; \
+             the default camera sees about 4.02 m x 2.22 m from the origin)"
+        );
+    }
     for r in &seen.robots {
         println!(
             "  robot {} (marker {}): x {:.3} m, y {:.3} m, theta {:.1} deg",
@@ -171,54 +178,4 @@ fn parse_points(s: &str) -> anyhow::Result<Vec<Point>> {
             Ok(Point::new(x, y))
         })
         .collect()
-}
-
-/// Reads a MovingAI `.map` (`type`, `height`, `width`, `map`, then rows; `.`/`G`/`S` free,
-/// anything else blocked).
-/// (A stand-in until the planner's `convoy::map::load` is merged.)
-fn load_movingai(path: &Path) -> anyhow::Result<Grid> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut lines = text.lines();
-    let (mut width, mut height) = (None, None);
-    for line in lines.by_ref() {
-        let line = line.trim();
-        if line == "map" {
-            break;
-        }
-        if let Some(v) = line.strip_prefix("width ") {
-            width = Some(v.trim().parse::<u32>().context("width")?);
-        } else if let Some(v) = line.strip_prefix("height ") {
-            height = Some(v.trim().parse::<u32>().context("height")?);
-        }
-    }
-    let (Some(w), Some(h)) = (width, height) else {
-        bail!("{}: missing width/height header", path.display());
-    };
-    let stem = path
-        .file_stem()
-        .map_or("map".into(), |s| s.to_string_lossy().into_owned());
-    let mut grid = Grid::new(stem, w, h)?;
-    let rows: Vec<&str> = lines.filter(|l| !l.trim().is_empty()).collect();
-    anyhow::ensure!(
-        rows.len() == h as usize,
-        "{}: {} rows, header says {h}",
-        path.display(),
-        rows.len()
-    );
-    for (y, row) in rows.iter().enumerate() {
-        let row = row.trim_end();
-        anyhow::ensure!(
-            row.chars().count() == w as usize,
-            "{}: row {y} is not {w} wide",
-            path.display()
-        );
-        for (x, ch) in row.chars().enumerate() {
-            grid.set_blocked(
-                Cell::new(x as u32, y as u32),
-                !matches!(ch, '.' | 'G' | 'S'),
-            )?;
-        }
-    }
-    Ok(grid)
 }
