@@ -7,6 +7,7 @@ use super::aruco::{self, Frame};
 use super::overlay::{self, OverlayScene};
 use super::source::FrameSource;
 use super::tracker::Tracker;
+use crate::map::Grid;
 use crate::pose::Pose;
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -91,6 +92,8 @@ pub struct CaptureOptions {
     pub jpeg_every: u32,
     /// JPEG quality, 1–100.
     pub jpeg_quality: u8,
+    /// Map drawn under the markers in the JPEG (grid and blocked cells), if any.
+    pub grid: Option<Grid>,
 }
 
 impl Default for CaptureOptions {
@@ -98,6 +101,7 @@ impl Default for CaptureOptions {
         Self {
             jpeg_every: 0,
             jpeg_quality: 75,
+            grid: None,
         }
     }
 }
@@ -184,12 +188,7 @@ fn capture_loop(
         if options.jpeg_every > 0
             && seq % options.jpeg_every as u64 == 1 % options.jpeg_every as u64
         {
-            let bytes = overlay_jpeg(
-                &captured.frame,
-                &tracker,
-                &result.robots,
-                options.jpeg_quality,
-            )?;
+            let bytes = overlay_jpeg(&captured.frame, &tracker, &result.robots, &options)?;
             jpeg_tx.send_replace(Some(Arc::new(bytes)));
         }
         pose_tx.send_replace(PoseFrame {
@@ -208,15 +207,16 @@ fn overlay_jpeg(
     frame: &Frame,
     tracker: &Tracker,
     robots: &[RobotObservation],
-    quality: u8,
+    options: &CaptureOptions,
 ) -> Result<Vec<u8>, VisionError> {
     let scene = OverlayScene {
+        grid: options.grid.as_ref(),
         robots: robots.to_vec(),
         axis_length_m: 0.1,
         ..OverlayScene::default()
     };
     let drawn = aruco::draw_overlay(frame, &overlay::shapes(tracker.model(), &scene))?;
-    drawn.encode_jpeg(quality)
+    drawn.encode_jpeg(options.jpeg_quality)
 }
 
 #[cfg(test)]
@@ -266,6 +266,7 @@ mod tests {
         let options = CaptureOptions {
             jpeg_every: 2,
             jpeg_quality: 70,
+            grid: Some(crate::map::Grid::new("t", 11, 6).unwrap()),
         };
         let started = Instant::now();
         let handle = spawn_capture(Box::new(camera), tracker, options).unwrap();
