@@ -27,6 +27,18 @@ fn vision(c: &mut Criterion) {
             black_box(found)
         })
     });
+    let tuned =
+        MarkerDetector::new(Default::default(), DetectorTuning::Tracking).expect("detector");
+    let mut k = 0;
+    group.bench_function("full_frame_tuned", |b| {
+        b.iter(|| {
+            let (frame, _) = &frames[k % frames.len()];
+            k += 1;
+            let found = tuned.detect(frame, None).expect("detect");
+            assert_eq!(found.len(), 4);
+            black_box(found)
+        })
+    });
     let mut tracker = Tracker::new(TrackerConfig::default(), model).expect("tracker");
     let mut k = 0;
     group.bench_function("tracked", |b| {

@@ -56,6 +56,10 @@ fn vision(args: VisionArgs) -> anyhow::Result<ExitCode> {
             report.tracked_ms_median
         );
         println!(
+            "full-frame detect (tuned parameters): median {:.3} ms",
+            report.full_frame_tuned_ms_median
+        );
+        println!(
             "tracked mean {:.3} ms, {:.1} % of frames searched in full",
             report.tracked_ms_mean,
             100.0 * report.full_search_fraction

@@ -24,6 +24,9 @@ pub struct VisionBenchReport {
     pub full_frame_ms_median: f64,
     /// Median tracker time per frame (windows + periodic full search), ms.
     pub tracked_ms_median: f64,
+    /// Median full-frame time with the tracker's tuned parameters, ms (not in the JSON).
+    #[serde(skip)]
+    pub full_frame_tuned_ms_median: f64,
     /// Mean tracker time per frame, ms (includes the periodic full searches; not in the JSON).
     #[serde(skip)]
     pub tracked_ms_mean: f64,
@@ -100,7 +103,9 @@ pub fn run_vision_bench(frames: usize) -> Result<VisionBenchReport, VisionError>
     let model = CameraModel::default();
     let rendered = render_moving_frames(frames.max(1), model)?;
     let reference = MarkerDetector::new(Default::default(), DetectorTuning::OpenCvDefaults)?;
+    let tuned = MarkerDetector::new(Default::default(), DetectorTuning::Tracking)?;
     let mut tracker = Tracker::new(TrackerConfig::default(), model)?;
+    let mut tuned_ms = Vec::with_capacity(rendered.len());
     let mut full_ms = Vec::with_capacity(rendered.len());
     let mut tracked_ms = Vec::with_capacity(rendered.len());
     let (mut pos_max, mut heading_max) = (0.0f64, 0.0f64);
@@ -110,6 +115,9 @@ pub fn run_vision_bench(frames: usize) -> Result<VisionBenchReport, VisionError>
         let found = reference.detect(frame, None)?;
         full_ms.push(t0.elapsed().as_secs_f64() * 1e3);
         std::hint::black_box(found);
+        let t2 = Instant::now();
+        std::hint::black_box(tuned.detect(frame, None)?);
+        tuned_ms.push(t2.elapsed().as_secs_f64() * 1e3);
         let t1 = Instant::now();
         let seen = tracker.process(frame)?;
         tracked_ms.push(t1.elapsed().as_secs_f64() * 1e3);
@@ -135,6 +143,7 @@ pub fn run_vision_bench(frames: usize) -> Result<VisionBenchReport, VisionError>
         frame: format!("{w}x{h}"),
         robots: 4,
         full_frame_ms_median: median(full_ms),
+        full_frame_tuned_ms_median: median(tuned_ms),
         tracked_ms_mean: tracked_ms.iter().sum::<f64>() / tracked_ms.len().max(1) as f64,
         full_search_fraction: full_searches as f64 / rendered.len() as f64,
         tracked_ms_median: median(tracked_ms),
