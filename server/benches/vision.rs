@@ -2,10 +2,12 @@
 //! full-frame detection with OpenCV's defaults vs the tracker (windows + periodic full
 //! search). The same frames as `convoy bench vision`; accuracy is asserted once up front.
 
-use convoy::vision::benchmark::{render_moving_frames, run_vision_bench};
+use convoy::sim::camera::{SimCamera, SimCameraConfig, StaticTruth};
+use convoy::vision::benchmark::{moving_robot_poses, render_moving_frames, run_vision_bench};
 use convoy::vision::{CameraModel, DetectorTuning, MarkerDetector, Tracker, TrackerConfig};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
+use std::sync::Arc;
 
 fn vision(c: &mut Criterion) {
     let report = run_vision_bench(60).expect("benchmark frames render and track");
@@ -46,6 +48,18 @@ fn vision(c: &mut Criterion) {
             let (frame, _) = &frames[k % frames.len()];
             k += 1;
             black_box(tracker.process(frame).expect("track"))
+        })
+    });
+    let config = SimCameraConfig {
+        paced: false,
+        ..SimCameraConfig::default()
+    };
+    let mut camera = SimCamera::new(config, Arc::new(StaticTruth::default())).expect("camera");
+    let mut k = 0;
+    group.bench_function("sim_camera_render", |b| {
+        b.iter(|| {
+            k += 1;
+            black_box(camera.render(&moving_robot_poses(k)).expect("render"))
         })
     });
     group.finish();

@@ -115,7 +115,7 @@ impl Frame {
         Ok(())
     }
 
-    /// Adds zero-mean noise: `noise(i)` gives the offset (gray levels) for byte `i`.
+    /// Adds noise: `noise()` is called once per byte and gives its offset in gray levels.
     pub fn add_noise(&mut self, mut noise: impl FnMut() -> f64) -> Result<()> {
         for b in self.mat.data_bytes_mut()? {
             *b = (*b as f64 + noise()).round().clamp(0.0, 255.0) as u8;
