@@ -116,3 +116,40 @@ fn bench_vision_prints_the_issue_json() {
     assert!(v["position_error_m_max"].as_f64().unwrap() <= 0.01);
     assert!(v["heading_error_deg_max"].as_f64().unwrap() <= 2.0);
 }
+
+#[test]
+fn recorded_video_replays_through_camera_track() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("clip.avi");
+    let rec = convoy(&[
+        "camera",
+        "record",
+        "--out",
+        clip.to_str().unwrap(),
+        "--frames",
+        "12",
+    ]);
+    assert_eq!(rec.status.code(), Some(0), "{:?}", rec.stderr);
+    let out = convoy(&["camera", "track", "--video", clip.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(0), "{:?}", out.stderr);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 12);
+    for (k, line) in lines.iter().enumerate() {
+        let truth = convoy::vision::benchmark::moving_robot_poses(k);
+        let robots = line["robots"].as_array().unwrap();
+        assert_eq!(robots.len(), 4, "{line}");
+        for r in robots {
+            let id = r["marker_id"].as_u64().unwrap() as u32;
+            let (_, t) = truth.iter().find(|(m, _)| *m == id).unwrap();
+            let dx = r["x"].as_f64().unwrap() - t.x;
+            let dy = r["y"].as_f64().unwrap() - t.y;
+            assert!(dx.hypot(dy) < 0.01, "frame {k}: {r} vs {t:?}");
+        }
+    }
+    let neither = convoy(&["camera", "track"]);
+    assert_eq!(neither.status.code(), Some(2));
+}

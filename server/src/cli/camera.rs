@@ -25,6 +25,33 @@ pub struct Args {
 enum CameraCommand {
     /// Render a simulated frame with robots and the overlay to an image file.
     Snapshot(SnapshotArgs),
+    /// Record a video (MJPG .avi) of four simulated robots driving loops, for replay.
+    Record(RecordArgs),
+    /// Track the markers of a video file (or camera) and print one JSON line per frame.
+    Track(TrackArgs),
+}
+
+#[derive(clap::Args)]
+struct RecordArgs {
+    /// Output video file (.avi).
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of frames (30 fps).
+    #[arg(long, default_value_t = 90)]
+    frames: usize,
+}
+
+#[derive(clap::Args)]
+struct TrackArgs {
+    /// Video file to replay.
+    #[arg(long, conflicts_with = "device")]
+    video: Option<PathBuf>,
+    /// V4L2 camera index (/dev/videoN), opened at 1280×720.
+    #[arg(long)]
+    device: Option<u32>,
+    /// Stop after this many frames.
+    #[arg(long)]
+    frames: Option<usize>,
 }
 
 #[derive(clap::Args)]
@@ -51,6 +78,8 @@ struct SnapshotArgs {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     match args.command {
         CameraCommand::Snapshot(a) => snapshot(a),
+        CameraCommand::Record(a) => record(a),
+        CameraCommand::Track(a) => track(a),
     }
 }
 
@@ -178,4 +207,62 @@ fn parse_points(s: &str) -> anyhow::Result<Vec<Point>> {
             Ok(Point::new(x, y))
         })
         .collect()
+}
+
+fn record(args: RecordArgs) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(args.frames > 0, "--frames must be at least 1");
+    let frames =
+        convoy::vision::benchmark::render_moving_frames(args.frames, CameraModel::default())?;
+    let mut writer = aruco::VideoWriter::create(&args.out, 1280, 720, 30.0)?;
+    for (frame, _) in &frames {
+        writer.write(frame)?;
+    }
+    println!(
+        "wrote {} ({} frames, 1280x720, 30 fps)",
+        args.out.display(),
+        frames.len()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn track(args: TrackArgs) -> anyhow::Result<ExitCode> {
+    use convoy::vision::FrameSource;
+    let mut source: Box<dyn FrameSource> = match (&args.video, args.device) {
+        (Some(path), _) => Box::new(convoy::vision::VideoFileSource::open(path, false)?),
+        (None, Some(index)) => {
+            Box::new(convoy::vision::CameraSource::open(index, 1280, 720, 30.0)?)
+        }
+        (None, None) => bail!("give --video FILE or --device N"),
+    };
+    let mut tracker = Tracker::new(TrackerConfig::default(), CameraModel::default())?;
+    let mut seq = 0usize;
+    while let Some(captured) = source.next_frame()? {
+        if args.frames.is_some_and(|n| seq >= n) {
+            break;
+        }
+        let started = std::time::Instant::now();
+        let seen = tracker.process(&captured.frame)?;
+        let robots: Vec<serde_json::Value> = seen
+            .robots
+            .iter()
+            .map(|r| {
+                serde_json::json!({
+                    "robot_id": r.robot_id,
+                    "marker_id": r.marker_id,
+                    "x": r.pose.x,
+                    "y": r.pose.y,
+                    "theta": r.pose.theta,
+                })
+            })
+            .collect();
+        let line = serde_json::json!({
+            "seq": seq,
+            "detect_ms": started.elapsed().as_secs_f64() * 1e3,
+            "full_search": seen.full_search,
+            "robots": robots,
+        });
+        println!("{line}");
+        seq += 1;
+    }
+    Ok(ExitCode::SUCCESS)
 }
