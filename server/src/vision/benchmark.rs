@@ -1,0 +1,199 @@
+//! The vision benchmark behind `convoy bench vision` and `benches/vision.rs`: four robots
+//! driving through the simulated camera's 1280×720 view; every frame is detected once in
+//! full with OpenCV's default parameters (the reference) and once by the [`Tracker`]
+//! (search windows, tuned parameters), and the tracker's poses are checked against truth.
+
+use super::VisionError;
+use super::aruco::{DetectorTuning, Frame, MarkerDetector};
+use super::camera_model::CameraModel;
+use super::tracker::{Tracker, TrackerConfig};
+use crate::pose::{Pose, wrap_angle};
+use crate::sim::camera::{SimCamera, SimCameraConfig, StaticTruth};
+use serde::Serialize;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// The numbers `convoy bench vision --json` prints (field order is the output order).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct VisionBenchReport {
+    /// Frame size, e.g. `"1280x720"`.
+    pub frame: String,
+    /// Robots in every frame.
+    pub robots: usize,
+    /// Median full-frame `detect_markers` time with OpenCV's default parameters, ms.
+    pub full_frame_ms_median: f64,
+    /// Median tracker time per frame (windows + periodic full search), ms.
+    pub tracked_ms_median: f64,
+    /// Median full-frame time with the tracker's tuned parameters, ms (not in the JSON).
+    #[serde(skip)]
+    pub full_frame_tuned_ms_median: f64,
+    /// Mean tracker time per frame, ms (includes the periodic full searches; not in the JSON).
+    #[serde(skip)]
+    pub tracked_ms_mean: f64,
+    /// Fraction of frames searched in full by the tracker (not in the JSON).
+    #[serde(skip)]
+    pub full_search_fraction: f64,
+    /// Worst tracked position error over all robots and frames, metres.
+    pub position_error_m_max: f64,
+    /// Worst tracked heading error, degrees.
+    pub heading_error_deg_max: f64,
+}
+
+/// A rendered frame and the true `(marker id, pose)` of every robot in it.
+pub type RenderedFrame = (Frame, Vec<(u32, Pose)>);
+
+/// The true marker poses of robot `i` (of 4) at frame `k`: each drives its own loop
+/// (ellipse) through the field of view at ≈ 0.3 m/s, turning as it goes, at 30 fps.
+pub fn moving_robot_poses(k: usize) -> Vec<(u32, Pose)> {
+    let t = k as f64 / 30.0;
+    (0..4u32)
+        .map(|i| {
+            let fi = i as f64;
+            let (cx, cy) = (0.8 + 0.8 * fi, 0.6 + 0.35 * (fi % 2.0) + 0.2);
+            let (rx, ry) = (0.3, 0.35);
+            let w = 0.3 / 0.33 * if i % 2 == 0 { 1.0 } else { -1.0 };
+            let phase = w * t + fi;
+            let x = cx + rx * phase.cos();
+            let y = cy + ry * phase.sin();
+            // Heading along the velocity of the ellipse.
+            let theta = (w * ry * phase.cos()).atan2(-w * rx * phase.sin());
+            (i, Pose::new(x, y, theta))
+        })
+        .collect()
+}
+
+/// Pre-renders `frames` frames of [`moving_robot_poses`] through `model` (noise σ = 2,
+/// blur σ = 0.5 px, as a real camera), with their true poses.
+pub fn render_moving_frames(
+    frames: usize,
+    model: CameraModel,
+) -> Result<Vec<RenderedFrame>, VisionError> {
+    let config = SimCameraConfig {
+        paced: false,
+        model,
+        noise_sigma: 2.0,
+        blur_sigma: 0.5,
+        ..SimCameraConfig::default()
+    };
+    let mut camera = SimCamera::new(config, Arc::new(StaticTruth::default()))?;
+    (0..frames)
+        .map(|k| {
+            let truth = moving_robot_poses(k);
+            Ok((camera.render(&truth)?, truth))
+        })
+        .collect()
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        (v[n / 2 - 1] + v[n / 2]) / 2.0
+    }
+}
+
+/// Runs the benchmark over `frames` rendered frames (rendering is not timed). A robot the
+/// tracker misses counts as an error of infinity (the report then shows it).
+pub fn run_vision_bench(frames: usize) -> Result<VisionBenchReport, VisionError> {
+    let model = CameraModel::default();
+    let rendered = render_moving_frames(frames.max(1), model)?;
+    let reference = MarkerDetector::new(Default::default(), DetectorTuning::OpenCvDefaults)?;
+    let tuned = MarkerDetector::new(Default::default(), DetectorTuning::Tracking)?;
+    let mut tracker = Tracker::new(TrackerConfig::default(), model)?;
+    let mut tuned_ms = Vec::with_capacity(rendered.len());
+    let mut full_ms = Vec::with_capacity(rendered.len());
+    let mut tracked_ms = Vec::with_capacity(rendered.len());
+    let (mut pos_max, mut heading_max) = (0.0f64, 0.0f64);
+    let mut full_searches = 0usize;
+    for (frame, truth) in &rendered {
+        let t0 = Instant::now();
+        let found = reference.detect(frame, None)?;
+        full_ms.push(t0.elapsed().as_secs_f64() * 1e3);
+        std::hint::black_box(found);
+        let t2 = Instant::now();
+        std::hint::black_box(tuned.detect(frame, None)?);
+        tuned_ms.push(t2.elapsed().as_secs_f64() * 1e3);
+        let t1 = Instant::now();
+        let seen = tracker.process(frame)?;
+        tracked_ms.push(t1.elapsed().as_secs_f64() * 1e3);
+        full_searches += usize::from(seen.full_search);
+        for (marker_id, pose) in truth {
+            match seen.robots.iter().find(|r| r.marker_id == *marker_id) {
+                Some(r) => {
+                    pos_max = pos_max.max(r.pose.point().distance(pose.point()));
+                    heading_max =
+                        heading_max.max(wrap_angle(r.pose.theta - pose.theta).abs().to_degrees());
+                }
+                None => {
+                    pos_max = f64::INFINITY;
+                    heading_max = f64::INFINITY;
+                }
+            }
+        }
+    }
+    let (w, h) = rendered
+        .first()
+        .map_or((0, 0), |(f, _)| (f.width(), f.height()));
+    Ok(VisionBenchReport {
+        frame: format!("{w}x{h}"),
+        robots: 4,
+        full_frame_ms_median: median(full_ms),
+        full_frame_tuned_ms_median: median(tuned_ms),
+        tracked_ms_mean: tracked_ms.iter().sum::<f64>() / tracked_ms.len().max(1) as f64,
+        full_search_fraction: full_searches as f64 / rendered.len() as f64,
+        tracked_ms_median: median(tracked_ms),
+        position_error_m_max: pos_max,
+        heading_error_deg_max: heading_max,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn report_has_the_issue_json_keys_and_accuracy() {
+        let report = run_vision_bench(20).unwrap();
+        let json = serde_json::to_value(&report).unwrap();
+        let keys: Vec<&str> = json
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(|k| k.as_str())
+            .collect();
+        let mut expected = vec![
+            "frame",
+            "robots",
+            "full_frame_ms_median",
+            "tracked_ms_median",
+            "position_error_m_max",
+            "heading_error_deg_max",
+        ];
+        let mut sorted = keys.clone();
+        sorted.sort_unstable();
+        expected.sort_unstable();
+        assert_eq!(sorted, expected);
+        assert_eq!(report.frame, "1280x720");
+        assert!(report.position_error_m_max <= 0.01, "{report:?}");
+        assert!(report.heading_error_deg_max <= 2.0, "{report:?}");
+        assert!(report.tracked_ms_median > 0.0 && report.full_frame_ms_median > 0.0);
+    }
+
+    #[test]
+    fn moving_robots_stay_in_view_and_apart() {
+        for k in 0..600 {
+            let poses = moving_robot_poses(k);
+            for (i, (_, p)) in poses.iter().enumerate() {
+                assert!(p.x > 0.1 && p.x < 3.9 && p.y > 0.1 && p.y < 2.1, "{p:?}");
+                for (_, q) in &poses[i + 1..] {
+                    assert!(p.point().distance(q.point()) > 0.15, "{p:?} {q:?}");
+                }
+            }
+        }
+    }
+}
