@@ -1,0 +1,667 @@
+//! The coupled consensus formation law (4.1)–(4.4) over a directed communication graph.
+//!
+//! # Interpretation (the thesis's equations are loose, digest §6)
+//!
+//! Every member `i` has a longitudinal offset `δ_i` relative to the route (the virtual
+//! leader): `δ > 0` ahead, `δ < 0` behind. The pairwise offset of (4.4) is
+//! `Δ_ij = δ_i − δ_j` (chapter 2's `ξ_i − ξ_j → Δ_ij = δ_i − δ_j`). Links are directed
+//! `(from, to)`: `to` receives `from`'s pose. Member 0 is the leader; every member must be
+//! reachable from it (a directed spanning tree rooted at the leader); each follower's
+//! *parent* is its in-neighbour closest (in hops) to the leader.
+//!
+//! * Reference of each member: the leader regulates to the current route point (the
+//!   [`Sequencer`]); a follower regulates to its parent's position. Either way the reference
+//!   heading is the bearing to the reference point, held inside `tolerance_theta`, and
+//!   `e_i = (e_x, e_y, e_θ)` is the error (3.14) to that reference.
+//! * Coupling error of a link `j → i`: `ε_ij = d_ij`, the position of neighbour `j` in
+//!   robot `i`'s frame, so `ε_x,ij + Δ_ij = 0` exactly when `j` sits at its route offset
+//!   relative to `i`.
+//! * Control (4.2)–(4.4):
+//!   `v_i = k_x e_x,i [leader only] + C_x Σ_{j∈N_i} (ε_x,ij + Δ_ij)`,
+//!   `ω_i = sinc(e_θ,i) (k_y e_y,i [leader only] + C_y Σ_{j∈N_i, δ_j>δ_i} ε_y,ij) + k_θ,i e_θ,i`.
+//!
+//! Why this reading: for a follower whose only neighbour is its parent it is exactly the
+//! thesis's two-robot simulation (§4.1.3: the follower tracks the leader's pose with `C_x`,
+//! `C_y` in place of `k_x`, `k_y` and keeps `e_x → −Δ`); for a bidirectional link it
+//! gives the effect the thesis reports for CB (the front robot slows when the rear one
+//! falls behind, the middle robot pulls the rear one); it is defined for any graph with a
+//! spanning tree. Lateral coupling only listens to neighbours ahead (`δ_j > δ_i`): `u_y`
+//! "only aligns orientations" (the thesis has no lateral offset), and steering towards a
+//! robot behind would pull the front robot off the route.
+//!
+//! Reported errors: the leader's are its errors to the route point; a follower's `e_x` is
+//! its spacing error to its parent, `e_x + Δ_{i,parent}` (zero in formation), as in the
+//! thesis's plots. When the leader reaches the last point it parks (errors to zero, as the
+//! thesis's `cota_xy` does); followers close up until their spacing error is inside
+//! `tolerance_xy`, then the run is complete and every command is zero.
+
+use crate::control::error::{RobotError, robot_frame_error, robot_from_world};
+use crate::control::regulation::Velocity;
+use crate::control::regulation::{Gains, GainsError, check_gain, sinc};
+use crate::control::sequencer::{Sequencer, SequencerError, Tolerances, bearing_or_hold};
+use crate::control::wheels::{WheelError, WheelParams, WheelSpeeds};
+use crate::pose::{Point, Pose};
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+
+/// Formation-wide coupling gains `C_x`, `C_y` of (4.4); both positive.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Coupling {
+    /// `C_x`: longitudinal coupling gain.
+    pub c_x: f64,
+    /// `C_y`: lateral (alignment) coupling gain.
+    pub c_y: f64,
+}
+
+impl Coupling {
+    /// `Ok(())` when both gains are positive and finite.
+    pub fn validate(&self) -> Result<(), GainsError> {
+        check_gain("c_x", self.c_x)?;
+        check_gain("c_y", self.c_y)
+    }
+}
+
+/// One member of a formation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MemberSpec {
+    /// Regulation gains `k_x`, `k_y`, `k_θ` (only the leader uses `k_x`, `k_y`).
+    pub gains: Gains,
+    /// Longitudinal offset `δ` relative to the route, metres (ahead positive).
+    pub offset_m: f64,
+    /// Drive geometry and saturation.
+    pub wheel: WheelParams,
+}
+
+/// A formation: members (leader first), directed links `(from, to)`, coupling gains and the
+/// sequencing tolerances.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FormationSpec {
+    /// The members; index 0 is the leader (the only one receiving route points).
+    pub members: Vec<MemberSpec>,
+    /// Directed links `(from, to)`: member `to` receives member `from`'s pose.
+    pub links: Vec<(usize, usize)>,
+    /// Coupling gains `C_x`, `C_y`.
+    pub coupling: Coupling,
+    /// `tolerance_xy` / `tolerance_theta` (`cota_xy` / `cota_θ`).
+    pub tolerances: Tolerances,
+}
+
+impl FormationSpec {
+    /// Links of a unidirectional chain `0 → 1 → … → n−1` (CU).
+    pub fn chain_links(n: usize) -> Vec<(usize, usize)> {
+        (1..n).map(|i| (i - 1, i)).collect()
+    }
+
+    /// Links of a bidirectional chain `0 ↔ 1 ↔ … ↔ n−1` (CB).
+    pub fn bidirectional_chain_links(n: usize) -> Vec<(usize, usize)> {
+        (1..n).flat_map(|i| [(i - 1, i), (i, i - 1)]).collect()
+    }
+}
+
+/// Errors building a formation or stepping it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FormationError {
+    /// No members.
+    #[error("a formation needs at least one member")]
+    NoMembers,
+    /// A link names a member that does not exist.
+    #[error("link ({from}, {to}) names a member outside 0..{members}")]
+    LinkOutOfRange {
+        /// Sender.
+        from: usize,
+        /// Receiver.
+        to: usize,
+        /// Number of members.
+        members: usize,
+    },
+    /// A link from a member to itself.
+    #[error("link ({0}, {0}) connects a member to itself")]
+    SelfLink(usize),
+    /// The same link twice.
+    #[error("link ({from}, {to}) is listed twice")]
+    DuplicateLink {
+        /// Sender.
+        from: usize,
+        /// Receiver.
+        to: usize,
+    },
+    /// A member that no chain of links from the leader reaches.
+    #[error(
+        "member {0} is not reachable from the leader (member 0): the links need a spanning tree rooted at the leader"
+    )]
+    NotSpanning(usize),
+    /// A member's gain is not positive.
+    #[error("member {member}: {source}")]
+    Gain {
+        /// The member.
+        member: usize,
+        /// What is wrong.
+        source: GainsError,
+    },
+    /// A coupling gain is not positive.
+    #[error("coupling: {0}")]
+    Coupling(GainsError),
+    /// A member's offset is not finite.
+    #[error("member {member}: offset {value} m is not finite")]
+    Offset {
+        /// The member.
+        member: usize,
+        /// The rejected value.
+        value: f64,
+    },
+    /// A member's wheel parameters are invalid.
+    #[error("member {member}: {source}")]
+    Wheel {
+        /// The member.
+        member: usize,
+        /// What is wrong.
+        source: WheelError,
+    },
+    /// The route or the tolerances are invalid.
+    #[error("route: {0}")]
+    Route(#[from] SequencerError),
+    /// `step` received the wrong number of poses or output slots.
+    #[error("expected {expected} poses and output slots, got {poses} poses and {outputs} slots")]
+    Arity {
+        /// Number of members.
+        expected: usize,
+        /// Poses given.
+        poses: usize,
+        /// Output slots given.
+        outputs: usize,
+    },
+}
+
+/// One member's command for a control tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct MemberCommand {
+    /// Linear velocity `v` after saturation, m/s.
+    pub v: f64,
+    /// Angular velocity `ω` after saturation, rad/s.
+    pub omega: f64,
+    /// The member's errors (see the module docs for what a follower reports).
+    pub error: RobotError,
+    /// Saturated wheel speeds.
+    pub wheels: WheelSpeeds,
+    /// Whether saturation changed the wheel speeds.
+    pub saturated: bool,
+}
+
+/// Where a formation is along its route.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Progress {
+    /// Index of the route point the leader regulates to.
+    pub waypoint: usize,
+    /// Number of route points.
+    pub waypoints: usize,
+    /// The leader has reached the last point.
+    pub route_finished: bool,
+    /// Route finished and every follower in its slot: all commands are zero.
+    pub complete: bool,
+}
+
+/// A running formation: the consensus law of the module docs over one route.
+#[derive(Debug, Clone)]
+pub struct Formation {
+    members: Vec<MemberSpec>,
+    coupling: Coupling,
+    tolerances: Tolerances,
+    sequencer: Sequencer,
+    /// Parent (in-neighbour nearest the leader) of each member; `None` for the leader.
+    parent: Vec<Option<usize>>,
+    /// In-neighbours of member `i`: `neighbours[start[i]..start[i + 1]]`.
+    start: Vec<usize>,
+    neighbours: Vec<usize>,
+    held_theta: Vec<Option<f64>>,
+    complete: bool,
+}
+
+impl Formation {
+    /// Validates the spec (gains, offsets, wheels, graph with a spanning tree from the
+    /// leader, route) and starts at the route's first point.
+    pub fn new(spec: FormationSpec, waypoints: Vec<Point>) -> Result<Self, FormationError> {
+        let n = spec.members.len();
+        if n == 0 {
+            return Err(FormationError::NoMembers);
+        }
+        for (member, m) in spec.members.iter().enumerate() {
+            m.gains
+                .validate()
+                .map_err(|source| FormationError::Gain { member, source })?;
+            if !m.offset_m.is_finite() {
+                return Err(FormationError::Offset {
+                    member,
+                    value: m.offset_m,
+                });
+            }
+            m.wheel
+                .validate()
+                .map_err(|source| FormationError::Wheel { member, source })?;
+        }
+        spec.coupling.validate().map_err(FormationError::Coupling)?;
+        let mut inbound: Vec<Vec<usize>> = vec![Vec::new(); n];
+        let mut outbound: Vec<Vec<usize>> = vec![Vec::new(); n];
+        for &(from, to) in &spec.links {
+            if from >= n || to >= n {
+                return Err(FormationError::LinkOutOfRange {
+                    from,
+                    to,
+                    members: n,
+                });
+            }
+            if from == to {
+                return Err(FormationError::SelfLink(from));
+            }
+            if inbound[to].contains(&from) {
+                return Err(FormationError::DuplicateLink { from, to });
+            }
+            inbound[to].push(from);
+            outbound[from].push(to);
+        }
+        // Breadth-first from the leader: depth gives each follower's parent.
+        let mut depth = vec![usize::MAX; n];
+        depth[0] = 0;
+        let mut queue = VecDeque::from([0usize]);
+        while let Some(i) = queue.pop_front() {
+            for &j in &outbound[i] {
+                if depth[j] == usize::MAX {
+                    depth[j] = depth[i] + 1;
+                    queue.push_back(j);
+                }
+            }
+        }
+        if let Some(member) = depth.iter().position(|d| *d == usize::MAX) {
+            return Err(FormationError::NotSpanning(member));
+        }
+        let parent = (0..n)
+            .map(|i| {
+                if i == 0 {
+                    None
+                } else {
+                    inbound[i].iter().copied().min_by_key(|&j| (depth[j], j))
+                }
+            })
+            .collect();
+        let mut start = Vec::with_capacity(n + 1);
+        let mut neighbours = Vec::with_capacity(spec.links.len());
+        for list in &inbound {
+            start.push(neighbours.len());
+            neighbours.extend_from_slice(list);
+        }
+        start.push(neighbours.len());
+        Ok(Self {
+            sequencer: Sequencer::new(waypoints, spec.tolerances)?,
+            members: spec.members,
+            coupling: spec.coupling,
+            tolerances: spec.tolerances,
+            parent,
+            start,
+            neighbours,
+            held_theta: vec![None; n],
+            complete: false,
+        })
+    }
+
+    /// Number of members.
+    pub fn len(&self) -> usize {
+        self.members.len()
+    }
+
+    /// Always false: a formation has at least one member.
+    pub fn is_empty(&self) -> bool {
+        self.members.is_empty()
+    }
+
+    /// The members' specs.
+    pub fn members(&self) -> &[MemberSpec] {
+        &self.members
+    }
+
+    /// The route's points, in driving order.
+    pub fn waypoints(&self) -> &[Point] {
+        self.sequencer.waypoints()
+    }
+
+    /// Each member's parent (the in-neighbour nearest the leader); `None` for the leader.
+    pub fn parents(&self) -> &[Option<usize>] {
+        &self.parent
+    }
+
+    /// The pairwise offset `Δ_ij = δ_i − δ_j` of (4.4), metres.
+    pub fn offset_between(&self, i: usize, j: usize) -> f64 {
+        match (self.members.get(i), self.members.get(j)) {
+            (Some(a), Some(b)) => a.offset_m - b.offset_m,
+            _ => 0.0,
+        }
+    }
+
+    /// One control tick: `poses` holds one pose per member (leader first); returns one
+    /// command per member. Allocates the result; see [`Self::step_into`] for the
+    /// allocation-free form.
+    pub fn step(&mut self, poses: &[Pose]) -> Result<Vec<MemberCommand>, FormationError> {
+        let mut out = vec![MemberCommand::default(); self.members.len()];
+        self.step_into(poses, &mut out)?;
+        Ok(out)
+    }
+
+    /// One control tick writing into `out` (one slot per member); allocates nothing.
+    pub fn step_into(
+        &mut self,
+        poses: &[Pose],
+        out: &mut [MemberCommand],
+    ) -> Result<(), FormationError> {
+        let n = self.members.len();
+        if poses.len() != n || out.len() != n {
+            return Err(FormationError::Arity {
+                expected: n,
+                poses: poses.len(),
+                outputs: out.len(),
+            });
+        }
+        if self.complete {
+            out.fill(MemberCommand::default());
+            return Ok(());
+        }
+        let leader_error = self.sequencer.update(&poses[0]);
+        let route_finished = leader_error.is_none();
+        let mut settled = true;
+        for i in 0..n {
+            let pose = &poses[i];
+            let member = &self.members[i];
+            // Own reference: route point (leader) or parent's position (follower).
+            let (error, own_v, own_y, spacing) = match self.parent[i] {
+                None => match leader_error {
+                    Some(e) => (e, member.gains.k_x * e.x, member.gains.k_y * e.y, 0.0),
+                    None => (RobotError::default(), 0.0, 0.0, 0.0),
+                },
+                Some(p) => {
+                    let target = poses[p].point();
+                    let held = self.held_theta[i].unwrap_or(pose.theta);
+                    let theta = bearing_or_hold(pose, target, held, self.tolerances.theta_m);
+                    self.held_theta[i] = Some(theta);
+                    let e = robot_frame_error(pose, &Pose::new(target.x, target.y, theta));
+                    let spacing = e.x + self.offset_between(i, p);
+                    (e, 0.0, 0.0, spacing)
+                }
+            };
+            let parked = self.parent[i].is_none() && route_finished;
+            if self.parent[i].is_some() && spacing.abs() >= self.tolerances.xy_m {
+                settled = false;
+            }
+            let mut u_x = 0.0;
+            let mut u_y = 0.0;
+            for &j in &self.neighbours[self.start[i]..self.start[i + 1]] {
+                let (d_x, d_y) = robot_from_world(pose, poses[j].point());
+                let delta = member.offset_m - self.members[j].offset_m;
+                u_x += d_x + delta;
+                if self.members[j].offset_m > member.offset_m {
+                    u_y += d_y;
+                }
+            }
+            let cmd = if parked {
+                Velocity::default()
+            } else {
+                Velocity {
+                    v: own_v + self.coupling.c_x * u_x,
+                    omega: sinc(error.theta) * (own_y + self.coupling.c_y * u_y)
+                        + member.gains.k_theta * error.theta,
+                }
+            };
+            let (wheels, saturated) = member.wheel.saturated_wheels(cmd);
+            let applied = crate::control::wheels::unicycle_from_wheels(&member.wheel, wheels);
+            out[i] = MemberCommand {
+                v: applied.v,
+                omega: applied.omega,
+                error: RobotError {
+                    x: if self.parent[i].is_some() {
+                        spacing
+                    } else {
+                        error.x
+                    },
+                    ..error
+                },
+                wheels,
+                saturated,
+            };
+        }
+        if route_finished && settled {
+            self.complete = true;
+            for slot in out.iter_mut() {
+                slot.v = 0.0;
+                slot.omega = 0.0;
+                slot.wheels = WheelSpeeds::default();
+            }
+        }
+        Ok(())
+    }
+
+    /// Where the formation is along its route.
+    pub fn progress(&self) -> Progress {
+        Progress {
+            waypoint: self.sequencer.index(),
+            waypoints: self.sequencer.len(),
+            route_finished: self.sequencer.is_finished(),
+            complete: self.complete,
+        }
+    }
+
+    /// Route finished and every follower in its slot.
+    pub fn is_complete(&self) -> bool {
+        self.complete
+    }
+
+    /// Drives the same route back (return trip): reverses the points and restarts. The
+    /// member order is kept, so the caller reorders members (see
+    /// [`crate::control::start_order`]) when the leader should change.
+    pub fn reverse(&mut self) {
+        self.sequencer.reverse();
+        self.restart();
+    }
+
+    /// Replaces the route and restarts at its first point.
+    pub fn set_route(&mut self, waypoints: Vec<Point>) -> Result<(), FormationError> {
+        self.sequencer = Sequencer::new(waypoints, self.tolerances)?;
+        self.restart();
+        Ok(())
+    }
+
+    fn restart(&mut self) {
+        self.sequencer.restart();
+        self.held_theta.fill(None);
+        self.complete = false;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::wheels::unicycle_from_wheels;
+
+    fn member(offset_m: f64) -> MemberSpec {
+        MemberSpec {
+            gains: Gains::new(1.0, 0.0001, 1.0).unwrap(),
+            offset_m,
+            wheel: WheelParams::default(),
+        }
+    }
+
+    fn spec(offsets: &[f64], links: Vec<(usize, usize)>) -> FormationSpec {
+        FormationSpec {
+            members: offsets.iter().map(|o| member(*o)).collect(),
+            links,
+            coupling: Coupling {
+                c_x: 1.2,
+                c_y: 0.00001,
+            },
+            tolerances: Tolerances::default(),
+        }
+    }
+
+    fn route() -> Vec<Point> {
+        (1..=8)
+            .map(|k| Point::new(0.0, -0.353 * k as f64))
+            .collect()
+    }
+
+    #[test]
+    fn graphs_without_a_spanning_tree_are_rejected() {
+        let err = Formation::new(spec(&[0.0, -0.25, -0.5], vec![(0, 1)]), route()).unwrap_err();
+        assert_eq!(err, FormationError::NotSpanning(2));
+        // Links only towards the leader: the leader reaches nobody.
+        let err = Formation::new(spec(&[0.0, -0.25], vec![(1, 0)]), route()).unwrap_err();
+        assert_eq!(err, FormationError::NotSpanning(1));
+        let err = Formation::new(spec(&[0.0, -0.25], vec![(0, 2)]), route()).unwrap_err();
+        assert!(matches!(err, FormationError::LinkOutOfRange { .. }));
+        let err = Formation::new(spec(&[0.0], vec![(0, 0)]), route()).unwrap_err();
+        assert_eq!(err, FormationError::SelfLink(0));
+        let err = Formation::new(spec(&[0.0, -0.25], vec![(0, 1), (0, 1)]), route()).unwrap_err();
+        assert!(matches!(
+            err,
+            FormationError::DuplicateLink { from: 0, to: 1 }
+        ));
+        assert_eq!(
+            Formation::new(spec(&[], vec![]), route()).unwrap_err(),
+            FormationError::NoMembers
+        );
+    }
+
+    #[test]
+    fn bad_gains_offsets_and_routes_are_rejected() {
+        let mut s = spec(&[0.0, -0.25], vec![(0, 1)]);
+        s.members[1].gains.k_theta = 0.0;
+        assert!(matches!(
+            Formation::new(s, route()).unwrap_err(),
+            FormationError::Gain { member: 1, .. }
+        ));
+        let mut s = spec(&[0.0, -0.25], vec![(0, 1)]);
+        s.coupling.c_x = -1.0;
+        assert!(matches!(
+            Formation::new(s, route()).unwrap_err(),
+            FormationError::Coupling(_)
+        ));
+        let s = spec(&[0.0, f64::INFINITY], vec![(0, 1)]);
+        assert!(matches!(
+            Formation::new(s, route()).unwrap_err(),
+            FormationError::Offset { member: 1, .. }
+        ));
+        let s = spec(&[0.0, -0.25], vec![(0, 1)]);
+        assert!(matches!(
+            Formation::new(s, vec![]).unwrap_err(),
+            FormationError::Route(SequencerError::EmptyRoute)
+        ));
+    }
+
+    #[test]
+    fn parents_follow_the_spanning_tree() {
+        // Star plus a cross link: 0 → 1, 0 → 2, 1 → 3, 2 → 3: 3's parent is 1 (lower index).
+        let f = Formation::new(
+            spec(
+                &[0.0, -0.25, -0.25, -0.5],
+                vec![(0, 1), (0, 2), (1, 3), (2, 3), (3, 1)],
+            ),
+            route(),
+        )
+        .unwrap();
+        assert_eq!(f.parents(), &[None, Some(0), Some(0), Some(1)]);
+    }
+
+    #[test]
+    fn wrong_pose_count_is_an_error() {
+        let mut f = Formation::new(spec(&[0.0, -0.25], vec![(0, 1)]), route()).unwrap();
+        assert!(matches!(
+            f.step(&[Pose::default()]),
+            Err(FormationError::Arity { expected: 2, .. })
+        ));
+    }
+
+    /// Integrates a formation with ideal kinematics at dt until complete (or `max_s`).
+    fn drive(f: &mut Formation, mut poses: Vec<Pose>, max_s: f64) -> (Vec<Pose>, f64, f64) {
+        let dt = 0.02;
+        let mut t = 0.0;
+        let mut min_gap = f64::INFINITY;
+        let mut out = vec![MemberCommand::default(); poses.len()];
+        while t < max_s && !f.is_complete() {
+            f.step_into(&poses, &mut out).unwrap();
+            for (p, (c, m)) in poses.iter_mut().zip(out.iter().zip(f.members())) {
+                let u = unicycle_from_wheels(&m.wheel, c.wheels);
+                *p = Pose::new(
+                    p.x + u.v * p.theta.cos() * dt,
+                    p.y + u.v * p.theta.sin() * dt,
+                    p.theta + u.omega * dt,
+                );
+            }
+            for a in 0..poses.len() {
+                for b in a + 1..poses.len() {
+                    min_gap = min_gap.min(poses[a].point().distance(poses[b].point()));
+                }
+            }
+            t += dt;
+        }
+        (poses, t, min_gap)
+    }
+
+    #[test]
+    fn unidirectional_pair_keeps_its_offset_and_completes() {
+        let mut f = Formation::new(spec(&[0.0, -0.25], vec![(0, 1)]), route()).unwrap();
+        let h = -std::f64::consts::FRAC_PI_2;
+        let (poses, t, gap) = drive(
+            &mut f,
+            vec![Pose::new(0.0, 0.0, h), Pose::new(0.0, 0.25, h)],
+            120.0,
+        );
+        assert!(f.is_complete(), "not complete after {t} s: {poses:?}");
+        let goal = *route().last().unwrap();
+        assert!(poses[0].point().distance(goal) < 0.1);
+        let spacing = poses[0].point().distance(poses[1].point());
+        assert!((spacing - 0.25).abs() < 0.1, "spacing {spacing}");
+        assert!(gap > 0.15, "robots touched: {gap}");
+    }
+
+    #[test]
+    fn bidirectional_link_slows_the_leader_when_the_follower_lags() {
+        let s = spec(&[0.25, 0.0], FormationSpec::bidirectional_chain_links(2));
+        let mut f = Formation::new(s, route()).unwrap();
+        let h = -std::f64::consts::FRAC_PI_2;
+        let lagging = [Pose::new(0.0, 0.0, h), Pose::new(0.0, 0.6, h)];
+        let in_slot = [Pose::new(0.0, 0.0, h), Pose::new(0.0, 0.25, h)];
+        let v_lag = f.step(&lagging).unwrap()[0].v;
+        let mut f2 = Formation::new(
+            spec(&[0.25, 0.0], FormationSpec::bidirectional_chain_links(2)),
+            route(),
+        )
+        .unwrap();
+        let v_slot = f2.step(&in_slot).unwrap()[0].v;
+        assert!(
+            v_lag < v_slot,
+            "lagging follower: leader v {v_lag} vs {v_slot}"
+        );
+        // Unidirectional: the leader ignores the follower.
+        let mut cu = Formation::new(spec(&[0.0, -0.25], vec![(0, 1)]), route()).unwrap();
+        let mut cu2 = cu.clone();
+        assert_eq!(
+            cu.step(&lagging).unwrap()[0].v,
+            cu2.step(&in_slot).unwrap()[0].v
+        );
+    }
+
+    #[test]
+    fn bidirectional_chain_of_three_completes() {
+        let s = spec(
+            &[0.4, 0.2, 0.0],
+            FormationSpec::bidirectional_chain_links(3),
+        );
+        let mut f = Formation::new(s, route()).unwrap();
+        let h = -std::f64::consts::FRAC_PI_2;
+        let (poses, t, gap) = drive(
+            &mut f,
+            vec![
+                Pose::new(0.0, 0.0, h),
+                Pose::new(0.0, 0.2, h),
+                Pose::new(0.0, 0.4, h),
+            ],
+            120.0,
+        );
+        assert!(f.is_complete(), "not complete after {t} s: {poses:?}");
+        assert!(gap > 0.15, "robots touched: {gap}");
+    }
+}
