@@ -10,7 +10,8 @@
 //! *parent* is its in-neighbour closest (in hops) to the leader.
 //!
 //! * Reference of each member: the leader regulates to the current route point (the
-//!   [`Sequencer`]); a follower regulates to its parent's position. Either way the reference
+//!   [`Sequencer`]) moved forward along the route by its own offset `δ_0` (the thesis:
+//!   "Δ > 0 if the robot is to be ahead of each A* point"); a follower regulates to its parent's position. Either way the reference
 //!   heading is the bearing to the reference point, held inside `tolerance_theta`, and
 //!   `e_i = (e_x, e_y, e_θ)` is the error (3.14) to that reference.
 //! * Coupling error of a link `j → i`: `ε_ij = d_ij`, the position of neighbour `j` in
@@ -290,7 +291,8 @@ impl Formation {
         }
         start.push(neighbours.len());
         Ok(Self {
-            sequencer: Sequencer::new(waypoints, spec.tolerances)?,
+            sequencer: Sequencer::new(waypoints, spec.tolerances)?
+                .with_lead_m(spec.members[0].offset_m),
             members: spec.members,
             coupling: spec.coupling,
             tolerances: spec.tolerances,
@@ -315,6 +317,11 @@ impl Formation {
     /// The members' specs.
     pub fn members(&self) -> &[MemberSpec] {
         &self.members
+    }
+
+    /// The sequencing tolerances.
+    pub fn tolerances(&self) -> Tolerances {
+        self.tolerances
     }
 
     /// The route's points, in driving order.
@@ -460,7 +467,8 @@ impl Formation {
 
     /// Replaces the route and restarts at its first point.
     pub fn set_route(&mut self, waypoints: Vec<Point>) -> Result<(), FormationError> {
-        self.sequencer = Sequencer::new(waypoints, self.tolerances)?;
+        let lead = self.members.first().map_or(0.0, |m| m.offset_m);
+        self.sequencer = Sequencer::new(waypoints, self.tolerances)?.with_lead_m(lead);
         self.restart();
         Ok(())
     }

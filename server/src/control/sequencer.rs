@@ -3,6 +3,9 @@
 //! reached and the next one is assigned; inside `tolerance_theta` (`cota_θ`) the reference
 //! heading is frozen at its last value.
 //!
+//! A *lead* (the leader's route offset `δ > 0`, "ahead of the route point") moves every
+//! reference point forward along the route by that arc length, clamped to the route's end.
+//!
 //! The reference heading of a point is the bearing from the robot to it,
 //! `θ_r = atan2(y_r − y, x_r − x)`, as in the thesis's regulation run
 //! (`θ_r = atan2(2 − 0, 4 − 1)`); freezing it near the point avoids the bearing's
@@ -83,6 +86,9 @@ pub struct Sequencer {
     tolerances: Tolerances,
     index: usize,
     theta_ref: Option<f64>,
+    /// Arc length of each waypoint from the first, metres.
+    arc_m: Vec<f64>,
+    lead_m: f64,
 }
 
 impl Sequencer {
@@ -98,27 +104,78 @@ impl Sequencer {
         {
             return Err(SequencerError::NonFiniteWaypoint { index });
         }
+        let mut arc_m = Vec::with_capacity(waypoints.len());
+        let mut along = 0.0;
+        for (k, p) in waypoints.iter().enumerate() {
+            if k > 0 {
+                along += waypoints[k - 1].distance(*p);
+            }
+            arc_m.push(along);
+        }
         Ok(Self {
             waypoints,
             tolerances,
             index: 0,
             theta_ref: None,
+            arc_m,
+            lead_m: 0.0,
         })
+    }
+
+    /// Moves every reference point `lead_m` metres forward along the route (backward when
+    /// negative), clamped to the route's ends; non-finite leads are ignored.
+    pub fn with_lead_m(mut self, lead_m: f64) -> Self {
+        if lead_m.is_finite() {
+            self.lead_m = lead_m;
+        }
+        self
+    }
+
+    /// The route point at arc length `s` (clamped to the route).
+    fn point_at_arc(&self, s: f64) -> Point {
+        let total = self.arc_m.last().copied().unwrap_or(0.0);
+        let s = s.clamp(0.0, total);
+        // First waypoint at or beyond s; short walk from the current index in practice.
+        let k = self.arc_m.partition_point(|a| *a < s);
+        match (k.checked_sub(1), self.waypoints.get(k)) {
+            (Some(j), Some(b)) => {
+                let a = self.waypoints[j];
+                let len = self.arc_m[k] - self.arc_m[j];
+                let t = if len > 0.0 {
+                    (s - self.arc_m[j]) / len
+                } else {
+                    1.0
+                };
+                Point::new(a.x + t * (b.x - a.x), a.y + t * (b.y - a.y))
+            }
+            (None, Some(b)) => *b,
+            _ => self.waypoints.last().copied().unwrap_or_default(),
+        }
+    }
+
+    /// The reference point of waypoint `k` (moved by the lead).
+    fn reference(&self, k: usize) -> Option<Point> {
+        let p = *self.waypoints.get(k)?;
+        if self.lead_m == 0.0 {
+            Some(p)
+        } else {
+            Some(self.point_at_arc(self.arc_m[k] + self.lead_m))
+        }
     }
 
     /// Advances past every point within `tolerance_xy` of `robot` and returns the robot's
     /// error (3.14) to the current point, or `None` once the last point has been reached
     /// (the thesis then sends the errors to zero).
     pub fn update(&mut self, robot: &Pose) -> Option<RobotError> {
-        while let Some(target) = self.waypoints.get(self.index) {
-            if robot.point().distance(*target) < self.tolerances.xy_m {
+        while let Some(target) = self.reference(self.index) {
+            if robot.point().distance(target) < self.tolerances.xy_m {
                 self.index += 1;
                 self.theta_ref = None;
             } else {
                 break;
             }
         }
-        let target = *self.waypoints.get(self.index)?;
+        let target = self.reference(self.index)?;
         let held = self.theta_ref.unwrap_or(robot.theta);
         let theta = bearing_or_hold(robot, target, held, self.tolerances.theta_m);
         self.theta_ref = Some(theta);
@@ -128,9 +185,9 @@ impl Sequencer {
         ))
     }
 
-    /// The point currently regulated to, `None` when finished.
+    /// The point currently regulated to (moved by the lead), `None` when finished.
     pub fn current(&self) -> Option<Point> {
-        self.waypoints.get(self.index).copied()
+        self.reference(self.index)
     }
 
     /// Index of the current point (equals [`Self::len`] when finished).
@@ -166,6 +223,11 @@ impl Sequencer {
     /// Drives the same route the other way (return trip): reverses the points and restarts.
     pub fn reverse(&mut self) {
         self.waypoints.reverse();
+        let total = self.arc_m.last().copied().unwrap_or(0.0);
+        self.arc_m.reverse();
+        for a in &mut self.arc_m {
+            *a = total - *a;
+        }
         self.restart();
     }
 
@@ -225,6 +287,28 @@ mod tests {
             theta_m: 0.1,
         };
         assert!(Sequencer::new(vec![Point::new(0.0, 0.0)], bad).is_err());
+    }
+
+    #[test]
+    fn a_lead_moves_the_reference_forward_along_the_route() {
+        let route = vec![
+            Point::new(0.0, 0.0),
+            Point::new(1.0, 0.0),
+            Point::new(1.0, 1.0),
+        ];
+        let seq = Sequencer::new(route, Tolerances::default()).unwrap();
+        let ahead = seq.clone().with_lead_m(0.25);
+        assert_eq!(ahead.current(), Some(Point::new(0.25, 0.0)));
+        let mut far = seq.with_lead_m(1.5);
+        let p = far.current().unwrap();
+        assert!(
+            (p.x - 1.0).abs() < 1e-12 && (p.y - 0.5).abs() < 1e-12,
+            "{p:?}"
+        );
+        // Clamped at the goal: the last reference is the goal itself.
+        far.update(&Pose::new(1.0, 0.5, 0.0));
+        far.update(&Pose::new(1.0, 1.0, 0.0));
+        assert!(far.is_finished());
     }
 
     #[test]

@@ -1,0 +1,136 @@
+//! Outcome tests of the simulated experiments: completion, no collision, the CB-vs-CU
+//! comparison as measured, the start-order check, regulation and the single-robot route.
+
+use super::*;
+
+fn result(which: &str) -> ExperimentResult {
+    match run_named(which, &RunOptions::default()) {
+        Ok(r) => r.result,
+        Err(e) => panic!("experiment {which}: {e}"),
+    }
+}
+
+fn leader(r: &ExperimentResult) -> &RobotResult {
+    &r.robots[0]
+}
+
+#[test]
+fn unidirectional_experiments_complete_without_collision() {
+    for n in ["1", "3", "5"] {
+        let r = result(n);
+        assert!(r.completed, "{n}: {r:?}");
+        assert_eq!(r.collisions, 0, "{n}");
+        assert!(r.min_pair_distance_m.unwrap() > 0.15, "{n}: {r:?}");
+        assert!(
+            r.robots
+                .iter()
+                .filter(|x| x.role == "leader")
+                .all(|x| x.reached_goal),
+            "{n}: {r:?}"
+        );
+    }
+}
+
+#[test]
+fn bidirectional_experiments_complete_without_collision() {
+    for n in ["2", "4", "6"] {
+        let r = result(n);
+        assert!(r.completed, "{n}: {r:?}");
+        assert_eq!(r.collisions, 0, "{n}");
+        assert!(r.min_pair_distance_m.unwrap() > 0.15, "{n}: {r:?}");
+    }
+}
+
+/// The thesis: CB tracks the route better than CU. Measured here on the leader's RMS
+/// lateral and heading errors and its RMS distance to the route, experiments 1 vs 2,
+/// 3 vs 4, 5 vs 6; CB also holds the spacing tighter.
+#[test]
+fn bidirectional_links_track_the_route_better_than_unidirectional_ones() {
+    for (cu, cb) in [("1", "2"), ("3", "4"), ("5", "6")] {
+        let (u, b) = (result(cu), result(cb));
+        let (lu, lb) = (leader(&u), leader(&b));
+        assert!(lb.rms_e_y_m < lu.rms_e_y_m, "{cu} vs {cb}: {lu:?} {lb:?}");
+        assert!(lb.rms_e_theta_rad < lu.rms_e_theta_rad, "{cu} vs {cb}");
+        assert!(
+            lb.rms_route_deviation_m < lu.rms_route_deviation_m,
+            "{cu} vs {cb}"
+        );
+        assert!(
+            b.formation_spacing_rms_m.unwrap() < u.formation_spacing_rms_m.unwrap(),
+            "{cu} vs {cb}"
+        );
+    }
+}
+
+#[test]
+fn experiment4_original_order_is_refused_by_the_start_order_check() {
+    let e = thesis::experiment4_original_order().unwrap();
+    let err = run(&e, "4-original", &RunOptions::default()).unwrap_err();
+    assert!(
+        matches!(err, ExperimentError::StartOrder { formation: 0, .. }),
+        "{err}"
+    );
+    assert!(err.to_string().contains("order the robots along the route"));
+}
+
+#[test]
+fn experiment4_original_order_collides_when_started_anyway() {
+    let r = result("4-original");
+    assert!(r.collisions > 0, "{r:?}");
+    assert!(r.min_pair_distance_m.unwrap() < 0.15);
+}
+
+#[test]
+fn reordering_the_original_start_avoids_the_collision() {
+    let e = thesis::experiment4_original_order().unwrap();
+    let opts = RunOptions {
+        start_order: StartOrderPolicy::Reorder,
+        ..RunOptions::default()
+    };
+    let r = run(&e, "4-reordered", &opts).unwrap().result;
+    assert!(r.start_order.starts_with("reordered"), "{}", r.start_order);
+    assert_eq!(r.collisions, 0, "{r:?}");
+    assert!(r.completed);
+    // The robot standing in the middle (robot 3) now takes the middle slot.
+    assert_eq!(r.robots[1].id, "r3");
+}
+
+#[test]
+fn runs_are_deterministic_for_a_seed_even_with_noise() {
+    let opts = RunOptions {
+        world: WorldConfig {
+            pose_noise_m: 0.005,
+            heading_noise_rad: 0.01,
+            seed: 3,
+            ..WorldConfig::default()
+        },
+        ..RunOptions::default()
+    };
+    let a = run_named("1", &opts).unwrap();
+    let b = run_named("1", &opts).unwrap();
+    assert_eq!(a.result, b.result);
+    assert_eq!(a.recording, b.recording);
+    assert!(a.result.completed, "{:?}", a.result);
+}
+
+#[test]
+fn point_regulation_converges() {
+    let r = result("regulation");
+    assert!(r.completed, "{r:?}");
+    assert!(r.robots[0].goal_distance_m < 0.05);
+}
+
+#[test]
+fn single_robot_completes_the_trimmed_route() {
+    let r = result("single");
+    assert!(r.completed, "{r:?}");
+    assert!(r.robots[0].reached_goal);
+}
+
+#[test]
+fn unknown_experiments_are_an_error() {
+    assert!(matches!(
+        run_named("7", &RunOptions::default()),
+        Err(ExperimentError::Unknown(_))
+    ));
+}
