@@ -36,7 +36,7 @@
 //! thesis's `cota_xy` does); followers close up until their spacing error is inside
 //! `tolerance_xy`, then the run is complete and every command is zero.
 
-use crate::control::error::{RobotError, robot_frame_error, robot_from_world};
+use crate::control::error::{RobotError, robot_frame_error};
 use crate::control::regulation::Velocity;
 use crate::control::regulation::{Gains, GainsError, check_gain, sinc};
 use crate::control::sequencer::{Sequencer, SequencerError, Tolerances, bearing_or_hold};
@@ -397,8 +397,11 @@ impl Formation {
             }
             let mut u_x = 0.0;
             let mut u_y = 0.0;
+            let (sin, cos) = pose.theta.sin_cos();
             for &j in &self.neighbours[self.start[i]..self.start[i + 1]] {
-                let (d_x, d_y) = robot_from_world(pose, poses[j].point());
+                // d_ij: neighbour j's position in robot i's frame, (3.14)'s position part.
+                let (dx, dy) = (poses[j].x - pose.x, poses[j].y - pose.y);
+                let (d_x, d_y) = (cos * dx + sin * dy, -sin * dx + cos * dy);
                 let delta = member.offset_m - self.members[j].offset_m;
                 u_x += d_x + delta;
                 if self.members[j].offset_m > member.offset_m {
