@@ -203,6 +203,20 @@ fn rms(sum_sq: f64, n: usize) -> f64 {
     }
 }
 
+/// Number of links from the leader to member `k` along the parents.
+fn depth_in_tree(parents: &[Option<usize>], k: usize) -> usize {
+    let mut depth = 0;
+    let mut j = k;
+    while let Some(Some(p)) = parents.get(j) {
+        depth += 1;
+        j = *p;
+        if depth > parents.len() {
+            break;
+        }
+    }
+    depth
+}
+
 /// Distance from `p` to the polyline `route`.
 fn distance_to_route(route: &[Point], p: Point) -> f64 {
     if route.len() == 1 {
@@ -391,17 +405,6 @@ pub fn run(
             Point::default()
         };
         let tol = f.tolerances().xy_m;
-        let mut depth = vec![0usize; f.len()];
-        for k in 0..f.len() {
-            let mut j = k;
-            while let Some(p) = f.parents()[j] {
-                depth[k] += 1;
-                j = p;
-                if depth[k] > f.len() {
-                    break;
-                }
-            }
-        }
         for k in 0..f.len() {
             let i = base + k;
             let back = f.offset_between(0, k);
@@ -418,7 +421,7 @@ pub fn run(
                 max_wheel_rad_s: max_wheel[i],
                 max_abs_v_m_s: max_v[i],
                 goal_distance_m: dist,
-                reached_goal: dist < (depth[k] + 1) as f64 * tol,
+                reached_goal: dist < (depth_in_tree(f.parents(), k) + 1) as f64 * tol,
             });
         }
         base += f.len();
