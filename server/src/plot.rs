@@ -73,7 +73,8 @@ pub fn plot_paths(
     let text = fonts_available();
     let (w_m, h_m) = grid.size_m();
     let o = grid.origin_m();
-    let px_per_m = 250.0;
+    // 250 px per metre for the thesis environments, at most ~1400 px wide for big maps.
+    let px_per_m = (1400.0 / w_m).min(250.0);
     let size = (
         (w_m * px_per_m) as u32 + 120,
         (h_m * px_per_m) as u32 + if text { 110 } else { 40 },

@@ -11,23 +11,6 @@ use crate::recording::{Recording, RobotSample};
 
 const DT: f64 = 0.1;
 
-/// The 8 × 15 navigation grid of the thesis's figure 3.4 reconstructed with its stated
-/// 66 obstacle nodes (the figure itself is not in the text). 1 m nodes with node centres at
-/// integer coordinates, so the thesis's start (1, 6) is column 1, row 1.
-pub const SINGLE_MAP: &str = "type octile
-height 8
-width 15
-map
-@@@@@@@@@@@@@@@
-@...@.....@...@
-@.@.@.@@@.@.@.@
-@.@...@...@.@.@
-@.@@@@@.@@@.@.@
-@...........@.@
-@...........@.@
-@@@@@@@@@@@@@@@
-";
-
 fn euler(p: Pose, u: Velocity) -> Pose {
     Pose::new(
         p.x + u.v * p.theta.cos() * DT,
@@ -122,14 +105,19 @@ pub fn regulation() -> Result<ExperimentRun, ExperimentError> {
     })
 }
 
-/// One robot over the trimmed A* route of [`SINGLE_MAP`] from (1, 6, −π/2) to (13, 1), gains
-/// 1 / 0.001 / 5, tolerances 10 cm, until the last point is reached (limit from `options`).
+/// One robot over the trimmed A* route of the thesis's 8 × 15 map (`maps/nav-8x15.*`, 66
+/// obstacle nodes, 1 m nodes) from its `start` station at (1, 6, −π/2) to its `goal` station,
+/// gains 1 / 0.001 / 5, tolerances 10 cm, until the last point is reached (limit from
+/// `options`).
 pub fn single(options: &RunOptions) -> Result<ExperimentRun, ExperimentError> {
-    let mut grid = crate::map::movingai::parse_map(SINGLE_MAP, "thesis-8x15")?;
-    grid.set_cell_size_m(1.0)
-        .map_err(crate::map::MapError::from)?;
-    grid.set_origin_m(Point::new(-0.5, -0.5));
-    let (start, goal) = (Cell::new(1, 1), Cell::new(13, 6));
+    let mut grid =
+        crate::map::movingai::parse_map(include_str!("../../../maps/nav-8x15.map"), "nav-8x15")?;
+    crate::map::MapMetadata::from_toml(include_str!("../../../maps/nav-8x15.toml"))?
+        .apply(&mut grid)?;
+    let (start, goal) = (
+        grid.station("start").unwrap_or(Cell::new(1, 1)),
+        grid.station("goal").unwrap_or(Cell::new(13, 1)),
+    );
     let path =
         astar(&grid, start, goal, &PlanOptions::default())?.ok_or(ExperimentError::NoRoute {
             formation: 0,
