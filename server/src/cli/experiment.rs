@@ -10,7 +10,7 @@ use std::process::ExitCode;
 #[derive(clap::Args)]
 pub struct Args {
     /// Which: 1..6, all (the six), 4-original (experiment 4 with the thesis's original start
-    /// order, started despite the start-order check), regulation or single.
+    /// order: refused unless --start-order ignore|reorder), regulation or single.
     pub which: String,
     /// Print JSON (one object; an array for `all`) instead of a table.
     #[arg(long)]

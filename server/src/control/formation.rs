@@ -132,12 +132,12 @@ pub enum FormationError {
     )]
     NotSpanning(usize),
     /// A member's gain is not positive.
-    #[error("member {member}: {source}")]
+    #[error("member {member}: {reason}")]
     Gain {
         /// The member.
         member: usize,
         /// What is wrong.
-        source: GainsError,
+        reason: GainsError,
     },
     /// A coupling gain is not positive.
     #[error("coupling: {0}")]
@@ -151,15 +151,15 @@ pub enum FormationError {
         value: f64,
     },
     /// A member's wheel parameters are invalid.
-    #[error("member {member}: {source}")]
+    #[error("member {member}: {reason}")]
     Wheel {
         /// The member.
         member: usize,
         /// What is wrong.
-        source: WheelError,
+        reason: WheelError,
     },
     /// The route or the tolerances are invalid.
-    #[error("route: {0}")]
+    #[error(transparent)]
     Route(#[from] SequencerError),
     /// `step` received the wrong number of poses or output slots.
     #[error("expected {expected} poses and output slots, got {poses} poses and {outputs} slots")]
@@ -228,7 +228,7 @@ impl Formation {
         for (member, m) in spec.members.iter().enumerate() {
             m.gains
                 .validate()
-                .map_err(|source| FormationError::Gain { member, source })?;
+                .map_err(|reason| FormationError::Gain { member, reason })?;
             if !m.offset_m.is_finite() {
                 return Err(FormationError::Offset {
                     member,
@@ -237,7 +237,7 @@ impl Formation {
             }
             m.wheel
                 .validate()
-                .map_err(|source| FormationError::Wheel { member, source })?;
+                .map_err(|reason| FormationError::Wheel { member, reason })?;
         }
         spec.coupling.validate().map_err(FormationError::Coupling)?;
         let mut inbound: Vec<Vec<usize>> = vec![Vec::new(); n];

@@ -28,10 +28,10 @@ pub enum ExperimentError {
     #[error("unknown experiment {0:?} (expected 1..6, all, regulation or single)")]
     Unknown(String),
     /// The embedded map did not load.
-    #[error("map: {0}")]
+    #[error(transparent)]
     Map(#[from] MapError),
     /// Planning failed.
-    #[error("planning: {0}")]
+    #[error(transparent)]
     Plan(#[from] PlanError),
     /// No route between a formation's start and goal.
     #[error("no route for formation {formation} from {start:?} to {goal:?}")]
@@ -44,26 +44,26 @@ pub enum ExperimentError {
         goal: crate::map::Cell,
     },
     /// The start-order check refused the start.
-    #[error("formation {formation}: {source}")]
+    #[error("formation {formation}: {reason}")]
     StartOrder {
         /// Formation index.
         formation: usize,
         /// What is wrong.
-        source: StartOrderError,
+        reason: StartOrderError,
     },
     /// The formation spec is invalid.
-    #[error("formation {formation}: {source}")]
+    #[error("formation {formation}: {reason}")]
     Formation {
         /// Formation index.
         formation: usize,
         /// What is wrong.
-        source: FormationError,
+        reason: FormationError,
     },
     /// The simulator refused an input.
-    #[error("simulator: {0}")]
+    #[error(transparent)]
     World(#[from] WorldError),
     /// Recording failed.
-    #[error("recording: {0}")]
+    #[error(transparent)]
     Recording(#[from] RecordingError),
 }
 
@@ -268,7 +268,7 @@ pub fn run(
                 StartOrderPolicy::Refuse => {
                     return Err(ExperimentError::StartOrder {
                         formation: k,
-                        source,
+                        reason: source,
                     });
                 }
                 StartOrderPolicy::Ignore => order_notes.push(format!("ignored: {source}")),
@@ -306,10 +306,10 @@ pub fn run(
         }
         labels.extend(setup.labels.iter().cloned());
         formations.push(
-            Formation::new(setup.spec.clone(), route.clone()).map_err(|source| {
+            Formation::new(setup.spec.clone(), route.clone()).map_err(|reason| {
                 ExperimentError::Formation {
                     formation: k,
-                    source,
+                    reason,
                 }
             })?,
         );
@@ -337,9 +337,9 @@ pub fn run(
         for f in formations.iter_mut() {
             let n = f.len();
             f.step_into(&poses[base..base + n], &mut commands[base..base + n])
-                .map_err(|source| ExperimentError::Formation {
+                .map_err(|reason| ExperimentError::Formation {
                     formation: 0,
-                    source,
+                    reason,
                 })?;
             for (k, f_parent) in f.parents().iter().enumerate() {
                 if let Some(p) = f_parent {
@@ -456,7 +456,9 @@ pub fn run(
 }
 
 /// Runs experiment `which`: `1`..`6`, `4-original` (experiment 4 with the thesis's original
-/// start order, run despite the start-order check), `regulation` or `single`.
+/// start order: refused by the default start-order policy; run it with
+/// [`StartOrderPolicy::Ignore`] to see the collision, [`StartOrderPolicy::Reorder`] to fix
+/// it), `regulation` or `single`.
 pub fn run_named(which: &str, options: &RunOptions) -> Result<ExperimentRun, ExperimentError> {
     match which {
         "regulation" => single::regulation(),
@@ -464,11 +466,7 @@ pub fn run_named(which: &str, options: &RunOptions) -> Result<ExperimentRun, Exp
         "4-original" => {
             let e = thesis::experiment4_original_order()
                 .ok_or_else(|| ExperimentError::Unknown(which.into()))?;
-            let opts = RunOptions {
-                start_order: StartOrderPolicy::Ignore,
-                ..*options
-            };
-            run(&e, which, &opts)
+            run(&e, which, options)
         }
         n => {
             let e = n

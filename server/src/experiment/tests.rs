@@ -75,7 +75,11 @@ fn experiment4_original_order_is_refused_by_the_start_order_check() {
 
 #[test]
 fn experiment4_original_order_collides_when_started_anyway() {
-    let r = result("4-original");
+    let opts = RunOptions {
+        start_order: StartOrderPolicy::Ignore,
+        ..RunOptions::default()
+    };
+    let r = run_named("4-original", &opts).unwrap().result;
     assert!(r.collisions > 0, "{r:?}");
     assert!(r.min_pair_distance_m.unwrap() < 0.15);
 }

@@ -1,0 +1,98 @@
+//! `convoy experiment` end to end: the real binary, its JSON, CSV and PNG outputs.
+
+use std::process::{Command, Output};
+
+fn convoy(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_convoy"))
+        .arg("experiment")
+        .args(args)
+        .output()
+        .expect("run convoy")
+}
+
+#[test]
+fn all_json_is_an_array_of_six_with_the_required_fields() {
+    let out = convoy(&["all", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let runs = v.as_array().unwrap();
+    assert_eq!(runs.len(), 6);
+    for (k, r) in runs.iter().enumerate() {
+        assert_eq!(r["experiment"], (k + 1).to_string());
+        assert_eq!(r["completed"], true, "{r}");
+        for key in [
+            "completion_time_s",
+            "thesis_time_s",
+            "min_pair_distance_m",
+            "collisions",
+            "formation_spacing_rms_m",
+        ] {
+            assert!(r.get(key).is_some(), "missing {key}");
+        }
+        let robots = r["robots"].as_array().unwrap();
+        assert_eq!(robots[0]["role"], "leader");
+        for robot in robots {
+            for key in [
+                "id",
+                "role",
+                "rms_e_x_m",
+                "rms_e_y_m",
+                "rms_e_theta_rad",
+                "max_wheel_rad_s",
+                "reached_goal",
+            ] {
+                assert!(robot.get(key).is_some(), "missing {key}");
+            }
+        }
+    }
+}
+
+#[test]
+fn out_writes_csv_and_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = convoy(&["5", "--out", dir.path().to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert!(table.contains("32.85"), "thesis time in the table: {table}");
+    let exp = dir.path().join("experiment-5");
+    let csv = std::fs::read_to_string(exp.join("signals.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(header.starts_with("t,r1_R1_x,r1_R1_y,r1_R1_theta,r1_R1_v,r1_R1_omega"));
+    assert_eq!(header.split(',').count(), 1 + 4 * 10);
+    assert!(csv.lines().count() > 100);
+    for png in ["paths", "velocities", "errors", "wheels"] {
+        let bytes = std::fs::read(exp.join(format!("{png}.png"))).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+    }
+}
+
+#[test]
+fn the_original_order_of_experiment_4_is_refused_collides_if_forced_and_reorders() {
+    let out = convoy(&["4-original"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("order the robots along the route"), "{err}");
+    let out = convoy(&["4-original", "--start-order", "ignore", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["collisions"].as_u64().unwrap() > 0, "{v}");
+    assert!(v["start_order"].as_str().unwrap().starts_with("ignored"));
+    let out = convoy(&["4-original", "--start-order", "reorder", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["collisions"], 0, "{v}");
+    assert_eq!(v["completed"], true);
+}
+
+#[test]
+fn unknown_experiments_fail_with_a_message() {
+    let out = convoy(&["nine"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown experiment"));
+}
