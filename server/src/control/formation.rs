@@ -383,7 +383,9 @@ impl Formation {
                 },
                 Some(p) => {
                     let target = poses[p].point();
-                    let held = self.held_theta[i].unwrap_or(pose.theta);
+                    let held = self.held_theta[i]
+                        .filter(|t| t.is_finite())
+                        .unwrap_or(pose.theta);
                     let theta = bearing_or_hold(pose, target, held, self.tolerances.theta_m);
                     self.held_theta[i] = Some(theta);
                     let e = robot_frame_error(pose, &Pose::new(target.x, target.y, theta));
@@ -574,6 +576,29 @@ mod tests {
         )
         .unwrap();
         assert_eq!(f.parents(), &[None, Some(0), Some(0), Some(1)]);
+    }
+
+    #[test]
+    fn non_finite_poses_give_zero_wheel_speeds_not_a_panic() {
+        let mut f = Formation::new(
+            spec(&[0.25, 0.0], FormationSpec::bidirectional_chain_links(2)),
+            route(),
+        )
+        .unwrap();
+        let out = f
+            .step(&[Pose::new(f64::NAN, 0.0, 0.0), Pose::new(0.0, 0.25, 0.0)])
+            .unwrap();
+        for c in &out {
+            assert!(c.saturated);
+            assert_eq!(c.wheels, WheelSpeeds::default());
+            assert_eq!((c.v, c.omega), (0.0, 0.0));
+        }
+        // A good frame afterwards drives again.
+        let h = -std::f64::consts::FRAC_PI_2;
+        let out = f
+            .step(&[Pose::new(0.0, 0.0, h), Pose::new(0.0, 0.25, h)])
+            .unwrap();
+        assert!(out[0].v > 0.0, "{out:?}");
     }
 
     #[test]

@@ -176,7 +176,10 @@ impl Sequencer {
             }
         }
         let target = self.reference(self.index)?;
-        let held = self.theta_ref.unwrap_or(robot.theta);
+        let held = self
+            .theta_ref
+            .filter(|t| t.is_finite())
+            .unwrap_or(robot.theta);
         let theta = bearing_or_hold(robot, target, held, self.tolerances.theta_m);
         self.theta_ref = Some(theta);
         Some(robot_frame_error(
