@@ -1,0 +1,235 @@
+//! The barrier-certificate safety filter on commanded unicycle velocities.
+//!
+//! For every pair `(i, j)` of robots whose centres are within the sensing radius, two
+//! barrier functions must stay non-negative:
+//!
+//! * projected points (Robotarium style): `h_ij = ‖p_i − p_j‖² − D_s²`, with
+//!   `p = c + l·u(θ)` from [`projection`](super::projection). Its derivative
+//!   `ḣ_ij = 2 (p_i − p_j)·(ṗ_i − ṗ_j)` is linear in the point velocities, and since the
+//!   points are fully actuated the filter can both brake and steer.
+//! * centres: `g_ij = ‖c_i − c_j‖² − D_s²`. The centres move along their headings,
+//!   `ċ = v·u = u uᵀ ṗ`, so `ġ_ij = 2 (c_i − c_j)·(u_i u_iᵀ ṗ_i − u_j u_jᵀ ṗ_j)` is also linear
+//!   in `ṗ`. The projected points can be up to `2l` farther apart than the centres (robots
+//!   facing away from each other); the Robotarium inflates the point radius by `2l` to cover
+//!   that, which with the thesis's 0.20 m formation spacing would leave no room. The centre
+//!   constraint covers it instead, at the cost of braking only.
+//!
+//! Each barrier `h` gets the constraint `ḣ ≥ −γ·α(h)` ([`BarrierRate`]), and the command is
+//! the least change to the point velocities that satisfies all of them:
+//! `min Σ ‖ṗ_k − ṗ̂_k‖²`, solved by [`hildreth`](super::hildreth). Robots in no active
+//! constraint keep their command bit for bit. A robot commanded `(0, 0)` (stopped by the
+//! controller, a watchdog or the e-stop) is held: the filter never sets it in motion, and
+//! the robots approaching it take the whole correction.
+
+#[cfg(doc)]
+use super::config::BarrierRate;
+use super::config::{SafetyConfig, SafetyError};
+use super::guard::finite_points;
+use super::hildreth::{self, PairRow};
+use super::neighbours::pairs_within;
+use super::projection::{
+    point_velocity_from_unicycle, projected_point, unicycle_from_point_velocity,
+};
+use crate::pose::Pose;
+
+/// Centres closer than this (metres) give no direction to separate along: both robots stop.
+const COINCIDENT_M: f64 = 1e-9;
+
+/// A robot whose command the filter changed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Intervention {
+    /// Robot id.
+    pub robot: u32,
+    /// The command `(v, ω)` the controller asked for (m/s, rad/s).
+    pub commanded: (f64, f64),
+    /// The command `(v, ω)` after the filter.
+    pub filtered: (f64, f64),
+}
+
+impl Intervention {
+    /// Change of linear velocity `v_filtered − v_commanded`, in m/s.
+    pub fn delta_v(&self) -> f64 {
+        self.filtered.0 - self.commanded.0
+    }
+
+    /// Change of angular velocity `ω_filtered − ω_commanded`, in rad/s.
+    pub fn delta_omega(&self) -> f64 {
+        self.filtered.1 - self.commanded.1
+    }
+}
+
+/// What the filter did in one tick.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct FilterReport {
+    /// Robots whose command was modified, in input order.
+    pub interventions: Vec<Intervention>,
+    /// Pairs within the sensing radius (each makes two constraints).
+    pub pairs_considered: usize,
+    /// Constraints active at the solution (multiplier > 0).
+    pub active_constraints: usize,
+    /// Pairs with coincident centres; both robots were stopped.
+    pub coincident_pairs: usize,
+    /// Hildreth sweeps performed.
+    pub sweeps: usize,
+    /// Whether the QP solver converged; `false` means the constraints may be infeasible
+    /// (robots already inside the safety distance in a jam) and `max_violation_mps` says by
+    /// how much the result misses them. The guard still stands behind the filter.
+    pub converged: bool,
+    /// Largest remaining constraint violation, as a point speed in m/s (0 if all hold).
+    pub max_violation_mps: f64,
+}
+
+impl FilterReport {
+    /// Ids of the robots whose command was modified.
+    pub fn intervened_ids(&self) -> Vec<u32> {
+        self.interventions.iter().map(|i| i.robot).collect()
+    }
+}
+
+/// The barrier-certificate filter; holds validated parameters only, no state between ticks.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SafetyFilter {
+    config: SafetyConfig,
+}
+
+impl SafetyFilter {
+    /// A filter with validated parameters.
+    pub fn new(config: SafetyConfig) -> Result<Self, SafetyError> {
+        config.validate()?;
+        Ok(Self { config })
+    }
+
+    /// The parameters in use.
+    pub fn config(&self) -> &SafetyConfig {
+        &self.config
+    }
+
+    /// Replaces every command `(v, ω)` (m/s, rad/s; `commands[k]` belongs to `poses[k]`) by
+    /// the closest one that keeps all nearby pairs' barriers certified, and reports the
+    /// changes. Non-finite poses or commands and mismatched lengths are errors (no command
+    /// is changed then).
+    pub fn apply(
+        &self,
+        poses: &[(u32, Pose)],
+        commands: &mut [(f64, f64)],
+    ) -> Result<FilterReport, SafetyError> {
+        if poses.len() != commands.len() {
+            return Err(SafetyError::LengthMismatch {
+                poses: poses.len(),
+                commands: commands.len(),
+            });
+        }
+        let centres = finite_points(poses)?;
+        if let Some(k) = commands
+            .iter()
+            .position(|(v, w)| !(v.is_finite() && w.is_finite()))
+        {
+            return Err(SafetyError::NonFiniteCommand { robot: poses[k].0 });
+        }
+        let cfg = &self.config;
+        let pairs = pairs_within(&centres, cfg.sensing_radius_m);
+        let mut report = FilterReport {
+            pairs_considered: pairs.len(),
+            converged: true,
+            ..FilterReport::default()
+        };
+        if pairs.is_empty() {
+            return Ok(report);
+        }
+
+        let l = cfg.projection_distance_m;
+        let ds2 = cfg.safety_distance_m * cfg.safety_distance_m;
+        let barrier = |h: f64| cfg.gamma * cfg.barrier_rate.alpha(h);
+        let heading: Vec<[f64; 2]> = poses
+            .iter()
+            .map(|(_, p)| {
+                let (s, c) = p.theta.sin_cos();
+                [c, s]
+            })
+            .collect();
+        let points: Vec<[f64; 2]> = poses
+            .iter()
+            .map(|(_, p)| {
+                let q = projected_point(p, l);
+                [q.x, q.y]
+            })
+            .collect();
+        let desired: Vec<[f64; 2]> = poses
+            .iter()
+            .zip(commands.iter())
+            .map(|((_, p), &(v, w))| point_velocity_from_unicycle(p.theta, l, v, w))
+            .collect();
+
+        // A robot commanded to stand still is never set in motion: its side of every
+        // constraint is dropped, so its moving neighbours take the whole correction.
+        let held: Vec<bool> = commands.iter().map(|c| *c == (0.0, 0.0)).collect();
+        let free = |k: usize, a: [f64; 2]| if held[k] { [0.0, 0.0] } else { a };
+        let mut rows = Vec::with_capacity(2 * pairs.len());
+        let mut stop = vec![false; poses.len()];
+        for pair in &pairs {
+            let (i, j) = (pair.i, pair.j);
+            if pair.distance_m < COINCIDENT_M {
+                stop[i] = true;
+                stop[j] = true;
+                report.coincident_pairs += 1;
+                continue;
+            }
+            // Projected points: −ḣ = a_i·ṗ_i + a_j·ṗ_j ≤ γ α(h).
+            let d = [points[i][0] - points[j][0], points[i][1] - points[j][1]];
+            let h = d[0] * d[0] + d[1] * d[1] - ds2;
+            rows.push(PairRow {
+                i,
+                j,
+                a_i: free(i, [-2.0 * d[0], -2.0 * d[1]]),
+                a_j: free(j, [2.0 * d[0], 2.0 * d[1]]),
+                b: barrier(h),
+            });
+            // Centres: only the along-heading part of each point velocity moves a centre.
+            let e = [centres[i].x - centres[j].x, centres[i].y - centres[j].y];
+            let g = e[0] * e[0] + e[1] * e[1] - ds2;
+            let (ui, uj) = (heading[i], heading[j]);
+            let (ei, ej) = (e[0] * ui[0] + e[1] * ui[1], e[0] * uj[0] + e[1] * uj[1]);
+            rows.push(PairRow {
+                i,
+                j,
+                a_i: free(i, [-2.0 * ei * ui[0], -2.0 * ei * ui[1]]),
+                a_j: free(j, [2.0 * ej * uj[0], 2.0 * ej * uj[1]]),
+                b: barrier(g),
+            });
+        }
+
+        let mut velocity = desired;
+        let solution = hildreth::solve(&mut velocity, &rows, cfg.max_sweeps, cfg.tolerance);
+        report.sweeps = solution.sweeps;
+        report.converged = solution.converged;
+        report.max_violation_mps = solution.max_violation;
+        let mut touched = stop.clone();
+        for (row, &lambda) in rows.iter().zip(&solution.multipliers) {
+            if lambda > 0.0 {
+                report.active_constraints += 1;
+                touched[row.i] |= row.a_i != [0.0, 0.0];
+                touched[row.j] |= row.a_j != [0.0, 0.0];
+            }
+        }
+        for (k, (id, pose)) in poses.iter().enumerate() {
+            if !touched[k] {
+                continue;
+            }
+            let filtered = if stop[k] {
+                (0.0, 0.0)
+            } else {
+                unicycle_from_point_velocity(pose.theta, l, velocity[k])
+            };
+            let commanded = commands[k];
+            if filtered != commanded {
+                commands[k] = filtered;
+                report.interventions.push(Intervention {
+                    robot: *id,
+                    commanded,
+                    filtered,
+                });
+            }
+        }
+        Ok(report)
+    }
+}

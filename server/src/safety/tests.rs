@@ -1,0 +1,451 @@
+//! Scenario tests for the safety layer: filtered robots simulated with Euler unicycle
+//! integration at the control loop's 20 ms tick.
+
+use super::*;
+use crate::pose::{Pose, wrap_angle};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const DT: f64 = 0.02;
+
+fn step(pose: &Pose, (v, w): (f64, f64)) -> Pose {
+    Pose::new(
+        pose.x + v * pose.theta.cos() * DT,
+        pose.y + v * pose.theta.sin() * DT,
+        pose.theta + w * DT,
+    )
+}
+
+fn min_pair_distance(poses: &[(u32, Pose)]) -> f64 {
+    let mut best = f64::INFINITY;
+    for a in 0..poses.len() {
+        for b in a + 1..poses.len() {
+            best = best.min(poses[a].1.point().distance(poses[b].1.point()));
+        }
+    }
+    best
+}
+
+/// The thesis's regulation law (3.11)/(3.12) toward a fixed point, with the heading
+/// reference pointing at the goal: v = k_x e_x, ω = (sin e_θ / e_θ) k_y e_y + k_θ e_θ,
+/// clamped to a unicycle's speed limits.
+fn go_to(pose: &Pose, goal: (f64, f64)) -> (f64, f64) {
+    let (dx, dy) = (goal.0 - pose.x, goal.1 - pose.y);
+    let (s, c) = pose.theta.sin_cos();
+    let e_x = c * dx + s * dy;
+    let e_y = -s * dx + c * dy;
+    let e_theta = wrap_angle(dy.atan2(dx) - pose.theta);
+    let sinc = if e_theta.abs() < 1e-9 {
+        1.0
+    } else {
+        e_theta.sin() / e_theta
+    };
+    let v = (1.0 * e_x).clamp(-0.2, 0.2);
+    let w = (sinc * 0.5 * e_y + 2.0 * e_theta).clamp(-3.0, 3.0);
+    (v, w)
+}
+
+/// Runs `ticks` ticks with per-robot commands from `command`, filtering if `filter` is
+/// given; returns the minimum pair distance seen, the guard trips and the final poses.
+fn simulate(
+    mut poses: Vec<(u32, Pose)>,
+    filter: Option<&SafetyFilter>,
+    ticks: usize,
+    mut command: impl FnMut(usize, usize, &Pose) -> (f64, f64),
+) -> (f64, usize, Vec<(u32, Pose)>, usize) {
+    let guard = Guard::new(SafetyConfig::default().robot_diameter_m).unwrap();
+    let mut min_distance = min_pair_distance(&poses);
+    let mut trips = 0;
+    let mut interventions = 0;
+    for t in 0..ticks {
+        let mut commands: Vec<(f64, f64)> = poses
+            .iter()
+            .enumerate()
+            .map(|(k, (_, p))| command(t, k, p))
+            .collect();
+        if let Some(f) = filter {
+            let report = f.apply(&poses, &mut commands).unwrap();
+            assert!(report.max_violation_mps.is_finite());
+            interventions += report.interventions.len();
+        }
+        trips += guard.enforce(&poses, &mut commands).unwrap().len();
+        for (k, (_, p)) in poses.iter_mut().enumerate() {
+            *p = step(p, commands[k]);
+        }
+        min_distance = min_distance.min(min_pair_distance(&poses));
+    }
+    (min_distance, trips, poses, interventions)
+}
+
+fn filter() -> SafetyFilter {
+    SafetyFilter::new(SafetyConfig::default()).unwrap()
+}
+
+#[test]
+fn head_on_robots_with_filter_stay_beyond_guard_distance() {
+    let cfg = SafetyConfig::default();
+    let start = vec![(1, Pose::new(0.0, 0.0, 0.0)), (2, Pose::new(1.0, 0.0, PI_))];
+    let drive = |_: usize, _: usize, _: &Pose| (0.2, 0.0);
+    let f = filter();
+    let (min_d, trips, end, interventions) = simulate(start.clone(), Some(&f), 500, drive);
+    assert_eq!(trips, 0);
+    assert!(min_d >= cfg.guard_distance_m(), "min distance {min_d}");
+    assert!(
+        min_d >= cfg.safety_distance_m - 1e-3,
+        "min distance {min_d}"
+    );
+    assert!(interventions > 0);
+    // They did close in: they stop near the safety distance, not far away.
+    let final_d = end[0].1.point().distance(end[1].1.point());
+    assert!(final_d < cfg.safety_distance_m + 2.0 * cfg.projection_distance_m + 0.01);
+    // Without the filter the same commands collide (the test can fail).
+    let (unfiltered_min, unfiltered_trips, _, _) = simulate(start, None, 500, drive);
+    assert!(unfiltered_min < cfg.guard_distance_m() && unfiltered_trips > 0);
+}
+
+const PI_: f64 = std::f64::consts::PI;
+
+#[test]
+fn four_robots_swapping_through_the_centre_never_trip_the_guard() {
+    // Compass points 0.8 m from the centre, each regulating to the opposite point: the
+    // filter must steer/brake them around each other (headings differ by 90°/180°, the
+    // case where projected points and centres disagree by up to 2l).
+    let r = 0.8;
+    let start: Vec<(u32, Pose)> = (0..4)
+        .map(|k| {
+            let a = k as f64 * PI_ / 2.0 + 0.01 * k as f64;
+            (k as u32, Pose::new(r * a.cos(), r * a.sin(), a + PI_))
+        })
+        .collect();
+    let goals: Vec<(f64, f64)> = start.iter().map(|(_, p)| (-p.x, -p.y)).collect();
+    let f = filter();
+    let (min_d, trips, _, interventions) =
+        simulate(start.clone(), Some(&f), 2000, |_, k, p| go_to(p, goals[k]));
+    assert_eq!(trips, 0, "min distance {min_d}");
+    assert!(min_d >= SafetyConfig::default().guard_distance_m());
+    assert!(interventions > 0);
+    let (_, unfiltered_trips, _, _) = simulate(start, None, 2000, |_, k, p| go_to(p, goals[k]));
+    assert!(unfiltered_trips > 0);
+}
+
+#[test]
+fn follower_slows_when_the_leader_brakes() {
+    let cfg = SafetyConfig::default();
+    // Convoy along +x at the thesis's 0.25 m spacing, both at 0.15 m/s; at t = 2 s the
+    // leader brakes to a stop while the follower's controller keeps asking for 0.15 m/s.
+    let mut poses = vec![
+        (1, Pose::new(0.25, 0.0, 0.0)),
+        (2, Pose::new(0.0, 0.0, 0.0)),
+    ];
+    let f = filter();
+    let mut follower_v = Vec::new();
+    for t in 0..400 {
+        let leader_v = if t < 100 { 0.15 } else { 0.0 };
+        let mut commands = vec![(leader_v, 0.0), (0.15, 0.0)];
+        let report = f.apply(&poses, &mut commands).unwrap();
+        if t < 100 {
+            assert!(report.interventions.is_empty(), "cruising, tick {t}");
+            assert_eq!(commands, vec![(0.15, 0.0), (0.15, 0.0)]);
+        }
+        follower_v.push(commands[1].0);
+        for (k, (_, p)) in poses.iter_mut().enumerate() {
+            *p = step(p, commands[k]);
+        }
+        let d = poses[0].1.point().distance(poses[1].1.point());
+        assert!(d >= cfg.safety_distance_m - 1e-3, "tick {t}: {d}");
+    }
+    // Slowing is gradual, then the follower stops behind the leader.
+    let after = &follower_v[100..];
+    assert!(
+        after.iter().any(|v| *v > 0.01 && *v < 0.14),
+        "no gradual slowing"
+    );
+    assert!(
+        after.windows(2).all(|w| w[1] <= w[0] + 1e-9),
+        "speed not decreasing"
+    );
+    assert!(after[after.len() - 1].abs() < 0.01);
+}
+
+#[test]
+fn robots_far_apart_or_separating_are_untouched_exactly() {
+    let f = filter();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    // A 10 × 10 lattice at 1 m spacing (beyond the 0.6 m sensing radius).
+    let poses: Vec<(u32, Pose)> = (0..100)
+        .map(|k| {
+            let theta = rng.random_range(-3.0..3.0);
+            (k, Pose::new((k % 10) as f64, (k / 10) as f64, theta))
+        })
+        .collect();
+    let original: Vec<(f64, f64)> = (0..100)
+        .map(|_| (rng.random_range(-0.3..0.3), rng.random_range(-2.0..2.0)))
+        .collect();
+    let mut commands = original.clone();
+    let report = f.apply(&poses, &mut commands).unwrap();
+    assert_eq!(commands, original);
+    assert!(report.interventions.is_empty());
+    assert_eq!(report.pairs_considered, 0);
+
+    // Within sensing range but driving apart: constraints exist, none is active.
+    let poses = vec![(1, Pose::new(0.0, 0.0, PI_)), (2, Pose::new(0.3, 0.0, 0.0))];
+    let original = vec![(0.2, 0.3), (0.1, -0.4)];
+    let mut commands = original.clone();
+    let report = f.apply(&poses, &mut commands).unwrap();
+    assert_eq!(report.pairs_considered, 1);
+    assert_eq!(report.active_constraints, 0);
+    assert_eq!(commands, original);
+}
+
+#[test]
+fn guard_trips_below_one_and_a_quarter_diameters_and_not_above() {
+    let cfg = SafetyConfig::default();
+    let guard = Guard::new(cfg.robot_diameter_m).unwrap();
+    assert!((guard.trip_distance_m() - 0.1875).abs() < 1e-15);
+    let at = |d: f64| {
+        vec![
+            (7, Pose::new(1.0, 1.0, 0.0)),
+            (9, Pose::new(1.0 + d, 1.0, 2.0)),
+            (3, Pose::new(3.0, 3.0, 0.0)),
+        ]
+    };
+    let trips = guard.check(&at(0.1875 - 1e-6)).unwrap();
+    assert_eq!(trips.len(), 1);
+    assert_eq!((trips[0].a, trips[0].b), (7, 9));
+    assert!((trips[0].distance_m - (0.1875 - 1e-6)).abs() < 1e-9);
+    assert!(guard.check(&at(0.1875 + 1e-6)).unwrap().is_empty());
+
+    let mut commands = vec![(0.2, 0.1), (0.2, 0.1), (0.2, 0.1)];
+    let trips = guard.enforce(&at(0.1), &mut commands).unwrap();
+    assert_eq!(trips.len(), 1);
+    assert_eq!(commands, vec![(0.0, 0.0), (0.0, 0.0), (0.2, 0.1)]);
+}
+
+#[test]
+fn guard_matches_all_pairs_scan_on_a_crowd() {
+    let guard = Guard::new(0.15).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let poses: Vec<(u32, Pose)> = (0..1000)
+        .map(|k| {
+            let p = Pose::new(rng.random_range(0.0..6.0), rng.random_range(0.0..6.0), 0.0);
+            (k, p)
+        })
+        .collect();
+    let trips = guard.check(&poses).unwrap();
+    let mut expected = Vec::new();
+    for a in 0..poses.len() {
+        for b in a + 1..poses.len() {
+            if poses[a].1.point().distance(poses[b].1.point()) < 0.1875 {
+                expected.push((poses[a].0, poses[b].0));
+            }
+        }
+    }
+    assert!(!expected.is_empty());
+    let got: Vec<(u32, u32)> = trips.iter().map(|t| (t.a, t.b)).collect();
+    assert_eq!(got, expected);
+}
+
+#[test]
+fn bad_parameters_and_inputs_give_typed_errors() {
+    let bad = |edit: fn(&mut SafetyConfig)| {
+        let mut c = SafetyConfig::default();
+        edit(&mut c);
+        SafetyFilter::new(c).unwrap_err()
+    };
+    assert!(matches!(
+        bad(|c| c.robot_diameter_m = -0.15),
+        SafetyError::InvalidParameter {
+            name: "robot_diameter_m",
+            ..
+        }
+    ));
+    assert!(matches!(
+        bad(|c| c.gamma = f64::NAN),
+        SafetyError::InvalidParameter { name: "gamma", .. }
+    ));
+    assert!(matches!(
+        bad(|c| c.projection_distance_m = 0.0),
+        SafetyError::InvalidParameter {
+            name: "projection_distance_m",
+            ..
+        }
+    ));
+    assert!(matches!(
+        bad(|c| c.max_sweeps = 0),
+        SafetyError::InvalidParameter {
+            name: "max_sweeps",
+            ..
+        }
+    ));
+    assert!(matches!(
+        bad(|c| c.safety_distance_m = 0.18),
+        SafetyError::SafetyDistanceBelowGuard { .. }
+    ));
+    assert!(matches!(
+        bad(|c| c.sensing_radius_m = 0.2),
+        SafetyError::SensingRadiusTooSmall { .. }
+    ));
+    assert!(matches!(
+        Guard::new(0.0),
+        Err(SafetyError::InvalidParameter { .. })
+    ));
+    assert!(SafetyConfig::for_diameter(0.3).validate().is_ok());
+
+    let f = filter();
+    let poses = vec![(1, Pose::new(0.0, 0.0, 0.0)), (2, Pose::new(0.3, 0.0, 0.0))];
+    let mut one = vec![(0.1, 0.0)];
+    assert_eq!(
+        f.apply(&poses, &mut one),
+        Err(SafetyError::LengthMismatch {
+            poses: 2,
+            commands: 1
+        })
+    );
+    let mut commands = vec![(0.1, 0.0), (f64::INFINITY, 0.0)];
+    assert_eq!(
+        f.apply(&poses, &mut commands),
+        Err(SafetyError::NonFiniteCommand { robot: 2 })
+    );
+    let nan_pose = vec![
+        (1, Pose::new(0.0, 0.0, 0.0)),
+        (5, Pose::new(f64::NAN, 0.0, 0.0)),
+    ];
+    let mut commands = vec![(0.1, 0.0), (0.1, 0.0)];
+    assert_eq!(
+        f.apply(&nan_pose, &mut commands),
+        Err(SafetyError::NonFinitePose { robot: 5 })
+    );
+    assert_eq!(commands, vec![(0.1, 0.0), (0.1, 0.0)]);
+    assert_eq!(
+        Guard::new(0.15).unwrap().check(&nan_pose),
+        Err(SafetyError::NonFinitePose { robot: 5 })
+    );
+    // The error message names the problem.
+    let msg = bad(|c| c.safety_distance_m = 0.18).to_string();
+    assert!(msg.contains("below the guard distance"), "{msg}");
+}
+
+#[test]
+fn coincident_robots_give_no_nan_and_are_stopped() {
+    let f = filter();
+    for theta_b in [0.0, 1.0, PI_] {
+        let poses = vec![
+            (1, Pose::new(0.5, 0.5, 0.0)),
+            (2, Pose::new(0.5, 0.5, theta_b)),
+            (3, Pose::new(0.5, 0.8, 0.0)),
+        ];
+        let mut commands = vec![(0.2, 0.5), (-0.1, 1.0), (0.1, 0.0)];
+        let report = f.apply(&poses, &mut commands).unwrap();
+        assert!(
+            commands.iter().all(|(v, w)| v.is_finite() && w.is_finite()),
+            "{commands:?}"
+        );
+        assert_eq!(report.coincident_pairs, 1);
+        assert_eq!(commands[0], (0.0, 0.0));
+        assert_eq!(commands[1], (0.0, 0.0));
+        assert!(report.max_violation_mps.is_finite());
+        let trips = Guard::new(0.15).unwrap().check(&poses).unwrap();
+        assert_eq!(trips.len(), 1);
+        assert_eq!(trips[0].distance_m, 0.0);
+    }
+}
+
+#[test]
+fn crowd_of_fifty_robots_never_trips_the_guard() {
+    // 50 robots on a 0.4 m lattice, each regulating to a random goal inside the crowd.
+    let mut rng = ChaCha8Rng::seed_from_u64(42);
+    let start: Vec<(u32, Pose)> = (0..50)
+        .map(|k| {
+            let (x, y) = ((k % 10) as f64 * 0.4, (k / 10) as f64 * 0.4);
+            (k, Pose::new(x, y, rng.random_range(-3.0..3.0)))
+        })
+        .collect();
+    let goals: Vec<(f64, f64)> = (0..50)
+        .map(|_| (rng.random_range(0.0..3.6), rng.random_range(0.0..1.6)))
+        .collect();
+    let f = filter();
+    let (min_d, trips, _, interventions) =
+        simulate(start, Some(&f), 1500, |_, k, p| go_to(p, goals[k]));
+    assert_eq!(trips, 0, "min distance {min_d}");
+    assert!(interventions > 0);
+}
+
+#[test]
+fn thousand_robot_tick_satisfies_every_constraint() {
+    // Dense random crowd all driving towards the middle: the solution must hold every
+    // barrier constraint (checked independently here) and stay finite.
+    let cfg = SafetyConfig::default();
+    let f = filter();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let poses: Vec<(u32, Pose)> = (0..1000)
+        .map(|k| {
+            let (x, y) = ((k % 40) as f64 * 0.3, (k / 40) as f64 * 0.3);
+            let jitter = rng.random_range(-0.03..0.03);
+            (k, Pose::new(x + jitter, y, rng.random_range(-3.0..3.0)))
+        })
+        .collect();
+    let mut commands: Vec<(f64, f64)> = poses.iter().map(|(_, p)| go_to(p, (6.0, 3.6))).collect();
+    let report = f.apply(&poses, &mut commands).unwrap();
+    assert!(report.converged, "{report:?}");
+    assert!(report.pairs_considered > 1000);
+    assert!(!report.interventions.is_empty());
+    let l = cfg.projection_distance_m;
+    let ds2 = cfg.safety_distance_m.powi(2);
+    let mut worst = 0.0_f64;
+    for a in 0..poses.len() {
+        for b in a + 1..poses.len() {
+            let (pa, pb) = (poses[a].1, poses[b].1);
+            if pa.point().distance(pb.point()) >= cfg.sensing_radius_m {
+                continue;
+            }
+            let qa = projection::projected_point(&pa, l);
+            let qb = projection::projected_point(&pb, l);
+            let va =
+                projection::point_velocity_from_unicycle(pa.theta, l, commands[a].0, commands[a].1);
+            let vb =
+                projection::point_velocity_from_unicycle(pb.theta, l, commands[b].0, commands[b].1);
+            let d = [qa.x - qb.x, qa.y - qb.y];
+            let h = d[0] * d[0] + d[1] * d[1] - ds2;
+            let h_dot = 2.0 * (d[0] * (va[0] - vb[0]) + d[1] * (va[1] - vb[1]));
+            worst = worst.max(-cfg.gamma * h - h_dot);
+            let e = [pa.x - pb.x, pa.y - pb.y];
+            let g = e[0] * e[0] + e[1] * e[1] - ds2;
+            let (ua, ub) = (pa.theta.sin_cos(), pb.theta.sin_cos());
+            let ca = [commands[a].0 * ua.1, commands[a].0 * ua.0];
+            let cb = [commands[b].0 * ub.1, commands[b].0 * ub.0];
+            let g_dot = 2.0 * (e[0] * (ca[0] - cb[0]) + e[1] * (ca[1] - cb[1]));
+            worst = worst.max(-cfg.gamma * g - g_dot);
+        }
+    }
+    assert!(worst < 1e-6, "worst violation {worst}");
+}
+
+#[test]
+fn cubic_barrier_also_keeps_head_on_robots_apart() {
+    let cfg = SafetyConfig {
+        barrier_rate: BarrierRate::Cubic,
+        gamma: 1e4,
+        ..SafetyConfig::default()
+    };
+    let f = SafetyFilter::new(cfg).unwrap();
+    let start = vec![(1, Pose::new(0.0, 0.0, 0.0)), (2, Pose::new(1.0, 0.0, PI_))];
+    let (min_d, trips, _, _) = simulate(start, Some(&f), 500, |_, _, _| (0.2, 0.0));
+    assert_eq!(trips, 0);
+    assert!(min_d >= cfg.guard_distance_m(), "{min_d}");
+}
+
+#[test]
+fn a_stopped_robot_is_never_set_in_motion() {
+    // Robot 2 drives at stopped robot 1; only robot 2's command may change.
+    let f = filter();
+    let poses = vec![
+        (1, Pose::new(0.21, 0.0, 0.0)),
+        (2, Pose::new(0.0, 0.0, 0.0)),
+    ];
+    let mut commands = vec![(0.0, 0.0), (0.2, 0.0)];
+    let report = f.apply(&poses, &mut commands).unwrap();
+    assert_eq!(commands[0], (0.0, 0.0));
+    assert!(commands[1].0 < 0.2);
+    assert_eq!(report.intervened_ids(), vec![2]);
+    assert!((report.interventions[0].delta_v() - (commands[1].0 - 0.2)).abs() < 1e-15);
+}
