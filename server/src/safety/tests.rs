@@ -365,9 +365,11 @@ fn crowd_of_fifty_robots_never_trips_the_guard() {
         .collect();
     let f = filter();
     let (min_d, trips, _, interventions) =
-        simulate(start, Some(&f), 1500, |_, k, p| go_to(p, goals[k]));
+        simulate(start.clone(), Some(&f), 1500, |_, k, p| go_to(p, goals[k]));
     assert_eq!(trips, 0, "min distance {min_d}");
     assert!(interventions > 0);
+    let (_, unfiltered_trips, _, _) = simulate(start, None, 1500, |_, k, p| go_to(p, goals[k]));
+    assert!(unfiltered_trips > 0, "scenario has no conflicts to filter");
 }
 
 #[test]
@@ -448,4 +450,44 @@ fn a_stopped_robot_is_never_set_in_motion() {
     assert!(commands[1].0 < 0.2);
     assert_eq!(report.intervened_ids(), vec![2]);
     assert!((report.interventions[0].delta_v() - (commands[1].0 - 0.2)).abs() < 1e-15);
+}
+
+#[test]
+fn robots_reversing_back_to_back_stay_beyond_guard_distance() {
+    // Facing away from each other and reversing together: the projected points are 2l
+    // farther apart than the centres, so a barrier on the points alone would let the
+    // centres reach D_s − 2l = 0.135 m, below the guard; the centre barrier stops them.
+    let cfg = SafetyConfig::default();
+    let start = vec![(1, Pose::new(0.0, 0.0, PI_)), (2, Pose::new(0.6, 0.0, 0.0))];
+    let f = filter();
+    let (min_d, trips, end, _) = simulate(start, Some(&f), 500, |_, _, _| (-0.2, 0.0));
+    assert_eq!(trips, 0);
+    assert!(
+        min_d >= cfg.safety_distance_m - 1e-3,
+        "min distance {min_d}"
+    );
+    let final_d = end[0].1.point().distance(end[1].1.point());
+    assert!(
+        final_d < cfg.safety_distance_m + 0.01,
+        "did not close in: {final_d}"
+    );
+}
+
+#[test]
+fn crossing_robots_steer_past_each_other_and_reach_their_goals() {
+    // Perpendicular crossing, slightly offset: the filter should let both through.
+    let start = vec![
+        (1, Pose::new(-1.0, 0.0, 0.0)),
+        (2, Pose::new(0.05, -1.0, PI_ / 2.0)),
+    ];
+    let goals = [(1.0, 0.0), (0.05, 1.0)];
+    let f = filter();
+    let (min_d, trips, end, interventions) =
+        simulate(start, Some(&f), 3000, |_, k, p| go_to(p, goals[k]));
+    assert_eq!(trips, 0, "{min_d}");
+    assert!(interventions > 0);
+    for (k, (_, p)) in end.iter().enumerate() {
+        let miss = (p.x - goals[k].0).hypot(p.y - goals[k].1);
+        assert!(miss < 0.02, "robot {k} ended {miss} m from its goal");
+    }
 }
