@@ -10,7 +10,7 @@ pub const GUARD_FACTOR: f64 = 1.25;
 pub const DEFAULT_ROBOT_DIAMETER_M: f64 = 0.15;
 
 /// How the barrier's admissible rate of decrease scales with the barrier value `h`:
-/// the constraint is `ḣ ≥ −γ·α(h)`.
+/// the constraint is `ḣ ≥ −γ·α(max(h, 0))`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum BarrierRate {
@@ -57,11 +57,15 @@ pub struct SafetyConfig {
     /// Barrier gain `γ` (units per [`BarrierRate`]). Default 5 (1/s, linear): a pair at the
     /// safety distance plus 5 cm may close at ≈ 0.25 m/s.
     pub gamma: f64,
-    /// Shape `α` of the admissible decrease `ḣ ≥ −γ·α(h)`. Default linear.
+    /// Shape `α` of the admissible decrease `ḣ ≥ −γ·α(max(h, 0))`. Default linear.
     pub barrier_rate: BarrierRate,
-    /// Upper bound on Hildreth sweeps over the active constraints per tick. Default 200.
+    /// Work budget of the QP solver per tick, in full sweeps over all nearby pairs (sweeps
+    /// over the active pairs alone count pro rata). Bounds the filter's worst-case time: a
+    /// jam that does not converge within it returns the best iterate, flagged unconverged.
+    /// Default 50.
     pub max_sweeps: usize,
-    /// Convergence tolerance: largest multiplier step times row norm, in m²/s. Default 1e-9.
+    /// Convergence tolerance of the QP solver: the largest change a constraint may still make
+    /// to a point velocity in a full sweep, in m/s. Default 1e-5 (0.01 mm/s).
     pub tolerance: f64,
 }
 
@@ -76,8 +80,8 @@ impl SafetyConfig {
             sensing_radius_m: 4.0 * d,
             gamma: 5.0,
             barrier_rate: BarrierRate::Linear,
-            max_sweeps: 200,
-            tolerance: 1e-9,
+            max_sweeps: 50,
+            tolerance: 1e-5,
         }
     }
 

@@ -14,8 +14,11 @@
 //!   that, which with the thesis's 0.20 m formation spacing would leave no room. The centre
 //!   constraint covers it instead, at the cost of braking only.
 //!
-//! Each barrier `h` gets the constraint `ḣ ≥ −γ·α(h)` ([`BarrierRate`]), and the command is
-//! the least change to the point velocities that satisfies all of them:
+//! Each barrier `h` gets the constraint `ḣ ≥ −γ·α(max(h, 0))` ([`BarrierRate`]): outside the
+//! safety distance a pair may close at a rate that vanishes at `D_s`; a pair already inside
+//! it (noise, a push, a robot that appeared) may not close further but is not forced apart,
+//! so zero velocity satisfies every constraint and the programme is always feasible. The
+//! command is the least change to the point velocities that satisfies all of them:
 //! `min Σ ‖ṗ_k − ṗ̂_k‖²`, solved by [`hildreth`](super::hildreth). Robots in no active
 //! constraint keep their command bit for bit. A robot commanded `(0, 0)` (stopped by the
 //! controller, a watchdog or the e-stop) is held: the filter never sets it in motion, and
@@ -69,13 +72,16 @@ pub struct FilterReport {
     pub active_constraints: usize,
     /// Pairs with coincident centres; both robots were stopped.
     pub coincident_pairs: usize,
-    /// Hildreth sweeps performed.
+    /// Robots stopped because the solver's budget ran out before their constraints were
+    /// met (0 unless the QP did not converge).
+    pub uncertified_stops: usize,
+    /// Full Hildreth sweeps performed.
     pub sweeps: usize,
-    /// Whether the QP solver converged; `false` means the constraints may be infeasible
-    /// (robots already inside the safety distance in a jam) and `max_violation_mps` says by
-    /// how much the result misses them. The guard still stands behind the filter.
+    /// Whether the QP solver converged within its budget; if not, robots whose constraints
+    /// were still violated were stopped (`uncertified_stops`).
     pub converged: bool,
-    /// Largest remaining constraint violation, as a point speed in m/s (0 if all hold).
+    /// Largest remaining constraint violation of the commands returned, as a point speed in
+    /// m/s (0 if all hold; at most the solver tolerance).
     pub max_violation_mps: f64,
 }
 
@@ -139,7 +145,9 @@ impl SafetyFilter {
 
         let l = cfg.projection_distance_m;
         let ds2 = cfg.safety_distance_m * cfg.safety_distance_m;
-        let barrier = |h: f64| cfg.gamma * cfg.barrier_rate.alpha(h);
+        // A pair already inside D_s (h < 0) is held, not pushed apart: b = γ α(max(h, 0)) ≥ 0,
+        // so standing still satisfies every row and the QP is always feasible.
+        let barrier = |h: f64| cfg.gamma * cfg.barrier_rate.alpha(h.max(0.0));
         let heading: Vec<[f64; 2]> = poses
             .iter()
             .map(|(_, p)| {
@@ -203,6 +211,17 @@ impl SafetyFilter {
         report.sweeps = solution.sweeps;
         report.converged = solution.converged;
         report.max_violation_mps = solution.max_violation;
+        // Certify the result: wherever a row is still violated (the solver ran out of budget
+        // in a jam), stop the moving robots of that row. Standing still satisfies every row,
+        // so this ends, at worst with every robot of the jam stopped, and what leaves the
+        // filter always satisfies every barrier constraint.
+        for (v, _) in velocity.iter_mut().zip(&stop).filter(|(_, s)| **s) {
+            *v = [0.0, 0.0];
+        }
+        report.uncertified_stops = stop_uncertified(&rows, &mut velocity, &mut stop, cfg.tolerance);
+        if report.uncertified_stops > 0 {
+            report.max_violation_mps = max_violation(&rows, &velocity);
+        }
         let mut touched = stop.clone();
         for (row, &lambda) in rows.iter().zip(&solution.multipliers) {
             if lambda > 0.0 {
@@ -232,4 +251,43 @@ impl SafetyFilter {
         }
         Ok(report)
     }
+}
+
+/// Stops (zero point velocity) the moving robots of every row violated by more than
+/// `tolerance` (m/s), repeating until none is; returns how many robots it stopped.
+fn stop_uncertified(
+    rows: &[PairRow],
+    velocity: &mut [[f64; 2]],
+    stop: &mut [bool],
+    tolerance: f64,
+) -> usize {
+    let mut stopped = 0;
+    loop {
+        let mut changed = false;
+        for row in rows {
+            let ns = row.norm_squared();
+            if ns <= 0.0 || row.residual(velocity) <= tolerance * ns.sqrt() {
+                continue;
+            }
+            for (k, a) in [(row.i, row.a_i), (row.j, row.a_j)] {
+                if a != [0.0, 0.0] && !stop[k] {
+                    stop[k] = true;
+                    velocity[k] = [0.0, 0.0];
+                    stopped += 1;
+                    changed = true;
+                }
+            }
+        }
+        if !changed {
+            return stopped;
+        }
+    }
+}
+
+/// Largest violation `(a·x − b)/‖a‖` over the rows (0 if all hold), in m/s.
+fn max_violation(rows: &[PairRow], velocity: &[[f64; 2]]) -> f64 {
+    rows.iter()
+        .filter(|r| r.norm_squared() > 0.0)
+        .map(|r| r.residual(velocity) / r.norm_squared().sqrt())
+        .fold(0.0, f64::max)
 }

@@ -18,9 +18,6 @@ pub struct NeighbourPair {
     pub distance_m: f64,
 }
 
-/// Cell offsets that, with the cell itself, cover each neighbouring pair of cells once.
-const FORWARD_CELLS: [(i64, i64); 4] = [(1, -1), (1, 0), (1, 1), (0, 1)];
-
 /// Every pair of `points` at distance strictly below `radius`, sorted by `(i, j)`.
 ///
 /// Points that are not finite, and a radius that is not finite and positive, yield no
@@ -44,53 +41,69 @@ pub fn pairs_within(points: &[Point], radius: f64) -> Vec<NeighbourPair> {
         })
         .collect();
     cells.sort_unstable();
-
-    let run_of = |cx: i64, cy: i64| -> &[(i64, i64, usize)] {
-        let start = cells.partition_point(|&(x, y, _)| (x, y) < (cx, cy));
-        let end = cells.partition_point(|&(x, y, _)| (x, y) <= (cx, cy));
-        &cells[start..end]
-    };
-
-    let mut push = |a: usize, b: usize| {
-        let d = points[a].distance(points[b]);
-        if d < radius {
-            let (i, j) = if a < b { (a, b) } else { (b, a) };
-            pairs.push(NeighbourPair {
-                i,
-                j,
-                distance_m: d,
-            });
+    // Runs of equal cells: (cell x, cell y, start, end) into `cells`, in cell order.
+    let mut runs: Vec<(i64, i64, usize, usize)> = Vec::new();
+    for (k, &(cx, cy, _)) in cells.iter().enumerate() {
+        match runs.last_mut() {
+            Some(run) if (run.0, run.1) == (cx, cy) => run.3 = k + 1,
+            _ => runs.push((cx, cy, k, k + 1)),
         }
-    };
+    }
 
-    let mut start = 0;
-    while start < cells.len() {
-        let (cx, cy, _) = cells[start];
-        let mut end = start;
-        while end < cells.len() && (cells[end].0, cells[end].1) == (cx, cy) {
-            end += 1;
-        }
+    let cross =
+        |pairs: &mut Vec<NeighbourPair>, own: &[(i64, i64, usize)], other: &[(i64, i64, usize)]| {
+            for &(_, _, a) in own {
+                for &(_, _, b) in other {
+                    push_if_near(pairs, points, radius, a, b);
+                }
+            }
+        };
+
+    // Each cell meets itself, the cell above it, and the three cells of the next column;
+    // the other four neighbours meet it from their side. Cells (cx+1, cy−1..=cy+1) are
+    // contiguous in cell order and their start only moves forward, so one cursor serves.
+    let mut cursor = 0;
+    for (r, &(cx, cy, start, end)) in runs.iter().enumerate() {
         let own = &cells[start..end];
         for (n, &(_, _, a)) in own.iter().enumerate() {
             for &(_, _, b) in &own[n + 1..] {
-                push(a, b);
+                push_if_near(&mut pairs, points, radius, a, b);
             }
         }
-        for (dx, dy) in FORWARD_CELLS {
-            let (Some(nx), Some(ny)) = (cx.checked_add(dx), cy.checked_add(dy)) else {
-                continue;
-            };
-            let other = run_of(nx, ny);
-            for &(_, _, a) in own {
-                for &(_, _, b) in other {
-                    push(a, b);
-                }
-            }
+        if let (Some(up), Some(&(ux, uy, us, ue))) = (cy.checked_add(1), runs.get(r + 1))
+            && (ux, uy) == (cx, up)
+        {
+            cross(&mut pairs, own, &cells[us..ue]);
         }
-        start = end;
+        let Some(nx) = cx.checked_add(1) else {
+            continue;
+        };
+        let (low, high) = ((nx, cy.saturating_sub(1)), (nx, cy.saturating_add(1)));
+        while cursor < runs.len() && (runs[cursor].0, runs[cursor].1) < low {
+            cursor += 1;
+        }
+        let mut q = cursor;
+        while q < runs.len() && (runs[q].0, runs[q].1) <= high {
+            cross(&mut pairs, own, &cells[runs[q].2..runs[q].3]);
+            q += 1;
+        }
     }
     pairs.sort_unstable_by_key(|p| (p.i, p.j));
     pairs
+}
+
+/// Records points `a` and `b` (indices) as a pair if closer than `radius`.
+fn push_if_near(pairs: &mut Vec<NeighbourPair>, points: &[Point], radius: f64, a: usize, b: usize) {
+    let (dx, dy) = (points[a].x - points[b].x, points[a].y - points[b].y);
+    let d2 = dx * dx + dy * dy;
+    let d = d2.sqrt();
+    if d < radius {
+        pairs.push(NeighbourPair {
+            i: a.min(b),
+            j: a.max(b),
+            distance_m: d,
+        });
+    }
 }
 
 #[cfg(test)]

@@ -45,18 +45,36 @@ fn go_to(pose: &Pose, goal: (f64, f64)) -> (f64, f64) {
     (v, w)
 }
 
+/// Outcome of [`simulate`].
+struct Run {
+    /// Smallest centre distance over all pairs and ticks, in metres.
+    min_distance: f64,
+    /// Guard trips summed over the ticks.
+    trips: usize,
+    /// Final poses.
+    end: Vec<(u32, Pose)>,
+    /// Filter interventions summed over the ticks.
+    interventions: usize,
+    /// Ticks where the filter's solver ran out of budget (robots stopped instead).
+    unconverged_ticks: usize,
+}
+
 /// Runs `ticks` ticks with per-robot commands from `command`, filtering if `filter` is
-/// given; returns the minimum pair distance seen, the guard trips and the final poses.
+/// given, then the guard (which stops tripped pairs), then Euler integration.
 fn simulate(
     mut poses: Vec<(u32, Pose)>,
     filter: Option<&SafetyFilter>,
     ticks: usize,
     mut command: impl FnMut(usize, usize, &Pose) -> (f64, f64),
-) -> (f64, usize, Vec<(u32, Pose)>, usize) {
+) -> Run {
     let guard = Guard::new(SafetyConfig::default().robot_diameter_m).unwrap();
-    let mut min_distance = min_pair_distance(&poses);
-    let mut trips = 0;
-    let mut interventions = 0;
+    let mut run = Run {
+        min_distance: min_pair_distance(&poses),
+        trips: 0,
+        end: Vec::new(),
+        interventions: 0,
+        unconverged_ticks: 0,
+    };
     for t in 0..ticks {
         let mut commands: Vec<(f64, f64)> = poses
             .iter()
@@ -65,16 +83,21 @@ fn simulate(
             .collect();
         if let Some(f) = filter {
             let report = f.apply(&poses, &mut commands).unwrap();
-            assert!(report.max_violation_mps.is_finite());
-            interventions += report.interventions.len();
+            assert!(
+                report.max_violation_mps <= f.config().tolerance,
+                "{report:?}"
+            );
+            run.interventions += report.interventions.len();
+            run.unconverged_ticks += usize::from(!report.converged);
         }
-        trips += guard.enforce(&poses, &mut commands).unwrap().len();
+        run.trips += guard.enforce(&poses, &mut commands).unwrap().len();
         for (k, (_, p)) in poses.iter_mut().enumerate() {
             *p = step(p, commands[k]);
         }
-        min_distance = min_distance.min(min_pair_distance(&poses));
+        run.min_distance = run.min_distance.min(min_pair_distance(&poses));
     }
-    (min_distance, trips, poses, interventions)
+    run.end = poses;
+    run
 }
 
 fn filter() -> SafetyFilter {
@@ -87,8 +110,16 @@ fn head_on_robots_with_filter_stay_beyond_guard_distance() {
     let start = vec![(1, Pose::new(0.0, 0.0, 0.0)), (2, Pose::new(1.0, 0.0, PI_))];
     let drive = |_: usize, _: usize, _: &Pose| (0.2, 0.0);
     let f = filter();
-    let (min_d, trips, end, interventions) = simulate(start.clone(), Some(&f), 500, drive);
+    let Run {
+        min_distance: min_d,
+        trips,
+        unconverged_ticks,
+        end,
+        interventions,
+        ..
+    } = simulate(start.clone(), Some(&f), 500, drive);
     assert_eq!(trips, 0);
+    assert_eq!(unconverged_ticks, 0);
     assert!(min_d >= cfg.guard_distance_m(), "min distance {min_d}");
     assert!(
         min_d >= cfg.safety_distance_m - 1e-3,
@@ -99,7 +130,11 @@ fn head_on_robots_with_filter_stay_beyond_guard_distance() {
     let final_d = end[0].1.point().distance(end[1].1.point());
     assert!(final_d < cfg.safety_distance_m + 2.0 * cfg.projection_distance_m + 0.01);
     // Without the filter the same commands collide (the test can fail).
-    let (unfiltered_min, unfiltered_trips, _, _) = simulate(start, None, 500, drive);
+    let Run {
+        min_distance: unfiltered_min,
+        trips: unfiltered_trips,
+        ..
+    } = simulate(start, None, 500, drive);
     assert!(unfiltered_min < cfg.guard_distance_m() && unfiltered_trips > 0);
 }
 
@@ -119,12 +154,21 @@ fn four_robots_swapping_through_the_centre_never_trip_the_guard() {
         .collect();
     let goals: Vec<(f64, f64)> = start.iter().map(|(_, p)| (-p.x, -p.y)).collect();
     let f = filter();
-    let (min_d, trips, _, interventions) =
-        simulate(start.clone(), Some(&f), 2000, |_, k, p| go_to(p, goals[k]));
+    let Run {
+        min_distance: min_d,
+        trips,
+        unconverged_ticks,
+        interventions,
+        ..
+    } = simulate(start.clone(), Some(&f), 2000, |_, k, p| go_to(p, goals[k]));
     assert_eq!(trips, 0, "min distance {min_d}");
+    assert_eq!(unconverged_ticks, 0);
     assert!(min_d >= SafetyConfig::default().guard_distance_m());
     assert!(interventions > 0);
-    let (_, unfiltered_trips, _, _) = simulate(start, None, 2000, |_, k, p| go_to(p, goals[k]));
+    let Run {
+        trips: unfiltered_trips,
+        ..
+    } = simulate(start, None, 2000, |_, k, p| go_to(p, goals[k]));
     assert!(unfiltered_trips > 0);
 }
 
@@ -143,6 +187,10 @@ fn follower_slows_when_the_leader_brakes() {
         let leader_v = if t < 100 { 0.15 } else { 0.0 };
         let mut commands = vec![(leader_v, 0.0), (0.15, 0.0)];
         let report = f.apply(&poses, &mut commands).unwrap();
+        assert!(
+            report.converged && report.uncertified_stops == 0,
+            "{report:?}"
+        );
         if t < 100 {
             assert!(report.interventions.is_empty(), "cruising, tick {t}");
             assert_eq!(commands, vec![(0.15, 0.0), (0.15, 0.0)]);
@@ -353,6 +401,8 @@ fn coincident_robots_give_no_nan_and_are_stopped() {
 #[test]
 fn crowd_of_fifty_robots_never_trips_the_guard() {
     // 50 robots on a 0.4 m lattice, each regulating to a random goal inside the crowd.
+    // Some goals lie within D_s of each other, so the crowd jams for good; in the jam the
+    // solver often exhausts its budget and the filter stops the uncertified robots.
     let mut rng = ChaCha8Rng::seed_from_u64(42);
     let start: Vec<(u32, Pose)> = (0..50)
         .map(|k| {
@@ -364,11 +414,18 @@ fn crowd_of_fifty_robots_never_trips_the_guard() {
         .map(|_| (rng.random_range(0.0..3.6), rng.random_range(0.0..1.6)))
         .collect();
     let f = filter();
-    let (min_d, trips, _, interventions) =
-        simulate(start.clone(), Some(&f), 1500, |_, k, p| go_to(p, goals[k]));
+    let Run {
+        min_distance: min_d,
+        trips,
+        interventions,
+        ..
+    } = simulate(start.clone(), Some(&f), 1500, |_, k, p| go_to(p, goals[k]));
     assert_eq!(trips, 0, "min distance {min_d}");
     assert!(interventions > 0);
-    let (_, unfiltered_trips, _, _) = simulate(start, None, 1500, |_, k, p| go_to(p, goals[k]));
+    let Run {
+        trips: unfiltered_trips,
+        ..
+    } = simulate(start, None, 1500, |_, k, p| go_to(p, goals[k]));
     assert!(unfiltered_trips > 0, "scenario has no conflicts to filter");
 }
 
@@ -409,14 +466,14 @@ fn thousand_robot_tick_satisfies_every_constraint() {
             let d = [qa.x - qb.x, qa.y - qb.y];
             let h = d[0] * d[0] + d[1] * d[1] - ds2;
             let h_dot = 2.0 * (d[0] * (va[0] - vb[0]) + d[1] * (va[1] - vb[1]));
-            worst = worst.max(-cfg.gamma * h - h_dot);
+            worst = worst.max(-cfg.gamma * h.max(0.0) - h_dot);
             let e = [pa.x - pb.x, pa.y - pb.y];
             let g = e[0] * e[0] + e[1] * e[1] - ds2;
             let (ua, ub) = (pa.theta.sin_cos(), pb.theta.sin_cos());
             let ca = [commands[a].0 * ua.1, commands[a].0 * ua.0];
             let cb = [commands[b].0 * ub.1, commands[b].0 * ub.0];
             let g_dot = 2.0 * (e[0] * (ca[0] - cb[0]) + e[1] * (ca[1] - cb[1]));
-            worst = worst.max(-cfg.gamma * g - g_dot);
+            worst = worst.max(-cfg.gamma * g.max(0.0) - g_dot);
         }
     }
     assert!(worst < 1e-6, "worst violation {worst}");
@@ -431,8 +488,14 @@ fn cubic_barrier_also_keeps_head_on_robots_apart() {
     };
     let f = SafetyFilter::new(cfg).unwrap();
     let start = vec![(1, Pose::new(0.0, 0.0, 0.0)), (2, Pose::new(1.0, 0.0, PI_))];
-    let (min_d, trips, _, _) = simulate(start, Some(&f), 500, |_, _, _| (0.2, 0.0));
+    let Run {
+        min_distance: min_d,
+        trips,
+        unconverged_ticks,
+        ..
+    } = simulate(start, Some(&f), 500, |_, _, _| (0.2, 0.0));
     assert_eq!(trips, 0);
+    assert_eq!(unconverged_ticks, 0);
     assert!(min_d >= cfg.guard_distance_m(), "{min_d}");
 }
 
@@ -460,8 +523,15 @@ fn robots_reversing_back_to_back_stay_beyond_guard_distance() {
     let cfg = SafetyConfig::default();
     let start = vec![(1, Pose::new(0.0, 0.0, PI_)), (2, Pose::new(0.6, 0.0, 0.0))];
     let f = filter();
-    let (min_d, trips, end, _) = simulate(start, Some(&f), 500, |_, _, _| (-0.2, 0.0));
+    let Run {
+        min_distance: min_d,
+        trips,
+        unconverged_ticks,
+        end,
+        ..
+    } = simulate(start, Some(&f), 500, |_, _, _| (-0.2, 0.0));
     assert_eq!(trips, 0);
+    assert_eq!(unconverged_ticks, 0);
     assert!(
         min_d >= cfg.safety_distance_m - 1e-3,
         "min distance {min_d}"
@@ -482,12 +552,48 @@ fn crossing_robots_steer_past_each_other_and_reach_their_goals() {
     ];
     let goals = [(1.0, 0.0), (0.05, 1.0)];
     let f = filter();
-    let (min_d, trips, end, interventions) =
-        simulate(start, Some(&f), 3000, |_, k, p| go_to(p, goals[k]));
+    let Run {
+        min_distance: min_d,
+        trips,
+        unconverged_ticks,
+        end,
+        interventions,
+        ..
+    } = simulate(start, Some(&f), 3000, |_, k, p| go_to(p, goals[k]));
     assert_eq!(trips, 0, "{min_d}");
+    assert_eq!(unconverged_ticks, 0);
     assert!(interventions > 0);
     for (k, (_, p)) in end.iter().enumerate() {
         let miss = (p.x - goals[k].0).hypot(p.y - goals[k].1);
         assert!(miss < 0.02, "robot {k} ended {miss} m from its goal");
     }
+}
+
+#[test]
+fn exhausted_solver_budget_still_returns_certified_commands() {
+    // A ring of 8 robots (0.23 m apart) closing on its centre with a budget of one sweep:
+    // the solver cannot converge, and the robots it could not certify are stopped instead.
+    let cfg = SafetyConfig {
+        max_sweeps: 1,
+        ..SafetyConfig::default()
+    };
+    let f = SafetyFilter::new(cfg).unwrap();
+    let poses: Vec<(u32, Pose)> = (0..8)
+        .map(|k| {
+            let a = k as f64 * PI_ / 4.0;
+            (k, Pose::new(0.3 * a.cos(), 0.3 * a.sin(), a + PI_))
+        })
+        .collect();
+    let mut commands = vec![(0.2, 0.1); 8];
+    let report = f.apply(&poses, &mut commands).unwrap();
+    assert!(!report.converged);
+    assert!(report.uncertified_stops > 0);
+    assert!(report.max_violation_mps <= cfg.tolerance, "{report:?}");
+    let stopped = commands.iter().filter(|c| **c == (0.0, 0.0)).count();
+    assert!(stopped >= report.uncertified_stops);
+    // With the default budget the same tick converges and nobody needs stopping.
+    let mut commands = vec![(0.2, 0.1); 8];
+    let report = filter().apply(&poses, &mut commands).unwrap();
+    assert!(report.converged, "{report:?}");
+    assert_eq!(report.uncertified_stops, 0);
 }
