@@ -36,8 +36,13 @@ impl BarrierRate {
 /// Parameters of the collision guard and the safety filter.
 ///
 /// Use [`SafetyConfig::for_diameter`] to get every distance scaled from `D`; `Default` is
-/// `for_diameter(0.15)`.
+/// `for_diameter(0.15)`. Deserialising (e.g. a `[safety]` TOML table) does the same: fields
+/// left out take their defaults scaled from the given (or default) diameter, and unknown
+/// fields are rejected. Call [`SafetyConfig::validate`] (or [`SafetyFilter::new`]) after.
+///
+/// [`SafetyFilter::new`]: super::SafetyFilter::new
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(from = "PartialSafetyConfig")]
 pub struct SafetyConfig {
     /// Robot diameter `D` in metres; the guard trips below `1.25·D`. Default 0.15 m.
     pub robot_diameter_m: f64,
@@ -129,6 +134,36 @@ impl Default for SafetyConfig {
     }
 }
 
+/// [`SafetyConfig`] as written in a config file: every field optional.
+#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PartialSafetyConfig {
+    robot_diameter_m: Option<f64>,
+    safety_distance_m: Option<f64>,
+    projection_distance_m: Option<f64>,
+    sensing_radius_m: Option<f64>,
+    gamma: Option<f64>,
+    barrier_rate: Option<BarrierRate>,
+    max_sweeps: Option<usize>,
+    tolerance: Option<f64>,
+}
+
+impl From<PartialSafetyConfig> for SafetyConfig {
+    fn from(p: PartialSafetyConfig) -> Self {
+        let d = SafetyConfig::for_diameter(p.robot_diameter_m.unwrap_or(DEFAULT_ROBOT_DIAMETER_M));
+        SafetyConfig {
+            robot_diameter_m: d.robot_diameter_m,
+            safety_distance_m: p.safety_distance_m.unwrap_or(d.safety_distance_m),
+            projection_distance_m: p.projection_distance_m.unwrap_or(d.projection_distance_m),
+            sensing_radius_m: p.sensing_radius_m.unwrap_or(d.sensing_radius_m),
+            gamma: p.gamma.unwrap_or(d.gamma),
+            barrier_rate: p.barrier_rate.unwrap_or(d.barrier_rate),
+            max_sweeps: p.max_sweeps.unwrap_or(d.max_sweeps),
+            tolerance: p.tolerance.unwrap_or(d.tolerance),
+        }
+    }
+}
+
 fn positive(name: &'static str, value: f64) -> Result<(), SafetyError> {
     if value.is_finite() && value > 0.0 {
         Ok(())
@@ -192,4 +227,37 @@ pub enum SafetyError {
         /// Number of commands given.
         commands: usize,
     },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_scale_with_the_diameter() {
+        let c = SafetyConfig::default();
+        assert_eq!(c.robot_diameter_m, 0.15);
+        assert!((c.guard_distance_m() - 0.1875).abs() < 1e-15);
+        assert!((c.safety_distance_m - 0.195).abs() < 1e-15);
+        assert!((c.projection_distance_m - 0.03).abs() < 1e-15);
+        assert!((c.sensing_radius_m - 0.6).abs() < 1e-15);
+        assert!(c.validate().is_ok());
+    }
+
+    #[test]
+    fn toml_fills_missing_fields_from_the_given_diameter() {
+        let c: SafetyConfig = toml::from_str("robot_diameter_m = 0.2\ngamma = 3.0").unwrap();
+        assert_eq!(c.gamma, 3.0);
+        assert!((c.safety_distance_m - 0.26).abs() < 1e-12);
+        assert!((c.projection_distance_m - 0.04).abs() < 1e-12);
+        assert!(c.validate().is_ok());
+        let empty: SafetyConfig = toml::from_str("").unwrap();
+        assert_eq!(empty, SafetyConfig::default());
+        let cubic: SafetyConfig = toml::from_str("barrier_rate = \"cubic\"").unwrap();
+        assert_eq!(cubic.barrier_rate, BarrierRate::Cubic);
+        assert!(toml::from_str::<SafetyConfig>("safety_distanse_m = 0.3").is_err());
+        // A round trip through TOML keeps every field.
+        let text = toml::to_string(&c).unwrap();
+        assert_eq!(toml::from_str::<SafetyConfig>(&text).unwrap(), c);
+    }
 }

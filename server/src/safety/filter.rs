@@ -34,12 +34,13 @@ use super::projection::{
     point_velocity_from_unicycle, projected_point, unicycle_from_point_velocity,
 };
 use crate::pose::Pose;
+use serde::{Deserialize, Serialize};
 
 /// Centres closer than this (metres) give no direction to separate along: both robots stop.
 const COINCIDENT_M: f64 = 1e-9;
 
 /// A robot whose command the filter changed.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Intervention {
     /// Robot id.
     pub robot: u32,
@@ -62,7 +63,7 @@ impl Intervention {
 }
 
 /// What the filter did in one tick.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct FilterReport {
     /// Robots whose command was modified, in input order.
     pub interventions: Vec<Intervention>,

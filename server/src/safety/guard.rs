@@ -3,10 +3,11 @@
 use super::config::{GUARD_FACTOR, SafetyError};
 use super::neighbours::pairs_within;
 use crate::pose::{Point, Pose};
+use serde::{Deserialize, Serialize};
 
 /// Two robots found closer than the guard distance `1.25·D`; the loop stops both and raises
 /// a fault.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct GuardTrip {
     /// Id of the first robot (earlier in the input slice).
     pub a: u32,
