@@ -69,5 +69,11 @@ fn bench_safety(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_safety);
+// No plots: criterion's plotters backend finds no font in this workspace (the server's
+// plotters build uses ab_glyph with embedded fonts only) and panics with FontUnavailable.
+criterion_group! {
+    name = benches;
+    config = Criterion::default().without_plots();
+    targets = bench_safety
+}
 criterion_main!(benches);
