@@ -238,7 +238,11 @@ impl SafetyFilter {
             let filtered = if stop[k] {
                 (0.0, 0.0)
             } else {
-                unicycle_from_point_velocity(pose.theta, l, velocity[k])
+                match unicycle_from_point_velocity(pose.theta, l, velocity[k]) {
+                    (v, w) if v.is_finite() && w.is_finite() => (v, w),
+                    // Overflow from absurd (finite) inputs: stopping is always safe.
+                    _ => (0.0, 0.0),
+                }
             };
             let commanded = commands[k];
             if filtered != commanded {

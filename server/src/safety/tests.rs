@@ -597,3 +597,30 @@ fn exhausted_solver_budget_still_returns_certified_commands() {
     assert!(report.converged, "{report:?}");
     assert_eq!(report.uncertified_stops, 0);
 }
+
+#[test]
+fn extreme_but_finite_inputs_give_finite_commands() {
+    let f = filter();
+    let poses = vec![
+        (1, Pose::new(0.0, 0.0, 0.0)),
+        (2, Pose::new(0.25, 0.0, PI_)),
+        (3, Pose::new(1e300, -1e300, 1.0)),
+        (4, Pose::new(1e300, -1e300, 1.0)),
+    ];
+    let mut commands = vec![(1e300, -1e300), (1e300, 1e300), (1.0, 0.0), (1.0, 0.0)];
+    let report = f.apply(&poses, &mut commands).unwrap();
+    assert!(
+        commands.iter().all(|(v, w)| v.is_finite() && w.is_finite()),
+        "{commands:?}"
+    );
+    // The head-on pair closing at absurd speed must not keep closing.
+    assert!(commands[0].0 <= 0.0 || commands[1].0 <= 0.0, "{commands:?}");
+    assert!(report.max_violation_mps.is_finite());
+    // The two coincident far-away robots are stopped; the guard sees them.
+    assert_eq!(commands[2], (0.0, 0.0));
+    let trips = Guard::new(0.15).unwrap().check(&poses).unwrap();
+    assert_eq!(
+        trips.iter().map(|t| (t.a, t.b)).collect::<Vec<_>>(),
+        vec![(3, 4)]
+    );
+}
