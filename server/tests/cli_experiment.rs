@@ -96,3 +96,35 @@ fn unknown_experiments_fail_with_a_message() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown experiment"));
 }
+
+fn json_of(args: &[&str]) -> serde_json::Value {
+    let out = convoy(args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn law_selects_the_coupling_law_and_defaults_to_the_literal_one() {
+    let rel = json_of(&["2", "--json", "--law", "relative"]);
+    let lit = json_of(&["2", "--json", "--law", "literal"]);
+    let default = json_of(&["2", "--json"]);
+    assert_eq!(rel["coupling_law"], "relative_position");
+    assert_eq!(lit["coupling_law"], "error_difference");
+    assert_eq!(default, lit);
+    for v in [&rel, &lit] {
+        assert_eq!(v["completed"], true, "{v}");
+        assert_eq!(v["collisions"], 0, "{v}");
+    }
+    // The literal law's CB leader drives with k_x + C_x: it finishes sooner.
+    let t = |v: &serde_json::Value| v["completion_time_s"].as_f64().unwrap();
+    assert!(t(&lit) < t(&rel), "{} vs {}", t(&lit), t(&rel));
+    let table = String::from_utf8_lossy(&convoy(&["all", "--law", "relative"]).stdout).to_string();
+    assert!(table.contains("coupling law: RelativePosition"), "{table}");
+    let out = convoy(&["2", "--law", "sideways"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--law"));
+}

@@ -1,6 +1,7 @@
 //! `convoy experiment`: the thesis's experiments in simulation.
 
 use anyhow::Context;
+use convoy::control::formation::CouplingLaw;
 use convoy::experiment::{ExperimentRun, RunOptions, StartOrderPolicy, run_named};
 use convoy::plot::{plot_paths, plot_signals, thesis_panels};
 use std::path::{Path, PathBuf};
@@ -27,6 +28,18 @@ pub struct Args {
     /// What to do when a formation's robots stand out of offset order along the route.
     #[arg(long, value_enum, default_value_t = OrderPolicy::Refuse)]
     pub start_order: OrderPolicy,
+    /// Coupling law of the formations (default: the library's default law).
+    #[arg(long, value_enum)]
+    pub law: Option<Law>,
+}
+
+/// `--law` values.
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum Law {
+    /// `ε_ij` = neighbour's position in the robot's frame (`CouplingLaw::RelativePosition`).
+    Relative,
+    /// The literal (4.1), `ε_ij = e_i − e_ji` (`CouplingLaw::ErrorDifference`).
+    Literal,
 }
 
 /// `--start-order` values.
@@ -77,6 +90,9 @@ fn fmt_opt(v: Option<f64>, digits: usize) -> String {
 }
 
 fn print_table(runs: &[ExperimentRun]) {
+    if let Some(law) = runs.first().and_then(|r| r.result.coupling_law) {
+        println!("coupling law: {law:?}");
+    }
     println!(
         "{:<11} {:>9} {:>9} {:>9} {:>8} {:>5} {:>9} {:>10} {:>10}  description",
         "experiment",
@@ -149,6 +165,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         OrderPolicy::Refuse => StartOrderPolicy::Refuse,
         OrderPolicy::Reorder => StartOrderPolicy::Reorder,
         OrderPolicy::Ignore => StartOrderPolicy::Ignore,
+    };
+    options.law = match args.law {
+        None => CouplingLaw::default(),
+        Some(Law::Relative) => CouplingLaw::RelativePosition,
+        Some(Law::Literal) => CouplingLaw::ErrorDifference,
     };
     let names: Vec<String> = if args.which == "all" {
         (1..=6).map(|n| n.to_string()).collect()

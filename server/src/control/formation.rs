@@ -36,7 +36,7 @@
 //! thesis's `cota_xy` does); followers close up until their spacing error is inside
 //! `tolerance_xy`, then the run is complete and every command is zero.
 
-use crate::control::error::{RobotError, robot_frame_error};
+use crate::control::error::{RobotError, robot_frame_error, robot_from_world};
 use crate::control::regulation::Velocity;
 use crate::control::regulation::{Gains, GainsError, check_gain, sinc};
 use crate::control::sequencer::{Sequencer, SequencerError, Tolerances, bearing_or_hold};
@@ -44,6 +44,22 @@ use crate::control::wheels::{WheelError, WheelParams, WheelSpeeds};
 use crate::pose::{Point, Pose};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
+
+/// Which reading of the coupling (4.1)/(4.4) a [`Formation`] uses (see the module docs).
+/// Both give identical commands for unidirectional chains; they differ where a robot
+/// hears a neighbour that follows it (bidirectional links).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CouplingLaw {
+    /// `ε_ij = d_ij`, neighbour `j`'s position in robot `i`'s frame, for every link: a
+    /// bidirectional leader is driven by `k_x e_x` plus a term that is zero in formation.
+    RelativePosition,
+    /// The literal (4.1) (default): from a neighbour `j` that is not its reference, robot `i`
+    /// uses `ε_ij = ē_i − e_ji`, its own error minus `j`'s error against `i`'s pose; a
+    /// bidirectional leader in formation moves with gain `k_x + C_x`.
+    #[default]
+    ErrorDifference,
+}
 
 /// Formation-wide coupling gains `C_x`, `C_y` of (4.4); both positive.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -215,6 +231,7 @@ pub struct Formation {
     neighbours: Vec<usize>,
     held_theta: Vec<Option<f64>>,
     complete: bool,
+    law: CouplingLaw,
 }
 
 impl Formation {
@@ -301,7 +318,24 @@ impl Formation {
             neighbours,
             held_theta: vec![None; n],
             complete: false,
+            law: CouplingLaw::default(),
         })
+    }
+
+    /// The same formation driven by coupling law `law` (builder form of [`Self::set_law`]).
+    pub fn with_law(mut self, law: CouplingLaw) -> Self {
+        self.law = law;
+        self
+    }
+
+    /// Switches the coupling law; takes effect at the next tick.
+    pub fn set_law(&mut self, law: CouplingLaw) {
+        self.law = law;
+    }
+
+    /// The coupling law in use.
+    pub fn law(&self) -> CouplingLaw {
+        self.law
     }
 
     /// Number of members.
@@ -399,15 +433,26 @@ impl Formation {
             }
             let mut u_x = 0.0;
             let mut u_y = 0.0;
-            let (sin, cos) = pose.theta.sin_cos();
+            // Robot i's own error ē_i of (4.1): the leader's to its route point, a follower's
+            // spacing error to its parent (zero in formation).
+            let (own_error_x, own_error_y) = match self.parent[i] {
+                None => (error.x, error.y),
+                Some(_) => (spacing, error.y),
+            };
             for &j in &self.neighbours[self.start[i]..self.start[i + 1]] {
-                // d_ij: neighbour j's position in robot i's frame, (3.14)'s position part.
-                let (dx, dy) = (poses[j].x - pose.x, poses[j].y - pose.y);
-                let (d_x, d_y) = (cos * dx + sin * dy, -sin * dx + cos * dy);
                 let delta = member.offset_m - self.members[j].offset_m;
-                u_x += d_x + delta;
-                if self.members[j].offset_m > member.offset_m {
-                    u_y += d_y;
+                if self.law == CouplingLaw::ErrorDifference && self.parent[i] != Some(j) {
+                    // e_ji: neighbour j's error (3.14) against robot i's pose, what j sends.
+                    let (e_x_ji, e_y_ji) = robot_from_world(&poses[j], pose.point());
+                    u_x += own_error_x - e_x_ji + delta;
+                    u_y += own_error_y - e_y_ji;
+                } else {
+                    // d_ij: neighbour j's position in robot i's frame, (3.14)'s position part.
+                    let (d_x, d_y) = robot_from_world(pose, poses[j].point());
+                    u_x += d_x + delta;
+                    if self.members[j].offset_m > member.offset_m {
+                        u_y += d_y;
+                    }
                 }
             }
             let cmd = if parked {
@@ -654,9 +699,15 @@ mod tests {
     }
 
     #[test]
+    /// Written for the relative law and kept for it: under the literal law these gains
+    /// (k_x = 1, C_x = 1.2, route point 0.6 m ahead) saturate the leader at 0.21 m/s in
+    /// both poses; its slow-down is checked unsaturated in
+    /// `literal_law_drives_a_bidirectional_leader_in_formation_with_gain_k_x_plus_c_x`.
     fn bidirectional_link_slows_the_leader_when_the_follower_lags() {
         let s = spec(&[0.25, 0.0], FormationSpec::bidirectional_chain_links(2));
-        let mut f = Formation::new(s, route()).unwrap();
+        let mut f = Formation::new(s, route())
+            .unwrap()
+            .with_law(CouplingLaw::RelativePosition);
         let h = -std::f64::consts::FRAC_PI_2;
         let lagging = [Pose::new(0.0, 0.0, h), Pose::new(0.0, 0.6, h)];
         let in_slot = [Pose::new(0.0, 0.0, h), Pose::new(0.0, 0.25, h)];
@@ -665,7 +716,8 @@ mod tests {
             spec(&[0.25, 0.0], FormationSpec::bidirectional_chain_links(2)),
             route(),
         )
-        .unwrap();
+        .unwrap()
+        .with_law(CouplingLaw::RelativePosition);
         let v_slot = f2.step(&in_slot).unwrap()[0].v;
         assert!(
             v_lag < v_slot,
@@ -699,5 +751,97 @@ mod tests {
         );
         assert!(f.is_complete(), "not complete after {t} s: {poses:?}");
         assert!(gap > 0.15, "robots touched: {gap}");
+    }
+    /// A leader on the route heading along it, and a follower `gap` behind on the same line.
+    fn on_route_pair(gap: f64) -> [Pose; 2] {
+        let h = -std::f64::consts::FRAC_PI_2;
+        [Pose::new(0.0, 0.0, h), Pose::new(0.0, gap, h)]
+    }
+
+    fn cb_pair(k_x: f64, c_x: f64, law: CouplingLaw) -> Formation {
+        let mut s = spec(&[0.2, 0.0], FormationSpec::bidirectional_chain_links(2));
+        for m in &mut s.members {
+            m.gains.k_x = k_x;
+        }
+        s.coupling.c_x = c_x;
+        Formation::new(s, route()).unwrap().with_law(law)
+    }
+
+    #[test]
+    fn the_default_law_is_the_literal_error_difference() {
+        let f = Formation::new(spec(&[0.0, -0.25], vec![(0, 1)]), route()).unwrap();
+        assert_eq!(f.law(), CouplingLaw::ErrorDifference);
+        let mut f = f.with_law(CouplingLaw::RelativePosition);
+        assert_eq!(f.law(), CouplingLaw::RelativePosition);
+        f.set_law(CouplingLaw::ErrorDifference);
+        assert_eq!(f.law(), CouplingLaw::ErrorDifference);
+    }
+
+    /// (4.1)–(4.4) read literally: with the follower in its slot (`e_x,21 = Δ_12`),
+    /// `ε_x,12 + Δ_12 = e_x,1`, so the leader's `v = (k_x + C_x) e_x,1`; the relative
+    /// reading gives `v = k_x e_x,1`.
+    #[test]
+    fn literal_law_drives_a_bidirectional_leader_in_formation_with_gain_k_x_plus_c_x() {
+        let (k_x, c_x) = (0.1, 0.2);
+        let poses = on_route_pair(0.2);
+        let lit = cb_pair(k_x, c_x, CouplingLaw::ErrorDifference)
+            .step(&poses)
+            .unwrap();
+        let rel = cb_pair(k_x, c_x, CouplingLaw::RelativePosition)
+            .step(&poses)
+            .unwrap();
+        let e_x = lit[0].error.x;
+        assert!(e_x > 0.2, "route point ahead: {e_x}");
+        assert_eq!(rel[0].error, lit[0].error);
+        assert!(!lit[0].saturated && !rel[0].saturated);
+        assert!((lit[0].v - (k_x + c_x) * e_x).abs() < 1e-9, "{:?}", lit[0]);
+        assert!((rel[0].v - k_x * e_x).abs() < 1e-9, "{:?}", rel[0]);
+        // The follower in its slot is commanded alike by both (its parent link is (3.11)).
+        assert!((lit[1].v - rel[1].v).abs() < 1e-12);
+        // A lagging follower still slows the literal leader: v drops by C_x · lag.
+        let lag = 0.15;
+        let slow = cb_pair(k_x, c_x, CouplingLaw::ErrorDifference)
+            .step(&on_route_pair(0.2 + lag))
+            .unwrap();
+        assert!((lit[0].v - slow[0].v - c_x * lag).abs() < 1e-9, "{slow:?}");
+    }
+
+    #[test]
+    fn both_laws_give_identical_commands_on_a_unidirectional_chain() {
+        let s = spec(&[0.0, -0.25, -0.5], FormationSpec::chain_links(3));
+        let mut lit = Formation::new(s.clone(), route())
+            .unwrap()
+            .with_law(CouplingLaw::ErrorDifference);
+        let mut rel = Formation::new(s, route())
+            .unwrap()
+            .with_law(CouplingLaw::RelativePosition);
+        let h = -std::f64::consts::FRAC_PI_2;
+        let start = vec![
+            Pose::new(0.0, 0.0, h),
+            Pose::new(0.05, 0.3, h + 0.4),
+            Pose::new(-0.1, 0.55, h - 0.3),
+        ];
+        let (a, ta, _) = drive(&mut lit, start.clone(), 120.0);
+        let (b, tb, _) = drive(&mut rel, start, 120.0);
+        assert!(lit.is_complete() && rel.is_complete());
+        assert_eq!((a, ta), (b, tb));
+    }
+
+    #[test]
+    fn literal_law_bidirectional_pair_and_chain_complete_without_contact() {
+        for offsets in [&[0.2, 0.0][..], &[0.4, 0.2, 0.0][..]] {
+            let n = offsets.len();
+            let s = spec(offsets, FormationSpec::bidirectional_chain_links(n));
+            let mut f = Formation::new(s, route())
+                .unwrap()
+                .with_law(CouplingLaw::ErrorDifference);
+            let h = -std::f64::consts::FRAC_PI_2;
+            let start = (0..n).map(|k| Pose::new(0.0, 0.2 * k as f64, h)).collect();
+            let (poses, t, gap) = drive(&mut f, start, 120.0);
+            assert!(f.is_complete(), "{n}: not complete after {t} s: {poses:?}");
+            assert!(gap > 0.15, "{n}: robots touched: {gap}");
+            let goal = *route().last().unwrap();
+            assert!(poses[0].point().distance(goal) < 0.1, "{poses:?}");
+        }
     }
 }

@@ -10,6 +10,7 @@
 pub mod single;
 pub mod thesis;
 
+use crate::control::formation::CouplingLaw;
 use crate::control::{
     Formation, FormationError, MemberCommand, StartOrderError, check_start_order, order_along_route,
 };
@@ -92,11 +93,13 @@ pub struct RunOptions {
     pub start_order: StartOrderPolicy,
     /// Corner trimming distance `des`, metres.
     pub trim_m: f64,
+    /// The coupling law every formation uses (default [`CouplingLaw::default`]).
+    pub law: CouplingLaw,
 }
 
 impl Default for RunOptions {
     /// 30 Hz control (the C920's frame rate), 600 s limit, default world, refuse bad starts,
-    /// `des` = [`DEFAULT_TRIM_M`].
+    /// `des` = [`DEFAULT_TRIM_M`], the default coupling law.
     fn default() -> Self {
         Self {
             control_period_s: 1.0 / 30.0,
@@ -104,6 +107,7 @@ impl Default for RunOptions {
             world: WorldConfig::default(),
             start_order: StartOrderPolicy::Refuse,
             trim_m: DEFAULT_TRIM_M,
+            law: CouplingLaw::default(),
         }
     }
 }
@@ -159,6 +163,9 @@ pub struct ExperimentResult {
     pub route_lengths_m: Vec<f64>,
     /// Start-order check outcome: `ok`, `reordered: ...`, `ignored: ...`.
     pub start_order: String,
+    /// The formations' coupling law (`relative_position` or `error_difference`); `null`
+    /// for the single-robot runs.
+    pub coupling_law: Option<CouplingLaw>,
     /// Per robot.
     pub robots: Vec<RobotResult>,
 }
@@ -306,12 +313,12 @@ pub fn run(
         }
         labels.extend(setup.labels.iter().cloned());
         formations.push(
-            Formation::new(setup.spec.clone(), route.clone()).map_err(|reason| {
-                ExperimentError::Formation {
+            Formation::new(setup.spec.clone(), route.clone())
+                .map_err(|reason| ExperimentError::Formation {
                     formation: k,
                     reason,
-                }
-            })?,
+                })?
+                .with_law(options.law),
         );
     }
     let total = id as usize;
@@ -445,6 +452,7 @@ pub fn run(
         } else {
             order_notes.join("; ")
         },
+        coupling_law: Some(options.law),
         robots,
     };
     Ok(ExperimentRun {

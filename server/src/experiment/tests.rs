@@ -2,11 +2,23 @@
 //! comparison as measured, the start-order check, regulation and the single-robot route.
 
 use super::*;
+use crate::control::formation::CouplingLaw;
 
 fn result(which: &str) -> ExperimentResult {
     match run_named(which, &RunOptions::default()) {
         Ok(r) => r.result,
         Err(e) => panic!("experiment {which}: {e}"),
+    }
+}
+
+fn result_with(which: &str, law: CouplingLaw) -> ExperimentResult {
+    let opts = RunOptions {
+        law,
+        ..RunOptions::default()
+    };
+    match run_named(which, &opts) {
+        Ok(r) => r.result,
+        Err(e) => panic!("experiment {which} ({law:?}): {e}"),
     }
 }
 
@@ -43,9 +55,11 @@ fn bidirectional_experiments_complete_without_collision() {
 
 /// The thesis: CB tracks the route better than CU. Measured here on the leader's RMS
 /// lateral and heading errors and its RMS distance to the route, experiments 1 vs 2,
-/// 3 vs 4, 5 vs 6; CB also holds the spacing tighter.
+/// 3 vs 4, 5 vs 6; under the relative law CB also holds the spacing tighter (under the
+/// literal default it does not: see the next test and `docs/arch/control.md`).
 #[test]
 fn bidirectional_links_track_the_route_better_than_unidirectional_ones() {
+    let result = |n| result_with(n, CouplingLaw::RelativePosition);
     for (cu, cb) in [("1", "2"), ("3", "4"), ("5", "6")] {
         let (u, b) = (result(cu), result(cb));
         let (lu, lb) = (leader(&u), leader(&b));
@@ -59,6 +73,40 @@ fn bidirectional_links_track_the_route_better_than_unidirectional_ones() {
             b.formation_spacing_rms_m.unwrap() < u.formation_spacing_rms_m.unwrap(),
             "{cu} vs {cb}"
         );
+    }
+}
+
+/// The default (literal (4.1)) law, thesis gains untouched: every CB leader tracks the
+/// route better than its CU counterpart (RMS e_y, e_θ, distance to the route), and every
+/// CB run finishes nearer the thesis's time than under the relative law.
+#[test]
+fn literal_law_tracks_better_with_cb_and_finishes_near_the_thesis_times() {
+    assert_eq!(RunOptions::default().law, CouplingLaw::ErrorDifference);
+    for (cu, cb) in [("1", "2"), ("3", "4"), ("5", "6")] {
+        let (u, b) = (result(cu), result(cb));
+        assert_eq!(b.coupling_law, Some(CouplingLaw::ErrorDifference));
+        let (lu, lb) = (leader(&u), leader(&b));
+        assert!(lb.rms_e_y_m < lu.rms_e_y_m, "{cu} vs {cb}: {lu:?} {lb:?}");
+        assert!(lb.rms_e_theta_rad < lu.rms_e_theta_rad, "{cu} vs {cb}");
+        assert!(
+            lb.rms_route_deviation_m < lu.rms_route_deviation_m,
+            "{cu} vs {cb}"
+        );
+        let rel = result_with(cb, CouplingLaw::RelativePosition);
+        let thesis = b.thesis_time_s.unwrap();
+        let off = |r: &ExperimentResult| (r.completion_time_s.unwrap() - thesis).abs();
+        assert!(off(&b) < off(&rel), "{cb}: {b:?} vs relative {rel:?}");
+    }
+}
+
+/// In CU both laws command the same: experiments 1, 3, 5 give identical results.
+#[test]
+fn unidirectional_experiments_are_identical_under_both_laws() {
+    for n in ["1", "3", "5"] {
+        let lit = result_with(n, CouplingLaw::ErrorDifference);
+        let rel = result_with(n, CouplingLaw::RelativePosition);
+        assert_eq!(lit.robots, rel.robots, "{n}");
+        assert_eq!(lit.completion_time_s, rel.completion_time_s, "{n}");
     }
 }
 
