@@ -14,21 +14,50 @@
 //!   "Δ > 0 if the robot is to be ahead of each A* point"); a follower regulates to its parent's position. Either way the reference
 //!   heading is the bearing to the reference point, held inside `tolerance_theta`, and
 //!   `e_i = (e_x, e_y, e_θ)` is the error (3.14) to that reference.
-//! * Coupling error of a link `j → i`: `ε_ij = d_ij`, the position of neighbour `j` in
-//!   robot `i`'s frame, so `ε_x,ij + Δ_ij = 0` exactly when `j` sits at its route offset
-//!   relative to `i`.
+//! * Own error `ē_i` of (4.1): the leader's error to its route point; a follower's
+//!   spacing error to its parent, `e_x + Δ_{i,parent}` (zero in formation).
+//! * A follower's link from its parent is the thesis's "(3.11)/(3.12) with the neighbour's
+//!   pose as reference" (§4.1.1, and the two-robot simulation of §4.1.3 with `C_x`, `C_y`
+//!   in place of `k_x`, `k_y`): `ε_ij = d_ij`, the parent's position in robot `i`'s frame,
+//!   so `ε_x,ij + Δ_ij = 0` exactly when the follower sits at its offset.
+//! * Every other link `j → i` (a robot hearing a neighbour that is not its reference: the
+//!   CB leader hearing its follower, a CB middle robot hearing the one behind) follows the
+//!   selected [`CouplingLaw`]:
+//!   - [`CouplingLaw::ErrorDifference`] (default), the literal (4.1):
+//!     `ε_ij = ē_i − e_ji`, where `e_ji` is `j`'s error (3.14) against `i`'s pose (what `j`
+//!     sends over the link: `i`'s position in `j`'s frame);
+//!   - [`CouplingLaw::RelativePosition`]: `ε_ij = d_ij` as for the parent link.
 //! * Control (4.2)–(4.4):
 //!   `v_i = k_x e_x,i [leader only] + C_x Σ_{j∈N_i} (ε_x,ij + Δ_ij)`,
-//!   `ω_i = sinc(e_θ,i) (k_y e_y,i [leader only] + C_y Σ_{j∈N_i, δ_j>δ_i} ε_y,ij) + k_θ,i e_θ,i`.
+//!   `ω_i = sinc(e_θ,i) (k_y e_y,i [leader only] + C_y Σ_j ε_y,ij) + k_θ,i e_θ,i`; under the
+//!   relative law the lateral sum only takes neighbours ahead (`δ_j > δ_i`).
 //!
-//! Why this reading: for a follower whose only neighbour is its parent it is exactly the
-//! thesis's two-robot simulation (§4.1.3: the follower tracks the leader's pose with `C_x`,
-//! `C_y` in place of `k_x`, `k_y` and keeps `e_x → −Δ`); for a bidirectional link it
-//! gives the effect the thesis reports for CB (the front robot slows when the rear one
-//! falls behind, the middle robot pulls the rear one); it is defined for any graph with a
-//! spanning tree. Lateral coupling only listens to neighbours ahead (`δ_j > δ_i`): `u_y`
-//! "only aligns orientations" (the thesis has no lateral offset), and steering towards a
-//! robot behind would pull the front robot off the route.
+//! Signs, CB pair (thesis experiment 2, `Δ_12 = +20 cm`: robot 1 ahead of robot 2): with the
+//! follower in its slot `e_x,21 = 0.20`, so the leader's `ε_x,12 + Δ_12 = e_x,1 − 0.20 + 0.20
+//! = e_x,1` and `v_1 = (k_x + C_x) e_x,1`; a follower lagging by `λ` lowers `v_1` by
+//! `C_x λ` (the thesis: robot 1 slows, even stops, to keep the distance). The relative law
+//! gives `v_1 = k_x e_x,1 + C_x (d_x,12 + Δ_12) = k_x e_x,1 − C_x λ` instead. With only
+//! unidirectional links no robot hears a non-reference neighbour, so both laws command
+//! exactly the same (CU experiments 1, 3, 5 are identical).
+//!
+//! Why the literal law is the default: with the thesis's gains untouched (`k_x = 0.3` in
+//! CB) the relative law's CB leader is driven by `k_x e_x` alone and the CB experiments
+//! take 186.9 / 251.4 / 116.7 s against the thesis's 54.05 / 54.56 / 42.09 s; the literal
+//! law takes 55.0 / 67.5 / 46.9 s, completes every run without contact (min distance
+//! 0.25 m) and its CB leaders track the route better than the CU ones (RMS e_y 0.056 /
+//! 0.061 / 0.062 m vs 0.090 / 0.090 / 0.104 m). Its cost: the CB spacing RMS is slightly
+//! larger than CU's (0.144 / 0.138 / 0.120 m vs 0.137 / 0.131 / 0.116 m), where the relative
+//! law holds it tighter (0.032 / 0.045 / 0.046 m). Measured with
+//! `convoy experiment all --law literal|relative` (table in `docs/arch/control.md`).
+//!
+//! Readings rejected. By steady-state algebra (not simulated): taking a follower's `ē_i`
+//! as its raw error to its parent (`+s`) and applying (4.1) to the parent link too gives
+//! `ε + Δ = 2s + Δ`, so a CU follower (`Δ = −25 cm`, thesis gains) settles at `s = 12.5 cm`
+//! (8.8 cm with the `k_x e_x` term of (4.2)), closer than the 15 cm robot diameter; the
+//! Laplacian form of (4.5)–(4.8) with a `k_x` term on followers settles at
+//! `s = 0.25 C_x / (k_x + C_x) ≈ 13.6 cm` once the leader parks. Simulated with a patch
+//! not kept: (4.1) with `ē_i = 0` on every link of a follower made the CB pairs back away
+//! from each other after the first corner and leave the map (no CB run completed).
 //!
 //! Reported errors: the leader's are its errors to the route point; a follower's `e_x` is
 //! its spacing error to its parent, `e_x + Δ_{i,parent}` (zero in formation), as in the
