@@ -14,21 +14,50 @@
 //!   "Δ > 0 if the robot is to be ahead of each A* point"); a follower regulates to its parent's position. Either way the reference
 //!   heading is the bearing to the reference point, held inside `tolerance_theta`, and
 //!   `e_i = (e_x, e_y, e_θ)` is the error (3.14) to that reference.
-//! * Coupling error of a link `j → i`: `ε_ij = d_ij`, the position of neighbour `j` in
-//!   robot `i`'s frame, so `ε_x,ij + Δ_ij = 0` exactly when `j` sits at its route offset
-//!   relative to `i`.
+//! * Own error `ē_i` of (4.1): the leader's error to its route point; a follower's
+//!   spacing error to its parent, `e_x + Δ_{i,parent}` (zero in formation).
+//! * A follower's link from its parent is the thesis's "(3.11)/(3.12) with the neighbour's
+//!   pose as reference" (§4.1.1, and the two-robot simulation of §4.1.3 with `C_x`, `C_y`
+//!   in place of `k_x`, `k_y`): `ε_ij = d_ij`, the parent's position in robot `i`'s frame,
+//!   so `ε_x,ij + Δ_ij = 0` exactly when the follower sits at its offset.
+//! * Every other link `j → i` (a robot hearing a neighbour that is not its reference: the
+//!   CB leader hearing its follower, a CB middle robot hearing the one behind) follows the
+//!   selected [`CouplingLaw`]:
+//!   - [`CouplingLaw::ErrorDifference`] (default), the literal (4.1):
+//!     `ε_ij = ē_i − e_ji`, where `e_ji` is `j`'s error (3.14) against `i`'s pose (what `j`
+//!     sends over the link: `i`'s position in `j`'s frame);
+//!   - [`CouplingLaw::RelativePosition`]: `ε_ij = d_ij` as for the parent link.
 //! * Control (4.2)–(4.4):
 //!   `v_i = k_x e_x,i [leader only] + C_x Σ_{j∈N_i} (ε_x,ij + Δ_ij)`,
-//!   `ω_i = sinc(e_θ,i) (k_y e_y,i [leader only] + C_y Σ_{j∈N_i, δ_j>δ_i} ε_y,ij) + k_θ,i e_θ,i`.
+//!   `ω_i = sinc(e_θ,i) (k_y e_y,i [leader only] + C_y Σ_j ε_y,ij) + k_θ,i e_θ,i`; under the
+//!   relative law the lateral sum only takes neighbours ahead (`δ_j > δ_i`).
 //!
-//! Why this reading: for a follower whose only neighbour is its parent it is exactly the
-//! thesis's two-robot simulation (§4.1.3: the follower tracks the leader's pose with `C_x`,
-//! `C_y` in place of `k_x`, `k_y` and keeps `e_x → −Δ`); for a bidirectional link it
-//! gives the effect the thesis reports for CB (the front robot slows when the rear one
-//! falls behind, the middle robot pulls the rear one); it is defined for any graph with a
-//! spanning tree. Lateral coupling only listens to neighbours ahead (`δ_j > δ_i`): `u_y`
-//! "only aligns orientations" (the thesis has no lateral offset), and steering towards a
-//! robot behind would pull the front robot off the route.
+//! Signs, CB pair (thesis experiment 2, `Δ_12 = +20 cm`: robot 1 ahead of robot 2): with the
+//! follower in its slot `e_x,21 = 0.20`, so the leader's `ε_x,12 + Δ_12 = e_x,1 − 0.20 + 0.20
+//! = e_x,1` and `v_1 = (k_x + C_x) e_x,1`; a follower lagging by `λ` lowers `v_1` by
+//! `C_x λ` (the thesis: robot 1 slows, even stops, to keep the distance). The relative law
+//! gives `v_1 = k_x e_x,1 + C_x (d_x,12 + Δ_12) = k_x e_x,1 − C_x λ` instead. With only
+//! unidirectional links no robot hears a non-reference neighbour, so both laws command
+//! exactly the same (CU experiments 1, 3, 5 are identical).
+//!
+//! Why the literal law is the default: with the thesis's gains untouched (`k_x = 0.3` in
+//! CB) the relative law's CB leader is driven by `k_x e_x` alone and the CB experiments
+//! take 186.9 / 251.4 / 116.7 s against the thesis's 54.05 / 54.56 / 42.09 s; the literal
+//! law takes 55.0 / 67.5 / 46.9 s, completes every run without contact (min distance
+//! 0.25 m) and its CB leaders track the route better than the CU ones (RMS e_y 0.056 /
+//! 0.061 / 0.062 m vs 0.090 / 0.090 / 0.104 m). Its cost: the CB spacing RMS is slightly
+//! larger than CU's (0.144 / 0.138 / 0.120 m vs 0.137 / 0.131 / 0.116 m), where the relative
+//! law holds it tighter (0.032 / 0.045 / 0.046 m). Measured with
+//! `convoy experiment all --law literal|relative` (table in `docs/arch/control.md`).
+//!
+//! Readings rejected. By steady-state algebra (not simulated): taking a follower's `ē_i`
+//! as its raw error to its parent (`+s`) and applying (4.1) to the parent link too gives
+//! `ε + Δ = 2s + Δ`, so a CU follower (`Δ = −25 cm`, thesis gains) settles at `s = 12.5 cm`
+//! (8.8 cm with the `k_x e_x` term of (4.2)), closer than the 15 cm robot diameter; the
+//! Laplacian form of (4.5)–(4.8) with a `k_x` term on followers settles at
+//! `s = 0.25 C_x / (k_x + C_x) ≈ 13.6 cm` once the leader parks. Simulated with a patch
+//! not kept: (4.1) with `ē_i = 0` on every link of a follower made the CB pairs back away
+//! from each other after the first corner and leave the map (no CB run completed).
 //!
 //! Reported errors: the leader's are its errors to the route point; a follower's `e_x` is
 //! its spacing error to its parent, `e_x + Δ_{i,parent}` (zero in formation), as in the
@@ -36,7 +65,7 @@
 //! thesis's `cota_xy` does); followers close up until their spacing error is inside
 //! `tolerance_xy`, then the run is complete and every command is zero.
 
-use crate::control::error::{RobotError, robot_frame_error};
+use crate::control::error::{RobotError, robot_frame_error, robot_from_world};
 use crate::control::regulation::Velocity;
 use crate::control::regulation::{Gains, GainsError, check_gain, sinc};
 use crate::control::sequencer::{Sequencer, SequencerError, Tolerances, bearing_or_hold};
@@ -44,6 +73,22 @@ use crate::control::wheels::{WheelError, WheelParams, WheelSpeeds};
 use crate::pose::{Point, Pose};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
+
+/// Which reading of the coupling (4.1)/(4.4) a [`Formation`] uses (see the module docs).
+/// Both give identical commands for unidirectional chains; they differ where a robot
+/// hears a neighbour that follows it (bidirectional links).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CouplingLaw {
+    /// `ε_ij = d_ij`, neighbour `j`'s position in robot `i`'s frame, for every link: a
+    /// bidirectional leader is driven by `k_x e_x` plus a term that is zero in formation.
+    RelativePosition,
+    /// The literal (4.1) (default): from a neighbour `j` that is not its reference, robot `i`
+    /// uses `ε_ij = ē_i − e_ji`, its own error minus `j`'s error against `i`'s pose; a
+    /// bidirectional leader in formation moves with gain `k_x + C_x`.
+    #[default]
+    ErrorDifference,
+}
 
 /// Formation-wide coupling gains `C_x`, `C_y` of (4.4); both positive.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -215,6 +260,7 @@ pub struct Formation {
     neighbours: Vec<usize>,
     held_theta: Vec<Option<f64>>,
     complete: bool,
+    law: CouplingLaw,
 }
 
 impl Formation {
@@ -301,7 +347,24 @@ impl Formation {
             neighbours,
             held_theta: vec![None; n],
             complete: false,
+            law: CouplingLaw::default(),
         })
+    }
+
+    /// The same formation driven by coupling law `law` (builder form of [`Self::set_law`]).
+    pub fn with_law(mut self, law: CouplingLaw) -> Self {
+        self.law = law;
+        self
+    }
+
+    /// Switches the coupling law; takes effect at the next tick.
+    pub fn set_law(&mut self, law: CouplingLaw) {
+        self.law = law;
+    }
+
+    /// The coupling law in use.
+    pub fn law(&self) -> CouplingLaw {
+        self.law
     }
 
     /// Number of members.
@@ -399,15 +462,26 @@ impl Formation {
             }
             let mut u_x = 0.0;
             let mut u_y = 0.0;
-            let (sin, cos) = pose.theta.sin_cos();
+            // Robot i's own error ē_i of (4.1): the leader's to its route point, a follower's
+            // spacing error to its parent (zero in formation).
+            let (own_error_x, own_error_y) = match self.parent[i] {
+                None => (error.x, error.y),
+                Some(_) => (spacing, error.y),
+            };
             for &j in &self.neighbours[self.start[i]..self.start[i + 1]] {
-                // d_ij: neighbour j's position in robot i's frame, (3.14)'s position part.
-                let (dx, dy) = (poses[j].x - pose.x, poses[j].y - pose.y);
-                let (d_x, d_y) = (cos * dx + sin * dy, -sin * dx + cos * dy);
                 let delta = member.offset_m - self.members[j].offset_m;
-                u_x += d_x + delta;
-                if self.members[j].offset_m > member.offset_m {
-                    u_y += d_y;
+                if self.law == CouplingLaw::ErrorDifference && self.parent[i] != Some(j) {
+                    // e_ji: neighbour j's error (3.14) against robot i's pose, what j sends.
+                    let (e_x_ji, e_y_ji) = robot_from_world(&poses[j], pose.point());
+                    u_x += own_error_x - e_x_ji + delta;
+                    u_y += own_error_y - e_y_ji;
+                } else {
+                    // d_ij: neighbour j's position in robot i's frame, (3.14)'s position part.
+                    let (d_x, d_y) = robot_from_world(pose, poses[j].point());
+                    u_x += d_x + delta;
+                    if self.members[j].offset_m > member.offset_m {
+                        u_y += d_y;
+                    }
                 }
             }
             let cmd = if parked {
@@ -654,9 +728,15 @@ mod tests {
     }
 
     #[test]
+    /// Written for the relative law and kept for it: under the literal law these gains
+    /// (k_x = 1, C_x = 1.2, route point 0.6 m ahead) saturate the leader at 0.21 m/s in
+    /// both poses; its slow-down is checked unsaturated in
+    /// `literal_law_drives_a_bidirectional_leader_in_formation_with_gain_k_x_plus_c_x`.
     fn bidirectional_link_slows_the_leader_when_the_follower_lags() {
         let s = spec(&[0.25, 0.0], FormationSpec::bidirectional_chain_links(2));
-        let mut f = Formation::new(s, route()).unwrap();
+        let mut f = Formation::new(s, route())
+            .unwrap()
+            .with_law(CouplingLaw::RelativePosition);
         let h = -std::f64::consts::FRAC_PI_2;
         let lagging = [Pose::new(0.0, 0.0, h), Pose::new(0.0, 0.6, h)];
         let in_slot = [Pose::new(0.0, 0.0, h), Pose::new(0.0, 0.25, h)];
@@ -665,7 +745,8 @@ mod tests {
             spec(&[0.25, 0.0], FormationSpec::bidirectional_chain_links(2)),
             route(),
         )
-        .unwrap();
+        .unwrap()
+        .with_law(CouplingLaw::RelativePosition);
         let v_slot = f2.step(&in_slot).unwrap()[0].v;
         assert!(
             v_lag < v_slot,
@@ -699,5 +780,97 @@ mod tests {
         );
         assert!(f.is_complete(), "not complete after {t} s: {poses:?}");
         assert!(gap > 0.15, "robots touched: {gap}");
+    }
+    /// A leader on the route heading along it, and a follower `gap` behind on the same line.
+    fn on_route_pair(gap: f64) -> [Pose; 2] {
+        let h = -std::f64::consts::FRAC_PI_2;
+        [Pose::new(0.0, 0.0, h), Pose::new(0.0, gap, h)]
+    }
+
+    fn cb_pair(k_x: f64, c_x: f64, law: CouplingLaw) -> Formation {
+        let mut s = spec(&[0.2, 0.0], FormationSpec::bidirectional_chain_links(2));
+        for m in &mut s.members {
+            m.gains.k_x = k_x;
+        }
+        s.coupling.c_x = c_x;
+        Formation::new(s, route()).unwrap().with_law(law)
+    }
+
+    #[test]
+    fn the_default_law_is_the_literal_error_difference() {
+        let f = Formation::new(spec(&[0.0, -0.25], vec![(0, 1)]), route()).unwrap();
+        assert_eq!(f.law(), CouplingLaw::ErrorDifference);
+        let mut f = f.with_law(CouplingLaw::RelativePosition);
+        assert_eq!(f.law(), CouplingLaw::RelativePosition);
+        f.set_law(CouplingLaw::ErrorDifference);
+        assert_eq!(f.law(), CouplingLaw::ErrorDifference);
+    }
+
+    /// (4.1)–(4.4) read literally: with the follower in its slot (`e_x,21 = Δ_12`),
+    /// `ε_x,12 + Δ_12 = e_x,1`, so the leader's `v = (k_x + C_x) e_x,1`; the relative
+    /// reading gives `v = k_x e_x,1`.
+    #[test]
+    fn literal_law_drives_a_bidirectional_leader_in_formation_with_gain_k_x_plus_c_x() {
+        let (k_x, c_x) = (0.1, 0.2);
+        let poses = on_route_pair(0.2);
+        let lit = cb_pair(k_x, c_x, CouplingLaw::ErrorDifference)
+            .step(&poses)
+            .unwrap();
+        let rel = cb_pair(k_x, c_x, CouplingLaw::RelativePosition)
+            .step(&poses)
+            .unwrap();
+        let e_x = lit[0].error.x;
+        assert!(e_x > 0.2, "route point ahead: {e_x}");
+        assert_eq!(rel[0].error, lit[0].error);
+        assert!(!lit[0].saturated && !rel[0].saturated);
+        assert!((lit[0].v - (k_x + c_x) * e_x).abs() < 1e-9, "{:?}", lit[0]);
+        assert!((rel[0].v - k_x * e_x).abs() < 1e-9, "{:?}", rel[0]);
+        // The follower in its slot is commanded alike by both (its parent link is (3.11)).
+        assert!((lit[1].v - rel[1].v).abs() < 1e-12);
+        // A lagging follower still slows the literal leader: v drops by C_x · lag.
+        let lag = 0.15;
+        let slow = cb_pair(k_x, c_x, CouplingLaw::ErrorDifference)
+            .step(&on_route_pair(0.2 + lag))
+            .unwrap();
+        assert!((lit[0].v - slow[0].v - c_x * lag).abs() < 1e-9, "{slow:?}");
+    }
+
+    #[test]
+    fn both_laws_give_identical_commands_on_a_unidirectional_chain() {
+        let s = spec(&[0.0, -0.25, -0.5], FormationSpec::chain_links(3));
+        let mut lit = Formation::new(s.clone(), route())
+            .unwrap()
+            .with_law(CouplingLaw::ErrorDifference);
+        let mut rel = Formation::new(s, route())
+            .unwrap()
+            .with_law(CouplingLaw::RelativePosition);
+        let h = -std::f64::consts::FRAC_PI_2;
+        let start = vec![
+            Pose::new(0.0, 0.0, h),
+            Pose::new(0.05, 0.3, h + 0.4),
+            Pose::new(-0.1, 0.55, h - 0.3),
+        ];
+        let (a, ta, _) = drive(&mut lit, start.clone(), 120.0);
+        let (b, tb, _) = drive(&mut rel, start, 120.0);
+        assert!(lit.is_complete() && rel.is_complete());
+        assert_eq!((a, ta), (b, tb));
+    }
+
+    #[test]
+    fn literal_law_bidirectional_pair_and_chain_complete_without_contact() {
+        for offsets in [&[0.2, 0.0][..], &[0.4, 0.2, 0.0][..]] {
+            let n = offsets.len();
+            let s = spec(offsets, FormationSpec::bidirectional_chain_links(n));
+            let mut f = Formation::new(s, route())
+                .unwrap()
+                .with_law(CouplingLaw::ErrorDifference);
+            let h = -std::f64::consts::FRAC_PI_2;
+            let start = (0..n).map(|k| Pose::new(0.0, 0.2 * k as f64, h)).collect();
+            let (poses, t, gap) = drive(&mut f, start, 120.0);
+            assert!(f.is_complete(), "{n}: not complete after {t} s: {poses:?}");
+            assert!(gap > 0.15, "{n}: robots touched: {gap}");
+            let goal = *route().last().unwrap();
+            assert!(poses[0].point().distance(goal) < 0.1, "{poses:?}");
+        }
     }
 }
