@@ -13,7 +13,8 @@ pub mod wheels;
 
 pub use error::{RobotError, robot_frame_error};
 pub use formation::{
-    Coupling, Formation, FormationError, FormationSpec, MemberCommand, MemberSpec, Progress,
+    Coupling, CouplingLaw, Formation, FormationError, FormationSpec, MemberCommand, MemberSpec,
+    Progress,
 };
 pub use regulation::{Gains, GainsError, Velocity, regulate, sinc};
 pub use sequencer::{Sequencer, SequencerError, Tolerances};
