@@ -1,0 +1,238 @@
+// Entry point: wires the store to the telemetry socket and REST polling, and the views to
+// the store. Pages: `#/` (live) and `#/runs`.
+
+import './style.css';
+import { ApiError, get, post, wsUrl } from './api';
+import { CameraView } from './camera';
+import { MapRenderer } from './mapview';
+import { LivePlots } from './plots';
+import { RobotTable } from './robots';
+import { RunsPage } from './runs';
+import { startBench } from './bench';
+import { ReconnectingSocket, type SocketState } from './socket';
+import { store } from './store';
+import { TaskPanel } from './tasks';
+import { handleTelemetry } from './telemetry';
+import { list, mapView, robotView } from './wire';
+
+const $ = <T extends HTMLElement>(id: string): T => {
+  const el = document.getElementById(id);
+  if (!el) throw new Error(`#${id} missing from index.html`);
+  return el as T;
+};
+
+/** Shows a short-lived message in the corner. */
+function toast(msg: string, kind: 'ok' | 'error' = 'ok'): void {
+  const t = document.createElement('div');
+  t.className = `toast ${kind}`;
+  t.textContent = msg;
+  $('toasts').appendChild(t);
+  window.setTimeout(() => t.remove(), kind === 'error' ? 6000 : 3000);
+}
+
+const renderer = new MapRenderer($<HTMLCanvasElement>('map'), store);
+const plots = new LivePlots($('plots'), $('plot-tabs'), store);
+const table = new RobotTable($<HTMLTableSectionElement>('robot-rows'), store);
+const tasks = new TaskPanel($('task-form'), $('ops'), store, toast);
+const camera = new CameraView($<HTMLCanvasElement>('camera'), $('camera-status'));
+const runs = new RunsPage($('runs'), $('run-detail'));
+
+renderer.onClick = (cell, robot) => {
+  if (tasks.mapClick(cell)) return;
+  if (robot) store.select(robot);
+};
+tasks.onPickMode = (m) => {
+  renderer.pickHint = m;
+  $('pick-hint').textContent = m ? `Click the ${m === 'start' ? 'start' : 'goal'} cell` : '';
+  $('map').classList.toggle('picking', m !== null);
+};
+store.on('select', () => table.render());
+
+// ---- connection state ------------------------------------------------------------------
+
+let bannerTimer = 0;
+function showConnection(s: SocketState): void {
+  const pill = $('conn');
+  const banner = $('banner');
+  window.clearInterval(bannerTimer);
+  if (s.kind === 'open') {
+    pill.textContent = 'live';
+    pill.className = 'pill ok';
+    banner.hidden = true;
+    return;
+  }
+  pill.textContent = s.kind === 'connecting' && s.attempt === 0 ? 'connecting…' : 'offline';
+  pill.className = s.kind === 'connecting' && s.attempt === 0 ? 'pill' : 'pill bad';
+  if (s.kind === 'waiting') {
+    const tick = (): void => {
+      const secs = Math.max(0, Math.ceil((s.retryAt - performance.now()) / 1000));
+      banner.textContent = `Connection lost — reconnecting in ${secs} s (attempt ${s.attempt}). Robots keep their last safe state on the server.`;
+    };
+    tick();
+    bannerTimer = window.setInterval(tick, 250);
+    banner.hidden = false;
+  } else if (s.attempt > 0) {
+    banner.textContent = `Connection lost — reconnecting now (attempt ${s.attempt})…`;
+    banner.hidden = false;
+  }
+}
+
+let wasOpen = false;
+function onSocketState(s: SocketState): void {
+  showConnection(s);
+  if (s.kind === 'open') {
+    if (wasOpen) toast('Reconnected', 'ok');
+    wasOpen = true;
+    void loadStatic();
+  }
+}
+
+// ---- REST ------------------------------------------------------------------------------
+
+async function loadStatic(): Promise<void> {
+  try {
+    const m = mapView(await get('/map'));
+    if (m) {
+      store.setMap(m);
+      $('map-name').textContent = `${m.name} · ${m.width}×${m.height} cells · ${(m.cellSizeM * 100).toFixed(1)} cm`;
+    }
+  } catch (e) {
+    toast(`Map not loaded: ${e instanceof ApiError ? e.message : String(e)}`, 'error');
+  }
+  await pollRobots();
+  await tasks.refresh();
+}
+
+async function pollRobots(): Promise<void> {
+  try {
+    const now = performance.now();
+    for (const r of list(await get('/robots'), 'robots')) {
+      const v = robotView(r);
+      // REST carries link state and marker ids; poses come from telemetry when it flows.
+      if (v) store.updateRobot(store.robots.has(v.id) && store.frames > 0 ? { ...v, pose: null } : v, now);
+    }
+    tasks.renderRobots();
+  } catch {
+    // Reported by the connection banner.
+  }
+}
+
+// ---- e-stop ----------------------------------------------------------------------------
+
+function renderEstop(): void {
+  $('estop-banner').hidden = !store.estop.active;
+  $('estop-clear').hidden = !store.estop.active;
+  $('estop').classList.toggle('engaged', store.estop.active);
+}
+store.on('estop', renderEstop);
+$('estop').onclick = async () => {
+  store.setEstop(true); // shown at once; the server's reply confirms
+  try {
+    await post('/estop');
+    toast('E-stop sent: all robots stopping', 'ok');
+  } catch (e) {
+    toast(`E-STOP FAILED: ${e instanceof Error ? e.message : String(e)}`, 'error');
+  }
+};
+$('estop-clear').onclick = async () => {
+  try {
+    await post('/estop/clear');
+    store.setEstop(false);
+    toast('E-stop cleared', 'ok');
+  } catch (e) {
+    toast(`Could not clear e-stop: ${e instanceof Error ? e.message : String(e)}`, 'error');
+  }
+};
+window.addEventListener('keydown', (ev) => {
+  // Space bar outside form fields = e-stop, as on most robot consoles.
+  if (ev.code === 'Space' && !(ev.target instanceof HTMLInputElement || ev.target instanceof HTMLSelectElement || ev.target instanceof HTMLButtonElement)) {
+    ev.preventDefault();
+    $('estop').click();
+  }
+});
+
+// ---- events list -----------------------------------------------------------------------
+
+store.on('events', () => {
+  $('events').replaceChildren(
+    ...store.events.slice(0, 30).map((e) => {
+      const li = document.createElement('li');
+      const time = new Date(performance.timeOrigin + e.at).toLocaleTimeString();
+      li.innerHTML = '<span class="muted"></span> <b></b> <span></span>';
+      (li.children[0] as HTMLElement).textContent = time;
+      (li.children[1] as HTMLElement).textContent = e.kind;
+      (li.children[2] as HTMLElement).textContent = e.text;
+      li.className = /fault|fail|error|estop/i.test(e.kind) ? 'bad' : /complete/i.test(e.kind) ? 'ok' : '';
+      return li;
+    }),
+  );
+});
+
+// ---- pages -----------------------------------------------------------------------------
+
+const cameraObserver = new IntersectionObserver((entries) => {
+  for (const e of entries) {
+    if (e.isIntersecting && !document.hidden) camera.start();
+    else camera.stop();
+  }
+});
+
+function route(): void {
+  const page = location.hash.startsWith('#/runs') ? 'runs' : 'live';
+  $('page-live').hidden = page !== 'live';
+  $('page-runs').hidden = page !== 'runs';
+  for (const a of document.querySelectorAll('nav a')) a.classList.toggle('active', (a as HTMLElement).dataset.page === page);
+  if (page === 'runs') {
+    camera.stop();
+    void runs.load();
+  }
+}
+window.addEventListener('hashchange', route);
+$('runs-reload').onclick = () => void runs.load();
+
+// ---- start -----------------------------------------------------------------------------
+
+const params = new URLSearchParams(location.search);
+const benchRobots = Number(params.get('bench') ?? 0);
+if (benchRobots > 0) {
+  startBench(store, renderer, benchRobots);
+} else {
+  const telemetry = new ReconnectingSocket({
+    url: wsUrl('/telemetry'),
+    staleMs: 4000,
+    onMessage: (d) => {
+      if (typeof d !== 'string') return;
+      const now = performance.now();
+      if (handleTelemetry(store, d, now)) renderer.noteArrival(now);
+    },
+    onState: onSocketState,
+  });
+  window.addEventListener('online', () => telemetry.reconnectNow());
+  cameraObserver.observe($('camera'));
+  document.addEventListener('visibilitychange', () => {
+    if (document.hidden) camera.stop();
+  });
+  window.setInterval(() => void pollRobots(), 1000);
+  window.setInterval(() => void tasks.refresh(), 1000);
+}
+renderer.start();
+plots.start();
+window.setInterval(() => table.render(), 300);
+table.render();
+route();
+
+/** Hooks for the browser tests and the render benchmark. */
+declare global {
+  interface Window {
+    convoy: {
+      store: typeof store;
+      renderStats: () => typeof renderer.stats;
+      cameraFrames: () => number;
+    };
+  }
+}
+window.convoy = {
+  store,
+  renderStats: () => renderer.stats,
+  cameraFrames: () => camera.framesShown,
+};

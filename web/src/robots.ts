@@ -1,0 +1,62 @@
+// The robot table: link state, online/offline, pose age, pose, velocities and current task.
+
+import type { Store } from './store';
+
+/** Pose age above which a robot gets zero wheel speeds (issue 5: 250 ms). */
+export const STALE_POSE_MS = 250;
+
+const fmt = (v: number | null | undefined, digits = 2): string =>
+  v === null || v === undefined || !Number.isFinite(v) ? '—' : v.toFixed(digits);
+
+/** Renders the robot table into a `<tbody>`; clicking a row selects the robot. */
+export class RobotTable {
+  constructor(
+    private readonly body: HTMLTableSectionElement,
+    private readonly store: Store,
+  ) {}
+
+  /** Redraws the rows (called at a few Hz, not per telemetry frame). */
+  render(): void {
+    const ids = [...this.store.robots.keys()].sort((a, b) => a.localeCompare(b, undefined, { numeric: true }));
+    if (ids.length === 0) {
+      const tr = document.createElement('tr');
+      const td = document.createElement('td');
+      td.colSpan = 9;
+      td.className = 'empty';
+      td.textContent = 'No robots reported yet.';
+      tr.appendChild(td);
+      this.body.replaceChildren(tr);
+      return;
+    }
+    const rows = ids.map((id) => {
+      const r = this.store.robots.get(id);
+      const tr = document.createElement('tr');
+      if (!r) return tr;
+      tr.dataset.robot = id;
+      tr.dataset.testid = `robot-row-${id}`;
+      tr.classList.toggle('selected', this.store.selectedRobot === id);
+      tr.onclick = () => this.store.select(id);
+      const stale = (r.poseAgeMs ?? Infinity) > STALE_POSE_MS;
+      const task = r.taskId ? `task ${r.taskId}` : r.formationId ? `formation ${r.formationId}` : 'idle';
+      const cells: [string, string][] = [
+        [id, 'id'],
+        [r.markerId === null ? '—' : String(r.markerId), ''],
+        [r.link, `link link-${r.link.toLowerCase()}`],
+        [r.online ? 'online' : 'offline', r.online ? 'ok' : 'bad'],
+        [r.poseAgeMs === null ? '—' : `${Math.round(r.poseAgeMs)} ms`, stale ? 'bad' : ''],
+        [r.pose ? `${fmt(r.pose.x)}, ${fmt(r.pose.y)}, ${fmt(r.pose.theta)}` : '—', 'mono'],
+        [fmt(r.v), 'mono'],
+        [fmt(r.omega), 'mono'],
+        [task, ''],
+      ];
+      for (const [text, cls] of cells) {
+        const td = document.createElement('td');
+        td.textContent = text;
+        if (cls) td.className = cls;
+        tr.appendChild(td);
+      }
+      return tr;
+    });
+    this.body.replaceChildren(...rows);
+  }
+}

@@ -1,0 +1,210 @@
+// The dashboard's live state: latest robots, routes, formations, tasks, per-robot history
+// (the last 60 s of signals for the plots, pose samples for interpolation and trails).
+// Views subscribe to it; only telemetry and REST replies write it.
+
+import type { EventView, FormationView, MapView, Pose, RobotView, RouteView, TaskView } from './model';
+
+/** Seconds of signal history kept per robot (the plots' window). */
+export const HISTORY_S = 60;
+/** Seconds of trail drawn behind each robot. */
+export const TRAIL_S = 6;
+
+/** Column-oriented signal history of one robot (uPlot's data layout). */
+export class History {
+  t: number[] = [];
+  v: number[] = [];
+  omega: number[] = [];
+  ex: number[] = [];
+  ey: number[] = [];
+  etheta: number[] = [];
+  wl: number[] = [];
+  wr: number[] = [];
+
+  push(tS: number, r: RobotView): void {
+    const last = this.t[this.t.length - 1];
+    if (last !== undefined && tS <= last) return;
+    this.t.push(tS);
+    this.v.push(r.v);
+    this.omega.push(r.omega);
+    this.ex.push(r.error.x);
+    this.ey.push(r.error.y);
+    this.etheta.push(r.error.theta);
+    this.wl.push(r.wheels.left);
+    this.wr.push(r.wheels.right);
+    const first = this.t[0];
+    if (first !== undefined && tS - first > HISTORY_S * 1.1) this.trim(tS - HISTORY_S);
+  }
+
+  private trim(fromS: number): void {
+    let i = 0;
+    while (i < this.t.length && (this.t[i] as number) < fromS) i++;
+    for (const k of ['t', 'v', 'omega', 'ex', 'ey', 'etheta', 'wl', 'wr'] as const) this[k].splice(0, i);
+  }
+}
+
+/** A timestamped pose (dashboard clock, ms). */
+export interface PoseSample {
+  t: number;
+  pose: Pose;
+}
+
+/** Per-robot pose samples: interpolation buffer and trail. */
+export class Track {
+  samples: PoseSample[] = [];
+
+  push(t: number, pose: Pose): void {
+    const last = this.samples[this.samples.length - 1];
+    if (last && last.pose.x === pose.x && last.pose.y === pose.y && last.pose.theta === pose.theta) {
+      last.t = t; // stationary: keep one sample, refresh its time
+      return;
+    }
+    this.samples.push({ t, pose });
+    const cutoff = t - TRAIL_S * 1000;
+    let i = 0;
+    while (i < this.samples.length - 2 && (this.samples[i] as PoseSample).t < cutoff) i++;
+    if (i > 0) this.samples.splice(0, i);
+  }
+}
+
+/** E-stop state as last reported. */
+export interface EstopState {
+  active: boolean;
+}
+
+type Listener = () => void;
+
+/** The single source of truth the views read. */
+export class Store {
+  map: MapView | null = null;
+  mapVersion = 0;
+  routes = new Map<string, RouteView>();
+  routesVersion = 0;
+  robots = new Map<string, RobotView>();
+  history = new Map<string, History>();
+  tracks = new Map<string, Track>();
+  formations = new Map<string, FormationView>();
+  tasks = new Map<string, TaskView>();
+  events: EventView[] = [];
+  estop: EstopState = { active: false };
+  /** Route planned by the task form, shown before it starts. */
+  preview: RouteView | null = null;
+  /** Cells picked on the map by the task form. */
+  pick: { start: { x: number; y: number } | null; goal: { x: number; y: number } | null } = {
+    start: null,
+    goal: null,
+  };
+  selectedRobot: string | null = null;
+  /** Telemetry frames received (for the status bar). */
+  frames = 0;
+  /** Frames the server said this client skipped. */
+  skipped = 0;
+  private listeners = new Map<string, Set<Listener>>();
+  private readonly t0 = performance.now();
+
+  /** Seconds since the page loaded (x axis of the plots). */
+  nowS(): number {
+    return (performance.now() - this.t0) / 1000;
+  }
+
+  /** Calls `fn` on every `topic` change; returns the unsubscribe. */
+  on(topic: string, fn: Listener): () => void {
+    let set = this.listeners.get(topic);
+    if (!set) this.listeners.set(topic, (set = new Set()));
+    set.add(fn);
+    return () => set?.delete(fn);
+  }
+
+  /** Notifies the listeners of `topic`. */
+  emit(topic: string): void {
+    for (const fn of this.listeners.get(topic) ?? []) fn();
+  }
+
+  setMap(m: MapView): void {
+    this.map = m;
+    this.mapVersion++;
+    this.emit('map');
+  }
+
+  setRoutes(routes: RouteView[]): void {
+    this.routes = new Map(routes.map((r) => [r.id, r]));
+    this.routesVersion++;
+    this.emit('routes');
+  }
+
+  upsertRoute(r: RouteView): void {
+    this.routes.set(r.id, r);
+    this.routesVersion++;
+    this.emit('routes');
+  }
+
+  removeRoute(id: string): void {
+    if (this.routes.delete(id)) {
+      this.routesVersion++;
+      this.emit('routes');
+    }
+  }
+
+  /** Records one telemetry (or REST) reading of a robot. */
+  updateRobot(r: RobotView, tMs = performance.now()): void {
+    const prev = this.robots.get(r.id);
+    // Telemetry frames may omit fields a REST reply carried (marker id, link): keep them.
+    const merged: RobotView = {
+      ...r,
+      markerId: r.markerId ?? prev?.markerId ?? null,
+      formationId: r.formationId ?? (prev && r.link === 'unknown' ? prev.formationId : null),
+      taskId: r.taskId ?? (prev && r.link === 'unknown' ? prev.taskId : null),
+      link: r.link === 'unknown' && prev ? prev.link : r.link,
+    };
+    this.robots.set(r.id, merged);
+    if (!this.selectedRobot) this.selectedRobot = r.id;
+    let h = this.history.get(r.id);
+    if (!h) this.history.set(r.id, (h = new History()));
+    h.push((tMs - this.t0) / 1000, merged);
+    if (merged.pose) {
+      let tr = this.tracks.get(r.id);
+      if (!tr) this.tracks.set(r.id, (tr = new Track()));
+      tr.push(tMs, merged.pose);
+    }
+  }
+
+  setFormations(fs: FormationView[]): void {
+    this.formations = new Map(fs.map((f) => [f.id, f]));
+    this.emit('formations');
+  }
+
+  upsertFormation(f: FormationView): void {
+    this.formations.set(f.id, f);
+    this.emit('formations');
+  }
+
+  setTasks(ts: TaskView[]): void {
+    this.tasks = new Map(ts.map((t) => [t.id, t]));
+    this.emit('tasks');
+  }
+
+  pushEvent(e: EventView): void {
+    this.events.unshift(e);
+    if (this.events.length > 100) this.events.length = 100;
+    this.emit('events');
+  }
+
+  setEstop(active: boolean): void {
+    if (this.estop.active !== active) {
+      this.estop = { active };
+      this.emit('estop');
+    }
+  }
+
+  setPreview(r: RouteView | null): void {
+    this.preview = r;
+    this.emit('preview');
+  }
+
+  select(robot: string): void {
+    this.selectedRobot = robot;
+    this.emit('select');
+  }
+}
+
+/** The page's store. */
+export const store = new Store();

@@ -1,0 +1,402 @@
+// Task submission and run control. With the tasks API (`POST /api/v1/tasks`, issue 6) a task
+// is one request; a server without it (404) gets the same form carried out as a reserved
+// route (`POST /routes`) plus a formation (`POST /formations`, `…/start`). Either way the
+// planned route is previewed on the map before anything moves.
+
+import { ApiError, del, get, getOptional, post } from './api';
+import type { Cell, FormationView, RobotView, RouteView } from './model';
+import type { Store } from './store';
+import { formationView, list, routeView, taskView } from './wire';
+
+/** Which cell the next map click fills. */
+export type PickMode = 'start' | 'goal' | null;
+
+function h<K extends keyof HTMLElementTagNameMap>(
+  tag: K,
+  attrs: Record<string, string> = {},
+  ...children: (Node | string)[]
+): HTMLElementTagNameMap[K] {
+  const el = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) {
+    if (k === 'class') el.className = v;
+    else el.setAttribute(k, v);
+  }
+  el.append(...children);
+  return el;
+}
+
+const cellText = (c: Cell | null): string => (c ? `(${c.x}, ${c.y})` : '—');
+
+/** The operations panel: task form, active formations/tasks with their controls. */
+export class TaskPanel {
+  /** True when the server has the tasks API; null until probed. */
+  tasksApi: boolean | null = null;
+  pickMode: PickMode = null;
+  /** Called when the pick mode changes (the map shows a hint). */
+  onPickMode: ((m: PickMode) => void) | null = null;
+  private previewOwned = false;
+  private readonly el: Record<string, HTMLElement> = {};
+
+  constructor(
+    private readonly root: HTMLElement,
+    private readonly listRoot: HTMLElement,
+    private readonly store: Store,
+    private readonly toast: (msg: string, kind?: 'ok' | 'error') => void,
+  ) {
+    this.render();
+    store.on('formations', () => this.renderList());
+    store.on('tasks', () => this.renderList());
+    store.on('map', () => this.renderStations());
+  }
+
+  private q<T extends HTMLElement>(name: string): T {
+    return this.el[name] as T;
+  }
+
+  private render(): void {
+    const field = (label: string, ...body: (Node | string)[]): HTMLElement =>
+      h('div', { class: 'field' }, h('label', {}, label), h('div', { class: 'field-body' }, ...body));
+
+    const fromStation = h('select', { 'data-testid': 'from-station', 'aria-label': 'from station' });
+    const toStation = h('select', { 'data-testid': 'to-station', 'aria-label': 'to station' });
+    const pickStart = h('button', { class: 'btn small', 'data-testid': 'pick-start', type: 'button' }, 'Pick on map');
+    const pickGoal = h('button', { class: 'btn small', 'data-testid': 'pick-goal', type: 'button' }, 'Pick on map');
+    const fromLeader = h('button', { class: 'btn small ghost', 'data-testid': 'from-leader', type: 'button', title: "Start at the leader's cell" }, 'Leader');
+    const startText = h('span', { class: 'cell-text', 'data-testid': 'start-cell' }, '—');
+    const goalText = h('span', { class: 'cell-text', 'data-testid': 'goal-cell' }, '—');
+    const modeCount = h('input', { type: 'radio', name: 'robot-mode', value: 'count', checked: '' });
+    const modePick = h('input', { type: 'radio', name: 'robot-mode', value: 'pick' });
+    const count = h('input', { type: 'number', min: '1', max: '50', value: '2', 'data-testid': 'robot-count', class: 'num' });
+    const robotBoxes = h('div', { class: 'robot-boxes', 'data-testid': 'robot-boxes' });
+    const topology = h(
+      'select',
+      { 'data-testid': 'topology' },
+      h('option', { value: 'unidirectional' }, 'Unidirectional (CU)'),
+      h('option', { value: 'bidirectional' }, 'Bidirectional (CB)'),
+    );
+    const offset = h('input', { type: 'number', step: '0.05', min: '0.05', max: '2', value: '0.25', class: 'num', 'data-testid': 'offset' });
+    const ret = h('input', { type: 'checkbox', 'data-testid': 'return-trip' });
+    const preview = h('button', { class: 'btn', 'data-testid': 'preview', type: 'button' }, 'Preview route');
+    const submit = h('button', { class: 'btn primary', 'data-testid': 'submit-task', type: 'button' }, 'Start task');
+    const clear = h('button', { class: 'btn ghost', type: 'button' }, 'Clear');
+    const info = h('div', { class: 'route-info', 'data-testid': 'route-info' });
+    const mode = h('div', { class: 'api-mode', 'data-testid': 'api-mode' }, '');
+
+    Object.assign(this.el, { fromStation, toStation, startText, goalText, count, robotBoxes, topology, offset, ret, info, mode, pickStart, pickGoal, modeCount, modePick, submit });
+
+    pickStart.onclick = () => this.setPickMode(this.pickMode === 'start' ? null : 'start');
+    pickGoal.onclick = () => this.setPickMode(this.pickMode === 'goal' ? null : 'goal');
+    fromLeader.onclick = () => this.startAtLeader();
+    fromStation.onchange = () => this.pickStation('start', fromStation.value);
+    toStation.onchange = () => this.pickStation('goal', toStation.value);
+    preview.onclick = () => void this.preview();
+    submit.onclick = () => void this.submit();
+    clear.onclick = () => void this.clear();
+
+    this.root.replaceChildren(
+      h('h2', {}, 'New task'),
+      mode,
+      field('From', h('div', { class: 'row' }, startText, pickStart, fromLeader), fromStation),
+      field('To', h('div', { class: 'row' }, goalText, pickGoal), toStation),
+      field(
+        'Robots',
+        h('div', { class: 'row' }, h('label', { class: 'inline' }, modeCount, ' Count '), count, h('label', { class: 'inline' }, modePick, ' Choose')),
+        robotBoxes,
+      ),
+      field('Topology', topology),
+      field('Offset', h('div', { class: 'row' }, offset, h('span', { class: 'muted' }, 'm between robots'))),
+      field('', h('label', { class: 'inline' }, ret, ' Return trip (tasks API)')),
+      info,
+      h('div', { class: 'row actions' }, preview, submit, clear),
+    );
+    this.renderStations();
+  }
+
+  private renderStations(): void {
+    const stations = this.store.map?.stations ?? [];
+    for (const key of ['fromStation', 'toStation']) {
+      const sel = this.q<HTMLSelectElement>(key);
+      sel.replaceChildren(h('option', { value: '' }, stations.length ? '— or pick a station —' : 'no stations on this map'), ...stations.map((s) => h('option', { value: s.name }, `${s.name} ${cellText(s.cell)}`)));
+      sel.disabled = stations.length === 0;
+    }
+  }
+
+  /** Redraws the robot checkboxes (called when the robot set changes). */
+  renderRobots(): void {
+    const box = this.q<HTMLElement>('robotBoxes');
+    const ids = [...this.store.robots.keys()].sort((a, b) => a.localeCompare(b, undefined, { numeric: true }));
+    if ([...box.querySelectorAll('input')].map((i) => i.value).join(',') === ids.join(',')) return;
+    const checked = new Set([...box.querySelectorAll('input:checked')].map((i) => (i as HTMLInputElement).value));
+    box.replaceChildren(
+      ...ids.map((id) => {
+        const cb = h('input', { type: 'checkbox', value: id, 'data-testid': `robot-box-${id}` });
+        cb.checked = checked.has(id);
+        cb.onchange = () => {
+          this.q<HTMLInputElement>('modePick').checked = true;
+        };
+        return h('label', { class: 'inline chip' }, cb, ` ${id}`);
+      }),
+    );
+  }
+
+  /** Shows whether tasks go through the tasks API or routes + formations. */
+  setTasksApi(available: boolean): void {
+    this.tasksApi = available;
+    this.q<HTMLElement>('mode').textContent = available
+      ? 'Tasks API: the server picks, plans, queues and runs.'
+      : 'Tasks API not on this server: runs as a reserved route + formation.';
+  }
+
+  setPickMode(m: PickMode): void {
+    this.pickMode = m;
+    this.q<HTMLElement>('pickStart').classList.toggle('active', m === 'start');
+    this.q<HTMLElement>('pickGoal').classList.toggle('active', m === 'goal');
+    this.onPickMode?.(m);
+  }
+
+  /** A map click: fills the cell the pick mode asks for. Returns whether it was consumed. */
+  mapClick(c: Cell | null): boolean {
+    if (!this.pickMode || !c) return false;
+    if (this.store.map?.blocked[c.y * this.store.map.width + c.x]) {
+      this.toast(`Cell ${cellText(c)} is blocked`, 'error');
+      return true;
+    }
+    this.setCell(this.pickMode, c);
+    this.setPickMode(this.pickMode === 'start' ? 'goal' : null);
+    return true;
+  }
+
+  private setCell(which: 'start' | 'goal', c: Cell | null): void {
+    this.store.pick[which] = c;
+    this.q<HTMLElement>(which === 'start' ? 'startText' : 'goalText').textContent = cellText(c);
+    if (which === 'start') this.q<HTMLSelectElement>('fromStation').value = '';
+    else this.q<HTMLSelectElement>('toStation').value = '';
+    void this.dropPreview();
+  }
+
+  private pickStation(which: 'start' | 'goal', name: string): void {
+    const s = this.store.map?.stations.find((st) => st.name === name);
+    if (!s) return;
+    this.store.pick[which] = s.cell;
+    this.q<HTMLElement>(which === 'start' ? 'startText' : 'goalText').textContent = `${s.name} ${cellText(s.cell)}`;
+    void this.dropPreview();
+  }
+
+  /** The robots the form asks for, leader first. */
+  private chosenRobots(): RobotView[] {
+    const all = [...this.store.robots.values()];
+    const byId = new Map(all.map((r) => [r.id, r]));
+    if (this.q<HTMLInputElement>('modePick').checked) {
+      return [...this.q<HTMLElement>('robotBoxes').querySelectorAll('input:checked')]
+        .map((i) => byId.get((i as HTMLInputElement).value))
+        .filter((r): r is RobotView => r !== undefined);
+    }
+    const n = Math.max(1, Math.floor(Number(this.q<HTMLInputElement>('count').value) || 1));
+    const start = this.store.pick.start;
+    const free = all.filter((r) => r.online && !r.formationId && r.pose);
+    if (!start || !this.store.map) return free.slice(0, n);
+    const m = this.store.map;
+    const sx = m.originM.x + (start.x + 0.5) * m.cellSizeM;
+    const sy = m.originM.y + (m.height - start.y - 0.5) * m.cellSizeM;
+    const d = (r: RobotView): number => (r.pose ? Math.hypot(r.pose.x - sx, r.pose.y - sy) : Infinity);
+    return free.sort((a, b) => d(a) - d(b)).slice(0, n);
+  }
+
+  /** The cell under a world point. */
+  private cellOf(x: number, y: number): Cell | null {
+    const m = this.store.map;
+    if (!m) return null;
+    const cx = Math.floor((x - m.originM.x) / m.cellSizeM);
+    const cy = m.height - 1 - Math.floor((y - m.originM.y) / m.cellSizeM);
+    return cx >= 0 && cy >= 0 && cx < m.width && cy < m.height ? { x: cx, y: cy } : null;
+  }
+
+  /** Sets From to the cell the leader (first chosen or first free robot) stands on. */
+  startAtLeader(): void {
+    const leader = this.chosenRobots()[0] ?? [...this.store.robots.values()].find((r) => r.pose);
+    const c = leader?.pose ? this.cellOf(leader.pose.x, leader.pose.y) : null;
+    if (!c) {
+      this.toast('No robot with a pose yet', 'error');
+      return;
+    }
+    this.setCell('start', c);
+  }
+
+  private placeBody(which: 'start' | 'goal'): unknown {
+    const sel = this.q<HTMLSelectElement>(which === 'start' ? 'fromStation' : 'toStation').value;
+    if (sel) return sel;
+    const c = this.store.pick[which];
+    return c ? [c.x, c.y] : null;
+  }
+
+  private async dropPreview(): Promise<void> {
+    const p = this.store.preview;
+    this.store.setPreview(null);
+    this.q<HTMLElement>('info').textContent = '';
+    if (p && this.previewOwned) {
+      this.previewOwned = false;
+      try {
+        await del(`/routes/${encodeURIComponent(p.id)}`);
+      } catch {
+        // Already released or in use by a formation: nothing to undo.
+      }
+      this.store.removeRoute(p.id);
+    }
+  }
+
+  /** Plans (and reserves) the route from the picked start to goal and shows it. */
+  async preview(): Promise<RouteView | null> {
+    const { start, goal } = this.store.pick;
+    if (!start || !goal) {
+      this.toast('Pick a start and a goal first', 'error');
+      return null;
+    }
+    if (this.store.preview && this.previewOwned) return this.store.preview;
+    try {
+      const r = routeView(await post('/routes', { start: [start.x, start.y], goal: [goal.x, goal.y] }));
+      if (!r) throw new ApiError(0, 'bad_reply', 'route reply not understood');
+      this.previewOwned = true;
+      this.store.setPreview(r);
+      const cost = r.cost !== null ? `cost ${r.cost.toFixed(2)}` : '';
+      this.q<HTMLElement>('info').textContent = `Route ${r.id}: ${r.cells.length} cells, ${r.waypoints.length} waypoints ${cost}`;
+      return r;
+    } catch (e) {
+      const msg = e instanceof ApiError ? (e.code === 'no_path' ? 'No free path between these cells' : e.message) : String(e);
+      this.q<HTMLElement>('info').textContent = msg;
+      this.toast(msg, 'error');
+      return null;
+    }
+  }
+
+  private async clear(): Promise<void> {
+    await this.dropPreview();
+    this.setCell('start', null);
+    this.setCell('goal', null);
+    this.setPickMode(null);
+  }
+
+  /** Submits the form: a task, or a route + formation started at once. */
+  async submit(): Promise<void> {
+    const robots = this.chosenRobots();
+    const spacing = Math.abs(Number(this.q<HTMLInputElement>('offset').value) || 0.25);
+    const topology = this.q<HTMLSelectElement>('topology').value;
+    const btn = this.q<HTMLButtonElement>('submit');
+    btn.disabled = true;
+    try {
+      if (this.tasksApi) {
+        const from = this.placeBody('start');
+        const to = this.placeBody('goal');
+        if (!from || !to) throw new ApiError(0, 'form', 'Pick From and To (cells or stations)');
+        await this.dropPreview();
+        const body: Record<string, unknown> = { from, to, topology, offset_m: spacing, return_trip: this.q<HTMLInputElement>('ret').checked };
+        if (this.q<HTMLInputElement>('modePick').checked) body.robots = robots.map((r) => r.rawId);
+        else body.count = Math.max(1, Math.floor(Number(this.q<HTMLInputElement>('count').value) || 1));
+        const t = taskView(await post('/tasks', body));
+        this.toast(`Task ${t?.id ?? ''} submitted`, 'ok');
+        await this.refresh();
+      } else {
+        if (robots.length === 0) throw new ApiError(0, 'form', 'No free robot with a pose to run it');
+        const route = await this.preview();
+        if (!route) return;
+        const members = robots.map((r, i) => ({ robot_id: r.rawId, offset_m: -i * spacing }));
+        const f = formationView(await post('/formations', { route_id: isNaN(Number(route.id)) ? route.id : Number(route.id), members, topology, direction: 'forward' }));
+        if (!f) throw new ApiError(0, 'bad_reply', 'formation reply not understood');
+        await post(`/formations/${encodeURIComponent(f.id)}/start`);
+        this.previewOwned = false; // the formation now uses the reservation
+        this.store.upsertRoute(route);
+        this.store.setPreview(null);
+        this.toast(`Formation ${f.id} started with ${robots.map((r) => r.id).join(', ')}`, 'ok');
+        await this.refresh();
+      }
+    } catch (e) {
+      this.toast(e instanceof Error ? e.message : String(e), 'error');
+    } finally {
+      btn.disabled = false;
+    }
+  }
+
+  /** Reloads routes, formations and tasks over REST. */
+  async refresh(): Promise<void> {
+    try {
+      const [routes, formations] = await Promise.all([get('/routes'), get('/formations')]);
+      this.store.setRoutes(list(routes, 'routes').map(routeView).filter((r): r is RouteView => r !== null && r.id !== this.store.preview?.id));
+      this.store.setFormations(list(formations, 'formations').map(formationView).filter((f): f is FormationView => f !== null));
+      if (this.tasksApi !== false) {
+        const tasks = await getOptional('/tasks');
+        if (tasks === null) {
+          this.setTasksApi(false);
+        } else {
+          if (this.tasksApi !== true) this.setTasksApi(true);
+          this.store.setTasks(list(tasks, 'tasks').map(taskView).filter((t) => t !== null));
+        }
+      }
+    } catch {
+      // The connection banner reports an unreachable server.
+    }
+  }
+
+  private async act(path: string, label: string): Promise<void> {
+    try {
+      await post(path);
+      this.toast(label, 'ok');
+    } catch (e) {
+      this.toast(e instanceof Error ? e.message : String(e), 'error');
+    }
+    await this.refresh();
+  }
+
+  private renderList(): void {
+    const rows: HTMLElement[] = [];
+    const state = (s: string): HTMLElement => h('span', { class: `state state-${s.toLowerCase()}` }, s);
+    const bar = (p: number | null): HTMLElement => {
+      const b = h('div', { class: 'progress' }, h('div', { class: 'progress-fill' }));
+      (b.firstChild as HTMLElement).style.width = `${Math.round(Math.min(1, Math.max(0, p ?? 0)) * 100)}%`;
+      return b;
+    };
+    for (const t of [...this.store.tasks.values()].reverse()) {
+      const btns: HTMLElement[] = [];
+      const s = t.state.toLowerCase();
+      if (['queued', 'planning', 'running', 'paused'].includes(s)) {
+        if (s === 'paused') btns.push(this.button('Resume', () => this.act(`/tasks/${t.id}/resume`, `Task ${t.id} resumed`)));
+        btns.push(this.button('Cancel', () => this.act(`/tasks/${t.id}/cancel`, `Task ${t.id} cancelled`), 'danger'));
+      }
+      rows.push(
+        h(
+          'div',
+          { class: 'op', 'data-testid': `task-${t.id}`, 'data-state': s },
+          h('div', { class: 'op-head' }, h('b', {}, `Task ${t.id}`), state(t.state), h('span', { class: 'muted' }, `${t.from} → ${t.to}`)),
+          bar(t.progress),
+          t.reason ? h('div', { class: 'muted small' }, t.reason) : '',
+          h('div', { class: 'row' }, ...btns),
+        ),
+      );
+    }
+    for (const f of [...this.store.formations.values()].reverse()) {
+      const s = f.state.toLowerCase();
+      const btns: HTMLElement[] = [];
+      if (/idle|ready|created|pending/.test(s)) btns.push(this.button('Start', () => this.act(`/formations/${f.id}/start`, `Formation ${f.id} started`), 'primary'));
+      if (/running|active/.test(s)) btns.push(this.button('Pause', () => this.act(`/formations/${f.id}/pause`, `Formation ${f.id} paused`)));
+      if (/paused/.test(s)) btns.push(this.button('Resume', () => this.act(`/formations/${f.id}/resume`, `Formation ${f.id} resumed`), 'primary'));
+      if (!/completed|aborted|failed|done/.test(s)) btns.push(this.button('Abort', () => this.act(`/formations/${f.id}/abort`, `Formation ${f.id} aborted`), 'danger'));
+      rows.push(
+        h(
+          'div',
+          { class: 'op', 'data-testid': `formation-${f.id}`, 'data-state': s },
+          h('div', { class: 'op-head' }, h('b', {}, `Formation ${f.id}`), state(f.state), h('span', { class: 'muted' }, `robots ${f.members.join(' → ')}`)),
+          bar(f.progress),
+          h('div', { class: 'row' }, ...btns),
+        ),
+      );
+    }
+    this.listRoot.replaceChildren(...(rows.length ? rows : [h('div', { class: 'empty' }, 'No tasks or formations yet. Pick a start and a goal on the map.')]));
+  }
+
+  private button(label: string, fn: () => Promise<void>, kind = ''): HTMLButtonElement {
+    const b = h('button', { class: `btn small ${kind}`, type: 'button', 'data-action': label.toLowerCase() }, label);
+    b.onclick = () => {
+      b.disabled = true;
+      void fn().finally(() => (b.disabled = false));
+    };
+    return b;
+  }
+}
