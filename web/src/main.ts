@@ -78,6 +78,7 @@ function showConnection(s: SocketState): void {
 }
 
 let wasOpen = false;
+let lastFrameAt = 0;
 function onSocketState(s: SocketState): void {
   showConnection(s);
   if (s.kind === 'open') {
@@ -104,12 +105,17 @@ async function loadStatic(): Promise<void> {
 }
 
 async function pollRobots(): Promise<void> {
+  // Telemetry carries everything the table needs; REST is the fallback while it is silent.
+  if (store.frames > 0 && performance.now() - lastFrameAt < 2000) {
+    tasks.renderRobots();
+    return;
+  }
   try {
     const now = performance.now();
     for (const r of list(await get('/robots'), 'robots')) {
       const v = robotView(r);
       // REST carries link state and marker ids; poses come from telemetry when it flows.
-      if (v) store.updateRobot(store.robots.has(v.id) && store.frames > 0 ? { ...v, pose: null } : v, now);
+      if (v) store.updateRobot(v, now);
     }
     tasks.renderRobots();
   } catch {
@@ -128,7 +134,8 @@ store.on('estop', renderEstop);
 $('estop').onclick = async () => {
   store.setEstop(true); // shown at once; the server's reply confirms
   try {
-    await post('/estop');
+    const reply = (await post('/estop')) as { engaged?: unknown } | null;
+    if (reply && typeof reply.engaged === 'boolean') store.setEstop(reply.engaged);
     toast('E-stop sent: all robots stopping', 'ok');
   } catch (e) {
     toast(`E-STOP FAILED: ${e instanceof Error ? e.message : String(e)}`, 'error');
@@ -149,6 +156,13 @@ window.addEventListener('keydown', (ev) => {
     ev.preventDefault();
     $('estop').click();
   }
+});
+
+// A discrete event (started, completed, aborted…) changes formations: reload them soon.
+let eventRefresh = 0;
+store.on('events', () => {
+  window.clearTimeout(eventRefresh);
+  eventRefresh = window.setTimeout(() => void tasks.refresh(), 150);
 });
 
 // ---- events list -----------------------------------------------------------------------
@@ -203,7 +217,10 @@ if (benchRobots > 0) {
     onMessage: (d) => {
       if (typeof d !== 'string') return;
       const now = performance.now();
-      if (handleTelemetry(store, d, now)) renderer.noteArrival(now);
+      if (handleTelemetry(store, d, now)) {
+        renderer.noteArrival(now);
+        lastFrameAt = now;
+      }
     },
     onState: onSocketState,
   });

@@ -1,7 +1,7 @@
 // Telemetry frames (`GET /api/v1/telemetry`, api-spec/asyncapi.yaml) → store updates.
 
 import type { Store } from './store';
-import { arr, eventView, formationView, obj, robotView, routeView, str } from './wire';
+import { arr, eventView, formationView, mapView, obj, robotView, routeView, str } from './wire';
 
 /** Applies one WebSocket text frame; returns true if it carried robot poses. */
 export function handleTelemetry(store: Store, text: string, now: number): boolean {
@@ -31,6 +31,17 @@ export function handleTelemetry(store: Store, text: string, now: number): boolea
 
   const body = obj(o.snapshot) ?? obj(o.data) ?? o;
   let poses = false;
+  // A snapshot carries the map, the routes (replacing ours) and a telemetry frame.
+  if (kind === 'snapshot') {
+    const m = mapView(body.map);
+    if (m) store.setMap(m);
+    if (Array.isArray(body.routes)) {
+      store.setRoutes(arr(body.routes).map(routeView).filter((r) => r !== null && r.id !== store.preview?.id) as NonNullable<ReturnType<typeof routeView>>[]);
+    }
+    if (Array.isArray(body.formations)) {
+      store.setFormations(arr(body.formations).map(formationView).filter((f) => f !== null) as NonNullable<ReturnType<typeof formationView>>[]);
+    }
+  }
   const robots = Array.isArray(body.robots) ? body.robots : obj(body.robots) ? Object.entries(obj(body.robots) ?? {}).map(([id, r]) => ({ id, ...(obj(r) ?? {}) })) : [];
   for (const r of robots) {
     const v = robotView(r);
@@ -54,13 +65,7 @@ export function handleTelemetry(store: Store, text: string, now: number): boolea
       });
     }
   }
-  if (Array.isArray(body.routes)) {
-    for (const r of arr(body.routes)) {
-      const rv = routeView(r);
-      if (rv) store.upsertRoute(rv);
-    }
-  }
-  const estop = body.estop ?? body.e_stop ?? obj(body.safety)?.estop;
+  const estop = body.estop ?? body.e_stop ?? obj(body.telemetry)?.estop;
   if (typeof estop === 'boolean') store.setEstop(estop);
   if (robots.length > 0) {
     store.frames++;
