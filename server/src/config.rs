@@ -1,1 +1,389 @@
 //! Server configuration (TOML) and its defaults: the embedded simulated warehouse.
+//!
+//! `Config::default()` is the complete simulated warehouse `convoy serve` starts with no
+//! config file: environment 1 of the thesis, four robots on pseudo-terminals, the simulated
+//! camera at 30 fps with the thesis's C920 model, a 50 Hz control loop and 10 Hz telemetry.
+//! A TOML file overrides any part; missing keys keep these defaults.
+
+use crate::pose::Pose;
+use serde::{Deserialize, Serialize};
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+/// Errors loading or checking a configuration.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        /// The file asked for.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML for this schema.
+    #[error("invalid config file {path}: {message}")]
+    Parse {
+        /// The file asked for.
+        path: PathBuf,
+        /// What the TOML parser said (line, column, key).
+        message: String,
+    },
+    /// The values parse but make no sense together.
+    #[error("invalid configuration: {0}")]
+    Invalid(String),
+}
+
+/// The whole server configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Config {
+    /// Address the HTTP server binds (default `127.0.0.1:8080`).
+    pub bind: SocketAddr,
+    /// Where camera frames come from and the camera's model.
+    pub camera: CameraConfig,
+    /// The warehouse map file (MovingAI `.map`); `None` = the embedded environment 1.
+    pub map: Option<PathBuf>,
+    /// Directory of shipped maps listed by `GET /api/v1/maps`.
+    pub maps_dir: PathBuf,
+    /// The robots of the fleet.
+    pub robots: Vec<RobotConfig>,
+    /// The control loop.
+    pub control: ControlConfig,
+    /// WebSocket telemetry.
+    pub telemetry: TelemetryConfig,
+    /// Access control (issue 8; the token is accepted but not enforced yet).
+    pub auth: AuthConfig,
+    /// Directory of the built dashboard (`web/dist`), served at `/` when it exists.
+    pub web_dir: PathBuf,
+    /// Maximum accepted request body, in bytes.
+    pub body_limit_bytes: usize,
+}
+
+/// Where frames come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum CameraSource {
+    /// The simulated camera renders frames of the simulated world (the embedded warehouse:
+    /// the simulator also provides the robots on pseudo-terminals).
+    Simulated,
+    /// A V4L2 device, e.g. `/dev/video0` or its index.
+    Device {
+        /// Device path or index.
+        device: String,
+    },
+    /// A recorded video file, played at its frame rate.
+    File {
+        /// Path of the video.
+        path: PathBuf,
+    },
+}
+
+/// The camera: source, frame rate and pinhole model of the thesis (4.18).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Frame source.
+    pub source: CameraSource,
+    /// Frames per second asked of the camera (simulated: rendered).
+    pub fps: f64,
+    /// Image width in pixels.
+    pub width_px: u32,
+    /// Image height in pixels.
+    pub height_px: u32,
+    /// Focal length along x, pixels (thesis: 915).
+    pub fx_px: f64,
+    /// Focal length along y, pixels (thesis: 930).
+    pub fy_px: f64,
+    /// Camera height above the floor, metres (thesis: 3 m).
+    pub height_m: f64,
+    /// Height of the markers above the floor, metres (thesis: 12.8 cm), so
+    /// `d = height_m - marker_height_m` in (4.18).
+    pub marker_height_m: f64,
+    /// Side of the printed markers, metres.
+    pub marker_side_m: f64,
+    /// ArUco dictionary name (OpenCV predefined), e.g. `DICT_4X4_50`.
+    pub dictionary: String,
+}
+
+/// One robot of the fleet.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RobotConfig {
+    /// Fleet-wide robot id used by the API, e.g. `r1`.
+    pub id: String,
+    /// Id of the ArUco marker on top of the robot.
+    pub marker_id: u32,
+    /// Serial port path; `None` with the simulated camera = a pseudo-terminal created by the
+    /// embedded simulator.
+    pub serial: Option<PathBuf>,
+    /// Serial baud rate.
+    pub baud: u32,
+    /// Wheel radius R, metres (thesis wheel map, §5).
+    pub wheel_radius_m: f64,
+    /// Distance between wheel centres L, metres.
+    pub wheel_base_m: f64,
+    /// Wheel speed saturation a, rad/s (thesis: 6 rad/s).
+    pub max_wheel_speed_rad_s: f64,
+    /// Start pose in the simulated world (ignored on hardware).
+    pub sim_start: Pose,
+}
+
+/// The control loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControlConfig {
+    /// Control rate, Hz (default 50).
+    pub rate_hz: f64,
+    /// A robot whose pose is older than this gets zero wheel speeds, ms (default 250).
+    pub pose_timeout_ms: u64,
+}
+
+/// WebSocket telemetry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TelemetryConfig {
+    /// Telemetry frames per second sent to each client (default 10).
+    pub rate_hz: f64,
+}
+
+/// Access control (issue 8 enforces it).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AuthConfig {
+    /// Bearer token for mutating endpoints; `None` = open.
+    pub token: Option<String>,
+}
+
+/// Wheel radius of the thesis-like simulated robots, metres.
+pub const DEFAULT_WHEEL_RADIUS_M: f64 = 0.021;
+/// Wheel base of the thesis-like simulated robots, metres.
+pub const DEFAULT_WHEEL_BASE_M: f64 = 0.095;
+/// Wheel speed saturation of the thesis's robots, rad/s (§5).
+pub const DEFAULT_MAX_WHEEL_SPEED_RAD_S: f64 = 6.0;
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
+            camera: CameraConfig::default(),
+            map: None,
+            maps_dir: PathBuf::from("maps"),
+            robots: default_robots(),
+            control: ControlConfig::default(),
+            telemetry: TelemetryConfig::default(),
+            auth: AuthConfig::default(),
+            web_dir: PathBuf::from("web/dist"),
+            body_limit_bytes: 1 << 20,
+        }
+    }
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        Self {
+            source: CameraSource::Simulated,
+            fps: 30.0,
+            width_px: 1280,
+            height_px: 720,
+            fx_px: 915.0,
+            fy_px: 930.0,
+            height_m: 3.0,
+            marker_height_m: 0.128,
+            marker_side_m: 0.08,
+            dictionary: "DICT_4X4_50".to_string(),
+        }
+    }
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        Self {
+            id: String::new(),
+            marker_id: 0,
+            serial: None,
+            baud: 115_200,
+            wheel_radius_m: DEFAULT_WHEEL_RADIUS_M,
+            wheel_base_m: DEFAULT_WHEEL_BASE_M,
+            max_wheel_speed_rad_s: DEFAULT_MAX_WHEEL_SPEED_RAD_S,
+            sim_start: Pose::default(),
+        }
+    }
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 50.0,
+            pose_timeout_ms: 250,
+        }
+    }
+}
+
+impl Default for TelemetryConfig {
+    fn default() -> Self {
+        Self { rate_hz: 10.0 }
+    }
+}
+
+/// The four simulated robots of the embedded warehouse: markers 1–4, heading −π/2 as in
+/// the thesis's environment-1 runs, parked along the top row of the map one cell apart.
+fn default_robots() -> Vec<RobotConfig> {
+    let cell = crate::map::grid::DEFAULT_CELL_SIZE_M;
+    (1..=4)
+        .map(|i| RobotConfig {
+            id: format!("r{i}"),
+            marker_id: i,
+            // Column i-1 of the top row of the 6-row environment 1 (row 0 is the top).
+            sim_start: Pose::new(
+                (i as f64 - 0.5) * cell,
+                5.5 * cell,
+                -std::f64::consts::FRAC_PI_2,
+            ),
+            ..RobotConfig::default()
+        })
+        .collect()
+}
+
+impl Config {
+    /// Reads a TOML file; keys it leaves out keep the embedded defaults.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let config = Self::from_toml(&text).map_err(|e| match e {
+            ConfigError::Parse { message, .. } => ConfigError::Parse {
+                path: path.to_path_buf(),
+                message,
+            },
+            other => other,
+        })?;
+        Ok(config)
+    }
+
+    /// Parses and checks a TOML document.
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: PathBuf::new(),
+            message: e.to_string(),
+        })?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Whether this configuration runs the embedded simulator (simulated camera).
+    pub fn is_simulated(&self) -> bool {
+        self.camera.source == CameraSource::Simulated
+    }
+
+    /// Checks the values: rates positive, robot ids and marker ids unique, physical
+    /// constants positive, serial ports given for hardware.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let invalid = |m: String| Err(ConfigError::Invalid(m));
+        if !(self.control.rate_hz.is_finite() && self.control.rate_hz > 0.0) {
+            return invalid(format!("control.rate_hz = {} must be > 0", self.control.rate_hz));
+        }
+        if !(self.telemetry.rate_hz.is_finite() && self.telemetry.rate_hz > 0.0) {
+            return invalid(format!(
+                "telemetry.rate_hz = {} must be > 0",
+                self.telemetry.rate_hz
+            ));
+        }
+        if !(self.camera.fps.is_finite() && self.camera.fps > 0.0) {
+            return invalid(format!("camera.fps = {} must be > 0", self.camera.fps));
+        }
+        if self.camera.height_m <= self.camera.marker_height_m {
+            return invalid(format!(
+                "camera.height_m = {} must exceed camera.marker_height_m = {}",
+                self.camera.height_m, self.camera.marker_height_m
+            ));
+        }
+        if self.robots.is_empty() {
+            return invalid("at least one [[robots]] entry is required".into());
+        }
+        let mut ids = std::collections::BTreeSet::new();
+        let mut markers = std::collections::BTreeSet::new();
+        for r in &self.robots {
+            if r.id.is_empty() {
+                return invalid("every robot needs a non-empty id".into());
+            }
+            if !ids.insert(r.id.as_str()) {
+                return invalid(format!("robot id {:?} appears twice", r.id));
+            }
+            if !markers.insert(r.marker_id) {
+                return invalid(format!("marker id {} appears twice", r.marker_id));
+            }
+            for (name, value) in [
+                ("wheel_radius_m", r.wheel_radius_m),
+                ("wheel_base_m", r.wheel_base_m),
+                ("max_wheel_speed_rad_s", r.max_wheel_speed_rad_s),
+            ] {
+                if !(value.is_finite() && value > 0.0) {
+                    return invalid(format!("robot {}: {name} = {value} must be > 0", r.id));
+                }
+            }
+            if !self.is_simulated() && r.serial.is_none() {
+                return invalid(format!(
+                    "robot {}: a serial port is required with a real camera",
+                    r.id
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The control period, seconds.
+    pub fn control_period_s(&self) -> f64 {
+        1.0 / self.control.rate_hz
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_embedded_simulated_warehouse() {
+        let c = Config::default();
+        c.validate().unwrap();
+        assert!(c.is_simulated());
+        assert_eq!(c.robots.len(), 4);
+        assert_eq!(c.control.rate_hz, 50.0);
+        assert_eq!(c.telemetry.rate_hz, 10.0);
+        assert_eq!(c.bind.to_string(), "127.0.0.1:8080");
+    }
+
+    #[test]
+    fn empty_toml_gives_defaults() {
+        assert_eq!(Config::from_toml("").unwrap(), Config::default());
+    }
+
+    #[test]
+    fn lab_example_parses() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/lab-c920.toml");
+        let c = Config::load(&path).unwrap();
+        assert!(!c.is_simulated());
+        assert_eq!(c.robots.len(), 4);
+        assert_eq!((c.camera.width_px, c.camera.height_px), (1280, 720));
+        assert!(c.robots.iter().all(|r| r.serial.is_some()));
+    }
+
+    #[test]
+    fn bad_values_are_clear_errors() {
+        let e = Config::from_toml("[control]\nrate_hz = 0").unwrap_err();
+        assert!(e.to_string().contains("control.rate_hz"), "{e}");
+        let e = Config::from_toml("bogus = 1").unwrap_err();
+        assert!(e.to_string().contains("bogus"), "{e}");
+        let e = Config::from_toml(
+            "[[robots]]\nid = \"a\"\nmarker_id = 1\n[[robots]]\nid = \"a\"\nmarker_id = 2",
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("appears twice"), "{e}");
+        let e = Config::from_toml(
+            "[camera.source]\nkind = \"device\"\ndevice = \"/dev/video0\"\n[[robots]]\nid = \"a\"",
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("serial port is required"), "{e}");
+    }
+}
