@@ -110,8 +110,8 @@ pub struct CameraConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RobotConfig {
-    /// Fleet-wide robot id used by the API, e.g. `r1`.
-    pub id: String,
+    /// Fleet-wide robot id used by the API (the thesis numbers its robots 1–4).
+    pub id: u32,
     /// Id of the ArUco marker on top of the robot.
     pub marker_id: u32,
     /// Serial port path; `None` with the simulated camera = a pseudo-terminal created by the
@@ -155,10 +155,11 @@ pub struct AuthConfig {
     pub token: Option<String>,
 }
 
-/// Wheel radius of the thesis-like simulated robots, metres.
-pub const DEFAULT_WHEEL_RADIUS_M: f64 = 0.021;
-/// Wheel base of the thesis-like simulated robots, metres.
-pub const DEFAULT_WHEEL_BASE_M: f64 = 0.095;
+/// Wheel radius of the thesis-like simulated robots, metres (the thesis does not state it;
+/// the same value as `control::wheels::WheelParams::default`).
+pub const DEFAULT_WHEEL_RADIUS_M: f64 = 0.035;
+/// Wheel base of the thesis-like simulated robots, metres (as `WheelParams::default`).
+pub const DEFAULT_WHEEL_BASE_M: f64 = 0.12;
 /// Wheel speed saturation of the thesis's robots, rad/s (§5).
 pub const DEFAULT_MAX_WHEEL_SPEED_RAD_S: f64 = 6.0;
 
@@ -199,7 +200,7 @@ impl Default for CameraConfig {
 impl Default for RobotConfig {
     fn default() -> Self {
         Self {
-            id: String::new(),
+            id: 0,
             marker_id: 0,
             serial: None,
             baud: 115_200,
@@ -232,7 +233,7 @@ fn default_robots() -> Vec<RobotConfig> {
     let cell = crate::map::grid::DEFAULT_CELL_SIZE_M;
     (1..=4)
         .map(|i| RobotConfig {
-            id: format!("r{i}"),
+            id: i,
             marker_id: i,
             // Column i-1 of the top row of the 6-row environment 1 (row 0 is the top).
             sim_start: Pose::new(
@@ -305,11 +306,8 @@ impl Config {
         let mut ids = std::collections::BTreeSet::new();
         let mut markers = std::collections::BTreeSet::new();
         for r in &self.robots {
-            if r.id.is_empty() {
-                return invalid("every robot needs a non-empty id".into());
-            }
-            if !ids.insert(r.id.as_str()) {
-                return invalid(format!("robot id {:?} appears twice", r.id));
+            if !ids.insert(r.id) {
+                return invalid(format!("robot id {} appears twice", r.id));
             }
             if !markers.insert(r.marker_id) {
                 return invalid(format!("marker id {} appears twice", r.marker_id));
@@ -376,12 +374,12 @@ mod tests {
         let e = Config::from_toml("bogus = 1").unwrap_err();
         assert!(e.to_string().contains("bogus"), "{e}");
         let e = Config::from_toml(
-            "[[robots]]\nid = \"a\"\nmarker_id = 1\n[[robots]]\nid = \"a\"\nmarker_id = 2",
+            "[[robots]]\nid = 1\nmarker_id = 1\n[[robots]]\nid = 1\nmarker_id = 2",
         )
         .unwrap_err();
         assert!(e.to_string().contains("appears twice"), "{e}");
         let e = Config::from_toml(
-            "[camera.source]\nkind = \"device\"\ndevice = \"/dev/video0\"\n[[robots]]\nid = \"a\"",
+            "[camera.source]\nkind = \"device\"\ndevice = \"/dev/video0\"\n[[robots]]\nid = 1",
         )
         .unwrap_err();
         assert!(e.to_string().contains("serial port is required"), "{e}");

@@ -1,1 +1,18 @@
 //! The fleet runtime: robots, routes, formations, the control loop task and telemetry.
+//!
+//! [`runtime::Fleet`] owns the state; [`control_loop`] ticks it at the control rate on its own
+//! thread; [`ports`] are the traits behind which poses, serial links and the formation law
+//! sit; [`server`] wires everything (simulated or real hardware) with the HTTP API.
+
+pub mod control_loop;
+pub mod error;
+pub mod law;
+pub mod metrics;
+pub mod model;
+pub mod ports;
+pub mod routing;
+pub mod runtime;
+pub mod telemetry;
+
+pub use error::FleetError;
+pub use runtime::{Fleet, WheelCommand};

@@ -1,0 +1,77 @@
+//! `POST /formations`, `GET /formations`, `GET /formations/{id}`,
+//! `POST /formations/{id}/start|pause|resume|abort`.
+
+use crate::api::ApiState;
+use crate::api::error::{ApiResult, ErrorBody};
+use crate::fleet::model::{FormationRequest, FormationView};
+use axum::Json;
+use axum::extract::rejection::{JsonRejection, PathRejection};
+use axum::extract::{Path, State};
+use axum::http::StatusCode;
+
+/// Creates a formation on a reserved route (members leader first).
+#[utoipa::path(post, path = "/api/v1/formations", tag = "formations",
+    request_body = FormationRequest,
+    responses((status = 201, description = "The formation, state `created`", body = FormationView),
+              (status = 400, description = "Malformed JSON", body = ErrorBody),
+              (status = 404, description = "No such route or robot", body = ErrorBody),
+              (status = 409, description = "Route in use or robot busy", body = ErrorBody),
+              (status = 413, description = "Body too large", body = ErrorBody),
+              (status = 415, description = "Not JSON", body = ErrorBody),
+              (status = 422, description = "Invalid members, links or gains", body = ErrorBody)))]
+pub async fn create_formation(
+    State(s): State<ApiState>,
+    body: Result<Json<FormationRequest>, JsonRejection>,
+) -> ApiResult<(StatusCode, Json<FormationView>)> {
+    let Json(req) = body?;
+    Ok((StatusCode::CREATED, Json(s.fleet.create_formation(&req)?)))
+}
+
+/// Every formation.
+#[utoipa::path(get, path = "/api/v1/formations", tag = "formations",
+    responses((status = 200, description = "Formations", body = Vec<FormationView>)))]
+pub async fn list_formations(State(s): State<ApiState>) -> Json<Vec<FormationView>> {
+    Json(s.fleet.formations())
+}
+
+/// One formation: state, progress, errors.
+#[utoipa::path(get, path = "/api/v1/formations/{id}", tag = "formations",
+    params(("id" = u64, Path, description = "Formation id")),
+    responses((status = 200, description = "The formation", body = FormationView),
+              (status = 400, description = "Malformed id", body = ErrorBody),
+              (status = 404, description = "No such formation", body = ErrorBody)))]
+pub async fn get_formation(
+    State(s): State<ApiState>,
+    id: Result<Path<u64>, PathRejection>,
+) -> ApiResult<Json<FormationView>> {
+    let Path(id) = id?;
+    Ok(Json(s.fleet.formation(id)?))
+}
+
+macro_rules! action {
+    ($name:ident, $path:literal, $method:ident, $doc:literal, $ok:literal) => {
+        #[doc = $doc]
+        #[utoipa::path(post, path = $path, tag = "formations",
+            params(("id" = u64, Path, description = "Formation id")),
+            responses((status = 200, description = $ok, body = FormationView),
+                      (status = 400, description = "Malformed id", body = ErrorBody),
+                      (status = 404, description = "No such formation", body = ErrorBody),
+                      (status = 409, description = "Not allowed in the formation's state (or e-stop engaged)", body = ErrorBody)))]
+        pub async fn $name(
+            State(s): State<ApiState>,
+            id: Result<Path<u64>, PathRejection>,
+        ) -> ApiResult<Json<FormationView>> {
+            let Path(id) = id?;
+            Ok(Json(s.fleet.$method(id)?))
+        }
+    };
+}
+
+action!(start_formation, "/api/v1/formations/{id}/start", start_formation,
+    "Starts a created formation.", "Started (state `running`)");
+action!(pause_formation, "/api/v1/formations/{id}/pause", pause_formation,
+    "Pauses a running formation: its robots stop.", "Paused");
+action!(resume_formation, "/api/v1/formations/{id}/resume", resume_formation,
+    "Resumes a paused formation.", "Resumed (state `running`)");
+action!(abort_formation, "/api/v1/formations/{id}/abort", abort_formation,
+    "Aborts a formation for good; its robots are freed.", "Aborted");

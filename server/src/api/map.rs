@@ -1,0 +1,38 @@
+//! `GET /map`, `PUT /map`, `GET /maps`.
+
+use crate::api::ApiState;
+use crate::api::error::{ApiResult, ErrorBody};
+use crate::fleet::model::{MapView, ShippedMap};
+use axum::Json;
+use axum::extract::State;
+use axum::extract::rejection::JsonRejection;
+
+/// The map in use.
+#[utoipa::path(get, path = "/api/v1/map", tag = "map",
+    responses((status = 200, description = "The map in use", body = MapView)))]
+pub async fn get_map(State(s): State<ApiState>) -> Json<MapView> {
+    Json(s.fleet.map())
+}
+
+/// Replaces the map (releases every route); 409 while a formation is active.
+#[utoipa::path(put, path = "/api/v1/map", tag = "map", request_body = MapView,
+    responses((status = 200, description = "The new map", body = MapView),
+              (status = 400, description = "Malformed JSON", body = ErrorBody),
+              (status = 409, description = "A formation is active", body = ErrorBody),
+              (status = 413, description = "Body too large", body = ErrorBody),
+              (status = 415, description = "Not JSON", body = ErrorBody),
+              (status = 422, description = "Invalid map", body = ErrorBody)))]
+pub async fn put_map(
+    State(s): State<ApiState>,
+    body: Result<Json<MapView>, JsonRejection>,
+) -> ApiResult<Json<MapView>> {
+    let Json(view) = body?;
+    Ok(Json(s.fleet.replace_map(&view)?))
+}
+
+/// The maps shipped with the server.
+#[utoipa::path(get, path = "/api/v1/maps", tag = "map",
+    responses((status = 200, description = "Shipped maps", body = Vec<ShippedMap>)))]
+pub async fn list_maps(State(s): State<ApiState>) -> Json<Vec<ShippedMap>> {
+    Json(s.fleet.shipped_maps())
+}

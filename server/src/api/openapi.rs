@@ -1,0 +1,118 @@
+//! The OpenAPI document, generated from the handlers' and types' annotations (utoipa), and
+//! the JSON schemas of the WebSocket messages for `api-spec/asyncapi.yaml`.
+
+use crate::api::error::ErrorBody;
+use crate::api::telemetry::{LaggedStream, WsMessage};
+use crate::api::{formations, map, robots, routes, system, telemetry};
+use crate::fleet::model::*;
+use crate::fleet::telemetry::*;
+use utoipa::OpenApi;
+
+/// The REST API's OpenAPI 3.1 document.
+#[derive(OpenApi)]
+#[openapi(
+    info(
+        title = "Convoy fleet server API",
+        description = "REST/JSON API of the Convoy fleet-control server (prefix /api/v1). \
+            Errors are JSON `{\"error\": code, \"message\": text}`. The telemetry WebSocket \
+            (`GET /api/v1/telemetry`) is described in asyncapi.yaml.",
+        license(name = "MIT"),
+    ),
+    paths(
+        system::health, system::estop, system::estop_clear,
+        map::get_map, map::put_map, map::list_maps,
+        routes::create_route, routes::list_routes, routes::get_route, routes::delete_route,
+        robots::list_robots, robots::get_robot,
+        formations::create_formation, formations::list_formations, formations::get_formation,
+        formations::start_formation, formations::pause_formation,
+        formations::resume_formation, formations::abort_formation,
+        telemetry::telemetry,
+    ),
+    components(schemas(
+        ErrorBody, Health, EstopView, MapView, ShippedMap, RouteRequest, RouteView,
+        ConnectivityParam, HeuristicParam, RobotView, FormationRequest, FormationView,
+        MemberRequest, MemberView, Gains, Coupling, Tolerances, Topology, Direction,
+        Snapshot, TelemetryFrame, RobotTelemetry, FormationProgress, FormationState, Event,
+        EventKind, PoseView, ErrorView, WheelsView, LinkStateView, WsMessage, LaggedStream,
+    )),
+    tags(
+        (name = "system", description = "Health and emergency stop"),
+        (name = "map", description = "The warehouse map"),
+        (name = "routes", description = "Reserved routes (A* with reservations, trimmed corners)"),
+        (name = "robots", description = "Robot state"),
+        (name = "formations", description = "Formations driving reserved routes"),
+        (name = "telemetry", description = "WebSocket telemetry"),
+    )
+)]
+pub struct ApiDoc;
+
+/// The OpenAPI document as pretty JSON (also valid YAML; written to `api-spec/openapi.yaml`).
+pub fn openapi_text() -> String {
+    let mut text = ApiDoc::openapi()
+        .to_pretty_json()
+        .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
+    text.push('\n');
+    text
+}
+
+/// The AsyncAPI 3.0 document of the telemetry WebSocket; message schemas are the same
+/// generated schemas as in the OpenAPI document (pretty JSON, valid YAML).
+pub fn asyncapi_text() -> String {
+    let openapi = ApiDoc::openapi();
+    let schemas = openapi
+        .components
+        .as_ref()
+        .map(|c| serde_json::to_value(&c.schemas).unwrap_or_default())
+        .unwrap_or_default();
+    // AsyncAPI references components by `#/components/schemas/...`, as OpenAPI does.
+    let doc = serde_json::json!({
+        "asyncapi": "3.0.0",
+        "info": {
+            "title": "Convoy telemetry WebSocket",
+            "version": env!("CARGO_PKG_VERSION"),
+            "description": "Server-to-client messages on GET /api/v1/telemetry. The first message \
+                of every connection is a `snapshot`; then `telemetry` at the configured rate \
+                (default 10 Hz), `event` messages as they happen, and `lagged` when the client \
+                was too slow and frames or events were skipped. Clients send nothing."
+        },
+        "servers": {
+            "local": { "host": "127.0.0.1:8080", "protocol": "ws", "pathname": "/api/v1/telemetry" }
+        },
+        "channels": {
+            "telemetry": {
+                "address": "/api/v1/telemetry",
+                "messages": {
+                    "snapshot": { "$ref": "#/components/messages/snapshot" },
+                    "telemetry": { "$ref": "#/components/messages/telemetry" },
+                    "event": { "$ref": "#/components/messages/event" },
+                    "lagged": { "$ref": "#/components/messages/lagged" }
+                }
+            }
+        },
+        "operations": {
+            "receiveTelemetry": {
+                "action": "send",
+                "channel": { "$ref": "#/channels/telemetry" },
+                "summary": "The server sends these messages to every connected client.",
+                "messages": [
+                    { "$ref": "#/channels/telemetry/messages/snapshot" },
+                    { "$ref": "#/channels/telemetry/messages/telemetry" },
+                    { "$ref": "#/channels/telemetry/messages/event" },
+                    { "$ref": "#/channels/telemetry/messages/lagged" }
+                ]
+            }
+        },
+        "components": {
+            "messages": {
+                "snapshot": { "name": "snapshot", "summary": "Full state on connect (type = snapshot)", "payload": { "$ref": "#/components/schemas/WsMessage" } },
+                "telemetry": { "name": "telemetry", "summary": "Periodic per-robot pose, v, ω, errors, wheel speeds, pose age and formation progress (type = telemetry)", "payload": { "$ref": "#/components/schemas/WsMessage" } },
+                "event": { "name": "event", "summary": "Discrete event: started, waypoint reached, completed, fault … (type = event)", "payload": { "$ref": "#/components/schemas/WsMessage" } },
+                "lagged": { "name": "lagged", "summary": "Frames or events skipped for a slow client (type = lagged)", "payload": { "$ref": "#/components/schemas/WsMessage" } }
+            },
+            "schemas": schemas
+        }
+    });
+    let mut text = serde_json::to_string_pretty(&doc).unwrap_or_default();
+    text.push('\n');
+    text
+}

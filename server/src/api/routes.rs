@@ -1,0 +1,62 @@
+//! `POST /routes`, `GET /routes`, `GET /routes/{id}`, `DELETE /routes/{id}`.
+
+use crate::api::ApiState;
+use crate::api::error::{ApiResult, ErrorBody};
+use crate::fleet::model::{RouteRequest, RouteView};
+use axum::Json;
+use axum::extract::rejection::{JsonRejection, PathRejection};
+use axum::extract::{Path, State};
+use axum::http::StatusCode;
+
+/// Plans and reserves a route (reserved cells of other routes are obstacles).
+#[utoipa::path(post, path = "/api/v1/routes", tag = "routes", request_body = RouteRequest,
+    responses((status = 201, description = "The reserved route", body = RouteView),
+              (status = 400, description = "Malformed JSON", body = ErrorBody),
+              (status = 409, description = "Start or goal already reserved", body = ErrorBody),
+              (status = 413, description = "Body too large", body = ErrorBody),
+              (status = 415, description = "Not JSON", body = ErrorBody),
+              (status = 422, description = "No path (`no_path`) or invalid cells", body = ErrorBody)))]
+pub async fn create_route(
+    State(s): State<ApiState>,
+    body: Result<Json<RouteRequest>, JsonRejection>,
+) -> ApiResult<(StatusCode, Json<RouteView>)> {
+    let Json(req) = body?;
+    Ok((StatusCode::CREATED, Json(s.fleet.create_route(&req)?)))
+}
+
+/// Every reserved route.
+#[utoipa::path(get, path = "/api/v1/routes", tag = "routes",
+    responses((status = 200, description = "Reserved routes", body = Vec<RouteView>)))]
+pub async fn list_routes(State(s): State<ApiState>) -> Json<Vec<RouteView>> {
+    Json(s.fleet.routes())
+}
+
+/// One route.
+#[utoipa::path(get, path = "/api/v1/routes/{id}", tag = "routes",
+    params(("id" = u64, Path, description = "Route id")),
+    responses((status = 200, description = "The route", body = RouteView),
+              (status = 400, description = "Malformed id", body = ErrorBody),
+              (status = 404, description = "No such route", body = ErrorBody)))]
+pub async fn get_route(
+    State(s): State<ApiState>,
+    id: Result<Path<u64>, PathRejection>,
+) -> ApiResult<Json<RouteView>> {
+    let Path(id) = id?;
+    Ok(Json(s.fleet.route(id)?))
+}
+
+/// Releases a route's reservation; 409 while a formation uses it.
+#[utoipa::path(delete, path = "/api/v1/routes/{id}", tag = "routes",
+    params(("id" = u64, Path, description = "Route id")),
+    responses((status = 204, description = "Released"),
+              (status = 400, description = "Malformed id", body = ErrorBody),
+              (status = 404, description = "No such route", body = ErrorBody),
+              (status = 409, description = "In use by a formation", body = ErrorBody)))]
+pub async fn delete_route(
+    State(s): State<ApiState>,
+    id: Result<Path<u64>, PathRejection>,
+) -> ApiResult<StatusCode> {
+    let Path(id) = id?;
+    s.fleet.delete_route(id)?;
+    Ok(StatusCode::NO_CONTENT)
+}

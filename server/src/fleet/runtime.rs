@@ -1,0 +1,945 @@
+//! The fleet runtime: the one owner of map, routes, robots and formations.
+//!
+//! All state sits behind one `Mutex` held only for short, non-async critical sections: API
+//! commands and the control tick each take it once. Discrete events go out on a
+//! `broadcast` channel, the latest telemetry frame on a `watch`.
+
+use crate::config::{Config, RobotConfig};
+use crate::fleet::error::FleetError;
+use crate::fleet::law::{self, LawInput};
+use crate::fleet::metrics::LoopMetrics;
+use crate::fleet::model::{
+    Coupling, Direction, FormationRequest, FormationView, Health, MapView, MemberView,
+    RouteRequest, RouteView, RobotView, Snapshot, Tolerances, Topology,
+};
+use crate::fleet::ports::{FormationLaw, MemberStep, ObservedPoses, RobotLink};
+use crate::fleet::routing;
+use crate::fleet::telemetry::{
+    ErrorView, Event, EventKind, FormationProgress, FormationState, LinkStateView,
+    RobotTelemetry, TelemetryFrame,
+};
+use crate::map::{Cell, Grid};
+use crate::pose::{Point, Pose};
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+use tokio::sync::{broadcast, watch};
+
+/// Capacity of the discrete-event channel; slower receivers get `Lagged`.
+pub const EVENT_CAPACITY: usize = 1024;
+/// Samples kept per timing window.
+pub const METRIC_WINDOW: usize = 100_000;
+
+/// One command for one robot, produced by a control tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WheelCommand {
+    /// Robot id.
+    pub robot_id: u32,
+    /// Left wheel, rad/s.
+    pub left: f64,
+    /// Right wheel, rad/s.
+    pub right: f64,
+}
+
+struct RouteRecord {
+    id: u64,
+    start: Cell,
+    goal: Cell,
+    cells: Vec<Cell>,
+    waypoints: Vec<Point>,
+    cost: f64,
+}
+
+struct RobotRecord {
+    config: RobotConfig,
+    link: Option<Arc<dyn RobotLink>>,
+    serial: Option<String>,
+    pose: Option<Pose>,
+    seen_at: Option<Instant>,
+    command: MemberStep,
+    formation: Option<u64>,
+    stale: bool,
+    link_state: LinkStateView,
+}
+
+struct FormationRecord {
+    id: u64,
+    route_id: u64,
+    members: Vec<MemberView>,
+    links: Vec<[u32; 2]>,
+    coupling: Coupling,
+    tolerances: Tolerances,
+    direction: Direction,
+    state: FormationState,
+    law: Box<dyn FormationLaw>,
+    started_at: Option<Instant>,
+    finished_at: Option<Instant>,
+    reached: usize,
+    reason: Option<String>,
+}
+
+struct State {
+    map: Grid,
+    routes: BTreeMap<u64, RouteRecord>,
+    next_route_id: u64,
+    robots: Vec<RobotRecord>,
+    formations: BTreeMap<u64, FormationRecord>,
+    next_formation_id: u64,
+    estop: bool,
+    tick: u64,
+    last_frame_seq: Option<u64>,
+}
+
+/// The fleet: state, event channel and telemetry watch. Shared as `Arc<Fleet>`.
+pub struct Fleet {
+    state: Mutex<State>,
+    metrics: Mutex<LoopMetrics>,
+    events: broadcast::Sender<Event>,
+    telemetry: watch::Sender<Arc<TelemetryFrame>>,
+    event_seq: AtomicU64,
+    started: Instant,
+    config: Arc<Config>,
+    simulated: bool,
+    shipped_maps: Vec<crate::fleet::model::ShippedMap>,
+}
+
+impl Fleet {
+    /// A fleet on `map` with the configured robots; `links` gives each robot's link (by
+    /// robot id) and its port path. Robots without a link are reported offline.
+    pub fn new(
+        config: Arc<Config>,
+        map: Grid,
+        links: BTreeMap<u32, (Arc<dyn RobotLink>, Option<String>)>,
+        shipped_maps: Vec<crate::fleet::model::ShippedMap>,
+    ) -> Arc<Self> {
+        let mut links = links;
+        let robots = config
+            .robots
+            .iter()
+            .map(|r| {
+                let (link, serial) = match links.remove(&r.id) {
+                    Some((l, s)) => (Some(l), s),
+                    None => (None, r.serial.as_ref().map(|p| p.display().to_string())),
+                };
+                RobotRecord {
+                    config: r.clone(),
+                    link,
+                    serial,
+                    pose: None,
+                    seen_at: None,
+                    command: MemberStep::default(),
+                    formation: None,
+                    stale: false,
+                    link_state: LinkStateView::Offline,
+                }
+            })
+            .collect();
+        let started = Instant::now();
+        let (events, _) = broadcast::channel(EVENT_CAPACITY);
+        let state = State {
+            map,
+            routes: BTreeMap::new(),
+            next_route_id: 1,
+            robots,
+            formations: BTreeMap::new(),
+            next_formation_id: 1,
+            estop: false,
+            tick: 0,
+            last_frame_seq: None,
+        };
+        let first = Arc::new(telemetry_frame(&state, started, started));
+        let (telemetry, _) = watch::channel(first);
+        Arc::new(Self {
+            state: Mutex::new(state),
+            metrics: Mutex::new(LoopMetrics::new(METRIC_WINDOW)),
+            events,
+            telemetry,
+            event_seq: AtomicU64::new(0),
+            started,
+            simulated: config.is_simulated(),
+            config,
+            shipped_maps,
+        })
+    }
+
+    fn lock(&self) -> MutexGuard<'_, State> {
+        // A panic while holding the lock cannot leave the state half-written in a way that
+        // matters more than stopping the fleet: keep serving.
+        self.state.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// The configuration the fleet runs with.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// Subscribes to discrete events.
+    pub fn subscribe_events(&self) -> broadcast::Receiver<Event> {
+        self.events.subscribe()
+    }
+
+    /// Subscribes to the latest telemetry frame (updated every control tick).
+    pub fn subscribe_telemetry(&self) -> watch::Receiver<Arc<TelemetryFrame>> {
+        self.telemetry.subscribe()
+    }
+
+    /// The control loop's timing windows.
+    pub fn metrics(&self) -> LoopMetrics {
+        self.metrics
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone()
+    }
+
+    /// Forgets the timing samples so far (benchmarks call it after warm-up).
+    pub fn clear_metrics(&self) {
+        self.metrics
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clear();
+    }
+
+    fn emit(&self, kind: EventKind) {
+        let seq = self.event_seq.fetch_add(1, Ordering::Relaxed) + 1;
+        let event = Event {
+            seq,
+            t_s: self.started.elapsed().as_secs_f64(),
+            event: kind,
+        };
+        // No receiver is fine: events are for whoever listens now.
+        let _ = self.events.send(event);
+    }
+
+    /// `GET /health`.
+    pub fn health(&self) -> Health {
+        let s = self.lock();
+        Health {
+            status: "ok".into(),
+            version: env!("CARGO_PKG_VERSION").into(),
+            simulated: self.simulated,
+            uptime_s: self.started.elapsed().as_secs_f64(),
+            ticks: s.tick,
+            estop: s.estop,
+        }
+    }
+
+    /// The map in use.
+    pub fn map(&self) -> MapView {
+        MapView::from_grid(&self.lock().map)
+    }
+
+    /// A copy of the grid in use.
+    pub fn grid(&self) -> Grid {
+        self.lock().map.clone()
+    }
+
+    /// Maps shipped with the server.
+    pub fn shipped_maps(&self) -> Vec<crate::fleet::model::ShippedMap> {
+        self.shipped_maps.clone()
+    }
+
+    /// Replaces the map; refused while any formation is created, running or paused. Every
+    /// route (reservation) is released, since its cells refer to the old map.
+    pub fn replace_map(&self, view: &MapView) -> Result<MapView, FleetError> {
+        let grid = view
+            .to_grid()
+            .map_err(|m| FleetError::invalid("invalid_map", m))?;
+        let mut s = self.lock();
+        if let Some(f) = s.formations.values().find(|f| !f.state.is_terminal()) {
+            return Err(FleetError::conflict(
+                "map_in_use",
+                format!(
+                    "formation {} is {:?}: abort it (or let it complete) before replacing the map",
+                    f.id, f.state
+                ),
+            ));
+        }
+        s.routes.clear();
+        s.map = grid;
+        Ok(MapView::from_grid(&s.map))
+    }
+
+    fn route_view(s: &State, r: &RouteRecord) -> RouteView {
+        RouteView {
+            id: r.id,
+            start: [r.start.x, r.start.y],
+            goal: [r.goal.x, r.goal.y],
+            cells: r.cells.iter().map(|c| [c.x, c.y]).collect(),
+            waypoints_m: r.waypoints.iter().map(|p| [p.x, p.y]).collect(),
+            cost: r.cost,
+            in_use_by: s
+                .formations
+                .values()
+                .find(|f| f.route_id == r.id && !f.state.is_terminal())
+                .map(|f| f.id),
+        }
+    }
+
+    /// Plans and reserves a route (thesis Algorithm 2: reserved cells count as obstacles).
+    pub fn create_route(&self, req: &RouteRequest) -> Result<RouteView, FleetError> {
+        let mut s = self.lock();
+        let start = Cell::new(req.start[0], req.start[1]);
+        let goal = Cell::new(req.goal[0], req.goal[1]);
+        let reserved: Vec<Vec<Cell>> = s.routes.values().map(|r| r.cells.clone()).collect();
+        let planned = routing::plan_route(
+            &s.map,
+            &reserved,
+            start,
+            goal,
+            req.connectivity.unwrap_or_default(),
+            req.heuristic,
+        )?;
+        let id = s.next_route_id;
+        s.next_route_id += 1;
+        let record = RouteRecord {
+            id,
+            start,
+            goal,
+            cells: planned.cells,
+            waypoints: planned.waypoints,
+            cost: planned.cost,
+        };
+        let view = Self::route_view(&s, &record);
+        s.routes.insert(id, record);
+        Ok(view)
+    }
+
+    /// Every reserved route.
+    pub fn routes(&self) -> Vec<RouteView> {
+        let s = self.lock();
+        s.routes.values().map(|r| Self::route_view(&s, r)).collect()
+    }
+
+    /// One route.
+    pub fn route(&self, id: u64) -> Result<RouteView, FleetError> {
+        let s = self.lock();
+        let r = s
+            .routes
+            .get(&id)
+            .ok_or_else(|| FleetError::not_found("route", id))?;
+        Ok(Self::route_view(&s, r))
+    }
+
+    /// Releases a route's reservation; refused while a formation uses it.
+    pub fn delete_route(&self, id: u64) -> Result<(), FleetError> {
+        let mut s = self.lock();
+        let r = s
+            .routes
+            .get(&id)
+            .ok_or_else(|| FleetError::not_found("route", id))?;
+        if let Some(f) = Self::route_view(&s, r).in_use_by {
+            return Err(FleetError::conflict(
+                "route_in_use",
+                format!("route {id} is in use by formation {f}: abort or complete it first"),
+            ));
+        }
+        s.routes.remove(&id);
+        Ok(())
+    }
+
+    fn robot_view(&self, r: &RobotRecord, now: Instant) -> RobotView {
+        RobotView {
+            id: r.config.id,
+            marker_id: r.config.marker_id,
+            link: r.link_state,
+            serial: r.serial.clone(),
+            pose: r.pose.map(Into::into),
+            pose_age_ms: r.seen_at.map(|t| ms(now.saturating_duration_since(t))),
+            v: r.command.v,
+            omega: r.command.omega,
+            error: r.command.error,
+            wheels: r.command.wheels,
+            formation_id: r.formation,
+            wheel_radius_m: r.config.wheel_radius_m,
+            wheel_base_m: r.config.wheel_base_m,
+            max_wheel_speed_rad_s: r.config.max_wheel_speed_rad_s,
+        }
+    }
+
+    /// Every robot.
+    pub fn robots(&self) -> Vec<RobotView> {
+        let now = Instant::now();
+        let s = self.lock();
+        s.robots.iter().map(|r| self.robot_view(r, now)).collect()
+    }
+
+    /// One robot.
+    pub fn robot(&self, id: u32) -> Result<RobotView, FleetError> {
+        let now = Instant::now();
+        let s = self.lock();
+        s.robots
+            .iter()
+            .find(|r| r.config.id == id)
+            .map(|r| self.robot_view(r, now))
+            .ok_or_else(|| FleetError::not_found("robot", id))
+    }
+
+    fn formation_view(&self, f: &FormationRecord, now: Instant) -> FormationView {
+        let count = f.law.waypoint_count();
+        FormationView {
+            id: f.id,
+            route_id: f.route_id,
+            state: f.state,
+            members: f.members.clone(),
+            links: f.links.clone(),
+            coupling: f.coupling,
+            tolerances: f.tolerances,
+            direction: f.direction,
+            waypoint_index: f.law.waypoint_index(),
+            waypoint_count: count,
+            progress: progress(f.reached, count, f.state),
+            elapsed_s: elapsed_s(f, now),
+            reason: f.reason.clone(),
+        }
+    }
+
+    /// Creates a formation on a reserved route: validates members, links and gains and
+    /// builds its controller. Members must be free (in no other active formation).
+    pub fn create_formation(&self, req: &FormationRequest) -> Result<FormationView, FleetError> {
+        let mut s = self.lock();
+        let route = s
+            .routes
+            .get(&req.route_id)
+            .ok_or_else(|| FleetError::not_found("route", req.route_id))?;
+        if let Some(f) = s
+            .formations
+            .values()
+            .find(|f| f.route_id == req.route_id && !f.state.is_terminal())
+        {
+            return Err(FleetError::conflict(
+                "route_in_use",
+                format!("route {} is already used by formation {}", req.route_id, f.id),
+            ));
+        }
+        if req.members.is_empty() {
+            return Err(FleetError::invalid(
+                "invalid_formation",
+                "a formation needs at least one member (the leader)",
+            ));
+        }
+        let mut ids: Vec<u32> = Vec::with_capacity(req.members.len());
+        for m in &req.members {
+            if ids.contains(&m.robot_id) {
+                return Err(FleetError::invalid(
+                    "invalid_formation",
+                    format!("robot {} is listed twice", m.robot_id),
+                ));
+            }
+            let robot = s
+                .robots
+                .iter()
+                .find(|r| r.config.id == m.robot_id)
+                .ok_or_else(|| FleetError::not_found("robot", m.robot_id))?;
+            if let Some(f) = robot.formation {
+                return Err(FleetError::conflict(
+                    "robot_busy",
+                    format!("robot {} already belongs to formation {f}", m.robot_id),
+                ));
+            }
+            ids.push(m.robot_id);
+        }
+        let links = match (&req.topology, &req.links) {
+            (Some(_), Some(_)) => {
+                return Err(FleetError::invalid(
+                    "invalid_formation",
+                    "give either topology or links, not both",
+                ));
+            }
+            (_, Some(links)) => {
+                for [a, b] in links {
+                    if !ids.contains(a) || !ids.contains(b) || a == b {
+                        return Err(FleetError::invalid(
+                            "invalid_links",
+                            format!("link [{a}, {b}] must join two different members"),
+                        ));
+                    }
+                }
+                links.clone()
+            }
+            (topology, None) => chain_links(&ids, topology.unwrap_or(Topology::Unidirectional)),
+        };
+        let direction = req.direction.unwrap_or_default();
+        let mut waypoints = route.waypoints.clone();
+        if direction == Direction::Reverse {
+            waypoints.reverse();
+        }
+        let coupling = req.coupling.unwrap_or(law::DEFAULT_COUPLING);
+        let tolerances = req.tolerances.unwrap_or(law::DEFAULT_TOLERANCES);
+        let members: Vec<MemberView> = req
+            .members
+            .iter()
+            .map(|m| MemberView {
+                robot_id: m.robot_id,
+                offset_m: m.offset_m,
+                gains: m.gains.unwrap_or(law::DEFAULT_GAINS),
+                error: ErrorView::default(),
+            })
+            .collect();
+        let wheels = req
+            .members
+            .iter()
+            .filter_map(|m| s.robots.iter().find(|r| r.config.id == m.robot_id))
+            .map(|r| r.config.clone())
+            .collect::<Vec<_>>();
+        let index_links = links
+            .iter()
+            .filter_map(|[a, b]| {
+                let ia = ids.iter().position(|x| x == a)?;
+                let ib = ids.iter().position(|x| x == b)?;
+                Some((ia, ib))
+            })
+            .collect::<Vec<_>>();
+        let law = law::build(&LawInput {
+            members: &members,
+            robots: &wheels,
+            links: &index_links,
+            coupling,
+            tolerances,
+            waypoints,
+        })?;
+        let id = s.next_formation_id;
+        s.next_formation_id += 1;
+        for r in s.robots.iter_mut().filter(|r| ids.contains(&r.config.id)) {
+            r.formation = Some(id);
+        }
+        let record = FormationRecord {
+            id,
+            route_id: req.route_id,
+            members,
+            links,
+            coupling,
+            tolerances,
+            direction,
+            state: FormationState::Created,
+            law,
+            started_at: None,
+            finished_at: None,
+            reached: 0,
+            reason: None,
+        };
+        let view = self.formation_view(&record, Instant::now());
+        s.formations.insert(id, record);
+        Ok(view)
+    }
+
+    /// Every formation.
+    pub fn formations(&self) -> Vec<FormationView> {
+        let now = Instant::now();
+        let s = self.lock();
+        s.formations
+            .values()
+            .map(|f| self.formation_view(f, now))
+            .collect()
+    }
+
+    /// One formation.
+    pub fn formation(&self, id: u64) -> Result<FormationView, FleetError> {
+        let now = Instant::now();
+        let s = self.lock();
+        s.formations
+            .get(&id)
+            .map(|f| self.formation_view(f, now))
+            .ok_or_else(|| FleetError::not_found("formation", id))
+    }
+
+    fn transition(
+        &self,
+        id: u64,
+        action: &'static str,
+        allowed: &[FormationState],
+        to: FormationState,
+    ) -> Result<FormationView, FleetError> {
+        let now = Instant::now();
+        let mut s = self.lock();
+        let estop = s.estop;
+        let f = s
+            .formations
+            .get_mut(&id)
+            .ok_or_else(|| FleetError::not_found("formation", id))?;
+        if !allowed.contains(&f.state) {
+            return Err(FleetError::conflict(
+                "invalid_state",
+                format!("cannot {action} formation {id}: it is {:?}", f.state),
+            ));
+        }
+        if estop && to == FormationState::Running {
+            return Err(FleetError::conflict(
+                "estop_engaged",
+                "the emergency stop is engaged: POST /api/v1/estop/clear first",
+            ));
+        }
+        f.state = to;
+        let event = match to {
+            FormationState::Running if f.started_at.is_none() => {
+                f.started_at = Some(now);
+                EventKind::Started { formation_id: id }
+            }
+            FormationState::Running => EventKind::Resumed { formation_id: id },
+            FormationState::Paused => EventKind::Paused { formation_id: id },
+            _ => {
+                f.finished_at = Some(now);
+                f.reason = Some("aborted by request".into());
+                EventKind::Aborted {
+                    formation_id: id,
+                    reason: "aborted by request".into(),
+                }
+            }
+        };
+        let view = self.formation_view(f, now);
+        if to.is_terminal() {
+            release_members(&mut s, id);
+        }
+        drop(s);
+        self.emit(event);
+        Ok(view)
+    }
+
+    /// Starts a created formation.
+    pub fn start_formation(&self, id: u64) -> Result<FormationView, FleetError> {
+        self.transition(id, "start", &[FormationState::Created], FormationState::Running)
+    }
+
+    /// Pauses a running formation (its robots get zero wheel speeds).
+    pub fn pause_formation(&self, id: u64) -> Result<FormationView, FleetError> {
+        self.transition(id, "pause", &[FormationState::Running], FormationState::Paused)
+    }
+
+    /// Resumes a paused formation.
+    pub fn resume_formation(&self, id: u64) -> Result<FormationView, FleetError> {
+        self.transition(id, "resume", &[FormationState::Paused], FormationState::Running)
+    }
+
+    /// Aborts a formation that has not ended; its robots are freed.
+    pub fn abort_formation(&self, id: u64) -> Result<FormationView, FleetError> {
+        self.transition(
+            id,
+            "abort",
+            &[
+                FormationState::Created,
+                FormationState::Running,
+                FormationState::Paused,
+            ],
+            FormationState::Aborted,
+        )
+    }
+
+    /// Engages the emergency stop: from the next tick on every robot gets zero wheel speeds;
+    /// running formations are paused (never lost). Idempotent.
+    pub fn estop(&self) -> bool {
+        let mut s = self.lock();
+        let was = s.estop;
+        s.estop = true;
+        let mut paused = Vec::new();
+        for f in s.formations.values_mut() {
+            if f.state == FormationState::Running {
+                f.state = FormationState::Paused;
+                paused.push(f.id);
+            }
+        }
+        for r in s.robots.iter_mut() {
+            r.command = MemberStep::default();
+        }
+        let links: Vec<_> = s.robots.iter().filter_map(|r| r.link.clone()).collect();
+        drop(s);
+        let now = Instant::now();
+        for l in links {
+            l.send(0.0, 0.0, now);
+        }
+        if !was {
+            self.emit(EventKind::EstopEngaged);
+        }
+        for id in paused {
+            self.emit(EventKind::Paused { formation_id: id });
+        }
+        true
+    }
+
+    /// Clears the emergency stop; paused formations stay paused until resumed.
+    pub fn estop_clear(&self) -> bool {
+        let mut s = self.lock();
+        let was = s.estop;
+        s.estop = false;
+        drop(s);
+        if was {
+            self.emit(EventKind::EstopCleared);
+        }
+        false
+    }
+
+    /// Commands zero wheel speeds to every robot now (shutdown, before anything else stops).
+    pub fn stop_all(&self) {
+        let links: Vec<_> = {
+            let mut s = self.lock();
+            for r in s.robots.iter_mut() {
+                r.command = MemberStep::default();
+            }
+            s.robots.iter().filter_map(|r| r.link.clone()).collect()
+        };
+        let now = Instant::now();
+        for l in links {
+            l.send(0.0, 0.0, now);
+        }
+    }
+
+    /// Everything a newly connected client needs.
+    pub fn snapshot(&self) -> Snapshot {
+        let telemetry = self.telemetry.borrow().as_ref().clone();
+        Snapshot {
+            map: self.map(),
+            routes: self.routes(),
+            robots: self.robots(),
+            formations: self.formations(),
+            telemetry,
+        }
+    }
+
+    /// One control tick (pure with respect to I/O): takes in the latest poses, steps every
+    /// running formation's controller, and returns one wheel command per robot — zero for
+    /// robots not driving, under e-stop, or whose pose is older than the timeout. Publishes
+    /// telemetry and emits events. `dt` is the controller's time step, seconds.
+    pub fn tick(&self, now: Instant, frame: Option<&ObservedPoses>, dt: f64) -> Vec<WheelCommand> {
+        let timeout = Duration::from_millis(self.config.control.pose_timeout_ms);
+        let mut events = Vec::new();
+        let mut ages = Vec::new();
+        let mut s = self.lock();
+        s.tick += 1;
+        if let Some(frame) = frame
+            && s.last_frame_seq != Some(frame.seq)
+        {
+            s.last_frame_seq = Some(frame.seq);
+            for seen in &frame.robots {
+                if let Some(r) = s.robots.iter_mut().find(|r| r.config.id == seen.robot_id) {
+                    r.pose = Some(seen.pose);
+                    r.seen_at = Some(frame.captured_at);
+                }
+            }
+        }
+        for r in s.robots.iter_mut() {
+            r.link_state = r
+                .link
+                .as_ref()
+                .map_or(LinkStateView::Offline, |l| l.state());
+            let fresh = r
+                .seen_at
+                .is_some_and(|t| now.saturating_duration_since(t) <= timeout);
+            if !fresh && !r.stale && r.seen_at.is_some() {
+                r.stale = true;
+                events.push(EventKind::Fault {
+                    code: "pose_stale".into(),
+                    message: format!(
+                        "robot {} has not been seen for more than {} ms: wheels stopped",
+                        r.config.id, self.config.control.pose_timeout_ms
+                    ),
+                    robot_id: Some(r.config.id),
+                    formation_id: r.formation,
+                });
+            } else if fresh && r.stale {
+                r.stale = false;
+                events.push(EventKind::Recovered {
+                    code: "pose_stale".into(),
+                    robot_id: r.config.id,
+                });
+            }
+            r.command = MemberStep::default();
+        }
+        let estop = s.estop;
+        let State {
+            robots, formations, ..
+        } = &mut *s;
+        for f in formations.values_mut() {
+            if estop || f.state != FormationState::Running {
+                continue;
+            }
+            let mut poses = Vec::with_capacity(f.members.len());
+            let mut all_fresh = true;
+            for m in &f.members {
+                match robots.iter().find(|r| r.config.id == m.robot_id) {
+                    Some(r) if !r.stale && r.pose.is_some() && r.seen_at.is_some() => {
+                        poses.push(r.pose.unwrap_or_default());
+                        if let Some(t) = r.seen_at {
+                            ages.push(ms(now.saturating_duration_since(t)));
+                        }
+                    }
+                    _ => all_fresh = false,
+                }
+            }
+            if !all_fresh {
+                continue;
+            }
+            let steps = f.law.step(&poses, dt);
+            for (m, step) in f.members.iter_mut().zip(&steps) {
+                m.error = step.error;
+                if let Some(r) = robots.iter_mut().find(|r| r.config.id == m.robot_id) {
+                    r.command = *step;
+                }
+            }
+            let index = f.law.waypoint_index();
+            let count = f.law.waypoint_count();
+            let reached = if f.law.is_complete() { count } else { index };
+            while f.reached < reached {
+                events.push(EventKind::WaypointReached {
+                    formation_id: f.id,
+                    index: f.reached,
+                    count,
+                });
+                f.reached += 1;
+            }
+            if f.law.is_complete() {
+                f.state = FormationState::Completed;
+                f.finished_at = Some(now);
+                events.push(EventKind::Completed {
+                    formation_id: f.id,
+                    duration_s: elapsed_s(f, now),
+                });
+                for m in &f.members {
+                    if let Some(r) = robots.iter_mut().find(|r| r.config.id == m.robot_id) {
+                        r.command = MemberStep::default();
+                        r.formation = None;
+                    }
+                }
+            }
+        }
+        let commands = s
+            .robots
+            .iter()
+            .map(|r| WheelCommand {
+                robot_id: r.config.id,
+                left: r.command.wheels.left,
+                right: r.command.wheels.right,
+            })
+            .collect();
+        let frame = telemetry_frame(&s, self.started, now);
+        drop(s);
+        self.telemetry.send_replace(Arc::new(frame));
+        if !ages.is_empty() {
+            let mut m = self.metrics.lock().unwrap_or_else(|p| p.into_inner());
+            for a in ages {
+                m.pose_age_at_use_ms.push(a);
+            }
+        }
+        for e in events {
+            self.emit(e);
+        }
+        commands
+    }
+
+    /// Hands a tick's commands to the robots' links (never blocks).
+    pub fn send_commands(&self, commands: &[WheelCommand], tick: Instant) {
+        let links: Vec<(u32, Arc<dyn RobotLink>)> = {
+            let s = self.lock();
+            s.robots
+                .iter()
+                .filter_map(|r| r.link.clone().map(|l| (r.config.id, l)))
+                .collect()
+        };
+        for c in commands {
+            if let Some((_, l)) = links.iter().find(|(id, _)| *id == c.robot_id) {
+                l.send(c.left, c.right, tick);
+            }
+        }
+    }
+
+    /// Records the timing of a finished tick: its period, and (for the previous tick) the
+    /// time from its start to the last byte its commands put on the wire.
+    pub fn record_tick(&self, period: Option<Duration>, previous_tick: Option<Instant>) {
+        let latency = previous_tick.and_then(|t| {
+            let s = self.lock();
+            s.robots
+                .iter()
+                .filter_map(|r| r.link.as_ref()?.last_write())
+                .filter(|w| *w >= t)
+                .map(|w| ms(w - t))
+                .reduce(f64::max)
+        });
+        let mut m = self.metrics.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some(p) = period {
+            m.tick_period_ms.push(ms(p));
+        }
+        if let Some(l) = latency {
+            m.tick_to_write_ms.push(l);
+        }
+    }
+}
+
+fn chain_links(ids: &[u32], topology: Topology) -> Vec<[u32; 2]> {
+    let mut links = Vec::new();
+    for w in ids.windows(2) {
+        links.push([w[0], w[1]]);
+        if topology == Topology::Bidirectional {
+            links.push([w[1], w[0]]);
+        }
+    }
+    links
+}
+
+fn release_members(s: &mut State, formation: u64) {
+    for r in s.robots.iter_mut() {
+        if r.formation == Some(formation) {
+            r.formation = None;
+            r.command = MemberStep::default();
+        }
+    }
+}
+
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1000.0
+}
+
+fn progress(reached: usize, count: usize, state: FormationState) -> f64 {
+    if state == FormationState::Completed {
+        1.0
+    } else if count == 0 {
+        0.0
+    } else {
+        reached as f64 / count as f64
+    }
+}
+
+fn elapsed_s(f: &FormationRecord, now: Instant) -> f64 {
+    match (f.started_at, f.finished_at) {
+        (Some(s), Some(e)) => (e - s).as_secs_f64(),
+        (Some(s), None) => now.saturating_duration_since(s).as_secs_f64(),
+        _ => 0.0,
+    }
+}
+
+fn telemetry_frame(s: &State, started: Instant, now: Instant) -> TelemetryFrame {
+    TelemetryFrame {
+        tick: s.tick,
+        t_s: now.saturating_duration_since(started).as_secs_f64(),
+        estop: s.estop,
+        robots: s
+            .robots
+            .iter()
+            .map(|r| RobotTelemetry {
+                id: r.config.id,
+                marker_id: r.config.marker_id,
+                link: r.link_state,
+                pose: r.pose.map(Into::into),
+                pose_age_ms: r.seen_at.map(|t| ms(now.saturating_duration_since(t))),
+                v: r.command.v,
+                omega: r.command.omega,
+                error: r.command.error,
+                wheels: r.command.wheels,
+                saturated: r.command.saturated,
+                formation_id: r.formation,
+            })
+            .collect(),
+        formations: s
+            .formations
+            .values()
+            .map(|f| {
+                let count = f.law.waypoint_count();
+                FormationProgress {
+                    id: f.id,
+                    state: f.state,
+                    waypoint_index: f.law.waypoint_index(),
+                    waypoint_count: count,
+                    progress: progress(f.reached, count, f.state),
+                    elapsed_s: elapsed_s(f, now),
+                }
+            })
+            .collect(),
+    }
+}
