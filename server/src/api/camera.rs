@@ -223,7 +223,10 @@ mod tests {
         let guard = ViewerGuard::new(&feed.viewers);
         assert!(p.due(t0));
         assert_eq!(p.publish(vec![1, 2, 3], t0), 1);
-        assert!(!p.due(t0 + Duration::from_millis(50)), "10 fps cap: 100 ms between frames");
+        assert!(
+            !p.due(t0 + Duration::from_millis(50)),
+            "10 fps cap: 100 ms between frames"
+        );
         assert!(p.due(t0 + Duration::from_millis(100)));
         assert_eq!(feed.latest().map(|f| f.jpeg.to_vec()), Some(vec![1, 2, 3]));
         drop(guard);
@@ -235,7 +238,10 @@ mod tests {
     fn bad_rate_falls_back_to_default() {
         for fps in [0.0, -3.0, f64::NAN, f64::INFINITY] {
             let (p, _feed) = camera_channel(fps);
-            assert_eq!(p.min_interval, Duration::from_secs_f64(1.0 / DEFAULT_MAX_FPS));
+            assert_eq!(
+                p.min_interval,
+                Duration::from_secs_f64(1.0 / DEFAULT_MAX_FPS)
+            );
         }
     }
 
@@ -287,7 +293,11 @@ mod tests {
             }
         }
         assert_eq!(got.last(), Some(&99), "the newest frame arrives: {got:?}");
-        assert!(got.len() < 50, "older frames were skipped, got {}", got.len());
+        assert!(
+            got.len() < 50,
+            "older frames were skipped, got {}",
+            got.len()
+        );
         cancel.cancel();
     }
 

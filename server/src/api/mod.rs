@@ -4,6 +4,7 @@
 //! bodies are limited to `body_limit_bytes`; the built dashboard (`web/dist`) is served at
 //! `/` with an `index.html` fallback when the directory exists.
 
+pub mod camera;
 pub mod error;
 pub mod formations;
 pub mod map;
@@ -37,6 +38,8 @@ pub struct ApiState {
     pub cancel: CancellationToken,
     /// Tracks WebSocket tasks so shutdown can wait for them.
     pub tracker: TaskTracker,
+    /// Overlaid camera frames for `GET /camera` ([`camera::CameraFeed::none`] without a camera).
+    pub camera: camera::CameraFeed,
 }
 
 /// The `/api/v1` routes.
@@ -67,6 +70,7 @@ pub fn api_routes() -> Router<ApiState> {
         .route("/formations/{id}/resume", post(formations::resume_formation))
         .route("/formations/{id}/abort", post(formations::abort_formation))
         .route("/telemetry", get(telemetry::telemetry))
+        .route("/camera", get(camera::camera))
 }
 
 async fn api_not_found(uri: Uri) -> error::ApiError {
