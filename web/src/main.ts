@@ -245,6 +245,7 @@ declare global {
       store: typeof store;
       renderStats: () => typeof renderer.stats;
       cameraFrames: () => number;
+      clientOfCell: (x: number, y: number) => { x: number; y: number } | null;
     };
   }
 }
@@ -252,4 +253,5 @@ window.convoy = {
   store,
   renderStats: () => renderer.stats,
   cameraFrames: () => camera.framesShown,
+  clientOfCell: (x, y) => renderer.clientOfCell({ x, y }),
 };

@@ -154,6 +154,14 @@ export class MapRenderer {
     this.resize();
   }
 
+  /** Viewport (client) coordinates of a cell's centre, or null before the map is drawn. */
+  clientOfCell(c: Cell): { x: number; y: number } | null {
+    if (!this.vp) return null;
+    const r = this.canvas.getBoundingClientRect();
+    const p = this.vp.cellCentre(c);
+    return { x: r.left + p.x, y: r.top + p.y };
+  }
+
   /** Tells the renderer a telemetry frame arrived (adapts the interpolation delay). */
   noteArrival(t: number): void {
     if (this.lastArrival > 0) {

@@ -46,11 +46,12 @@ export async function waitFor(fn, ms, what) {
   throw new Error(`timed out after ${ms} ms waiting for ${what} (last: ${last instanceof Error ? last.message : JSON.stringify(last)})`);
 }
 
-/** Starts `convoy serve` on a free port with a fresh database; resolves once /health answers. */
-export async function startServer() {
+/** Starts `convoy serve` (on `port`, default a free one) with a fresh database; resolves once
+ * /health answers. */
+export async function startServer({ port: wanted } = {}) {
   if (!existsSync(CONVOY)) throw new Error(`${CONVOY} missing: run cargo build --release --bin convoy`);
   if (!existsSync(join(WEB, 'dist', 'index.html'))) throw new Error('web/dist missing: run npm run build');
-  const port = await freePort();
+  const port = wanted ?? (await freePort());
   const dir = mkdtempSync(join(tmpdir(), 'convoy-web-'));
   const url = `http://127.0.0.1:${port}`;
   const proc = spawn(CONVOY, ['serve', '--bind', `127.0.0.1:${port}`, '--db', join(dir, 'convoy.db')], {
