@@ -25,6 +25,9 @@ function h<K extends keyof HTMLElementTagNameMap>(
   return el;
 }
 
+/** Formation states after which its robots are free again. */
+const TERMINAL = /completed|aborted|failed|done|cancel/i;
+
 const cellText = (c: Cell | null): string => (c ? `(${c.x}, ${c.y})` : '—');
 
 /** The operations panel: task form, active formations/tasks with their controls. */
@@ -35,6 +38,8 @@ export class TaskPanel {
   /** Called when the pick mode changes (the map shows a hint). */
   onPickMode: ((m: PickMode) => void) | null = null;
   private previewOwned = false;
+  /** Routes this page reserved for formations it started: released once those end. */
+  private ownedRoutes = new Set<string>();
   private readonly el: Record<string, HTMLElement> = {};
 
   constructor(
@@ -193,7 +198,11 @@ export class TaskPanel {
     }
     const n = Math.max(1, Math.floor(Number(this.q<HTMLInputElement>('count').value) || 1));
     const start = this.store.pick.start;
-    const free = all.filter((r) => r.online && !r.formationId && r.pose);
+    const busy = (r: RobotView): boolean => {
+      const f = r.formationId ? this.store.formations.get(r.formationId) : undefined;
+      return f !== undefined && !TERMINAL.test(f.state);
+    };
+    const free = all.filter((r) => r.online && !busy(r) && r.pose);
     if (!start || !this.store.map) return free.slice(0, n);
     const m = this.store.map;
     const sx = m.originM.x + (start.x + 0.5) * m.cellSizeM;
@@ -303,6 +312,7 @@ export class TaskPanel {
         if (!f) throw new ApiError(0, 'bad_reply', 'formation reply not understood');
         await post(`/formations/${encodeURIComponent(f.id)}/start`);
         this.previewOwned = false; // the formation now uses the reservation
+        this.ownedRoutes.add(route.id);
         this.store.upsertRoute(route);
         this.store.setPreview(null);
         this.toast(`Formation ${f.id} started with ${robots.map((r) => r.id).join(', ')}`, 'ok');
@@ -320,7 +330,20 @@ export class TaskPanel {
     try {
       const [routes, formations] = await Promise.all([get('/routes'), get('/formations')]);
       this.store.setRoutes(list(routes, 'routes').map(routeView).filter((r): r is RouteView => r !== null && r.id !== this.store.preview?.id));
-      this.store.setFormations(list(formations, 'formations').map(formationView).filter((f): f is FormationView => f !== null));
+      const fs = list(formations, 'formations').map(formationView).filter((f): f is FormationView => f !== null);
+      this.store.setFormations(fs);
+      // Formations this page started (without the tasks API) release their route when done.
+      for (const f of fs) {
+        if (f.routeId && this.ownedRoutes.has(f.routeId) && TERMINAL.test(f.state)) {
+          this.ownedRoutes.delete(f.routeId);
+          try {
+            await del(`/routes/${encodeURIComponent(f.routeId)}`);
+            this.store.removeRoute(f.routeId);
+          } catch {
+            // Still in use or already gone: nothing to release.
+          }
+        }
+      }
       if (this.tasksApi !== false) {
         const tasks = await getOptional('/tasks');
         if (tasks === null) {
