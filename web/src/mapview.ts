@@ -22,6 +22,10 @@ export class Viewport {
     readonly map: MapView,
     readonly widthPx: number,
     readonly heightPx: number,
+    /** Zoom factor over the fitted view (1 = whole map visible). */
+    readonly zoom = 1,
+    /** Pan in canvas pixels, added to the centred placement. */
+    readonly pan = { x: 0, y: 0 },
     readonly pad = 12,
   ) {}
 
@@ -29,15 +33,16 @@ export class Viewport {
   get scale(): number {
     const wM = this.map.width * this.map.cellSizeM;
     const hM = this.map.height * this.map.cellSizeM;
-    return Math.max(1e-6, Math.min((this.widthPx - 2 * this.pad) / wM, (this.heightPx - 2 * this.pad) / hM));
+    const fit = Math.min((this.widthPx - 2 * this.pad) / wM, (this.heightPx - 2 * this.pad) / hM);
+    return Math.max(1e-6, fit * this.zoom);
   }
 
-  /** Offset that centres the map. */
+  /** Offset that centres the map, plus the pan. */
   private get offset(): { x: number; y: number } {
     const k = this.scale;
     return {
-      x: (this.widthPx - this.map.width * this.map.cellSizeM * k) / 2,
-      y: (this.heightPx - this.map.height * this.map.cellSizeM * k) / 2,
+      x: (this.widthPx - this.map.width * this.map.cellSizeM * k) / 2 + this.pan.x,
+      y: (this.heightPx - this.map.height * this.map.cellSizeM * k) / 2 + this.pan.y,
     };
   }
 
@@ -136,6 +141,10 @@ export class MapRenderer {
   /** Cursor hint shown while the task form picks cells. */
   pickHint: string | null = null;
   private hover: Cell | null = null;
+  private zoom = 1;
+  private pan = { x: 0, y: 0 };
+  private drag: { x: number; y: number; panX: number; panY: number; moved: boolean } | null = null;
+  private suppressClick = false;
 
   constructor(
     private readonly canvas: HTMLCanvasElement,
@@ -151,6 +160,24 @@ export class MapRenderer {
       this.hover = this.vp?.cellAt(ev.clientX - r.left, ev.clientY - r.top) ?? null;
     });
     canvas.addEventListener('mouseleave', () => (this.hover = null));
+    canvas.addEventListener('wheel', (ev) => this.wheel(ev), { passive: false });
+    canvas.addEventListener('mousedown', (ev) => {
+      this.drag = { x: ev.clientX, y: ev.clientY, panX: this.pan.x, panY: this.pan.y, moved: false };
+    });
+    window.addEventListener('mousemove', (ev) => {
+      const d = this.drag;
+      if (!d) return;
+      const dx = ev.clientX - d.x;
+      const dy = ev.clientY - d.y;
+      if (!d.moved && Math.hypot(dx, dy) < 4) return;
+      d.moved = true;
+      this.setView(this.zoom, { x: d.panX + dx, y: d.panY + dy });
+    });
+    window.addEventListener('mouseup', () => {
+      this.suppressClick = this.drag?.moved ?? false;
+      this.drag = null;
+    });
+    canvas.addEventListener('dblclick', () => this.setView(1, { x: 0, y: 0 }));
     this.resize();
   }
 
@@ -211,7 +238,37 @@ export class MapRenderer {
     this.routeKey = '';
   }
 
+  private setView(zoom: number, pan: { x: number; y: number }): void {
+    this.zoom = zoom;
+    this.pan = pan;
+    this.staticKey = '';
+  }
+
+  /** Wheel: zoom about the pointer (1× … 24×). */
+  private wheel(ev: WheelEvent): void {
+    const vp = this.vp;
+    if (!vp) return;
+    ev.preventDefault();
+    const r = this.canvas.getBoundingClientRect();
+    const px = ev.clientX - r.left;
+    const py = ev.clientY - r.top;
+    const world = vp.worldFromCanvas(px, py);
+    const zoom = Math.min(24, Math.max(1, this.zoom * Math.exp(-ev.deltaY * 0.0015)));
+    if (zoom === 1) {
+      this.setView(1, { x: 0, y: 0 });
+      return;
+    }
+    // Keep the world point under the pointer where it is.
+    const next = new Viewport(vp.map, vp.widthPx, vp.heightPx, zoom, { x: 0, y: 0 });
+    const at = next.canvasFromWorld(world.x, world.y);
+    this.setView(zoom, { x: px - at.x, y: py - at.y });
+  }
+
   private click(ev: MouseEvent): void {
+    if (this.suppressClick) {
+      this.suppressClick = false;
+      return;
+    }
     const vp = this.vp;
     if (!vp || !this.onClick) return;
     const r = this.canvas.getBoundingClientRect();
@@ -357,9 +414,9 @@ export class MapRenderer {
       g.fillText('Waiting for the map…', cssW / 2, cssH / 2);
       return;
     }
-    const sKey = `${this.store.mapVersion}:${this.canvas.width}x${this.canvas.height}`;
+    const sKey = `${this.store.mapVersion}:${this.canvas.width}x${this.canvas.height}:${this.zoom}:${this.pan.x},${this.pan.y}`;
     if (sKey !== this.staticKey || !this.vp) {
-      this.vp = new Viewport(map, cssW, cssH);
+      this.vp = new Viewport(map, cssW, cssH, this.zoom, this.pan);
       this.drawStatic(map, this.vp);
       this.staticKey = sKey;
       this.routeKey = '';
