@@ -2,11 +2,13 @@
 //! camera image with the virtual-environment overlay (grid, obstacles, route points,
 //! detected markers), one binary message per frame.
 //!
-//! The capture side owns a [`CameraPublisher`] and every client task a clone of the
-//! [`CameraFeed`]; frames travel through a `watch` that holds only the newest one, so a slow
-//! client skips frames and can never stall capture, detection or other clients. Encoding a
-//! JPEG costs CPU, so the publisher says when a frame is wanted at all
-//! ([`CameraPublisher::due`]: someone is watching and the frame-rate cap allows it).
+//! Frames travel through a `watch` that holds only the newest JPEG — the same
+//! `watch::Receiver<Option<Arc<Vec<u8>>>>` the vision capture thread publishes
+//! (`vision::CaptureHandle::jpeg`), wrapped by [`CameraFeed::new`] — so a slow client skips
+//! frames and can never stall capture, detection or other clients. Other producers use a
+//! [`CameraPublisher`] ([`camera_channel`]), which also says when a frame is wanted at all
+//! ([`CameraPublisher::due`]: someone is watching and the frame-rate cap allows it), since
+//! encoding a JPEG costs CPU.
 
 use crate::api::ApiState;
 use axum::body::Bytes;
@@ -20,33 +22,35 @@ use std::time::{Duration, Instant};
 use tokio::sync::watch;
 use tokio_util::sync::CancellationToken;
 
-/// Default cap on the camera stream's frame rate, frames per second.
+/// Default cap on a [`CameraPublisher`]'s frame rate, frames per second.
 pub const DEFAULT_MAX_FPS: f64 = 15.0;
 
-/// One encoded camera frame.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct CameraFrame {
-    /// Frame number, increasing by one per published frame (gaps = frames a client skipped).
-    pub seq: u64,
-    /// The JPEG image.
-    pub jpeg: Bytes,
-}
+/// The newest encoded frame (JPEG bytes), as the vision capture thread publishes it.
+pub type JpegWatch = watch::Receiver<Option<Arc<Vec<u8>>>>;
 
 /// The receiving side: what the WebSocket handler streams from. Cheap to clone.
 #[derive(Debug, Clone)]
 pub struct CameraFeed {
-    frames: watch::Receiver<Option<Arc<CameraFrame>>>,
+    frames: JpegWatch,
     viewers: Arc<AtomicUsize>,
 }
 
 impl CameraFeed {
+    /// A feed of the JPEGs published on `frames` (e.g. `vision::CaptureHandle::jpeg`).
+    pub fn new(frames: JpegWatch) -> Self {
+        Self {
+            frames,
+            viewers: Arc::new(AtomicUsize::new(0)),
+        }
+    }
+
     /// A feed nobody publishes to (a server without a camera): clients connect and wait.
     pub fn none() -> Self {
         camera_channel(DEFAULT_MAX_FPS).1
     }
 
     /// The newest frame, if any was published.
-    pub fn latest(&self) -> Option<Arc<CameraFrame>> {
+    pub fn latest(&self) -> Option<Arc<Vec<u8>>> {
         self.frames.borrow().clone()
     }
 
@@ -56,17 +60,16 @@ impl CameraFeed {
     }
 }
 
-/// The publishing side, held by the capture task.
+/// A publishing side for producers other than the capture thread.
 #[derive(Debug)]
 pub struct CameraPublisher {
-    tx: watch::Sender<Option<Arc<CameraFrame>>>,
+    tx: watch::Sender<Option<Arc<Vec<u8>>>>,
     viewers: Arc<AtomicUsize>,
     min_interval: Duration,
     last: Option<Instant>,
-    seq: u64,
 }
 
-/// A connected publisher/feed pair; frames are offered at most `max_fps` times a second
+/// A connected publisher/feed pair; frames are wanted at most `max_fps` times a second
 /// (a non-positive or non-finite `max_fps` falls back to [`DEFAULT_MAX_FPS`]).
 pub fn camera_channel(max_fps: f64) -> (CameraPublisher, CameraFeed) {
     let fps = if max_fps.is_finite() && max_fps > 0.0 {
@@ -75,19 +78,15 @@ pub fn camera_channel(max_fps: f64) -> (CameraPublisher, CameraFeed) {
         DEFAULT_MAX_FPS
     };
     let (tx, rx) = watch::channel(None);
-    let viewers = Arc::new(AtomicUsize::new(0));
+    let feed = CameraFeed::new(rx);
     (
         CameraPublisher {
             tx,
-            viewers: viewers.clone(),
+            viewers: feed.viewers.clone(),
             min_interval: Duration::from_secs_f64(1.0 / fps),
             last: None,
-            seq: 0,
         },
-        CameraFeed {
-            frames: rx,
-            viewers,
-        },
+        feed,
     )
 }
 
@@ -106,16 +105,10 @@ impl CameraPublisher {
                 .is_none_or(|last| now.saturating_duration_since(last) >= self.min_interval)
     }
 
-    /// Publishes an encoded frame captured at `now`; returns its sequence number.
-    pub fn publish(&mut self, jpeg: impl Into<Bytes>, now: Instant) -> u64 {
-        self.seq += 1;
+    /// Publishes an encoded frame captured at `now`.
+    pub fn publish(&mut self, jpeg: Vec<u8>, now: Instant) {
         self.last = Some(now);
-        let frame = Arc::new(CameraFrame {
-            seq: self.seq,
-            jpeg: jpeg.into(),
-        });
-        self.tx.send_replace(Some(frame));
-        self.seq
+        self.tx.send_replace(Some(Arc::new(jpeg)));
     }
 }
 
@@ -158,7 +151,10 @@ pub async fn stream_frames(socket: WebSocket, mut feed: CameraFeed, cancel: Canc
     let mut pending = feed.frames.borrow_and_update().clone();
     loop {
         if let Some(frame) = pending.take()
-            && tx.send(Message::Binary(frame.jpeg.clone())).await.is_err()
+            && tx
+                .send(Message::Binary(Bytes::copy_from_slice(&frame)))
+                .await
+                .is_err()
         {
             break;
         }
@@ -222,13 +218,13 @@ mod tests {
         assert!(!p.due(t0), "nobody watching: nothing to encode");
         let guard = ViewerGuard::new(&feed.viewers);
         assert!(p.due(t0));
-        assert_eq!(p.publish(vec![1, 2, 3], t0), 1);
+        p.publish(vec![1, 2, 3], t0);
         assert!(
             !p.due(t0 + Duration::from_millis(50)),
             "10 fps cap: 100 ms between frames"
         );
         assert!(p.due(t0 + Duration::from_millis(100)));
-        assert_eq!(feed.latest().map(|f| f.jpeg.to_vec()), Some(vec![1, 2, 3]));
+        assert_eq!(feed.latest().map(|f| f.to_vec()), Some(vec![1, 2, 3]));
         drop(guard);
         assert_eq!(p.viewers(), 0);
         assert!(!p.due(t0 + Duration::from_secs(1)));
@@ -249,6 +245,7 @@ mod tests {
     async fn streams_the_newest_frames_as_binary_messages() {
         let (mut publisher, feed) = camera_channel(1000.0);
         publisher.publish(b"first".to_vec(), Instant::now());
+        assert_eq!(publisher.viewers(), 0);
         let cancel = CancellationToken::new();
         let addr = serve(feed, cancel.clone()).await;
         let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/api/v1/camera"))
@@ -299,6 +296,28 @@ mod tests {
             got.len()
         );
         cancel.cancel();
+    }
+
+    #[tokio::test]
+    async fn streams_a_capture_threads_jpeg_watch() {
+        // The shape `vision::CaptureHandle::jpeg` has.
+        let (tx, rx) = watch::channel::<Option<Arc<Vec<u8>>>>(None);
+        let feed = CameraFeed::new(rx);
+        let addr = serve(feed.clone(), CancellationToken::new()).await;
+        let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{addr}/api/v1/camera"))
+            .await
+            .unwrap();
+        for _ in 0..200 {
+            if feed.viewers() == 1 {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        assert_eq!(feed.viewers(), 1);
+        let jpeg = vec![0xFF, 0xD8, 0xFF, 0xE0, 0, 0x10];
+        tx.send_replace(Some(Arc::new(jpeg.clone())));
+        let m = ws.next().await.unwrap().unwrap();
+        assert_eq!(m, WsMessage::Binary(Bytes::from(jpeg)));
     }
 
     #[tokio::test]
