@@ -227,20 +227,18 @@ impl Default for TelemetryConfig {
     }
 }
 
-/// The four simulated robots of the embedded warehouse: markers 1–4, heading −π/2 as in
-/// the thesis's environment-1 runs, parked along the top row of the map one cell apart.
+/// The four simulated robots of the embedded warehouse: markers 1–4, heading −π/2 as in the
+/// thesis's environment-1 runs, one per cell down column 0 of environment 1 (its only
+/// free column on the left): robot 1 at row 3, the front of the queue facing the corridor,
+/// robot 4 at row 0.
 fn default_robots() -> Vec<RobotConfig> {
     let cell = crate::map::grid::DEFAULT_CELL_SIZE_M;
-    (1..=4)
+    (1..=4u32)
         .map(|i| RobotConfig {
             id: i,
             marker_id: i,
-            // Column i-1 of the top row of the 6-row environment 1 (row 0 is the top).
-            sim_start: Pose::new(
-                (i as f64 - 0.5) * cell,
-                5.5 * cell,
-                -std::f64::consts::FRAC_PI_2,
-            ),
+            // Row 4 - i of the 6-row map; row r has its centre at y = (6 - r - 0.5) cells.
+            sim_start: Pose::new(0.5 * cell, (i as f64 + 1.5) * cell, -std::f64::consts::FRAC_PI_2),
             ..RobotConfig::default()
         })
         .collect()

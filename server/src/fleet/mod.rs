@@ -7,6 +7,7 @@
 pub mod control_loop;
 pub mod error;
 pub mod law;
+pub mod maps;
 pub mod metrics;
 pub mod model;
 pub mod ports;

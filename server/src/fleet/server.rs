@@ -1,0 +1,256 @@
+//! Starting and stopping the whole server: hardware (or the embedded simulated warehouse),
+//! the capture thread, one serial link per robot, the fleet runtime, the control loop, the
+//! telemetry hub and the HTTP server.
+//!
+//! Shutdown order: zero wheel speeds to every robot first (and time for the links to write
+//! them), then the control loop, WebSocket tasks, HTTP server, links, camera, simulator.
+
+use crate::api::{self, ApiState};
+use crate::config::{CameraSource as CameraSourceConfig, Config};
+use crate::fleet::control_loop::{ControlLoop, ControlLoopError};
+use crate::fleet::hardware::{SerialLink, VisionFeed};
+use crate::fleet::maps::{load_map, shipped_maps};
+use crate::fleet::ports::RobotLink;
+use crate::fleet::runtime::Fleet;
+use crate::link::serial::{LinkConfig, spawn_link};
+use crate::map::MapError;
+use crate::sim::camera::{SimCamera, SimCameraConfig};
+use crate::sim::warehouse::{Warehouse, WarehouseError};
+use crate::sim::world::WorldConfig;
+use crate::vision::{
+    CameraModel, CameraSource, CaptureHandle, CaptureOptions, FrameSource, MarkerAssignment,
+    PinholeScaling, Tracker, TrackerConfig, VideoFileSource, VisionError, spawn_capture,
+};
+use std::collections::BTreeMap;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::task::JoinHandle;
+use tokio_util::sync::CancellationToken;
+use tokio_util::task::TaskTracker;
+
+/// Errors starting the server.
+#[derive(Debug, thiserror::Error)]
+pub enum ServerError {
+    /// The configuration is invalid.
+    #[error(transparent)]
+    Config(#[from] crate::config::ConfigError),
+    /// The map could not be loaded.
+    #[error("map: {0}")]
+    Map(#[from] MapError),
+    /// The simulated warehouse could not start.
+    #[error(transparent)]
+    Warehouse(#[from] WarehouseError),
+    /// The camera or detector could not start.
+    #[error("camera: {0}")]
+    Vision(#[from] VisionError),
+    /// The control loop could not start.
+    #[error(transparent)]
+    ControlLoop(#[from] ControlLoopError),
+    /// The address could not be bound.
+    #[error("cannot listen on {addr}: {source}")]
+    Bind {
+        /// The address asked for.
+        addr: SocketAddr,
+        /// Why.
+        source: std::io::Error,
+    },
+}
+
+/// A running server. [`RunningServer::shutdown`] stops it cleanly.
+pub struct RunningServer {
+    /// The address the HTTP server listens on (port 0 in the config = a free port).
+    pub addr: SocketAddr,
+    fleet: Arc<Fleet>,
+    cancel: CancellationToken,
+    link_cancel: CancellationToken,
+    tracker: TaskTracker,
+    http: JoinHandle<std::io::Result<()>>,
+    control: ControlLoop,
+    capture: CaptureHandle,
+    links: Vec<Arc<SerialLink>>,
+    warehouse: Option<Warehouse>,
+}
+
+impl RunningServer {
+    /// The fleet runtime (state, events, metrics).
+    pub fn fleet(&self) -> &Arc<Fleet> {
+        &self.fleet
+    }
+
+    /// The embedded simulated warehouse, when the config runs it.
+    pub fn warehouse(&self) -> Option<&Warehouse> {
+        self.warehouse.as_ref()
+    }
+
+    /// The serial links, one per robot (status counters).
+    pub fn links(&self) -> &[Arc<SerialLink>] {
+        &self.links
+    }
+
+    /// The capture thread's handle (pose frames, overlay JPEGs).
+    pub fn capture(&self) -> &CaptureHandle {
+        &self.capture
+    }
+
+    /// `http://ADDR/`.
+    pub fn url(&self) -> String {
+        format!("http://{}/", self.addr)
+    }
+
+    /// Stops robots first, then everything else; waits for WebSocket tasks.
+    pub async fn shutdown(self) {
+        self.fleet.estop();
+        self.fleet.stop_all();
+        // Two control periods for the links to put the zero commands on the wire.
+        tokio::time::sleep(Duration::from_secs_f64(
+            2.0 * self.fleet.config().control_period_s(),
+        ))
+        .await;
+        self.control.stop();
+        self.cancel.cancel();
+        self.tracker.close();
+        let _ = tokio::time::timeout(Duration::from_secs(5), self.tracker.wait()).await;
+        let _ = tokio::time::timeout(Duration::from_secs(5), self.http).await;
+        self.link_cancel.cancel();
+        for l in &self.links {
+            let _ = tokio::time::timeout(Duration::from_secs(1), l.handle().stopped()).await;
+        }
+        self.capture.stop();
+        if let Some(w) = self.warehouse {
+            w.stop();
+        }
+    }
+}
+
+/// The thesis's camera model (4.18) from the config.
+pub fn camera_model(config: &Config) -> CameraModel {
+    let c = &config.camera;
+    CameraModel::pinhole(PinholeScaling {
+        distance_cm: (c.height_m - c.marker_height_m) * 100.0,
+        f_x: c.fx_px,
+        f_y: c.fy_px,
+        co_x: 0.0,
+        co_y: c.height_px as f64,
+    })
+}
+
+fn tracker(config: &Config) -> Result<Tracker, VisionError> {
+    let tc = TrackerConfig {
+        dictionary: config.camera.dictionary,
+        markers: config
+            .robots
+            .iter()
+            .map(|r| MarkerAssignment {
+                marker_id: r.marker_id,
+                robot_id: r.id,
+            })
+            .collect(),
+        ..TrackerConfig::default()
+    };
+    Tracker::new(tc, camera_model(config))
+}
+
+/// Starts everything the config describes and serves HTTP on `config.bind` (port 0 = any
+/// free port; see [`RunningServer::addr`]). Must run inside a multi-threaded tokio runtime.
+pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
+    config.validate()?;
+    let config = Arc::new(config);
+    let map = load_map(&config)?;
+    let link_cancel = CancellationToken::new();
+
+    let (warehouse, source): (Option<Warehouse>, Box<dyn FrameSource>) = match &config
+        .camera
+        .source
+    {
+        CameraSourceConfig::Simulated => {
+            let w = Warehouse::spawn(&config.robots, WorldConfig::default())?;
+            let cam = SimCamera::new(
+                SimCameraConfig {
+                    width: config.camera.width_px,
+                    height: config.camera.height_px,
+                    fps: config.camera.fps,
+                    paced: true,
+                    model: camera_model(&config),
+                    dictionary: config.camera.dictionary,
+                    marker_side_m: config.camera.marker_side_m,
+                    ..SimCameraConfig::default()
+                },
+                w.truth(),
+            )?;
+            (Some(w), Box::new(cam))
+        }
+        CameraSourceConfig::Device { device } => {
+            let index = device
+                .trim_start_matches("/dev/video")
+                .parse::<u32>()
+                .map_err(|_| {
+                    VisionError::InvalidConfig(format!(
+                        "camera device {device:?}: give /dev/videoN or an index N"
+                    ))
+                })?;
+            let cam = CameraSource::open(
+                index,
+                config.camera.width_px,
+                config.camera.height_px,
+                config.camera.fps,
+            )?;
+            (None, Box::new(cam))
+        }
+        CameraSourceConfig::File { path } => (None, Box::new(VideoFileSource::open(path, true)?)),
+    };
+    let capture = spawn_capture(source, tracker(&config)?, CaptureOptions::default())?;
+
+    let mut links = Vec::new();
+    let mut by_robot: BTreeMap<u32, (Arc<dyn RobotLink>, Option<String>)> = BTreeMap::new();
+    for r in &config.robots {
+        let path = match (&r.serial, &warehouse) {
+            (Some(p), _) => Some(p.clone()),
+            (None, Some(w)) => w.port_path(r.id),
+            (None, None) => None,
+        };
+        let Some(path) = path else { continue };
+        let handle = spawn_link(LinkConfig::new(r.id, &path, r.baud), link_cancel.clone());
+        let link = Arc::new(SerialLink::new(handle));
+        links.push(link.clone());
+        by_robot.insert(r.id, (link, Some(path.display().to_string())));
+    }
+
+    let fleet = Fleet::new(config.clone(), map, by_robot, shipped_maps(&config));
+    let control = ControlLoop::spawn(fleet.clone(), Box::new(VisionFeed::new(capture.poses.clone())))?;
+
+    let cancel = CancellationToken::new();
+    let tracker = TaskTracker::new();
+    let telemetry =
+        api::telemetry::spawn_hub(&fleet, config.telemetry.rate_hz, cancel.clone(), &tracker);
+    let state = ApiState {
+        fleet: fleet.clone(),
+        telemetry,
+        cancel: cancel.clone(),
+        tracker: tracker.clone(),
+    };
+    let app = api::router(state, &config.web_dir, config.body_limit_bytes);
+    let listener = tokio::net::TcpListener::bind(config.bind)
+        .await
+        .map_err(|source| ServerError::Bind {
+            addr: config.bind,
+            source,
+        })?;
+    let addr = listener.local_addr().map_err(|source| ServerError::Bind {
+        addr: config.bind,
+        source,
+    })?;
+    let http = tokio::spawn(api::serve(listener, app, cancel.clone().cancelled_owned()));
+    Ok(RunningServer {
+        addr,
+        fleet,
+        cancel,
+        link_cancel,
+        tracker,
+        http,
+        control,
+        capture,
+        links,
+        warehouse,
+    })
+}
