@@ -199,7 +199,13 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         }
         CameraSourceConfig::File { path } => (None, Box::new(VideoFileSource::open(path, true)?)),
     };
-    let capture = spawn_capture(source, tracker(&config)?, CaptureOptions::default())?;
+    // Every 2nd frame (15 fps at 30 fps) is drawn with the overlay and JPEG-encoded for the
+    // dashboard's camera view (`GET /api/v1/camera`).
+    let capture_options = CaptureOptions {
+        jpeg_every: 2,
+        ..CaptureOptions::default()
+    };
+    let capture = spawn_capture(source, tracker(&config)?, capture_options)?;
 
     let mut links = Vec::new();
     let mut by_robot: BTreeMap<u32, (Arc<dyn RobotLink>, Option<String>)> = BTreeMap::new();
@@ -228,6 +234,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         telemetry,
         cancel: cancel.clone(),
         tracker: tracker.clone(),
+        camera: api::camera::CameraFeed::new(capture.jpeg.clone()),
     };
     let app = api::router(state, &config.web_dir, config.body_limit_bytes);
     let listener = tokio::net::TcpListener::bind(config.bind)
