@@ -208,7 +208,39 @@ export class TaskPanel {
     const sx = m.originM.x + (start.x + 0.5) * m.cellSizeM;
     const sy = m.originM.y + (m.height - start.y - 0.5) * m.cellSizeM;
     const d = (r: RobotView): number => (r.pose ? Math.hypot(r.pose.x - sx, r.pose.y - sy) : Infinity);
-    return free.sort((a, b) => d(a) - d(b)).slice(0, n);
+    const chosen = free.sort((a, b) => d(a) - d(b)).slice(0, n);
+    // Leader first: the member nearest the goal along free cells is at the front.
+    const goal = this.store.pick.goal;
+    if (!goal) return chosen;
+    const dist = this.pathDistances(goal);
+    const along = (r: RobotView): number => {
+      const c = r.pose ? this.cellOf(r.pose.x, r.pose.y) : null;
+      return c ? (dist[c.y * m.width + c.x] ?? Infinity) : Infinity;
+    };
+    return chosen.sort((a, b) => along(a) - along(b) || d(a) - d(b));
+  }
+
+  /** 4-connected step counts from `from` over free cells (Infinity where unreachable). */
+  private pathDistances(from: Cell): Float64Array {
+    const m = this.store.map;
+    if (!m) return new Float64Array(0);
+    const dist = new Float64Array(m.width * m.height).fill(Infinity);
+    const queue = [from];
+    dist[from.y * m.width + from.x] = 0;
+    for (let i = 0; i < queue.length; i++) {
+      const c = queue[i] as Cell;
+      const dc = dist[c.y * m.width + c.x] as number;
+      for (const [dx, dy] of [[1, 0], [-1, 0], [0, 1], [0, -1]] as const) {
+        const x = c.x + dx;
+        const y = c.y + dy;
+        if (x < 0 || y < 0 || x >= m.width || y >= m.height) continue;
+        const k = y * m.width + x;
+        if (m.blocked[k] || (dist[k] as number) <= dc + 1) continue;
+        dist[k] = dc + 1;
+        queue.push({ x, y });
+      }
+    }
+    return dist;
   }
 
   /** The cell under a world point. */
@@ -220,9 +252,26 @@ export class TaskPanel {
     return cx >= 0 && cy >= 0 && cx < m.width && cy < m.height ? { x: cx, y: cy } : null;
   }
 
-  /** Sets From to the cell the leader (first chosen or first free robot) stands on. */
+  /** Sets From to the cell the leader stands on: with a goal picked, the free robot at the
+   * front (nearest the goal along free cells); else the first chosen or first free robot. */
   startAtLeader(): void {
-    const leader = this.chosenRobots()[0] ?? [...this.store.robots.values()].find((r) => r.pose);
+    const goal = this.store.pick.goal;
+    const m = this.store.map;
+    let leader: RobotView | undefined;
+    if (goal && m && !this.q<HTMLInputElement>('modePick').checked) {
+      const dist = this.pathDistances(goal);
+      let best = Infinity;
+      for (const r of this.store.robots.values()) {
+        const f = r.formationId ? this.store.formations.get(r.formationId) : undefined;
+        const c = r.pose ? this.cellOf(r.pose.x, r.pose.y) : null;
+        const dc = c ? (dist[c.y * m.width + c.x] ?? Infinity) : Infinity;
+        if (r.online && !(f && !TERMINAL.test(f.state)) && dc < best) {
+          best = dc;
+          leader = r;
+        }
+      }
+    }
+    leader ??= this.chosenRobots()[0] ?? [...this.store.robots.values()].find((r) => r.pose);
     const c = leader?.pose ? this.cellOf(leader.pose.x, leader.pose.y) : null;
     if (!c) {
       this.toast('No robot with a pose yet', 'error');

@@ -296,9 +296,14 @@ export function eventView(msg: Json, now: number): EventView | null {
   if (!kind) return null;
   const detail = obj(msg.event) ?? msg;
   const bits: string[] = [];
-  for (const k of ['formation_id', 'formation', 'robot_id', 'robot', 'task_id', 'waypoint', 'index', 'message', 'reason']) {
+  for (const k of ['formation_id', 'formation', 'robot_id', 'robot', 'task_id', 'code', 'message', 'reason']) {
     const v = detail[k];
-    if (typeof v === 'string' || typeof v === 'number') bits.push(`${k.replace(/_id$/, '')} ${v}`);
+    if (typeof v === 'string' || typeof v === 'number') bits.push(k === 'message' || k === 'reason' ? String(v) : `${k.replace(/_id$/, '')} ${v}`);
   }
+  const index = num(detail, 'index');
+  const count = num(detail, 'count');
+  if (index !== null) bits.push(count !== null ? `point ${index + 1}/${count}` : `point ${index + 1}`);
+  const dur = num(detail, 'duration_s');
+  if (dur !== null) bits.push(`${dur.toFixed(2)} s`);
   return { at: now, kind, text: bits.join(' · ') };
 }
