@@ -85,7 +85,7 @@ export class TaskPanel {
     const submit = h('button', { class: 'btn primary', 'data-testid': 'submit-task', type: 'button' }, 'Start task');
     const clear = h('button', { class: 'btn ghost', type: 'button' }, 'Clear');
     const info = h('div', { class: 'route-info', 'data-testid': 'route-info' });
-    const mode = h('div', { class: 'api-mode', 'data-testid': 'api-mode' }, '');
+    const mode = h('div', { class: 'api-mode', 'data-testid': 'api-mode' }, 'Checking the server for the tasks API…');
 
     Object.assign(this.el, { fromStation, toStation, startText, goalText, count, robotBoxes, topology, offset, ret, info, mode, pickStart, pickGoal, modeCount, modePick, submit });
 
