@@ -102,8 +102,8 @@ pub struct CameraConfig {
     pub marker_height_m: f64,
     /// Side of the printed markers, metres.
     pub marker_side_m: f64,
-    /// ArUco dictionary name (OpenCV predefined), e.g. `DICT_4X4_50`.
-    pub dictionary: String,
+    /// ArUco dictionary (OpenCV predefined name), e.g. `DICT_4X4_50`.
+    pub dictionary: crate::vision::Dictionary,
 }
 
 /// One robot of the fleet.
@@ -191,8 +191,8 @@ impl Default for CameraConfig {
             fy_px: 930.0,
             height_m: 3.0,
             marker_height_m: 0.128,
-            marker_side_m: 0.08,
-            dictionary: "DICT_4X4_50".to_string(),
+            marker_side_m: crate::vision::DEFAULT_MARKER_SIDE_M,
+            dictionary: crate::vision::Dictionary::default(),
         }
     }
 }
@@ -238,7 +238,11 @@ fn default_robots() -> Vec<RobotConfig> {
             id: i,
             marker_id: i,
             // Row 4 - i of the 6-row map; row r has its centre at y = (6 - r - 0.5) cells.
-            sim_start: Pose::new(0.5 * cell, (i as f64 + 1.5) * cell, -std::f64::consts::FRAC_PI_2),
+            sim_start: Pose::new(
+                0.5 * cell,
+                (i as f64 + 1.5) * cell,
+                -std::f64::consts::FRAC_PI_2,
+            ),
             ..RobotConfig::default()
         })
         .collect()
@@ -281,7 +285,10 @@ impl Config {
     pub fn validate(&self) -> Result<(), ConfigError> {
         let invalid = |m: String| Err(ConfigError::Invalid(m));
         if !(self.control.rate_hz.is_finite() && self.control.rate_hz > 0.0) {
-            return invalid(format!("control.rate_hz = {} must be > 0", self.control.rate_hz));
+            return invalid(format!(
+                "control.rate_hz = {} must be > 0",
+                self.control.rate_hz
+            ));
         }
         if !(self.telemetry.rate_hz.is_finite() && self.telemetry.rate_hz > 0.0) {
             return invalid(format!(

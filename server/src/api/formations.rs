@@ -67,11 +67,31 @@ macro_rules! action {
     };
 }
 
-action!(start_formation, "/api/v1/formations/{id}/start", start_formation,
-    "Starts a created formation.", "Started (state `running`)");
-action!(pause_formation, "/api/v1/formations/{id}/pause", pause_formation,
-    "Pauses a running formation: its robots stop.", "Paused");
-action!(resume_formation, "/api/v1/formations/{id}/resume", resume_formation,
-    "Resumes a paused formation.", "Resumed (state `running`)");
-action!(abort_formation, "/api/v1/formations/{id}/abort", abort_formation,
-    "Aborts a formation for good; its robots are freed.", "Aborted");
+action!(
+    start_formation,
+    "/api/v1/formations/{id}/start",
+    start_formation,
+    "Starts a created formation.",
+    "Started (state `running`)"
+);
+action!(
+    pause_formation,
+    "/api/v1/formations/{id}/pause",
+    pause_formation,
+    "Pauses a running formation: its robots stop.",
+    "Paused"
+);
+action!(
+    resume_formation,
+    "/api/v1/formations/{id}/resume",
+    resume_formation,
+    "Resumes a paused formation.",
+    "Resumed (state `running`)"
+);
+action!(
+    abort_formation,
+    "/api/v1/formations/{id}/abort",
+    abort_formation,
+    "Aborts a formation for good; its robots are freed.",
+    "Aborted"
+);

@@ -64,7 +64,10 @@ pub fn api_routes() -> Router<ApiState> {
         .route("/formations/{id}", get(formations::get_formation))
         .route("/formations/{id}/start", post(formations::start_formation))
         .route("/formations/{id}/pause", post(formations::pause_formation))
-        .route("/formations/{id}/resume", post(formations::resume_formation))
+        .route(
+            "/formations/{id}/resume",
+            post(formations::resume_formation),
+        )
         .route("/formations/{id}/abort", post(formations::abort_formation))
         .route("/telemetry", get(telemetry::telemetry))
 }

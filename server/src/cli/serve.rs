@@ -1,12 +1,62 @@
-//! `convoy serve`.
+//! `convoy serve`: the fleet server. With no config, the embedded simulated warehouse.
 
+use anyhow::Context;
+use convoy::config::Config;
+use convoy::fleet::server;
+use std::net::SocketAddr;
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// Arguments of `convoy serve`.
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// TOML configuration (default: the embedded simulated warehouse: environment 1, four
+    /// simulated robots on pseudo-terminals, simulated camera at 30 fps).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Address to listen on (overrides the config), e.g. 0.0.0.0:8080 for other machines.
+    #[arg(long, value_name = "ADDR:PORT")]
+    pub bind: Option<SocketAddr>,
+    /// SQLite database path (persistence arrives with tasks; accepted and not used yet).
+    #[arg(long, value_name = "PATH")]
+    pub db: Option<PathBuf>,
+}
 
-/// Runs `convoy serve`.
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("`convoy serve` is not available in this build yet")
+/// Runs `convoy serve` until Ctrl-C or SIGTERM.
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let mut config = match &args.config {
+        Some(path) => Config::load(path)?,
+        None => Config::default(),
+    };
+    if let Some(bind) = args.bind {
+        config.bind = bind;
+    }
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("cannot start the tokio runtime")?;
+    runtime.block_on(async move {
+        let simulated = config.is_simulated();
+        let running = server::start(config).await?;
+        let mode = if simulated {
+            "simulated warehouse: environment 1, 4 robots"
+        } else {
+            "hardware"
+        };
+        println!("convoy: serving {} ({mode})", running.url());
+        wait_for_signal().await?;
+        eprintln!("convoy: stopping robots, shutting down");
+        running.shutdown().await;
+        Ok(ExitCode::SUCCESS)
+    })
+}
+
+async fn wait_for_signal() -> anyhow::Result<()> {
+    use tokio::signal::unix::{SignalKind, signal};
+    let mut term = signal(SignalKind::terminate()).context("cannot watch SIGTERM")?;
+    tokio::select! {
+        r = tokio::signal::ctrl_c() => r.context("cannot watch Ctrl-C")?,
+        _ = term.recv() => {}
+    }
+    Ok(())
 }

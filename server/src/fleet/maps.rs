@@ -76,4 +76,3 @@ pub fn shipped_maps(config: &Config) -> Vec<ShippedMap> {
     }
     maps
 }
-

@@ -6,6 +6,7 @@
 
 pub mod control_loop;
 pub mod error;
+pub mod hardware;
 pub mod law;
 pub mod maps;
 pub mod metrics;
@@ -13,6 +14,7 @@ pub mod model;
 pub mod ports;
 pub mod routing;
 pub mod runtime;
+pub mod server;
 pub mod telemetry;
 
 pub use error::FleetError;

@@ -66,8 +66,8 @@ impl MapView {
 
     /// Builds the grid, checking that the rows match the stated size.
     pub fn to_grid(&self) -> Result<Grid, String> {
-        let mut grid = Grid::new(self.name.clone(), self.width, self.height)
-            .map_err(|e| e.to_string())?;
+        let mut grid =
+            Grid::new(self.name.clone(), self.width, self.height).map_err(|e| e.to_string())?;
         grid.set_cell_size_m(self.cell_size_m)
             .map_err(|e| e.to_string())?;
         if !(self.origin_m[0].is_finite() && self.origin_m[1].is_finite()) {

@@ -9,14 +9,14 @@ use crate::fleet::error::FleetError;
 use crate::fleet::law::{self, LawInput};
 use crate::fleet::metrics::LoopMetrics;
 use crate::fleet::model::{
-    Coupling, Direction, FormationRequest, FormationView, Health, MapView, MemberView,
-    RouteRequest, RouteView, RobotView, Snapshot, Tolerances, Topology,
+    Coupling, Direction, FormationRequest, FormationView, Health, MapView, MemberView, RobotView,
+    RouteRequest, RouteView, Snapshot, Tolerances, Topology,
 };
 use crate::fleet::ports::{FormationLaw, MemberStep, ObservedPoses, RobotLink};
 use crate::fleet::routing;
 use crate::fleet::telemetry::{
-    ErrorView, Event, EventKind, FormationProgress, FormationState, LinkStateView,
-    RobotTelemetry, TelemetryFrame,
+    ErrorView, Event, EventKind, FormationProgress, FormationState, LinkStateView, RobotTelemetry,
+    TelemetryFrame,
 };
 use crate::map::{Cell, Grid};
 use crate::pose::{Point, Pose};
@@ -409,7 +409,10 @@ impl Fleet {
         {
             return Err(FleetError::conflict(
                 "route_in_use",
-                format!("route {} is already used by formation {}", req.route_id, f.id),
+                format!(
+                    "route {} is already used by formation {}",
+                    req.route_id, f.id
+                ),
             ));
         }
         if req.members.is_empty() {
@@ -597,17 +600,32 @@ impl Fleet {
 
     /// Starts a created formation.
     pub fn start_formation(&self, id: u64) -> Result<FormationView, FleetError> {
-        self.transition(id, "start", &[FormationState::Created], FormationState::Running)
+        self.transition(
+            id,
+            "start",
+            &[FormationState::Created],
+            FormationState::Running,
+        )
     }
 
     /// Pauses a running formation (its robots get zero wheel speeds).
     pub fn pause_formation(&self, id: u64) -> Result<FormationView, FleetError> {
-        self.transition(id, "pause", &[FormationState::Running], FormationState::Paused)
+        self.transition(
+            id,
+            "pause",
+            &[FormationState::Running],
+            FormationState::Paused,
+        )
     }
 
     /// Resumes a paused formation.
     pub fn resume_formation(&self, id: u64) -> Result<FormationView, FleetError> {
-        self.transition(id, "resume", &[FormationState::Paused], FormationState::Running)
+        self.transition(
+            id,
+            "resume",
+            &[FormationState::Paused],
+            FormationState::Running,
+        )
     }
 
     /// Aborts a formation that has not ended; its robots are freed.

@@ -159,9 +159,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     let map = load_map(&config)?;
     let link_cancel = CancellationToken::new();
 
-    let (warehouse, source): (Option<Warehouse>, Box<dyn FrameSource>) = match &config
-        .camera
-        .source
+    let (warehouse, source): (Option<Warehouse>, Box<dyn FrameSource>) = match &config.camera.source
     {
         CameraSourceConfig::Simulated => {
             let w = Warehouse::spawn(&config.robots, WorldConfig::default())?;
@@ -217,7 +215,10 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     }
 
     let fleet = Fleet::new(config.clone(), map, by_robot, shipped_maps(&config));
-    let control = ControlLoop::spawn(fleet.clone(), Box::new(VisionFeed::new(capture.poses.clone())))?;
+    let control = ControlLoop::spawn(
+        fleet.clone(),
+        Box::new(VisionFeed::new(capture.poses.clone())),
+    )?;
 
     let cancel = CancellationToken::new();
     let tracker = TaskTracker::new();

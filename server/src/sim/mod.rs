@@ -4,4 +4,5 @@
 
 pub mod camera;
 pub mod robot;
+pub mod warehouse;
 pub mod world;

@@ -81,8 +81,8 @@ impl Warehouse {
         let mut sims = Vec::with_capacity(robots.len());
         for r in robots {
             w.add_robot(r.id, r.sim_start, wheel_params(r))?;
-            let sim =
-                SimRobot::spawn(r.id).map_err(|source| WarehouseError::Robot { id: r.id, source })?;
+            let sim = SimRobot::spawn(r.id)
+                .map_err(|source| WarehouseError::Robot { id: r.id, source })?;
             sims.push(sim);
         }
         let world = Arc::new(Mutex::new(w));
@@ -168,7 +168,10 @@ pub fn wheel_params(r: &RobotConfig) -> WheelParams {
 
 fn physics_loop(
     world: SharedWorld,
-    commands: Vec<(u32, tokio::sync::watch::Receiver<crate::sim::robot::WheelCommand>)>,
+    commands: Vec<(
+        u32,
+        tokio::sync::watch::Receiver<crate::sim::robot::WheelCommand>,
+    )>,
     step: Duration,
     stop: Arc<AtomicBool>,
 ) {
