@@ -133,11 +133,15 @@ function renderEstop(): void {
 store.on('estop', renderEstop);
 $('estop').onclick = async () => {
   store.setEstop(true); // shown at once; the server's reply confirms
+  store.estopHoldUntil = Infinity; // until the reply, older frames must not un-show it
   try {
     const reply = (await post('/estop')) as { engaged?: unknown } | null;
+    // Frames serialized before the server acted may still arrive for a moment.
+    store.estopHoldUntil = performance.now() + 500;
     if (reply && typeof reply.engaged === 'boolean') store.setEstop(reply.engaged);
     toast('E-stop sent: all robots stopping', 'ok');
   } catch (e) {
+    store.estopHoldUntil = 0;
     toast(`E-STOP FAILED: ${e instanceof Error ? e.message : String(e)}`, 'error');
   }
 };

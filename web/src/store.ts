@@ -86,6 +86,9 @@ export class Store {
   tasks = new Map<string, TaskView>();
   events: EventView[] = [];
   estop: EstopState = { active: false };
+  /** Until this time (ms, performance clock) telemetry saying "no e-stop" is ignored: the
+   * operator just pressed it and frames made before the server acted are still arriving. */
+  estopHoldUntil = 0;
   /** Route planned by the task form, shown before it starts. */
   preview: RouteView | null = null;
   /** Cells picked on the map by the task form. */
@@ -186,6 +189,12 @@ export class Store {
     this.events.unshift(e);
     if (this.events.length > 100) this.events.length = 100;
     this.emit('events');
+  }
+
+  /** E-stop state as telemetry reports it (respects the hold after a press). */
+  reportEstop(active: boolean, now = performance.now()): void {
+    if (!active && now < this.estopHoldUntil) return;
+    this.setEstop(active);
   }
 
   setEstop(active: boolean): void {

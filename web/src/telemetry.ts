@@ -24,7 +24,7 @@ export function handleTelemetry(store: Store, text: string, now: number): boolea
     const e = eventView(o, now);
     if (e) {
       store.pushEvent(e);
-      if (/estop|emergency/i.test(e.kind)) store.setEstop(!/clear/i.test(e.kind));
+      if (/estop|emergency/i.test(e.kind)) store.reportEstop(!/clear/i.test(e.kind), now);
     }
     return false;
   }
@@ -66,7 +66,7 @@ export function handleTelemetry(store: Store, text: string, now: number): boolea
     }
   }
   const estop = body.estop ?? body.e_stop ?? obj(body.telemetry)?.estop;
-  if (typeof estop === 'boolean') store.setEstop(estop);
+  if (typeof estop === 'boolean') store.reportEstop(estop, now);
   if (robots.length > 0) {
     store.frames++;
     store.emit('telemetry');

@@ -6,7 +6,9 @@
 
 import assert from 'node:assert/strict';
 import { after, before, test } from 'node:test';
-import { launchBrowser, screenshot, sleep, startServer, waitFor } from './harness.mjs';
+import { mkdirSync } from 'node:fs';
+import { join } from 'node:path';
+import { SCREENSHOTS, launchBrowser, screenshot, sleep, startServer, waitFor } from './harness.mjs';
 
 let server;
 let browser;
@@ -156,7 +158,7 @@ test('e-stop stops the moving robots and shows it', async () => {
   await page.click('[data-testid=submit-task]');
   await waitFor(async () => (await robots()).some((r) => Math.abs(r.v) > 0.01), 15000, 'robots moving again');
   await page.click('[data-testid=estop]');
-  assert.ok(await page.isVisible('[data-testid=estop-banner]'));
+  await waitFor(() => page.isVisible('[data-testid=estop-banner]'), 2000, 'e-stop banner');
   await sleep(1000); // wheel lag and the 500 ms serial watchdog are both well inside this
   const a = await robots();
   await sleep(1500);
@@ -168,6 +170,7 @@ test('e-stop stops the moving robots and shows it', async () => {
     const d = Math.hypot(r.pose.x - p.x, r.pose.y - p.y);
     assert.ok(d < 0.02, `robot ${r.id} moved ${d.toFixed(4)} m after the e-stop`);
   }
+  assert.ok(await page.isVisible('[data-testid=estop-banner]'), 'the banner stays while engaged');
   await screenshot(page, '05-estop');
   await page.click('[data-testid=estop-clear]');
   await waitFor(() => page.isHidden('[data-testid=estop-banner]'), 5000, 'e-stop cleared');
@@ -182,7 +185,9 @@ test('the camera view shows frames', async () => {
   });
   assert.ok(size.w >= 320 && size.h >= 180, `frame ${size.w}×${size.h}`);
   assert.match(await page.textContent('[data-testid=camera-status]'), /fps/);
-  await screenshot(page, '06-camera', { fullPage: true });
+  await screenshot(page, '06-camera');
+  mkdirSync(SCREENSHOTS, { recursive: true });
+  await page.locator('.camera-card').screenshot({ path: join(SCREENSHOTS, '06-camera-card.png') });
 });
 
 test('the runs page lists runs or explains why there are none', async () => {
