@@ -523,7 +523,8 @@ export class MapRenderer {
     for (const [id, p] of poses) {
       const r = this.store.robots.get(id);
       const c = vp.canvasFromWorld(p.x, p.y);
-      const stale = !r || !r.online || (r.poseAgeMs ?? 0) > 250;
+      const since = now - (this.store.seenAt.get(id) ?? 0);
+      const stale = !r || !r.online || (r.poseAgeMs ?? 0) + since > 250 + this.delayMs * 2;
       const colour = stale ? '#9ca3af' : (colourOf.get(id) ?? '#4b5563');
       if (this.store.selectedRobot === id) {
         g.strokeStyle = '#111827';

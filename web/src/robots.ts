@@ -4,6 +4,8 @@ import type { Store } from './store';
 
 /** Pose age above which a robot gets zero wheel speeds (issue 5: 250 ms). */
 export const STALE_POSE_MS = 250;
+/** A reading older than this (no telemetry reaching the page) is shown as "no data". */
+export const NO_DATA_MS = 2000;
 
 const fmt = (v: number | null | undefined, digits = 2): string =>
   v === null || v === undefined || !Number.isFinite(v) ? '—' : v.toFixed(digits);
@@ -36,14 +38,20 @@ export class RobotTable {
       tr.dataset.testid = `robot-row-${id}`;
       tr.classList.toggle('selected', this.store.selectedRobot === id);
       tr.onclick = () => this.store.select(id);
-      const stale = (r.poseAgeMs ?? Infinity) > STALE_POSE_MS;
+      // Age as of now: the server's figure plus the time since the reading arrived, so a
+      // silent connection shows robots going stale instead of frozen "fresh" values.
+      const since = performance.now() - (this.store.seenAt.get(id) ?? 0);
+      const age = r.poseAgeMs === null ? null : r.poseAgeMs + since;
+      const noData = since > NO_DATA_MS;
+      const stale = (age ?? Infinity) > STALE_POSE_MS;
+      tr.classList.toggle('no-data', noData);
       const task = r.taskId ? `task ${r.taskId}` : r.formationId ? `formation ${r.formationId}` : 'idle';
       const cells: [string, string][] = [
         [id, 'id'],
         [r.markerId === null ? '—' : String(r.markerId), ''],
-        [r.link, `link link-${r.link.toLowerCase()}`],
-        [r.online ? 'online' : 'offline', r.online ? 'ok' : 'bad'],
-        [r.poseAgeMs === null ? '—' : `${Math.round(r.poseAgeMs)} ms`, stale ? 'bad' : ''],
+        [noData ? 'no data' : r.link, noData ? 'muted' : `link link-${r.link.toLowerCase()}`],
+        [noData ? 'unknown' : r.online ? 'online' : 'offline', noData ? 'muted' : r.online ? 'ok' : 'bad'],
+        [age === null ? '—' : age < 10000 ? `${Math.round(age)} ms` : `${(age / 1000).toFixed(0)} s`, stale ? 'bad' : ''],
         [r.pose ? `${fmt(r.pose.x)}, ${fmt(r.pose.y)}, ${fmt(r.pose.theta)}` : '—', 'mono'],
         [fmt(r.v), 'mono'],
         [fmt(r.omega), 'mono'],

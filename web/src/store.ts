@@ -80,6 +80,8 @@ export class Store {
   routes = new Map<string, RouteView>();
   routesVersion = 0;
   robots = new Map<string, RobotView>();
+  /** When each robot's latest reading arrived (ms, performance clock). */
+  seenAt = new Map<string, number>();
   history = new Map<string, History>();
   tracks = new Map<string, Track>();
   formations = new Map<string, FormationView>();
@@ -159,6 +161,7 @@ export class Store {
       link: r.link === 'unknown' && prev ? prev.link : r.link,
     };
     this.robots.set(r.id, merged);
+    this.seenAt.set(r.id, tMs);
     if (!this.selectedRobot) this.selectedRobot = r.id;
     let h = this.history.get(r.id);
     if (!h) this.history.set(r.id, (h = new History()));

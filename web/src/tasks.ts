@@ -351,6 +351,8 @@ export class TaskPanel {
         else body.count = Math.max(1, Math.floor(Number(this.q<HTMLInputElement>('count').value) || 1));
         const t = taskView(await post('/tasks', body));
         this.toast(`Task ${t?.id ?? ''} submitted`, 'ok');
+        this.setCell('start', null);
+        this.setCell('goal', null);
         await this.refresh();
       } else {
         if (robots.length === 0) throw new ApiError(0, 'form', 'No free robot with a pose to run it');
@@ -365,6 +367,8 @@ export class TaskPanel {
         this.store.upsertRoute(route);
         this.store.setPreview(null);
         this.toast(`Formation ${f.id} started with ${robots.map((r) => r.id).join(', ')}`, 'ok');
+        this.setCell('start', null);
+        this.setCell('goal', null);
         await this.refresh();
       }
     } catch (e) {
