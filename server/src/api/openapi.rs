@@ -46,18 +46,27 @@ use utoipa::OpenApi;
 )]
 pub struct ApiDoc;
 
-/// The OpenAPI document as pretty JSON (also valid YAML; written to `api-spec/openapi.yaml`).
+/// The OpenAPI document as YAML (committed as `api-spec/openapi.yaml`).
 pub fn openapi_text() -> String {
-    let mut text = ApiDoc::openapi()
-        .to_pretty_json()
-        .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
-    text.push('\n');
-    text
+    ApiDoc::openapi()
+        .to_yaml()
+        .unwrap_or_else(|e| format!("error: {e}\n"))
+}
+
+/// The OpenAPI document as a JSON value (for validators).
+pub fn openapi_json() -> serde_json::Value {
+    serde_json::to_value(ApiDoc::openapi()).unwrap_or_default()
+}
+
+/// The AsyncAPI 3.0 document of the telemetry WebSocket as YAML (committed as
+/// `api-spec/asyncapi.yaml`).
+pub fn asyncapi_text() -> String {
+    yaml_serde::to_string(&asyncapi_json()).unwrap_or_else(|e| format!("error: {e}\n"))
 }
 
 /// The AsyncAPI 3.0 document of the telemetry WebSocket; message schemas are the same
-/// generated schemas as in the OpenAPI document (pretty JSON, valid YAML).
-pub fn asyncapi_text() -> String {
+/// generated schemas as in the OpenAPI document.
+pub fn asyncapi_json() -> serde_json::Value {
     let openapi = ApiDoc::openapi();
     let schemas = openapi
         .components
@@ -112,7 +121,5 @@ pub fn asyncapi_text() -> String {
             "schemas": schemas
         }
     });
-    let mut text = serde_json::to_string_pretty(&doc).unwrap_or_default();
-    text.push('\n');
-    text
+    doc
 }

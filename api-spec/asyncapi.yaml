@@ -1,0 +1,1081 @@
+asyncapi: 3.0.0
+channels:
+  telemetry:
+    address: /api/v1/telemetry
+    messages:
+      event:
+        $ref: '#/components/messages/event'
+      lagged:
+        $ref: '#/components/messages/lagged'
+      snapshot:
+        $ref: '#/components/messages/snapshot'
+      telemetry:
+        $ref: '#/components/messages/telemetry'
+components:
+  messages:
+    event:
+      name: event
+      payload:
+        $ref: '#/components/schemas/WsMessage'
+      summary: 'Discrete event: started, waypoint reached, completed, fault … (type = event)'
+    lagged:
+      name: lagged
+      payload:
+        $ref: '#/components/schemas/WsMessage'
+      summary: Frames or events skipped for a slow client (type = lagged)
+    snapshot:
+      name: snapshot
+      payload:
+        $ref: '#/components/schemas/WsMessage'
+      summary: Full state on connect (type = snapshot)
+    telemetry:
+      name: telemetry
+      payload:
+        $ref: '#/components/schemas/WsMessage'
+      summary: Periodic per-robot pose, v, ω, errors, wheel speeds, pose age and formation progress (type = telemetry)
+  schemas:
+    ConnectivityParam:
+      description: Search neighbourhood for route planning.
+      enum:
+      - four
+      - eight
+      type: string
+    Coupling:
+      additionalProperties: false
+      description: Consensus coupling gains (thesis 4.4); both must be > 0.
+      properties:
+        c_x:
+          description: C_x.
+          format: double
+          type: number
+        c_y:
+          description: C_y.
+          format: double
+          type: number
+      required:
+      - c_x
+      - c_y
+      type: object
+    Direction:
+      description: Which way a formation drives its route.
+      enum:
+      - forward
+      - reverse
+      type: string
+    ErrorBody:
+      description: The body of every error response.
+      properties:
+        error:
+          description: Machine-readable code, e.g. `not_found`, `no_path`, `route_in_use`, `invalid_json`.
+          type: string
+        message:
+          description: Human-readable explanation.
+          type: string
+      required:
+      - error
+      - message
+      type: object
+    ErrorView:
+      description: 'The robot-frame tracking errors of the thesis (3.14): `e_x`, `e_y`, `e_θ`.'
+      properties:
+        theta:
+          description: Heading error e_θ, radians.
+          format: double
+          type: number
+        x:
+          description: Longitudinal error e_x, metres.
+          format: double
+          type: number
+        y:
+          description: Lateral error e_y, metres.
+          format: double
+          type: number
+      required:
+      - x
+      - y
+      - theta
+      type: object
+    EstopView:
+      description: '`POST /estop`, `POST /estop/clear`.'
+      properties:
+        engaged:
+          description: Whether the emergency stop is engaged now.
+          type: boolean
+      required:
+      - engaged
+      type: object
+    Event:
+      description: A discrete event with its order number and time.
+      properties:
+        event:
+          $ref: '#/components/schemas/EventKind'
+          description: What happened.
+        seq:
+          description: Event sequence number, increasing from 1.
+          format: int64
+          minimum: 0
+          type: integer
+        t_s:
+          description: Seconds since the server started.
+          format: double
+          type: number
+      required:
+      - seq
+      - t_s
+      - event
+      type: object
+    EventKind:
+      description: What happened, in a discrete event.
+      oneOf:
+      - description: A formation started driving.
+        properties:
+          formation_id:
+            description: Formation id.
+            format: int64
+            minimum: 0
+            type: integer
+          kind:
+            enum:
+            - started
+            type: string
+        required:
+        - formation_id
+        - kind
+        type: object
+      - description: A formation was paused.
+        properties:
+          formation_id:
+            description: Formation id.
+            format: int64
+            minimum: 0
+            type: integer
+          kind:
+            enum:
+            - paused
+            type: string
+        required:
+        - formation_id
+        - kind
+        type: object
+      - description: A paused formation resumed.
+        properties:
+          formation_id:
+            description: Formation id.
+            format: int64
+            minimum: 0
+            type: integer
+          kind:
+            enum:
+            - resumed
+            type: string
+        required:
+        - formation_id
+        - kind
+        type: object
+      - description: The leader reached a route point.
+        properties:
+          count:
+            description: Number of route points.
+            minimum: 0
+            type: integer
+          formation_id:
+            description: Formation id.
+            format: int64
+            minimum: 0
+            type: integer
+          index:
+            description: Index of the point reached.
+            minimum: 0
+            type: integer
+          kind:
+            enum:
+            - waypoint_reached
+            type: string
+        required:
+        - formation_id
+        - index
+        - count
+        - kind
+        type: object
+      - description: The formation reached the end of its route.
+        properties:
+          duration_s:
+            description: Seconds from start to completion (pauses included).
+            format: double
+            type: number
+          formation_id:
+            description: Formation id.
+            format: int64
+            minimum: 0
+            type: integer
+          kind:
+            enum:
+            - completed
+            type: string
+        required:
+        - formation_id
+        - duration_s
+        - kind
+        type: object
+      - description: A formation was aborted.
+        properties:
+          formation_id:
+            description: Formation id.
+            format: int64
+            minimum: 0
+            type: integer
+          kind:
+            enum:
+            - aborted
+            type: string
+          reason:
+            description: Why.
+            type: string
+        required:
+        - formation_id
+        - reason
+        - kind
+        type: object
+      - description: Something went wrong with a robot or a formation.
+        properties:
+          code:
+            description: Machine-readable code, e.g. `pose_stale`, `link_offline`.
+            type: string
+          formation_id:
+            description: The formation concerned, if any.
+            format: int64
+            minimum: 0
+            type:
+            - integer
+            - 'null'
+          kind:
+            enum:
+            - fault
+            type: string
+          message:
+            description: Human-readable explanation.
+            type: string
+          robot_id:
+            description: The robot concerned, if any.
+            format: int32
+            minimum: 0
+            type:
+            - integer
+            - 'null'
+        required:
+        - code
+        - message
+        - kind
+        type: object
+      - description: A fault condition ended (pose fresh again, link back online).
+        properties:
+          code:
+            description: Machine-readable code of the fault that ended.
+            type: string
+          kind:
+            enum:
+            - recovered
+            type: string
+          robot_id:
+            description: The robot concerned.
+            format: int32
+            minimum: 0
+            type: integer
+        required:
+        - code
+        - robot_id
+        - kind
+        type: object
+      - description: 'The emergency stop was engaged: every robot commanded to zero.'
+        properties:
+          kind:
+            enum:
+            - estop_engaged
+            type: string
+        required:
+        - kind
+        type: object
+      - description: The emergency stop was cleared.
+        properties:
+          kind:
+            enum:
+            - estop_cleared
+            type: string
+        required:
+        - kind
+        type: object
+    FormationProgress:
+      description: Progress of a formation in a telemetry frame.
+      properties:
+        elapsed_s:
+          description: Seconds spent running so far.
+          format: double
+          type: number
+        id:
+          description: Formation id.
+          format: int64
+          minimum: 0
+          type: integer
+        progress:
+          description: Fraction of route points reached, 0..1.
+          format: double
+          type: number
+        state:
+          $ref: '#/components/schemas/FormationState'
+          description: Life-cycle state.
+        waypoint_count:
+          description: Number of route points.
+          minimum: 0
+          type: integer
+        waypoint_index:
+          description: Index of the route point the leader is regulating to.
+          minimum: 0
+          type: integer
+      required:
+      - id
+      - state
+      - waypoint_index
+      - waypoint_count
+      - progress
+      - elapsed_s
+      type: object
+    FormationRequest:
+      additionalProperties: false
+      description: '`POST /formations`.'
+      properties:
+        coupling:
+          oneOf:
+          - $ref: '#/components/schemas/Coupling'
+            description: Coupling gains; default the thesis's experiment-1 coupling.
+          - type: 'null'
+        direction:
+          oneOf:
+          - $ref: '#/components/schemas/Direction'
+            description: Direction along the route (default forward).
+          - type: 'null'
+        links:
+          description: 'Explicit links `[from_robot, to_robot]`: `to` listens to `from`.'
+          items:
+            items:
+              format: int32
+              minimum: 0
+              type: integer
+            type: array
+          type:
+          - array
+          - 'null'
+        members:
+          description: Members, leader first.
+          items:
+            $ref: '#/components/schemas/MemberRequest'
+          type: array
+        route_id:
+          description: The reserved route to drive.
+          format: int64
+          minimum: 0
+          type: integer
+        tolerances:
+          oneOf:
+          - $ref: '#/components/schemas/Tolerances'
+            description: Tolerances; default 0.10 m / 0.10 m (thesis).
+          - type: 'null'
+        topology:
+          oneOf:
+          - $ref: '#/components/schemas/Topology'
+            description: Chain topology (default unidirectional); exclusive with `links`.
+          - type: 'null'
+      required:
+      - route_id
+      - members
+      type: object
+    FormationState:
+      description: Life cycle of a formation.
+      enum:
+      - created
+      - running
+      - paused
+      - completed
+      - aborted
+      type: string
+    FormationView:
+      description: A formation.
+      properties:
+        coupling:
+          $ref: '#/components/schemas/Coupling'
+          description: Coupling gains.
+        direction:
+          $ref: '#/components/schemas/Direction'
+          description: Direction along the route.
+        elapsed_s:
+          description: Seconds spent since start (0 before).
+          format: double
+          type: number
+        id:
+          description: Formation id.
+          format: int64
+          minimum: 0
+          type: integer
+        links:
+          description: Links `[from_robot, to_robot]`.
+          items:
+            items:
+              format: int32
+              minimum: 0
+              type: integer
+            type: array
+          type: array
+        members:
+          description: Members, leader first.
+          items:
+            $ref: '#/components/schemas/MemberView'
+          type: array
+        progress:
+          description: Fraction of route points reached, 0..1.
+          format: double
+          type: number
+        reason:
+          description: Why the formation ended, when aborted.
+          type:
+          - string
+          - 'null'
+        route_id:
+          description: The route it drives.
+          format: int64
+          minimum: 0
+          type: integer
+        state:
+          $ref: '#/components/schemas/FormationState'
+          description: Life-cycle state.
+        tolerances:
+          $ref: '#/components/schemas/Tolerances'
+          description: Tolerances.
+        waypoint_count:
+          description: Number of route points.
+          minimum: 0
+          type: integer
+        waypoint_index:
+          description: Route point the leader regulates to.
+          minimum: 0
+          type: integer
+      required:
+      - id
+      - route_id
+      - state
+      - members
+      - links
+      - coupling
+      - tolerances
+      - direction
+      - waypoint_index
+      - waypoint_count
+      - progress
+      - elapsed_s
+      type: object
+    Gains:
+      additionalProperties: false
+      description: Regulation gains of one robot (thesis 3.11/3.12, 4.2/4.3); all must be > 0.
+      properties:
+        k_theta:
+          description: k_θ.
+          format: double
+          type: number
+        k_x:
+          description: k_x.
+          format: double
+          type: number
+        k_y:
+          description: k_y.
+          format: double
+          type: number
+      required:
+      - k_x
+      - k_y
+      - k_theta
+      type: object
+    Health:
+      description: '`GET /health`.'
+      properties:
+        estop:
+          description: Whether the emergency stop is engaged.
+          type: boolean
+        simulated:
+          description: Whether the embedded simulator drives the robots.
+          type: boolean
+        status:
+          description: Always `ok` when the server answers.
+          type: string
+        ticks:
+          description: Control ticks run.
+          format: int64
+          minimum: 0
+          type: integer
+        uptime_s:
+          description: Seconds since start.
+          format: double
+          type: number
+        version:
+          description: Crate version.
+          type: string
+      required:
+      - status
+      - version
+      - simulated
+      - uptime_s
+      - ticks
+      - estop
+      type: object
+    HeuristicParam:
+      description: A* heuristic.
+      enum:
+      - manhattan
+      - euclidean
+      - octile
+      type: string
+    LaggedStream:
+      description: Which stream a `lagged` message is about.
+      enum:
+      - telemetry
+      - events
+      type: string
+    LinkStateView:
+      description: State of a robot's serial link.
+      enum:
+      - online
+      - offline
+      type: string
+    MapView:
+      additionalProperties: false
+      description: 'A map as JSON: MovingAI-style rows (`.` free, `@` blocked) plus its metric placement.'
+      properties:
+        cell_size_m:
+          description: Side of one cell, metres.
+          format: double
+          type: number
+        height:
+          description: Height in cells (rows).
+          format: int32
+          minimum: 0
+          type: integer
+        name:
+          description: Map name.
+          type: string
+        origin_m:
+          description: World position of the map's lower-left corner, metres `[x, y]`.
+          items:
+            format: double
+            type: number
+          type: array
+        rows:
+          description: One string per row, top row first; `.` free, `@` (or `T`, `O`, `W`) blocked.
+          items:
+            type: string
+          type: array
+        stations:
+          additionalProperties:
+            items:
+              format: int32
+              minimum: 0
+              type: integer
+            type: array
+          description: 'Named stations: name → `[column, row]`.'
+          propertyNames:
+            type: string
+          type: object
+        width:
+          description: Width in cells (columns).
+          format: int32
+          minimum: 0
+          type: integer
+      required:
+      - name
+      - width
+      - height
+      - cell_size_m
+      - rows
+      type: object
+    MemberRequest:
+      additionalProperties: false
+      description: One member of a formation request.
+      properties:
+        gains:
+          oneOf:
+          - $ref: '#/components/schemas/Gains'
+            description: 'Gains; default: the thesis''s experiment-1 gains.'
+          - type: 'null'
+        offset_m:
+          description: Longitudinal offset Δ relative to the route, metres (> 0 ahead, < 0 behind).
+          format: double
+          type: number
+        robot_id:
+          description: Robot id.
+          format: int32
+          minimum: 0
+          type: integer
+      required:
+      - robot_id
+      type: object
+    MemberView:
+      description: One member of a formation, as stored.
+      properties:
+        error:
+          $ref: '#/components/schemas/ErrorView'
+          description: Latest tracking errors (3.14).
+        gains:
+          $ref: '#/components/schemas/Gains'
+          description: Gains in use.
+        offset_m:
+          description: Longitudinal offset Δ, metres.
+          format: double
+          type: number
+        robot_id:
+          description: Robot id.
+          format: int32
+          minimum: 0
+          type: integer
+      required:
+      - robot_id
+      - offset_m
+      - gains
+      - error
+      type: object
+    PoseView:
+      description: A planar pose in the world frame (metres, radians), as sent to clients.
+      properties:
+        theta:
+          description: Heading, radians in (-π, π], counter-clockwise from +x.
+          format: double
+          type: number
+        x:
+          description: Metres along the world x axis.
+          format: double
+          type: number
+        y:
+          description: Metres along the world y axis.
+          format: double
+          type: number
+      required:
+      - x
+      - y
+      - theta
+      type: object
+    RobotTelemetry:
+      description: One robot in a telemetry frame.
+      properties:
+        error:
+          $ref: '#/components/schemas/ErrorView'
+          description: Tracking errors (3.14) of the robot's controller.
+        formation_id:
+          description: The formation the robot belongs to, if any.
+          format: int64
+          minimum: 0
+          type:
+          - integer
+          - 'null'
+        id:
+          description: Robot id.
+          format: int32
+          minimum: 0
+          type: integer
+        link:
+          $ref: '#/components/schemas/LinkStateView'
+          description: Serial link state.
+        marker_id:
+          description: ArUco marker id.
+          format: int32
+          minimum: 0
+          type: integer
+        omega:
+          description: Commanded angular speed ω, rad/s (after saturation).
+          format: double
+          type: number
+        pose:
+          oneOf:
+          - $ref: '#/components/schemas/PoseView'
+            description: Last observed pose, if the robot was ever seen.
+          - type: 'null'
+        pose_age_ms:
+          description: Age of that pose when this frame was made, milliseconds.
+          format: double
+          type:
+          - number
+          - 'null'
+        saturated:
+          description: Whether a wheel speed was clamped to the saturation limit this tick.
+          type: boolean
+        v:
+          description: Commanded linear speed v, m/s (after saturation).
+          format: double
+          type: number
+        wheels:
+          $ref: '#/components/schemas/WheelsView'
+          description: Commanded wheel speeds, rad/s.
+      required:
+      - id
+      - marker_id
+      - link
+      - v
+      - omega
+      - error
+      - wheels
+      - saturated
+      type: object
+    RobotView:
+      description: A robot's state.
+      properties:
+        error:
+          $ref: '#/components/schemas/ErrorView'
+          description: Tracking errors (3.14).
+        formation_id:
+          description: Formation membership.
+          format: int64
+          minimum: 0
+          type:
+          - integer
+          - 'null'
+        id:
+          description: Robot id.
+          format: int32
+          minimum: 0
+          type: integer
+        link:
+          $ref: '#/components/schemas/LinkStateView'
+          description: Serial link state.
+        marker_id:
+          description: ArUco marker id.
+          format: int32
+          minimum: 0
+          type: integer
+        max_wheel_speed_rad_s:
+          description: Wheel speed limit, rad/s.
+          format: double
+          type: number
+        omega:
+          description: Commanded ω, rad/s.
+          format: double
+          type: number
+        pose:
+          oneOf:
+          - $ref: '#/components/schemas/PoseView'
+            description: Last observed pose.
+          - type: 'null'
+        pose_age_ms:
+          description: Age of that pose, ms.
+          format: double
+          type:
+          - number
+          - 'null'
+        serial:
+          description: Serial port path, when known.
+          type:
+          - string
+          - 'null'
+        v:
+          description: Commanded v, m/s.
+          format: double
+          type: number
+        wheel_base_m:
+          description: Wheel base L, m.
+          format: double
+          type: number
+        wheel_radius_m:
+          description: Wheel radius R, m.
+          format: double
+          type: number
+        wheels:
+          $ref: '#/components/schemas/WheelsView'
+          description: Commanded wheel speeds, rad/s.
+      required:
+      - id
+      - marker_id
+      - link
+      - v
+      - omega
+      - error
+      - wheels
+      - wheel_radius_m
+      - wheel_base_m
+      - max_wheel_speed_rad_s
+      type: object
+    RouteRequest:
+      additionalProperties: false
+      description: '`POST /routes`: plan and reserve a route (thesis Algorithm 2).'
+      properties:
+        connectivity:
+          oneOf:
+          - $ref: '#/components/schemas/ConnectivityParam'
+            description: '`four` (default) or `eight`.'
+          - type: 'null'
+        goal:
+          description: Goal cell `[column, row]`.
+          items:
+            format: int32
+            minimum: 0
+            type: integer
+          type: array
+        heuristic:
+          oneOf:
+          - $ref: '#/components/schemas/HeuristicParam'
+            description: Heuristic; default Manhattan for `four`, octile for `eight`.
+          - type: 'null'
+        start:
+          description: Start cell `[column, row]`.
+          items:
+            format: int32
+            minimum: 0
+            type: integer
+          type: array
+      required:
+      - start
+      - goal
+      type: object
+    RouteView:
+      description: A reserved route.
+      properties:
+        cells:
+          description: The A* cells from start to goal, all reserved for this route.
+          items:
+            items:
+              format: int32
+              minimum: 0
+              type: integer
+            type: array
+          type: array
+        cost:
+          description: Path cost (cells moved; diagonals √2).
+          format: double
+          type: number
+        goal:
+          description: Goal cell.
+          items:
+            format: int32
+            minimum: 0
+            type: integer
+          type: array
+        id:
+          description: Route id.
+          format: int64
+          minimum: 0
+          type: integer
+        in_use_by:
+          description: The formation currently driving (or about to drive) it, if any.
+          format: int64
+          minimum: 0
+          type:
+          - integer
+          - 'null'
+        start:
+          description: Start cell.
+          items:
+            format: int32
+            minimum: 0
+            type: integer
+          type: array
+        waypoints_m:
+          description: Corner-trimmed route points in metres `[x, y]` (thesis Algorithm 3).
+          items:
+            items:
+              format: double
+              type: number
+            type: array
+          type: array
+      required:
+      - id
+      - start
+      - goal
+      - cells
+      - waypoints_m
+      - cost
+      type: object
+    ShippedMap:
+      description: A map shipped with the server (`GET /maps`).
+      properties:
+        file:
+          description: File name under the maps directory.
+          type: string
+        map:
+          $ref: '#/components/schemas/MapView'
+          description: The map itself (PUT it to `/map` to use it).
+      required:
+      - file
+      - map
+      type: object
+    Snapshot:
+      description: 'Everything a client needs to draw the fleet: sent first on every WebSocket connection.'
+      properties:
+        formations:
+          description: Formations.
+          items:
+            $ref: '#/components/schemas/FormationView'
+          type: array
+        map:
+          $ref: '#/components/schemas/MapView'
+          description: The map in use.
+        robots:
+          description: Robots.
+          items:
+            $ref: '#/components/schemas/RobotView'
+          type: array
+        routes:
+          description: Reserved routes.
+          items:
+            $ref: '#/components/schemas/RouteView'
+          type: array
+        telemetry:
+          $ref: '#/components/schemas/TelemetryFrame'
+          description: The latest telemetry frame.
+      required:
+      - map
+      - routes
+      - robots
+      - formations
+      - telemetry
+      type: object
+    TelemetryFrame:
+      description: The periodic telemetry message.
+      properties:
+        estop:
+          description: Whether the emergency stop is engaged.
+          type: boolean
+        formations:
+          description: Every formation not yet removed.
+          items:
+            $ref: '#/components/schemas/FormationProgress'
+          type: array
+        robots:
+          description: Every robot of the fleet.
+          items:
+            $ref: '#/components/schemas/RobotTelemetry'
+          type: array
+        t_s:
+          description: Seconds since the server started.
+          format: double
+          type: number
+        tick:
+          description: Control tick that produced the frame.
+          format: int64
+          minimum: 0
+          type: integer
+      required:
+      - tick
+      - t_s
+      - estop
+      - robots
+      - formations
+      type: object
+    Tolerances:
+      additionalProperties: false
+      description: Waypoint tolerances (the thesis's cota_xy and cota_θ).
+      properties:
+        theta_m:
+          description: |-
+            Radius inside which the reference heading is held at its last value, metres
+            (thesis 0.10).
+          format: double
+          type: number
+        xy_m:
+          description: Radius inside which a route point counts as reached, metres (thesis 0.10).
+          format: double
+          type: number
+      required:
+      - xy_m
+      - theta_m
+      type: object
+    Topology:
+      description: Communication topology of a formation.
+      enum:
+      - unidirectional
+      - bidirectional
+      type: string
+    WheelsView:
+      description: Left and right wheel speeds, rad/s.
+      properties:
+        left:
+          description: Left wheel ω_l, rad/s.
+          format: double
+          type: number
+        right:
+          description: Right wheel ω_r, rad/s.
+          format: double
+          type: number
+      required:
+      - left
+      - right
+      type: object
+    WsMessage:
+      description: Every message the server sends on the telemetry WebSocket, tagged by `type`.
+      oneOf:
+      - allOf:
+        - $ref: '#/components/schemas/Snapshot'
+          description: The full state, first message of every connection.
+        - properties:
+            type:
+              enum:
+              - snapshot
+              type: string
+          required:
+          - type
+          type: object
+        description: The full state, first message of every connection.
+      - allOf:
+        - $ref: '#/components/schemas/TelemetryFrame'
+          description: Periodic telemetry (default 10 Hz).
+        - properties:
+            type:
+              enum:
+              - telemetry
+              type: string
+          required:
+          - type
+          type: object
+        description: Periodic telemetry (default 10 Hz).
+      - allOf:
+        - $ref: '#/components/schemas/Event'
+          description: A discrete event (started, waypoint reached, completed, fault …).
+        - properties:
+            type:
+              enum:
+              - event
+              type: string
+          required:
+          - type
+          type: object
+        description: A discrete event (started, waypoint reached, completed, fault …).
+      - description: 'The client was too slow: `skipped` messages of `stream` were not sent to it.'
+        properties:
+          skipped:
+            description: How many messages were skipped.
+            format: int64
+            minimum: 0
+            type: integer
+          stream:
+            $ref: '#/components/schemas/LaggedStream'
+            description: Which stream skipped.
+          type:
+            enum:
+            - lagged
+            type: string
+        required:
+        - stream
+        - skipped
+        - type
+        type: object
+info:
+  description: Server-to-client messages on GET /api/v1/telemetry. The first message of every connection is a `snapshot`; then `telemetry` at the configured rate (default 10 Hz), `event` messages as they happen, and `lagged` when the client was too slow and frames or events were skipped. Clients send nothing.
+  title: Convoy telemetry WebSocket
+  version: 0.1.0
+operations:
+  receiveTelemetry:
+    action: send
+    channel:
+      $ref: '#/channels/telemetry'
+    messages:
+    - $ref: '#/channels/telemetry/messages/snapshot'
+    - $ref: '#/channels/telemetry/messages/telemetry'
+    - $ref: '#/channels/telemetry/messages/event'
+    - $ref: '#/channels/telemetry/messages/lagged'
+    summary: The server sends these messages to every connected client.
+servers:
+  local:
+    host: 127.0.0.1:8080
+    pathname: /api/v1/telemetry
+    protocol: ws

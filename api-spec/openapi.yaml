@@ -1,0 +1,1634 @@
+openapi: 3.1.0
+info:
+  title: Convoy fleet server API
+  description: 'REST/JSON API of the Convoy fleet-control server (prefix /api/v1). Errors are JSON `{"error": code, "message": text}`. The telemetry WebSocket (`GET /api/v1/telemetry`) is described in asyncapi.yaml.'
+  license:
+    name: MIT
+  version: 0.1.0
+paths:
+  /api/v1/estop:
+    post:
+      tags:
+      - system
+      summary: 'Emergency stop: every robot commanded to zero now; running formations paused.'
+      operationId: estop
+      responses:
+        '200':
+          description: E-stop engaged
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/EstopView'
+        '400':
+          description: Malformed request
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/estop/clear:
+    post:
+      tags:
+      - system
+      summary: Clears the emergency stop; paused formations stay paused until resumed.
+      operationId: estop_clear
+      responses:
+        '200':
+          description: E-stop cleared
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/EstopView'
+        '400':
+          description: Malformed request
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/formations:
+    get:
+      tags:
+      - formations
+      summary: Every formation.
+      operationId: list_formations
+      responses:
+        '200':
+          description: Formations
+          content:
+            application/json:
+              schema:
+                type: array
+                items:
+                  $ref: '#/components/schemas/FormationView'
+    post:
+      tags:
+      - formations
+      summary: Creates a formation on a reserved route (members leader first).
+      operationId: create_formation
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/FormationRequest'
+        required: true
+      responses:
+        '201':
+          description: The formation, state `created`
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/FormationView'
+        '400':
+          description: Malformed JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such route or robot
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: Route in use or robot busy
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: Body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: Not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Invalid members, links or gains
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/formations/{id}:
+    get:
+      tags:
+      - formations
+      summary: 'One formation: state, progress, errors.'
+      operationId: get_formation
+      parameters:
+      - name: id
+        in: path
+        description: Formation id
+        required: true
+        schema:
+          type: integer
+          format: int64
+          minimum: 0
+      responses:
+        '200':
+          description: The formation
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/FormationView'
+        '400':
+          description: Malformed id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such formation
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/formations/{id}/abort:
+    post:
+      tags:
+      - formations
+      summary: Aborts a formation for good; its robots are freed.
+      operationId: abort_formation
+      parameters:
+      - name: id
+        in: path
+        description: Formation id
+        required: true
+        schema:
+          type: integer
+          format: int64
+          minimum: 0
+      responses:
+        '200':
+          description: Aborted
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/FormationView'
+        '400':
+          description: Malformed id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such formation
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: Not allowed in the formation's state (or e-stop engaged)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/formations/{id}/pause:
+    post:
+      tags:
+      - formations
+      summary: 'Pauses a running formation: its robots stop.'
+      operationId: pause_formation
+      parameters:
+      - name: id
+        in: path
+        description: Formation id
+        required: true
+        schema:
+          type: integer
+          format: int64
+          minimum: 0
+      responses:
+        '200':
+          description: Paused
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/FormationView'
+        '400':
+          description: Malformed id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such formation
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: Not allowed in the formation's state (or e-stop engaged)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/formations/{id}/resume:
+    post:
+      tags:
+      - formations
+      summary: Resumes a paused formation.
+      operationId: resume_formation
+      parameters:
+      - name: id
+        in: path
+        description: Formation id
+        required: true
+        schema:
+          type: integer
+          format: int64
+          minimum: 0
+      responses:
+        '200':
+          description: Resumed (state `running`)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/FormationView'
+        '400':
+          description: Malformed id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such formation
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: Not allowed in the formation's state (or e-stop engaged)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/formations/{id}/start:
+    post:
+      tags:
+      - formations
+      summary: Starts a created formation.
+      operationId: start_formation
+      parameters:
+      - name: id
+        in: path
+        description: Formation id
+        required: true
+        schema:
+          type: integer
+          format: int64
+          minimum: 0
+      responses:
+        '200':
+          description: Started (state `running`)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/FormationView'
+        '400':
+          description: Malformed id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such formation
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: Not allowed in the formation's state (or e-stop engaged)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/health:
+    get:
+      tags:
+      - system
+      summary: Liveness and a few counters.
+      operationId: health
+      responses:
+        '200':
+          description: The server is running
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Health'
+  /api/v1/map:
+    get:
+      tags:
+      - map
+      summary: The map in use.
+      operationId: get_map
+      responses:
+        '200':
+          description: The map in use
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/MapView'
+    put:
+      tags:
+      - map
+      summary: Replaces the map (releases every route); 409 while a formation is active.
+      operationId: put_map
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/MapView'
+        required: true
+      responses:
+        '200':
+          description: The new map
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/MapView'
+        '400':
+          description: Malformed JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: A formation is active
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: Body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: Not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Invalid map
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/maps:
+    get:
+      tags:
+      - map
+      summary: The maps shipped with the server.
+      operationId: list_maps
+      responses:
+        '200':
+          description: Shipped maps
+          content:
+            application/json:
+              schema:
+                type: array
+                items:
+                  $ref: '#/components/schemas/ShippedMap'
+  /api/v1/robots:
+    get:
+      tags:
+      - robots
+      summary: 'Every robot: link state, pose, pose age, v, ω, wheel speeds, formation.'
+      operationId: list_robots
+      responses:
+        '200':
+          description: Robots
+          content:
+            application/json:
+              schema:
+                type: array
+                items:
+                  $ref: '#/components/schemas/RobotView'
+  /api/v1/robots/{id}:
+    get:
+      tags:
+      - robots
+      summary: One robot.
+      operationId: get_robot
+      parameters:
+      - name: id
+        in: path
+        description: Robot id
+        required: true
+        schema:
+          type: integer
+          format: int32
+          minimum: 0
+      responses:
+        '200':
+          description: The robot
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RobotView'
+        '400':
+          description: Malformed id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such robot
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/routes:
+    get:
+      tags:
+      - routes
+      summary: Every reserved route.
+      operationId: list_routes
+      responses:
+        '200':
+          description: Reserved routes
+          content:
+            application/json:
+              schema:
+                type: array
+                items:
+                  $ref: '#/components/schemas/RouteView'
+    post:
+      tags:
+      - routes
+      summary: Plans and reserves a route (reserved cells of other routes are obstacles).
+      operationId: create_route
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/RouteRequest'
+        required: true
+      responses:
+        '201':
+          description: The reserved route
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RouteView'
+        '400':
+          description: Malformed JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: Start or goal already reserved
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: Body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: Not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: No path (`no_path`) or invalid cells
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/routes/{id}:
+    get:
+      tags:
+      - routes
+      summary: One route.
+      operationId: get_route
+      parameters:
+      - name: id
+        in: path
+        description: Route id
+        required: true
+        schema:
+          type: integer
+          format: int64
+          minimum: 0
+      responses:
+        '200':
+          description: The route
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RouteView'
+        '400':
+          description: Malformed id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such route
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+    delete:
+      tags:
+      - routes
+      summary: Releases a route's reservation; 409 while a formation uses it.
+      operationId: delete_route
+      parameters:
+      - name: id
+        in: path
+        description: Route id
+        required: true
+        schema:
+          type: integer
+          format: int64
+          minimum: 0
+      responses:
+        '204':
+          description: Released
+        '400':
+          description: Malformed id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such route
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: In use by a formation
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/telemetry:
+    get:
+      tags:
+      - telemetry
+      summary: Upgrades to the telemetry WebSocket.
+      operationId: telemetry
+      responses:
+        '101':
+          description: Switching to the WebSocket protocol; messages are described in api-spec/asyncapi.yaml
+        '400':
+          description: Not a WebSocket upgrade request
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+components:
+  schemas:
+    ConnectivityParam:
+      type: string
+      description: Search neighbourhood for route planning.
+      enum:
+      - four
+      - eight
+    Coupling:
+      type: object
+      description: Consensus coupling gains (thesis 4.4); both must be > 0.
+      required:
+      - c_x
+      - c_y
+      properties:
+        c_x:
+          type: number
+          format: double
+          description: C_x.
+        c_y:
+          type: number
+          format: double
+          description: C_y.
+      additionalProperties: false
+    Direction:
+      type: string
+      description: Which way a formation drives its route.
+      enum:
+      - forward
+      - reverse
+    ErrorBody:
+      type: object
+      description: The body of every error response.
+      required:
+      - error
+      - message
+      properties:
+        error:
+          type: string
+          description: Machine-readable code, e.g. `not_found`, `no_path`, `route_in_use`, `invalid_json`.
+        message:
+          type: string
+          description: Human-readable explanation.
+    ErrorView:
+      type: object
+      description: 'The robot-frame tracking errors of the thesis (3.14): `e_x`, `e_y`, `e_θ`.'
+      required:
+      - x
+      - y
+      - theta
+      properties:
+        theta:
+          type: number
+          format: double
+          description: Heading error e_θ, radians.
+        x:
+          type: number
+          format: double
+          description: Longitudinal error e_x, metres.
+        y:
+          type: number
+          format: double
+          description: Lateral error e_y, metres.
+    EstopView:
+      type: object
+      description: '`POST /estop`, `POST /estop/clear`.'
+      required:
+      - engaged
+      properties:
+        engaged:
+          type: boolean
+          description: Whether the emergency stop is engaged now.
+    Event:
+      type: object
+      description: A discrete event with its order number and time.
+      required:
+      - seq
+      - t_s
+      - event
+      properties:
+        event:
+          $ref: '#/components/schemas/EventKind'
+          description: What happened.
+        seq:
+          type: integer
+          format: int64
+          description: Event sequence number, increasing from 1.
+          minimum: 0
+        t_s:
+          type: number
+          format: double
+          description: Seconds since the server started.
+    EventKind:
+      oneOf:
+      - type: object
+        description: A formation started driving.
+        required:
+        - formation_id
+        - kind
+        properties:
+          formation_id:
+            type: integer
+            format: int64
+            description: Formation id.
+            minimum: 0
+          kind:
+            type: string
+            enum:
+            - started
+      - type: object
+        description: A formation was paused.
+        required:
+        - formation_id
+        - kind
+        properties:
+          formation_id:
+            type: integer
+            format: int64
+            description: Formation id.
+            minimum: 0
+          kind:
+            type: string
+            enum:
+            - paused
+      - type: object
+        description: A paused formation resumed.
+        required:
+        - formation_id
+        - kind
+        properties:
+          formation_id:
+            type: integer
+            format: int64
+            description: Formation id.
+            minimum: 0
+          kind:
+            type: string
+            enum:
+            - resumed
+      - type: object
+        description: The leader reached a route point.
+        required:
+        - formation_id
+        - index
+        - count
+        - kind
+        properties:
+          count:
+            type: integer
+            description: Number of route points.
+            minimum: 0
+          formation_id:
+            type: integer
+            format: int64
+            description: Formation id.
+            minimum: 0
+          index:
+            type: integer
+            description: Index of the point reached.
+            minimum: 0
+          kind:
+            type: string
+            enum:
+            - waypoint_reached
+      - type: object
+        description: The formation reached the end of its route.
+        required:
+        - formation_id
+        - duration_s
+        - kind
+        properties:
+          duration_s:
+            type: number
+            format: double
+            description: Seconds from start to completion (pauses included).
+          formation_id:
+            type: integer
+            format: int64
+            description: Formation id.
+            minimum: 0
+          kind:
+            type: string
+            enum:
+            - completed
+      - type: object
+        description: A formation was aborted.
+        required:
+        - formation_id
+        - reason
+        - kind
+        properties:
+          formation_id:
+            type: integer
+            format: int64
+            description: Formation id.
+            minimum: 0
+          kind:
+            type: string
+            enum:
+            - aborted
+          reason:
+            type: string
+            description: Why.
+      - type: object
+        description: Something went wrong with a robot or a formation.
+        required:
+        - code
+        - message
+        - kind
+        properties:
+          code:
+            type: string
+            description: Machine-readable code, e.g. `pose_stale`, `link_offline`.
+          formation_id:
+            type:
+            - integer
+            - 'null'
+            format: int64
+            description: The formation concerned, if any.
+            minimum: 0
+          kind:
+            type: string
+            enum:
+            - fault
+          message:
+            type: string
+            description: Human-readable explanation.
+          robot_id:
+            type:
+            - integer
+            - 'null'
+            format: int32
+            description: The robot concerned, if any.
+            minimum: 0
+      - type: object
+        description: A fault condition ended (pose fresh again, link back online).
+        required:
+        - code
+        - robot_id
+        - kind
+        properties:
+          code:
+            type: string
+            description: Machine-readable code of the fault that ended.
+          kind:
+            type: string
+            enum:
+            - recovered
+          robot_id:
+            type: integer
+            format: int32
+            description: The robot concerned.
+            minimum: 0
+      - type: object
+        description: 'The emergency stop was engaged: every robot commanded to zero.'
+        required:
+        - kind
+        properties:
+          kind:
+            type: string
+            enum:
+            - estop_engaged
+      - type: object
+        description: The emergency stop was cleared.
+        required:
+        - kind
+        properties:
+          kind:
+            type: string
+            enum:
+            - estop_cleared
+      description: What happened, in a discrete event.
+    FormationProgress:
+      type: object
+      description: Progress of a formation in a telemetry frame.
+      required:
+      - id
+      - state
+      - waypoint_index
+      - waypoint_count
+      - progress
+      - elapsed_s
+      properties:
+        elapsed_s:
+          type: number
+          format: double
+          description: Seconds spent running so far.
+        id:
+          type: integer
+          format: int64
+          description: Formation id.
+          minimum: 0
+        progress:
+          type: number
+          format: double
+          description: Fraction of route points reached, 0..1.
+        state:
+          $ref: '#/components/schemas/FormationState'
+          description: Life-cycle state.
+        waypoint_count:
+          type: integer
+          description: Number of route points.
+          minimum: 0
+        waypoint_index:
+          type: integer
+          description: Index of the route point the leader is regulating to.
+          minimum: 0
+    FormationRequest:
+      type: object
+      description: '`POST /formations`.'
+      required:
+      - route_id
+      - members
+      properties:
+        coupling:
+          oneOf:
+          - $ref: '#/components/schemas/Coupling'
+            description: Coupling gains; default the thesis's experiment-1 coupling.
+          - type: 'null'
+        direction:
+          oneOf:
+          - $ref: '#/components/schemas/Direction'
+            description: Direction along the route (default forward).
+          - type: 'null'
+        links:
+          type:
+          - array
+          - 'null'
+          items:
+            type: array
+            items:
+              type: integer
+              format: int32
+              minimum: 0
+          description: 'Explicit links `[from_robot, to_robot]`: `to` listens to `from`.'
+        members:
+          type: array
+          items:
+            $ref: '#/components/schemas/MemberRequest'
+          description: Members, leader first.
+        route_id:
+          type: integer
+          format: int64
+          description: The reserved route to drive.
+          minimum: 0
+        tolerances:
+          oneOf:
+          - $ref: '#/components/schemas/Tolerances'
+            description: Tolerances; default 0.10 m / 0.10 m (thesis).
+          - type: 'null'
+        topology:
+          oneOf:
+          - $ref: '#/components/schemas/Topology'
+            description: Chain topology (default unidirectional); exclusive with `links`.
+          - type: 'null'
+      additionalProperties: false
+    FormationState:
+      type: string
+      description: Life cycle of a formation.
+      enum:
+      - created
+      - running
+      - paused
+      - completed
+      - aborted
+    FormationView:
+      type: object
+      description: A formation.
+      required:
+      - id
+      - route_id
+      - state
+      - members
+      - links
+      - coupling
+      - tolerances
+      - direction
+      - waypoint_index
+      - waypoint_count
+      - progress
+      - elapsed_s
+      properties:
+        coupling:
+          $ref: '#/components/schemas/Coupling'
+          description: Coupling gains.
+        direction:
+          $ref: '#/components/schemas/Direction'
+          description: Direction along the route.
+        elapsed_s:
+          type: number
+          format: double
+          description: Seconds spent since start (0 before).
+        id:
+          type: integer
+          format: int64
+          description: Formation id.
+          minimum: 0
+        links:
+          type: array
+          items:
+            type: array
+            items:
+              type: integer
+              format: int32
+              minimum: 0
+          description: Links `[from_robot, to_robot]`.
+        members:
+          type: array
+          items:
+            $ref: '#/components/schemas/MemberView'
+          description: Members, leader first.
+        progress:
+          type: number
+          format: double
+          description: Fraction of route points reached, 0..1.
+        reason:
+          type:
+          - string
+          - 'null'
+          description: Why the formation ended, when aborted.
+        route_id:
+          type: integer
+          format: int64
+          description: The route it drives.
+          minimum: 0
+        state:
+          $ref: '#/components/schemas/FormationState'
+          description: Life-cycle state.
+        tolerances:
+          $ref: '#/components/schemas/Tolerances'
+          description: Tolerances.
+        waypoint_count:
+          type: integer
+          description: Number of route points.
+          minimum: 0
+        waypoint_index:
+          type: integer
+          description: Route point the leader regulates to.
+          minimum: 0
+    Gains:
+      type: object
+      description: Regulation gains of one robot (thesis 3.11/3.12, 4.2/4.3); all must be > 0.
+      required:
+      - k_x
+      - k_y
+      - k_theta
+      properties:
+        k_theta:
+          type: number
+          format: double
+          description: k_θ.
+        k_x:
+          type: number
+          format: double
+          description: k_x.
+        k_y:
+          type: number
+          format: double
+          description: k_y.
+      additionalProperties: false
+    Health:
+      type: object
+      description: '`GET /health`.'
+      required:
+      - status
+      - version
+      - simulated
+      - uptime_s
+      - ticks
+      - estop
+      properties:
+        estop:
+          type: boolean
+          description: Whether the emergency stop is engaged.
+        simulated:
+          type: boolean
+          description: Whether the embedded simulator drives the robots.
+        status:
+          type: string
+          description: Always `ok` when the server answers.
+        ticks:
+          type: integer
+          format: int64
+          description: Control ticks run.
+          minimum: 0
+        uptime_s:
+          type: number
+          format: double
+          description: Seconds since start.
+        version:
+          type: string
+          description: Crate version.
+    HeuristicParam:
+      type: string
+      description: A* heuristic.
+      enum:
+      - manhattan
+      - euclidean
+      - octile
+    LaggedStream:
+      type: string
+      description: Which stream a `lagged` message is about.
+      enum:
+      - telemetry
+      - events
+    LinkStateView:
+      type: string
+      description: State of a robot's serial link.
+      enum:
+      - online
+      - offline
+    MapView:
+      type: object
+      description: 'A map as JSON: MovingAI-style rows (`.` free, `@` blocked) plus its metric placement.'
+      required:
+      - name
+      - width
+      - height
+      - cell_size_m
+      - rows
+      properties:
+        cell_size_m:
+          type: number
+          format: double
+          description: Side of one cell, metres.
+        height:
+          type: integer
+          format: int32
+          description: Height in cells (rows).
+          minimum: 0
+        name:
+          type: string
+          description: Map name.
+        origin_m:
+          type: array
+          items:
+            type: number
+            format: double
+          description: World position of the map's lower-left corner, metres `[x, y]`.
+        rows:
+          type: array
+          items:
+            type: string
+          description: One string per row, top row first; `.` free, `@` (or `T`, `O`, `W`) blocked.
+        stations:
+          type: object
+          description: 'Named stations: name → `[column, row]`.'
+          additionalProperties:
+            type: array
+            items:
+              type: integer
+              format: int32
+              minimum: 0
+          propertyNames:
+            type: string
+        width:
+          type: integer
+          format: int32
+          description: Width in cells (columns).
+          minimum: 0
+      additionalProperties: false
+    MemberRequest:
+      type: object
+      description: One member of a formation request.
+      required:
+      - robot_id
+      properties:
+        gains:
+          oneOf:
+          - $ref: '#/components/schemas/Gains'
+            description: 'Gains; default: the thesis''s experiment-1 gains.'
+          - type: 'null'
+        offset_m:
+          type: number
+          format: double
+          description: Longitudinal offset Δ relative to the route, metres (> 0 ahead, < 0 behind).
+        robot_id:
+          type: integer
+          format: int32
+          description: Robot id.
+          minimum: 0
+      additionalProperties: false
+    MemberView:
+      type: object
+      description: One member of a formation, as stored.
+      required:
+      - robot_id
+      - offset_m
+      - gains
+      - error
+      properties:
+        error:
+          $ref: '#/components/schemas/ErrorView'
+          description: Latest tracking errors (3.14).
+        gains:
+          $ref: '#/components/schemas/Gains'
+          description: Gains in use.
+        offset_m:
+          type: number
+          format: double
+          description: Longitudinal offset Δ, metres.
+        robot_id:
+          type: integer
+          format: int32
+          description: Robot id.
+          minimum: 0
+    PoseView:
+      type: object
+      description: A planar pose in the world frame (metres, radians), as sent to clients.
+      required:
+      - x
+      - y
+      - theta
+      properties:
+        theta:
+          type: number
+          format: double
+          description: Heading, radians in (-π, π], counter-clockwise from +x.
+        x:
+          type: number
+          format: double
+          description: Metres along the world x axis.
+        y:
+          type: number
+          format: double
+          description: Metres along the world y axis.
+    RobotTelemetry:
+      type: object
+      description: One robot in a telemetry frame.
+      required:
+      - id
+      - marker_id
+      - link
+      - v
+      - omega
+      - error
+      - wheels
+      - saturated
+      properties:
+        error:
+          $ref: '#/components/schemas/ErrorView'
+          description: Tracking errors (3.14) of the robot's controller.
+        formation_id:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          description: The formation the robot belongs to, if any.
+          minimum: 0
+        id:
+          type: integer
+          format: int32
+          description: Robot id.
+          minimum: 0
+        link:
+          $ref: '#/components/schemas/LinkStateView'
+          description: Serial link state.
+        marker_id:
+          type: integer
+          format: int32
+          description: ArUco marker id.
+          minimum: 0
+        omega:
+          type: number
+          format: double
+          description: Commanded angular speed ω, rad/s (after saturation).
+        pose:
+          oneOf:
+          - $ref: '#/components/schemas/PoseView'
+            description: Last observed pose, if the robot was ever seen.
+          - type: 'null'
+        pose_age_ms:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: Age of that pose when this frame was made, milliseconds.
+        saturated:
+          type: boolean
+          description: Whether a wheel speed was clamped to the saturation limit this tick.
+        v:
+          type: number
+          format: double
+          description: Commanded linear speed v, m/s (after saturation).
+        wheels:
+          $ref: '#/components/schemas/WheelsView'
+          description: Commanded wheel speeds, rad/s.
+    RobotView:
+      type: object
+      description: A robot's state.
+      required:
+      - id
+      - marker_id
+      - link
+      - v
+      - omega
+      - error
+      - wheels
+      - wheel_radius_m
+      - wheel_base_m
+      - max_wheel_speed_rad_s
+      properties:
+        error:
+          $ref: '#/components/schemas/ErrorView'
+          description: Tracking errors (3.14).
+        formation_id:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          description: Formation membership.
+          minimum: 0
+        id:
+          type: integer
+          format: int32
+          description: Robot id.
+          minimum: 0
+        link:
+          $ref: '#/components/schemas/LinkStateView'
+          description: Serial link state.
+        marker_id:
+          type: integer
+          format: int32
+          description: ArUco marker id.
+          minimum: 0
+        max_wheel_speed_rad_s:
+          type: number
+          format: double
+          description: Wheel speed limit, rad/s.
+        omega:
+          type: number
+          format: double
+          description: Commanded ω, rad/s.
+        pose:
+          oneOf:
+          - $ref: '#/components/schemas/PoseView'
+            description: Last observed pose.
+          - type: 'null'
+        pose_age_ms:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: Age of that pose, ms.
+        serial:
+          type:
+          - string
+          - 'null'
+          description: Serial port path, when known.
+        v:
+          type: number
+          format: double
+          description: Commanded v, m/s.
+        wheel_base_m:
+          type: number
+          format: double
+          description: Wheel base L, m.
+        wheel_radius_m:
+          type: number
+          format: double
+          description: Wheel radius R, m.
+        wheels:
+          $ref: '#/components/schemas/WheelsView'
+          description: Commanded wheel speeds, rad/s.
+    RouteRequest:
+      type: object
+      description: '`POST /routes`: plan and reserve a route (thesis Algorithm 2).'
+      required:
+      - start
+      - goal
+      properties:
+        connectivity:
+          oneOf:
+          - $ref: '#/components/schemas/ConnectivityParam'
+            description: '`four` (default) or `eight`.'
+          - type: 'null'
+        goal:
+          type: array
+          items:
+            type: integer
+            format: int32
+            minimum: 0
+          description: Goal cell `[column, row]`.
+        heuristic:
+          oneOf:
+          - $ref: '#/components/schemas/HeuristicParam'
+            description: Heuristic; default Manhattan for `four`, octile for `eight`.
+          - type: 'null'
+        start:
+          type: array
+          items:
+            type: integer
+            format: int32
+            minimum: 0
+          description: Start cell `[column, row]`.
+      additionalProperties: false
+    RouteView:
+      type: object
+      description: A reserved route.
+      required:
+      - id
+      - start
+      - goal
+      - cells
+      - waypoints_m
+      - cost
+      properties:
+        cells:
+          type: array
+          items:
+            type: array
+            items:
+              type: integer
+              format: int32
+              minimum: 0
+          description: The A* cells from start to goal, all reserved for this route.
+        cost:
+          type: number
+          format: double
+          description: Path cost (cells moved; diagonals √2).
+        goal:
+          type: array
+          items:
+            type: integer
+            format: int32
+            minimum: 0
+          description: Goal cell.
+        id:
+          type: integer
+          format: int64
+          description: Route id.
+          minimum: 0
+        in_use_by:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          description: The formation currently driving (or about to drive) it, if any.
+          minimum: 0
+        start:
+          type: array
+          items:
+            type: integer
+            format: int32
+            minimum: 0
+          description: Start cell.
+        waypoints_m:
+          type: array
+          items:
+            type: array
+            items:
+              type: number
+              format: double
+          description: Corner-trimmed route points in metres `[x, y]` (thesis Algorithm 3).
+    ShippedMap:
+      type: object
+      description: A map shipped with the server (`GET /maps`).
+      required:
+      - file
+      - map
+      properties:
+        file:
+          type: string
+          description: File name under the maps directory.
+        map:
+          $ref: '#/components/schemas/MapView'
+          description: The map itself (PUT it to `/map` to use it).
+    Snapshot:
+      type: object
+      description: 'Everything a client needs to draw the fleet: sent first on every WebSocket connection.'
+      required:
+      - map
+      - routes
+      - robots
+      - formations
+      - telemetry
+      properties:
+        formations:
+          type: array
+          items:
+            $ref: '#/components/schemas/FormationView'
+          description: Formations.
+        map:
+          $ref: '#/components/schemas/MapView'
+          description: The map in use.
+        robots:
+          type: array
+          items:
+            $ref: '#/components/schemas/RobotView'
+          description: Robots.
+        routes:
+          type: array
+          items:
+            $ref: '#/components/schemas/RouteView'
+          description: Reserved routes.
+        telemetry:
+          $ref: '#/components/schemas/TelemetryFrame'
+          description: The latest telemetry frame.
+    TelemetryFrame:
+      type: object
+      description: The periodic telemetry message.
+      required:
+      - tick
+      - t_s
+      - estop
+      - robots
+      - formations
+      properties:
+        estop:
+          type: boolean
+          description: Whether the emergency stop is engaged.
+        formations:
+          type: array
+          items:
+            $ref: '#/components/schemas/FormationProgress'
+          description: Every formation not yet removed.
+        robots:
+          type: array
+          items:
+            $ref: '#/components/schemas/RobotTelemetry'
+          description: Every robot of the fleet.
+        t_s:
+          type: number
+          format: double
+          description: Seconds since the server started.
+        tick:
+          type: integer
+          format: int64
+          description: Control tick that produced the frame.
+          minimum: 0
+    Tolerances:
+      type: object
+      description: Waypoint tolerances (the thesis's cota_xy and cota_θ).
+      required:
+      - xy_m
+      - theta_m
+      properties:
+        theta_m:
+          type: number
+          format: double
+          description: |-
+            Radius inside which the reference heading is held at its last value, metres
+            (thesis 0.10).
+        xy_m:
+          type: number
+          format: double
+          description: Radius inside which a route point counts as reached, metres (thesis 0.10).
+      additionalProperties: false
+    Topology:
+      type: string
+      description: Communication topology of a formation.
+      enum:
+      - unidirectional
+      - bidirectional
+    WheelsView:
+      type: object
+      description: Left and right wheel speeds, rad/s.
+      required:
+      - left
+      - right
+      properties:
+        left:
+          type: number
+          format: double
+          description: Left wheel ω_l, rad/s.
+        right:
+          type: number
+          format: double
+          description: Right wheel ω_r, rad/s.
+    WsMessage:
+      oneOf:
+      - allOf:
+        - $ref: '#/components/schemas/Snapshot'
+          description: The full state, first message of every connection.
+        - type: object
+          required:
+          - type
+          properties:
+            type:
+              type: string
+              enum:
+              - snapshot
+        description: The full state, first message of every connection.
+      - allOf:
+        - $ref: '#/components/schemas/TelemetryFrame'
+          description: Periodic telemetry (default 10 Hz).
+        - type: object
+          required:
+          - type
+          properties:
+            type:
+              type: string
+              enum:
+              - telemetry
+        description: Periodic telemetry (default 10 Hz).
+      - allOf:
+        - $ref: '#/components/schemas/Event'
+          description: A discrete event (started, waypoint reached, completed, fault …).
+        - type: object
+          required:
+          - type
+          properties:
+            type:
+              type: string
+              enum:
+              - event
+        description: A discrete event (started, waypoint reached, completed, fault …).
+      - type: object
+        description: 'The client was too slow: `skipped` messages of `stream` were not sent to it.'
+        required:
+        - stream
+        - skipped
+        - type
+        properties:
+          skipped:
+            type: integer
+            format: int64
+            description: How many messages were skipped.
+            minimum: 0
+          stream:
+            $ref: '#/components/schemas/LaggedStream'
+            description: Which stream skipped.
+          type:
+            type: string
+            enum:
+            - lagged
+      description: Every message the server sends on the telemetry WebSocket, tagged by `type`.
+tags:
+- name: system
+  description: Health and emergency stop
+- name: map
+  description: The warehouse map
+- name: routes
+  description: Reserved routes (A* with reservations, trimmed corners)
+- name: robots
+  description: Robot state
+- name: formations
+  description: Formations driving reserved routes
+- name: telemetry
+  description: WebSocket telemetry

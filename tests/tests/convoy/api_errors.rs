@@ -1,0 +1,207 @@
+//! Bad requests get 4xx with a JSON `{"error", "message"}` body — never a 500.
+
+use convoy_tests::{TestServer, sim_config};
+use reqwest::Method;
+use serde_json::{Value, json};
+
+fn assert_error(status: u16, body: &Value, want_status: u16, want_code: &str, mentions: &str) {
+    assert_eq!(status, want_status, "body: {body}");
+    assert_eq!(body["error"], want_code, "body: {body}");
+    let message = body["message"].as_str().unwrap_or_default();
+    assert!(
+        message.contains(mentions),
+        "message {message:?} should mention {mentions:?}"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_requests_get_clear_4xx_errors() -> anyhow::Result<()> {
+    let s = TestServer::start(sim_config()).await?;
+
+    // Malformed JSON: 400.
+    let (st, b) = s
+        .raw(
+            Method::POST,
+            "/routes",
+            "application/json",
+            "{\"start\": [0,",
+        )
+        .await?;
+    assert_error(st, &b, 400, "invalid_json", "EOF");
+    // Well-formed JSON of the wrong shape: 422 naming the field.
+    let (st, b) = s.post("/routes", &json!({"start": [0, 3]})).await?;
+    assert_error(st, &b, 422, "invalid_body", "goal");
+    let (st, b) = s
+        .post(
+            "/routes",
+            &json!({"start": [0, 3], "goal": [10, 5], "bogus": 1}),
+        )
+        .await?;
+    assert_error(st, &b, 422, "invalid_body", "bogus");
+    // Not JSON at all: 415.
+    let (st, b) = s.raw(Method::POST, "/routes", "text/plain", "hi").await?;
+    assert_error(st, &b, 415, "unsupported_media_type", "application/json");
+    // Too large: 413.
+    let big = format!(
+        "{{\"start\":[0,3],\"goal\":[10,5],\"x\":\"{}\"}}",
+        "a".repeat(2 << 20)
+    );
+    let (st, b) = s
+        .raw(Method::POST, "/routes", "application/json", big)
+        .await?;
+    assert_error(st, &b, 413, "payload_too_large", "");
+
+    // Blocked, outside and unreachable cells.
+    let (st, b) = s
+        .post("/routes", &json!({"start": [1, 0], "goal": [10, 5]}))
+        .await?;
+    assert_error(st, &b, 422, "invalid_cell", "blocked");
+    let (st, b) = s
+        .post("/routes", &json!({"start": [0, 3], "goal": [99, 5]}))
+        .await?;
+    assert_error(st, &b, 422, "invalid_cell", "outside");
+    let (st, b) = s
+        .post("/routes", &json!({"start": [0, 3], "goal": [10, 5], "connectivity": "eight", "heuristic": "manhattan"}))
+        .await?;
+    assert_error(st, &b, 422, "invalid_heuristic", "manhattan");
+
+    // A reserved route blocks the corridor: the second one has no path, or starts reserved.
+    let (st, route) = s
+        .post("/routes", &json!({"start": [0, 3], "goal": [10, 5]}))
+        .await?;
+    assert_eq!(st, 201, "{route}");
+    let (st, b) = s
+        .post("/routes", &json!({"start": [0, 1], "goal": [10, 4]}))
+        .await?;
+    assert_error(st, &b, 422, "no_path", "reserved");
+    let (st, b) = s
+        .post("/routes", &json!({"start": [0, 4], "goal": [0, 0]}))
+        .await?;
+    assert_error(st, &b, 409, "cell_reserved", "reserved");
+
+    // Unknown and malformed ids.
+    let (st, b) = s.get("/routes/999").await?;
+    assert_error(st, &b, 404, "not_found", "route 999");
+    let (st, b) = s.get("/routes/abc").await?;
+    assert_error(st, &b, 400, "invalid_path", "");
+    let (st, b) = s.get("/robots/77").await?;
+    assert_error(st, &b, 404, "not_found", "robot 77");
+    let (st, b) = s.get("/nope").await?;
+    assert_error(st, &b, 404, "not_found", "/api/v1/nope");
+    let (st, b) = s
+        .raw(Method::DELETE, "/robots", "application/json", "")
+        .await?;
+    assert_error(st, &b, 405, "method_not_allowed", "/api/v1/robots");
+
+    // Formations: unknown robot, duplicate member, bad gains, bad links, busy route.
+    let id = route["id"].as_u64().unwrap_or_default();
+    let (st, b) = s
+        .post(
+            "/formations",
+            &json!({"route_id": id, "members": [{"robot_id": 9}]}),
+        )
+        .await?;
+    assert_error(st, &b, 404, "not_found", "robot 9");
+    let (st, b) = s
+        .post(
+            "/formations",
+            &json!({"route_id": id, "members": [{"robot_id": 1}, {"robot_id": 1}]}),
+        )
+        .await?;
+    assert_error(st, &b, 422, "invalid_formation", "twice");
+    let (st, b) = s
+        .post("/formations", &json!({"route_id": id, "members": [{"robot_id": 1, "gains": {"k_x": -1, "k_y": 1, "k_theta": 1}}]}))
+        .await?;
+    assert_error(st, &b, 422, "invalid_formation", "k_x");
+    let (st, b) = s
+        .post("/formations", &json!({"route_id": id, "members": [{"robot_id": 1}, {"robot_id": 2}], "links": [[2, 1]]}))
+        .await?;
+    assert_error(st, &b, 422, "invalid_formation", "reachable");
+    let (st, b) = s
+        .post(
+            "/formations",
+            &json!({"route_id": 999, "members": [{"robot_id": 1}]}),
+        )
+        .await?;
+    assert_error(st, &b, 404, "not_found", "route 999");
+    let (st, f) = s
+        .post(
+            "/formations",
+            &json!({"route_id": id, "members": [{"robot_id": 1}]}),
+        )
+        .await?;
+    assert_eq!(st, 201, "{f}");
+    let (st, b) = s
+        .post(
+            "/formations",
+            &json!({"route_id": id, "members": [{"robot_id": 2}]}),
+        )
+        .await?;
+    assert_error(st, &b, 409, "route_in_use", "formation");
+    // Route and map in use; illegal transitions.
+    let (st, b) = s
+        .raw(
+            Method::DELETE,
+            &format!("/routes/{id}"),
+            "application/json",
+            "",
+        )
+        .await?;
+    assert_error(st, &b, 409, "route_in_use", "formation");
+    let (_, map) = s.get("/map").await?;
+    let (st, b) = s
+        .raw(Method::PUT, "/map", "application/json", map.to_string())
+        .await?;
+    assert_error(st, &b, 409, "map_in_use", "formation");
+    let fid = f["id"].as_u64().unwrap_or_default();
+    let (st, b) = s.post_empty(&format!("/formations/{fid}/resume")).await?;
+    assert_error(st, &b, 409, "invalid_state", "Created");
+    let (st, b) = s.post_empty(&format!("/formations/{fid}/abort")).await?;
+    assert_eq!((st, b["state"].as_str()), (200, Some("aborted")), "{b}");
+    let (st, b) = s.post_empty(&format!("/formations/{fid}/start")).await?;
+    assert_error(st, &b, 409, "invalid_state", "Aborted");
+    // Once aborted the route can be released and the map replaced (with a bad map: 422).
+    let (st, _) = s
+        .raw(
+            Method::DELETE,
+            &format!("/routes/{id}"),
+            "application/json",
+            "",
+        )
+        .await?;
+    assert_eq!(st, 204);
+    let mut bad = map.clone();
+    bad["rows"][0] = json!("x");
+    let (st, b) = s
+        .raw(Method::PUT, "/map", "application/json", bad.to_string())
+        .await?;
+    assert_error(st, &b, 422, "invalid_map", "row 0");
+    let (st, b) = s
+        .raw(Method::PUT, "/map", "application/json", map.to_string())
+        .await?;
+    assert_eq!(st, 200, "{b}");
+
+    // E-stop blocks starting; clear allows it again.
+    let (st, b) = s.post_empty("/estop").await?;
+    assert_eq!((st, b["engaged"].as_bool()), (200, Some(true)));
+    let (_, route) = s
+        .post("/routes", &json!({"start": [0, 3], "goal": [10, 5]}))
+        .await?;
+    let rid = route["id"].as_u64().unwrap_or_default();
+    let (_, f) = s
+        .post(
+            "/formations",
+            &json!({"route_id": rid, "members": [{"robot_id": 1}]}),
+        )
+        .await?;
+    let fid = f["id"].as_u64().unwrap_or_default();
+    let (st, b) = s.post_empty(&format!("/formations/{fid}/start")).await?;
+    assert_error(st, &b, 409, "estop_engaged", "estop/clear");
+    let (st, b) = s.post_empty("/estop/clear").await?;
+    assert_eq!((st, b["engaged"].as_bool()), (200, Some(false)));
+    let (st, b) = s.post_empty(&format!("/formations/{fid}/start")).await?;
+    assert_eq!((st, b["state"].as_str()), (200, Some("running")), "{b}");
+
+    s.server.shutdown().await;
+    Ok(())
+}

@@ -1,0 +1,139 @@
+//! The product's main path: plan a route and create a formation over HTTP, start it, follow
+//! the WebSocket until it completes; every robot reaches the goal in formation, no collision.
+
+use convoy_tests::{TestServer, sim_config};
+use serde_json::json;
+use std::time::{Duration, Instant};
+
+/// Robot diameter of the simulated robots (the world's default), metres.
+const ROBOT_DIAMETER_M: f64 = 0.15;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn four_robot_formation_drives_env1_to_goal_in_formation() -> anyhow::Result<()> {
+    let s = TestServer::start(sim_config()).await?;
+    s.wait_ready(Duration::from_secs(10)).await?;
+    let mut ws = s.telemetry().await?;
+    let first = ws
+        .next_json(Duration::from_secs(5))
+        .await
+        .expect("snapshot");
+    assert_eq!(first["type"], "snapshot");
+    assert_eq!(first["robots"].as_array().map(Vec::len), Some(4));
+
+    // Environment 1's only corridor, from robot 1's cell to the goal station.
+    let (st, route) = s
+        .post("/routes", &json!({"start": [0, 3], "goal": [10, 5]}))
+        .await?;
+    assert_eq!(st, 201, "{route}");
+    assert_eq!(route["cost"], 20.0);
+    let offsets = [0.0, -0.25, -0.5, -0.75];
+    let members: Vec<_> = (1..=4)
+        .map(|i| json!({"robot_id": i, "offset_m": offsets[i - 1]}))
+        .collect();
+    let (st, f) = s
+        .post(
+            "/formations",
+            &json!({"route_id": route["id"], "members": members, "topology": "unidirectional"}),
+        )
+        .await?;
+    assert_eq!(st, 201, "{f}");
+    let fid = f["id"].as_u64().expect("formation id");
+    let (st, started) = s.post_empty(&format!("/formations/{fid}/start")).await?;
+    assert_eq!((st, started["state"].as_str()), (200, Some("running")));
+    let t0 = Instant::now();
+
+    // Follow the WebSocket until the formation completes.
+    let mut reached = Vec::new();
+    let mut saw_started = false;
+    let mut telemetry_frames = 0;
+    let mut completed = None;
+    while completed.is_none() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "no completion in 120 s"
+        );
+        let Some(m) = ws.next_json(Duration::from_secs(5)).await else {
+            panic!("telemetry socket closed");
+        };
+        match m["type"].as_str() {
+            Some("telemetry") => telemetry_frames += 1,
+            Some("event") => match m["event"]["kind"].as_str() {
+                Some("started") => saw_started = true,
+                Some("waypoint_reached") => reached.push(m["event"]["index"].as_u64()),
+                Some("completed") => completed = m["event"]["duration_s"].as_f64(),
+                Some("fault") => panic!("fault during the run: {m}"),
+                _ => {}
+            },
+            _ => {}
+        }
+    }
+    let duration = completed.unwrap_or_default();
+    assert!(saw_started, "no started event");
+    let count = route["waypoints_m"].as_array().map(Vec::len).unwrap_or(0) as u64;
+    assert_eq!(
+        reached,
+        (0..count).map(Some).collect::<Vec<_>>(),
+        "waypoints in order"
+    );
+    assert!(
+        telemetry_frames as f64 >= duration * 5.0,
+        "{telemetry_frames} frames in {duration} s"
+    );
+    // The thesis's 2-4 robot runs in environment 1 took 44-55 s.
+    assert!((20.0..90.0).contains(&duration), "took {duration} s");
+
+    let (_, f) = s.get(&format!("/formations/{fid}")).await?;
+    assert_eq!(f["state"], "completed");
+    assert_eq!(f["progress"], 1.0);
+
+    // Ground truth from the simulated world.
+    let warehouse = s.server.warehouse().expect("simulated");
+    let world = warehouse.world();
+    let (poses, contacts, min_distance) = {
+        let w = world.lock().expect("world");
+        (w.poses(), w.contact_events(), w.min_distance_m())
+    };
+    assert_eq!(contacts, 0, "robots touched");
+    assert!(
+        min_distance > ROBOT_DIAMETER_M,
+        "closest approach {min_distance} m"
+    );
+    let goal = route["waypoints_m"][count as usize - 1].clone();
+    let (gx, gy) = (
+        goal[0].as_f64().unwrap_or(0.0),
+        goal[1].as_f64().unwrap_or(0.0),
+    );
+    let pose = |id: u32| {
+        poses
+            .iter()
+            .find(|(i, _)| *i == id)
+            .map(|(_, p)| *p)
+            .expect("pose")
+    };
+    let leader = pose(1);
+    let to_goal = (leader.x - gx).hypot(leader.y - gy);
+    assert!(to_goal < 0.12, "leader {to_goal} m from the goal");
+    for id in 2..=4u32 {
+        let (me, ahead) = (pose(id), pose(id - 1));
+        let gap = (me.x - ahead.x).hypot(me.y - ahead.y);
+        assert!(
+            (0.13..0.40).contains(&gap),
+            "robot {id} is {gap} m behind robot {}",
+            id - 1
+        );
+        let behind_goal = (me.x - gx).hypot(me.y - gy);
+        let slot = -offsets[id as usize - 1];
+        assert!(
+            (behind_goal - slot).abs() < 0.2,
+            "robot {id} is {behind_goal} m from the goal, its slot is {slot} m"
+        );
+    }
+    // Completed: every robot commanded to zero (as applied by the simulated robots).
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    for id in 1..=4 {
+        let c = warehouse.robot(id).expect("sim robot").wheel_command();
+        assert_eq!((c.left, c.right), (0.0, 0.0), "robot {id} still driving");
+    }
+    s.server.shutdown().await;
+    Ok(())
+}

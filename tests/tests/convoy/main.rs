@@ -1,0 +1,8 @@
+//! Convoy's integration tests, in one binary (one link step): the server in-process on a
+//! free port with the simulated warehouse, real HTTP (reqwest) and WebSocket
+//! (tokio-tungstenite) clients.
+
+mod api_errors;
+mod drive;
+mod specs;
+mod websocket;
