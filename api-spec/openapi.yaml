@@ -6,6 +6,21 @@ info:
     name: MIT
   version: 0.1.0
 paths:
+  /api/v1/camera:
+    get:
+      tags:
+      - camera
+      summary: Upgrades to the camera WebSocket.
+      operationId: camera
+      responses:
+        '101':
+          description: Switching to the WebSocket protocol; each binary message is one JPEG frame of the overlaid camera image
+        '400':
+          description: Not a WebSocket upgrade request
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /api/v1/estop:
     post:
       tags:
@@ -1632,3 +1647,5 @@ tags:
   description: Formations driving reserved routes
 - name: telemetry
   description: WebSocket telemetry
+- name: camera
+  description: 'WebSocket camera view: overlaid JPEG frames'

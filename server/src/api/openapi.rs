@@ -3,7 +3,7 @@
 
 use crate::api::error::ErrorBody;
 use crate::api::telemetry::{LaggedStream, WsMessage};
-use crate::api::{formations, map, robots, routes, system, telemetry};
+use crate::api::{camera, formations, map, robots, routes, system, telemetry};
 use crate::fleet::model::*;
 use crate::fleet::telemetry::*;
 use utoipa::OpenApi;
@@ -27,6 +27,7 @@ use utoipa::OpenApi;
         formations::start_formation, formations::pause_formation,
         formations::resume_formation, formations::abort_formation,
         telemetry::telemetry,
+        camera::camera,
     ),
     components(schemas(
         ErrorBody, Health, EstopView, MapView, ShippedMap, RouteRequest, RouteView,
@@ -42,6 +43,7 @@ use utoipa::OpenApi;
         (name = "robots", description = "Robot state"),
         (name = "formations", description = "Formations driving reserved routes"),
         (name = "telemetry", description = "WebSocket telemetry"),
+        (name = "camera", description = "WebSocket camera view: overlaid JPEG frames"),
     )
 )]
 pub struct ApiDoc;
