@@ -201,6 +201,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     // dashboard's camera view (`GET /api/v1/camera`).
     let capture_options = CaptureOptions {
         jpeg_every: 2,
+        grid: Some(map.clone()),
         ..CaptureOptions::default()
     };
     let capture = spawn_capture(source, tracker(&config)?, capture_options)?;
