@@ -176,6 +176,23 @@ test('e-stop stops the moving robots and shows it', async () => {
   await waitFor(() => page.isHidden('[data-testid=estop-banner]'), 5000, 'e-stop cleared');
 });
 
+test('pause, resume and completion from the formation controls', async () => {
+  // The e-stop paused the formation; it stays paused after the clear until resumed.
+  const sel = '[data-testid^=formation-][data-state=paused]';
+  const paused = await waitFor(() => page.$(sel), 5000, 'a paused formation');
+  const id = (await paused.getAttribute('data-testid')).replace('formation-', '');
+  const card = `[data-testid=formation-${id}]`;
+  await page.click(`${card} [data-action=resume]`);
+  await waitFor(async () => (await page.getAttribute(card, 'data-state')) === 'running', 5000, 'running after resume');
+  await page.click(`${card} [data-action=pause]`);
+  await waitFor(async () => (await page.getAttribute(card, 'data-state')) === 'paused', 5000, 'paused');
+  await sleep(500);
+  const a = await robots();
+  assert.ok(a.every((r) => r.v === 0), 'paused robots are commanded to stop');
+  await page.click(`${card} [data-action=resume]`);
+  await waitFor(async () => (await page.getAttribute(card, 'data-state')) === 'completed', 60000, 'completed after resume');
+});
+
 test('the camera view shows frames', async () => {
   await page.locator('[data-testid=camera]').scrollIntoViewIfNeeded();
   await waitFor(() => page.evaluate(() => window.convoy.cameraFrames() >= 5), 15000, 'five camera frames');
