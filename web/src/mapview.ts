@@ -443,15 +443,17 @@ export class MapRenderer {
       if (p) poses.set(id, p);
     }
 
+    // Formations still under way (ended ones draw no links, goals or colours).
+    const live = [...this.store.formations.values()].filter((f) => !/completed|aborted|failed|cancel/i.test(f.state));
     // Robot colour: its formation's route colour, else neutral.
     const colourOf = new Map<string, string>();
-    for (const f of this.store.formations.values()) {
+    for (const f of live) {
       const idx = this.routeIndex(f.routeId);
       for (const m of f.members) colourOf.set(m, idx >= 0 ? routeColour(idx) : '#4b5563');
     }
 
     // Goals: the last waypoint of each formation's route.
-    for (const f of this.store.formations.values()) {
+    for (const f of live) {
       const r = f.routeId ? this.store.routes.get(f.routeId) : undefined;
       const goal = f.goal ?? r?.waypoints[r.waypoints.length - 1] ?? null;
       if (!goal) continue;
@@ -486,7 +488,7 @@ export class MapRenderer {
     g.globalAlpha = 1;
 
     // Formation links (arrow per direction).
-    for (const f of this.store.formations.values()) {
+    for (const f of live) {
       for (const [from, to] of f.links) {
         const a = poses.get(from);
         const b = poses.get(to);
