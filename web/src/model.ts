@@ -81,6 +81,8 @@ export interface TaskView {
   state: string;
   formationId: string | null;
   routeIds: string[];
+  /** Assigned robots, leader first (empty until planned). */
+  robots: string[];
   progress: number | null;
   reason: string | null;
   from: string;

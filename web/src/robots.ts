@@ -45,7 +45,11 @@ export class RobotTable {
       const noData = since > NO_DATA_MS;
       const stale = (age ?? Infinity) > STALE_POSE_MS;
       tr.classList.toggle('no-data', noData);
-      const task = r.taskId ? `task ${r.taskId}` : r.formationId ? `formation ${r.formationId}` : 'idle';
+      const liveTask = [...this.store.tasks.values()].find(
+        (t) => t.robots.includes(id) && !/completed|failed|aborted/.test(t.state),
+      );
+      const taskId = r.taskId ?? liveTask?.id ?? null;
+      const task = taskId ? `task ${taskId}` : r.formationId ? `formation ${r.formationId}` : 'idle';
       const cells: [string, string][] = [
         [id, 'id'],
         [r.markerId === null ? '—' : String(r.markerId), ''],

@@ -81,13 +81,14 @@ export class TaskPanel {
     );
     const offset = h('input', { type: 'number', step: '0.05', min: '0.05', max: '2', value: '0.25', class: 'num', 'data-testid': 'offset' });
     const ret = h('input', { type: 'checkbox', 'data-testid': 'return-trip' });
+    const priority = h('input', { type: 'number', step: '1', value: '0', class: 'num', 'data-testid': 'priority', title: 'Larger starts first among queued tasks' });
     const preview = h('button', { class: 'btn', 'data-testid': 'preview', type: 'button' }, 'Preview route');
     const submit = h('button', { class: 'btn primary', 'data-testid': 'submit-task', type: 'button' }, 'Start task');
     const clear = h('button', { class: 'btn ghost', type: 'button' }, 'Clear');
     const info = h('div', { class: 'route-info', 'data-testid': 'route-info' });
     const mode = h('div', { class: 'api-mode', 'data-testid': 'api-mode' }, 'Checking the server for the tasks API…');
 
-    Object.assign(this.el, { fromStation, toStation, startText, goalText, count, robotBoxes, topology, offset, ret, info, mode, pickStart, pickGoal, modeCount, modePick, submit });
+    Object.assign(this.el, { fromStation, toStation, startText, goalText, count, robotBoxes, topology, offset, ret, priority, info, mode, pickStart, pickGoal, modeCount, modePick, submit });
 
     pickStart.onclick = () => this.setPickMode(this.pickMode === 'start' ? null : 'start');
     pickGoal.onclick = () => this.setPickMode(this.pickMode === 'goal' ? null : 'goal');
@@ -110,7 +111,7 @@ export class TaskPanel {
       ),
       field('Topology', topology),
       field('Offset', h('div', { class: 'row' }, offset, h('span', { class: 'muted' }, 'm between robots'))),
-      field('', h('label', { class: 'inline' }, ret, ' Return trip (tasks API)')),
+      field('', h('label', { class: 'inline' }, ret, ' Return trip'), h('label', { class: 'inline' }, 'Priority ', priority)),
       info,
       h('div', { class: 'row actions' }, preview, submit, clear),
     );
@@ -147,6 +148,11 @@ export class TaskPanel {
   /** Shows whether tasks go through the tasks API or routes + formations. */
   setTasksApi(available: boolean): void {
     this.tasksApi = available;
+    for (const k of ['ret', 'priority']) {
+      const el = this.q<HTMLInputElement>(k);
+      el.disabled = !available;
+      el.title = available ? '' : 'Needs the tasks API';
+    }
     this.q<HTMLElement>('mode').textContent = available
       ? 'Tasks API: the server picks, plans, queues and runs.'
       : 'Tasks API not on this server: runs as a reserved route + formation.';
@@ -346,9 +352,18 @@ export class TaskPanel {
         const to = this.placeBody('goal');
         if (!from || !to) throw new ApiError(0, 'form', 'Pick From and To (cells or stations)');
         await this.dropPreview();
-        const body: Record<string, unknown> = { from, to, topology, offset_m: spacing, return_trip: this.q<HTMLInputElement>('ret').checked };
-        if (this.q<HTMLInputElement>('modePick').checked) body.robots = robots.map((r) => r.rawId);
-        else body.count = Math.max(1, Math.floor(Number(this.q<HTMLInputElement>('count').value) || 1));
+        // `robots` is a list of ids or a count (issue 6's RobotChoice).
+        const body: Record<string, unknown> = {
+          from,
+          to,
+          robots: this.q<HTMLInputElement>('modePick').checked
+            ? robots.map((r) => r.rawId)
+            : Math.max(1, Math.floor(Number(this.q<HTMLInputElement>('count').value) || 1)),
+          topology,
+          offset_m: spacing,
+          return_trip: this.q<HTMLInputElement>('ret').checked,
+          priority: Math.round(Number(this.q<HTMLInputElement>('priority').value) || 0),
+        };
         const t = taskView(await post('/tasks', body));
         this.toast(`Task ${t?.id ?? ''} submitted`, 'ok');
         this.setCell('start', null);
@@ -440,7 +455,7 @@ export class TaskPanel {
         h(
           'div',
           { class: 'op', 'data-testid': `task-${t.id}`, 'data-state': s },
-          h('div', { class: 'op-head' }, h('b', {}, `Task ${t.id}`), state(t.state), h('span', { class: 'muted' }, `${t.from} → ${t.to}`)),
+          h('div', { class: 'op-head' }, h('b', {}, `Task ${t.id}`), state(t.state), h('span', { class: 'muted' }, `${t.from} → ${t.to}${t.robots.length ? ` · robots ${t.robots.join(' → ')}` : ''}`)),
           bar(t.progress),
           t.reason ? h('div', { class: 'muted small' }, t.reason) : '',
           h('div', { class: 'row' }, ...btns),

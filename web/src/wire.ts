@@ -247,11 +247,24 @@ export function formationView(body: unknown): FormationView | null {
   };
 }
 
-/** A task from `GET /api/v1/tasks`. */
+/** A readable sentence from a reason that is a string or a `{kind, ...fields}` object. */
+export function describe(v: unknown): string | null {
+  if (typeof v === 'string') return v.replace(/_/g, ' ');
+  const o = obj(v);
+  if (!o) return null;
+  const kind = str(o, 'kind', 'type', 'cause');
+  const rest = Object.entries(o)
+    .filter(([k]) => k !== 'kind' && k !== 'type' && k !== 'cause')
+    .map(([k, val]) => `${k.replace(/_/g, ' ')} ${Array.isArray(val) ? val.map((e) => (Array.isArray(e) ? `(${e.join(', ')})` : String(e))).join(', ') : String(val)}`);
+  return [kind?.replace(/_/g, ' '), ...rest].filter(Boolean).join(' · ') || null;
+}
+
+/** A task from `GET /api/v1/tasks` (issue 6's `Task`: spec, state, progress, robots, …). */
 export function taskView(body: unknown): TaskView | null {
   const o = obj(body);
   const id = str(o, 'id', 'task_id');
   if (!o || id === null) return null;
+  const spec = obj(o.spec) ?? o;
   const place = (v: unknown): string => {
     if (typeof v === 'string') return v;
     const c = cell(v);
@@ -262,15 +275,21 @@ export function taskView(body: unknown): TaskView | null {
     .filter((r): r is string => r !== null);
   const single = str(o, 'route_id');
   if (single) routeIds.push(single);
+  const progress = obj(o.progress);
   return {
     id,
     state: str(o, 'state', 'status') ?? 'unknown',
     formationId: str(o, 'formation_id', 'formation'),
     routeIds,
-    progress: num(o, 'progress') ?? num(obj(o.progress), 'fraction') ?? null,
-    reason: str(o, 'reason', 'failure_reason', 'waiting_reason', 'wait_reason'),
-    from: place(o.from),
-    to: place(o.to),
+    robots: arr(o.robots).filter((r) => typeof r === 'number' || typeof r === 'string').map(String),
+    progress: num(o, 'progress') ?? num(progress, 'fraction') ?? null,
+    reason:
+      describe(o.failure) ??
+      describe(o.wait_reason) ??
+      describe(o.pause_cause) ??
+      str(o, 'reason', 'failure_reason'),
+    from: place(spec.from),
+    to: place(spec.to),
   };
 }
 
