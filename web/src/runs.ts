@@ -41,21 +41,22 @@ export function seriesByRobot(t: Table): Map<string, Record<string, number[]>> {
     });
     return out;
   }
-  // Wide format: `v_1`, `e_x_2`, … (or `1.v`).
-  const suffixes = new Set<string>();
-  for (const h of t.header) {
-    const m = /^(?:.*_)?(\w+?)$/.exec(h.split('.')[0] ?? '');
-    const wide = /_(\w+)$/.exec(h);
-    if (wide && /^\d+$|^r\d+$/.test(wide[1] ?? '')) suffixes.add(wide[1] as string);
-    else if (m && h.includes('.')) suffixes.add(m[1] as string);
-  }
-  for (const s of suffixes) {
-    const rec: Record<string, number[]> = { t: tCol };
-    for (const [sig, names] of Object.entries(SIGNAL_COLUMNS)) {
-      const c = idx(names, s);
-      rec[sig] = c >= 0 ? (t.columns[c] as number[]) : tCol.map(() => NaN);
-    }
-    out.set(s, rec);
+  // Wide format: one column per robot and signal, `r1_e_x` (prefix) or `e_x_1` (suffix).
+  t.header.forEach((h, j) => {
+    const prefix = /^(r?\d+)[_.](.+)$/i.exec(h);
+    const suffix = prefix ? null : /^(.+)_(r?\d+)$/i.exec(h);
+    const robotLabel = prefix?.[1] ?? suffix?.[2];
+    const sigName = (prefix?.[2] ?? suffix?.[1] ?? '').toLowerCase();
+    if (!robotLabel) return;
+    const sig = Object.entries(SIGNAL_COLUMNS).find(([, names]) => names.includes(sigName))?.[0];
+    if (!sig) return;
+    const robot = robotLabel.replace(/^r/i, '');
+    let rec = out.get(robot);
+    if (!rec) out.set(robot, (rec = { t: tCol }));
+    rec[sig] = t.columns[j] as number[];
+  });
+  for (const rec of out.values()) {
+    for (const sig of Object.keys(SIGNAL_COLUMNS)) rec[sig] ??= tCol.map(() => NaN);
   }
   return out;
 }
@@ -133,15 +134,72 @@ export class RunsPage {
     summary.className = 'summary';
     for (const [k, v] of Object.entries(run.summary)) {
       if (typeof v === 'object' && v !== null) continue;
+      if (/_ms$/.test(k) && typeof v === 'number' && v > 1e11) {
+        // Wall-clock milliseconds: show as a date.
+        const dt = document.createElement('dt');
+        dt.textContent = k.replace(/_ms$/, '').replace(/_/g, ' ');
+        const dd = document.createElement('dd');
+        dd.textContent = new Date(v).toLocaleString();
+        summary.append(dt, dd);
+        continue;
+      }
       const dt = document.createElement('dt');
       dt.textContent = k.replace(/_/g, ' ');
       const dd = document.createElement('dd');
       dd.textContent = typeof v === 'number' ? (Number.isInteger(v) ? String(v) : v.toFixed(4)) : String(v);
       summary.append(dt, dd);
     }
+    const extras: HTMLElement[] = [];
+    const rms = Array.isArray(run.summary.rms) ? (run.summary.rms as Record<string, unknown>[]) : [];
+    if (rms.length > 0) {
+      const table = document.createElement('table');
+      table.className = 'robots rms';
+      table.innerHTML = '<thead><tr><th>Robot</th><th>RMS e_x [m]</th><th>RMS e_y [m]</th><th>RMS e_θ [rad]</th></tr></thead>';
+      const body = document.createElement('tbody');
+      for (const r of rms) {
+        const tr = document.createElement('tr');
+        for (const k of ['robot_id', 'e_x', 'e_y', 'e_theta']) {
+          const td = document.createElement('td');
+          const v = r[k];
+          td.textContent = typeof v === 'number' ? (k === 'robot_id' ? String(v) : v.toFixed(4)) : '—';
+          tr.appendChild(td);
+        }
+        body.appendChild(tr);
+      }
+      table.appendChild(body);
+      extras.push(table);
+    }
+    const faults = Array.isArray(run.summary.faults) ? run.summary.faults : [];
+    if (faults.length > 0) {
+      const f = document.createElement('div');
+      f.className = 'bad small';
+      f.textContent = `Faults: ${faults.map(String).join('; ')}`;
+      extras.push(f);
+    }
+    const pngNames = Array.isArray(run.summary.plots) ? run.summary.plots.filter((p): p is string => typeof p === 'string') : [];
+    if (pngNames.length > 0) {
+      const gallery = document.createElement('div');
+      gallery.className = 'png-plots';
+      gallery.dataset.testid = 'run-pngs';
+      for (const name of pngNames) {
+        const a = document.createElement('a');
+        const file = name.endsWith('.png') ? name : `${name}.png`;
+        a.href = `${base}/plots/${encodeURIComponent(file)}`;
+        a.target = '_blank';
+        const img = document.createElement('img');
+        img.src = a.href;
+        img.alt = `${name} plot of run ${run.id}`;
+        img.loading = 'lazy';
+        img.onerror = () => a.remove();
+        a.appendChild(img);
+        gallery.appendChild(a);
+      }
+      extras.push(gallery);
+    }
     const plots = document.createElement('div');
     plots.className = 'run-plots';
-    this.detail.replaceChildren(head, summary, plots);
+    plots.dataset.testid = 'run-charts';
+    this.detail.replaceChildren(head, summary, ...extras, plots);
     try {
       const res = await fetch(`${base}/telemetry.csv`);
       if (!res.ok) throw new Error(`HTTP ${res.status}`);

@@ -436,7 +436,17 @@ export class TaskPanel {
     await this.refresh();
   }
 
+  private listKey = '';
+
   private renderList(): void {
+    // Telemetry updates formations at 10 Hz; rebuild the list only when something shown
+    // changed, so buttons stay put under the pointer.
+    const key = JSON.stringify([
+      [...this.store.tasks.values()].map((t) => [t.id, t.state, t.progress?.toFixed(3), t.reason, t.robots]),
+      [...this.store.formations.values()].map((f) => [f.id, f.state, f.progress?.toFixed(3), f.members]),
+    ]);
+    if (key === this.listKey) return;
+    this.listKey = key;
     const rows: HTMLElement[] = [];
     const state = (s: string): HTMLElement => h('span', { class: `state state-${s.toLowerCase()}` }, s);
     const bar = (p: number | null): HTMLElement => {

@@ -301,8 +301,14 @@ export function runView(body: unknown): RunView | null {
   const summary = obj(o.summary) ?? o;
   return {
     id,
-    title: str(o, 'name', 'title', 'label') ?? `Run ${id}`,
-    startedAt: str(o, 'started_at', 'start', 'created_at'),
+    title:
+      str(o, 'name', 'title', 'label') ??
+      [`Run ${id}`, str(o, 'task_id') ? `task ${str(o, 'task_id')}` : '', Array.isArray(o.robots) ? `robots ${o.robots.join(', ')}` : '']
+        .filter(Boolean)
+        .join(' · '),
+    startedAt:
+      str(o, 'started_at', 'start', 'created_at') ??
+      (num(o, 'started_ms') !== null ? new Date(num(o, 'started_ms') as number).toLocaleTimeString() : null),
     durationS: num(summary, 'completion_time_s', 'duration_s', 'time_s'),
     state: str(o, 'state', 'status', 'outcome') ?? '',
     summary,

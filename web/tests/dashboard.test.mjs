@@ -210,6 +210,14 @@ test('the camera view shows frames', async () => {
 test('the runs page lists runs or explains why there are none', async () => {
   await page.goto(`${server.url}/#/runs`);
   await waitFor(async () => (await page.$('[data-testid=runs] .run-item')) ?? (await page.$('[data-testid=runs] .empty')), 10000, 'runs list or empty state');
+  if (await page.$('[data-testid=runs] .run-item')) {
+    // A server with run recordings (issue 6): the runs of the tasks above, replotted.
+    await waitFor(async () => (await page.$$('[data-testid=run-charts] .uplot')).length >= 3, 10000, 'recorded signals plotted');
+    const href = await page.getAttribute('[data-testid=csv-download]', 'href');
+    const csv = await (await fetch(new URL(href, server.url))).text();
+    assert.match(csv.split('\n')[0], /^t,/, 'CSV header starts with t');
+    assert.ok(csv.trim().split('\n').length > 10, 'CSV has samples');
+  }
   await screenshot(page, '07-runs');
   await page.goto(`${server.url}/#/`);
 });
