@@ -10,7 +10,9 @@ APT_PACKAGES := pkg-config clang libclang-dev libopencv-dev libopencv-contrib-de
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 BIN := target/release/convoy
 
-.PHONY: run test deps build lint bench clean
+.PHONY: run test deps build web lint bench clean
+
+WEB_SRC := $(shell find web/src web/index.html web/vite.config.ts web/tsconfig.json web/package.json -type f 2>/dev/null)
 
 ## Install what is missing (apt packages only when absent).
 deps:
@@ -26,13 +28,21 @@ deps:
 build: deps
 	$(CARGO) build --release --bin convoy
 
-## Start the embedded simulated warehouse and print the dashboard URL.
-run: build
-	$(BIN) plan --map maps/warehouse-161x63.map --from 0,31 --to 160,31
+## The dashboard (TypeScript + Vite), rebuilt only when its sources change.
+web/node_modules/.package-lock.json: web/package-lock.json
+	cd web && npm ci --no-audit --no-fund
+web/dist/index.html: web/node_modules/.package-lock.json $(WEB_SRC)
+	cd web && npm run build
+web: deps web/dist/index.html
 
-## Run every test.
-test: deps
+## Start the embedded simulated warehouse and print the dashboard URL.
+run: build web
+	$(BIN) serve $(ARGS)
+
+## Run every test: Rust unit + integration tests, then the dashboard in headless Chromium.
+test: build web
 	$(CARGO) test --release --workspace
+	cd web && npm test
 
 ## fmt + clippy (same profile as the tests).
 lint:
@@ -41,7 +51,7 @@ lint:
 
 ## Criterion benchmarks (planner vs pathfinding, control tick, vision).
 bench: deps
-	$(CARGO) bench -p convoy
+	$(CARGO) bench -p convoy -- --noplot
 
 clean:
 	$(CARGO) clean
