@@ -15,8 +15,7 @@ pub mod telemetry;
 
 use crate::fleet::Fleet;
 use axum::Router;
-use axum::extract::DefaultBodyLimit;
-use axum::http::Uri;
+use axum::extract::{DefaultBodyLimit, OriginalUri};
 use axum::routing::{get, post};
 use std::path::Path;
 use std::sync::Arc;
@@ -72,11 +71,11 @@ pub fn api_routes() -> Router<ApiState> {
         .route("/telemetry", get(telemetry::telemetry))
 }
 
-async fn api_not_found(uri: Uri) -> error::ApiError {
+async fn api_not_found(OriginalUri(uri): OriginalUri) -> error::ApiError {
     error::ApiError::no_route(uri.path())
 }
 
-async fn method_not_allowed(uri: Uri) -> error::ApiError {
+async fn method_not_allowed(OriginalUri(uri): OriginalUri) -> error::ApiError {
     error::ApiError::new(
         axum::http::StatusCode::METHOD_NOT_ALLOWED,
         "method_not_allowed",

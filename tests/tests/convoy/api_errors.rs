@@ -65,7 +65,24 @@ async fn bad_requests_get_clear_4xx_errors() -> anyhow::Result<()> {
         .await?;
     assert_error(st, &b, 422, "invalid_heuristic", "manhattan");
 
-    // A reserved route blocks the corridor: the second one has no path, or starts reserved.
+    // No path on a map whose two halves a wall separates (then environment 1 comes back).
+    let (_, env1) = s.get("/map").await?;
+    let wall =
+        json!({"name": "wall", "width": 5, "height": 1, "cell_size_m": 0.353, "rows": ["..@.."]});
+    let (st, b) = s
+        .raw(Method::PUT, "/map", "application/json", wall.to_string())
+        .await?;
+    assert_eq!(st, 200, "{b}");
+    let (st, b) = s
+        .post("/routes", &json!({"start": [0, 0], "goal": [4, 0]}))
+        .await?;
+    assert_error(st, &b, 422, "no_path", "no path from [0, 0] to [4, 0]");
+    let (st, b) = s
+        .raw(Method::PUT, "/map", "application/json", env1.to_string())
+        .await?;
+    assert_eq!(st, 200, "{b}");
+    // A reserved route is an obstacle: its cells cannot start or end another route, and it
+    // cuts column 0 of environment 1 in two.
     let (st, route) = s
         .post("/routes", &json!({"start": [0, 3], "goal": [10, 5]}))
         .await?;
@@ -73,9 +90,19 @@ async fn bad_requests_get_clear_4xx_errors() -> anyhow::Result<()> {
     let (st, b) = s
         .post("/routes", &json!({"start": [0, 1], "goal": [10, 4]}))
         .await?;
-    assert_error(st, &b, 422, "no_path", "reserved");
+    assert_error(
+        st,
+        &b,
+        409,
+        "cell_reserved",
+        "goal cell [10, 4] is reserved",
+    );
     let (st, b) = s
-        .post("/routes", &json!({"start": [0, 4], "goal": [0, 0]}))
+        .post("/routes", &json!({"start": [0, 1], "goal": [0, 0]}))
+        .await?;
+    assert_eq!(st, 201, "{b}");
+    let (st, b) = s
+        .post("/routes", &json!({"start": [0, 2], "goal": [2, 0]}))
         .await?;
     assert_error(st, &b, 409, "cell_reserved", "reserved");
 

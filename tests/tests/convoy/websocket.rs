@@ -112,8 +112,9 @@ async fn messages_match_asyncapi_and_arrive_at_the_configured_rate() -> anyhow::
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn slow_client_is_told_it_lagged_and_never_stalls_the_loop() -> anyhow::Result<()> {
     let mut config = sim_config();
-    // Fast telemetry so a client that stops reading fills its socket quickly.
-    config.telemetry.rate_hz = 200.0;
+    // Fast telemetry (~2 MB/s) so a client that stops reading fills the socket buffers
+    // (the server's send buffer autotunes up to 4 MB here) within a few seconds.
+    config.telemetry.rate_hz = 1000.0;
     let s = TestServer::start(config).await?;
     s.wait_ready(Duration::from_secs(10)).await?;
 
@@ -127,7 +128,7 @@ async fn slow_client_is_told_it_lagged_and_never_stalls_the_loop() -> anyhow::Re
     let (_, before) = s.get("/health").await?;
     let t0 = Instant::now();
     let mut fast_frames = 0;
-    while t0.elapsed() < Duration::from_secs(2) {
+    while t0.elapsed() < Duration::from_secs(5) {
         if fast.next_json(Duration::from_secs(1)).await.is_some() {
             fast_frames += 1;
         }
@@ -145,7 +146,7 @@ async fn slow_client_is_told_it_lagged_and_never_stalls_the_loop() -> anyhow::Re
     // The slow client now reads: somewhere in what it gets is a `lagged` message.
     let mut lagged = None;
     let t1 = Instant::now();
-    while lagged.is_none() && t1.elapsed() < Duration::from_secs(5) {
+    while lagged.is_none() && t1.elapsed() < Duration::from_secs(10) {
         let Ok(Some(Ok(Message::Text(t)))) =
             tokio::time::timeout(Duration::from_secs(1), slow.next()).await
         else {
