@@ -1,12 +1,17 @@
 //! The control loop: a tokio interval at the control rate (default 50 Hz, missed ticks
-//! skipped, never bursted) on a dedicated thread, so no HTTP or WebSocket work can delay a
-//! tick. Each tick reads the latest poses (never waits), runs [`Fleet::tick`] and hands the
-//! wheel commands to the links (never waits either).
+//! skipped, never bursted) on a dedicated thread with its own current-thread runtime, at
+//! real-time priority when the OS allows ([`crate::fleet::realtime`]). The serial link tasks
+//! run on the same runtime ([`ControlLoop::handle`]), so a tick's commands are written right
+//! after the tick, without waiting for a busy shared runtime. Each tick reads the latest
+//! poses (never waits), runs [`Fleet::tick`] and hands the wheel commands to the links
+//! (never waits either).
 
 use crate::fleet::ports::PoseFeed;
+use crate::fleet::realtime;
 use crate::fleet::runtime::Fleet;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
+use tokio::sync::oneshot;
 use tokio::time::MissedTickBehavior;
 use tokio_util::sync::CancellationToken;
 
@@ -18,27 +23,70 @@ pub enum ControlLoopError {
     Spawn(#[from] std::io::Error),
 }
 
-/// The running control loop; dropping it does not stop it, [`ControlLoop::stop`] does.
+type Start = (Arc<Fleet>, Box<dyn PoseFeed>);
+
+/// The control thread: created first (so link tasks can be spawned on its runtime), then
+/// started with the fleet. [`ControlLoop::stop`] stops it.
 pub struct ControlLoop {
     cancel: CancellationToken,
+    handle: tokio::runtime::Handle,
+    start: Option<oneshot::Sender<Start>>,
+    realtime: bool,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
 impl ControlLoop {
-    /// Starts the loop on its own thread (a current-thread tokio runtime with timers).
-    pub fn spawn(fleet: Arc<Fleet>, poses: Box<dyn PoseFeed>) -> Result<Self, ControlLoopError> {
+    /// Creates the control thread and its runtime (timers and I/O); the loop waits for
+    /// [`ControlLoop::start`].
+    pub fn new() -> Result<Self, ControlLoopError> {
         let cancel = CancellationToken::new();
         let token = cancel.clone();
         let runtime = tokio::runtime::Builder::new_current_thread()
-            .enable_time()
+            .enable_all()
             .build()?;
+        let handle = runtime.handle().clone();
+        let (start, started) = oneshot::channel::<Start>();
+        let (prio_tx, prio_rx) = std::sync::mpsc::channel();
         let thread = std::thread::Builder::new()
             .name("convoy-control".into())
-            .spawn(move || runtime.block_on(run(fleet, poses, token)))?;
+            .spawn(move || {
+                let _ = prio_tx
+                    .send(realtime::raise_current_thread(realtime::CONTROL_PRIORITY).is_ok());
+                runtime.block_on(async move {
+                    tokio::select! {
+                        _ = token.cancelled() => {}
+                        s = started => if let Ok((fleet, poses)) = s {
+                            run(fleet, poses, token).await;
+                        }
+                    }
+                });
+            })?;
+        let realtime = prio_rx.recv().unwrap_or(false);
         Ok(Self {
             cancel,
+            handle,
+            start: Some(start),
+            realtime,
             thread: Some(thread),
         })
+    }
+
+    /// The control runtime: spawn the serial link tasks here (`handle.enter()`).
+    pub fn handle(&self) -> &tokio::runtime::Handle {
+        &self.handle
+    }
+
+    /// Whether the control thread got real-time priority.
+    pub fn is_realtime(&self) -> bool {
+        self.realtime
+    }
+
+    /// Starts ticking `fleet` with poses from `poses`.
+    pub fn start(&mut self, fleet: Arc<Fleet>, poses: Box<dyn PoseFeed>) {
+        if let Some(s) = self.start.take() {
+            // The thread only ends after cancellation, which has not happened yet.
+            let _ = s.send((fleet, poses));
+        }
     }
 
     /// Stops the loop after commanding zero to every robot, and waits for the thread.
@@ -71,4 +119,6 @@ pub async fn run(fleet: Arc<Fleet>, mut poses: Box<dyn PoseFeed>, cancel: Cancel
         last = Some(now);
     }
     fleet.stop_all();
+    // Let the link tasks (on this runtime) write the zero commands before the thread ends.
+    tokio::time::sleep(2 * period).await;
 }

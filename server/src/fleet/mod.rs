@@ -7,11 +7,13 @@
 pub mod control_loop;
 pub mod error;
 pub mod hardware;
+pub mod latency;
 pub mod law;
 pub mod maps;
 pub mod metrics;
 pub mod model;
 pub mod ports;
+pub mod realtime;
 pub mod routing;
 pub mod runtime;
 pub mod server;

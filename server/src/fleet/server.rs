@@ -107,18 +107,21 @@ impl RunningServer {
             2.0 * self.fleet.config().control_period_s(),
         ))
         .await;
-        self.control.stop();
         self.cancel.cancel();
         self.tracker.close();
         let _ = tokio::time::timeout(Duration::from_secs(5), self.tracker.wait()).await;
         let _ = tokio::time::timeout(Duration::from_secs(5), self.http).await;
+        // Links command a last stop and end (they run on the control thread's runtime).
         self.link_cancel.cancel();
         for l in &self.links {
             let _ = tokio::time::timeout(Duration::from_secs(1), l.handle().stopped()).await;
         }
-        self.capture.stop();
+        let control = self.control;
+        let _ = tokio::task::spawn_blocking(move || control.stop()).await;
+        let capture = self.capture;
+        let _ = tokio::task::spawn_blocking(move || capture.stop()).await;
         if let Some(w) = self.warehouse {
-            w.stop();
+            let _ = tokio::task::spawn_blocking(move || w.stop()).await;
         }
     }
 }
@@ -199,6 +202,11 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     };
     let capture = spawn_capture(source, tracker(&config)?, CaptureOptions::default())?;
 
+    // The control thread first: the serial links run on its runtime.
+    let mut control = ControlLoop::new()?;
+    if !control.is_realtime() {
+        tracing::warn!("control loop runs without real-time priority (needs root or CAP_SYS_NICE)");
+    }
     let mut links = Vec::new();
     let mut by_robot: BTreeMap<u32, (Arc<dyn RobotLink>, Option<String>)> = BTreeMap::new();
     for r in &config.robots {
@@ -208,17 +216,20 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
             (None, None) => None,
         };
         let Some(path) = path else { continue };
-        let handle = spawn_link(LinkConfig::new(r.id, &path, r.baud), link_cancel.clone());
+        let handle = {
+            let _runtime = control.handle().enter();
+            spawn_link(LinkConfig::new(r.id, &path, r.baud), link_cancel.clone())
+        };
         let link = Arc::new(SerialLink::new(handle));
         links.push(link.clone());
         by_robot.insert(r.id, (link, Some(path.display().to_string())));
     }
 
     let fleet = Fleet::new(config.clone(), map, by_robot, shipped_maps(&config));
-    let control = ControlLoop::spawn(
+    control.start(
         fleet.clone(),
         Box::new(VisionFeed::new(capture.poses.clone())),
-    )?;
+    );
 
     let cancel = CancellationToken::new();
     let tracker = TaskTracker::new();

@@ -1,0 +1,234 @@
+//! `convoy bench latency`: the embedded simulated warehouse (4 robots, camera at 30 fps) with
+//! a 4-robot formation driving and N WebSocket clients connected, measuring
+//! - detect: frame capture → poses published by the capture thread,
+//! - tick → write: control tick start → last serial byte of that tick's commands written,
+//! - pose age at use: age of each pose the controller used,
+//! - tick period: measured time between control ticks.
+
+use crate::config::Config;
+use crate::fleet::metrics::Samples;
+use crate::fleet::model::{FormationRequest, MemberRequest, RouteRequest, Topology};
+use crate::fleet::server::{self, ServerError};
+use futures_util::StreamExt;
+use serde::Serialize;
+use std::net::SocketAddr;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// Settings of the latency benchmark.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LatencyOptions {
+    /// WebSocket clients connected to `/api/v1/telemetry` (default 50).
+    pub clients: usize,
+    /// Warm-up before measuring (default 2 s).
+    pub warmup: Duration,
+    /// Measurement window (default 20 s; the route takes about 40 s).
+    pub duration: Duration,
+}
+
+impl Default for LatencyOptions {
+    fn default() -> Self {
+        Self {
+            clients: 50,
+            warmup: Duration::from_secs(2),
+            duration: Duration::from_secs(20),
+        }
+    }
+}
+
+/// Errors running the benchmark.
+#[derive(Debug, thiserror::Error)]
+pub enum LatencyError {
+    /// The server did not start.
+    #[error(transparent)]
+    Server(#[from] ServerError),
+    /// A fleet command was refused.
+    #[error("fleet: {0}")]
+    Fleet(#[from] crate::fleet::FleetError),
+    /// A WebSocket client could not connect.
+    #[error("websocket client: {0}")]
+    WebSocket(String),
+    /// The robots were not all seen and online in time.
+    #[error("robots not ready: {0}")]
+    NotReady(String),
+    /// Nothing was measured (no samples).
+    #[error("no samples for {0}")]
+    NoSamples(&'static str),
+}
+
+/// The measured percentiles (milliseconds); the JSON `convoy bench latency --json` prints.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LatencyReport {
+    /// Frame capture → poses published, p99.
+    pub detect_p99_ms: f64,
+    /// Control tick start → last serial byte written, p99.
+    pub tick_to_write_p99_ms: f64,
+    /// Pose age when the controller used it, p99.
+    pub pose_age_at_use_p99_ms: f64,
+    /// Measured control tick period, p99.
+    pub tick_period_p99_ms: f64,
+}
+
+/// Everything measured, with medians and sample counts.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LatencyDetails {
+    /// The p99 figures.
+    pub report: LatencyReport,
+    /// Medians in the same order.
+    pub detect_p50_ms: f64,
+    /// Median tick → write.
+    pub tick_to_write_p50_ms: f64,
+    /// Median pose age at use.
+    pub pose_age_at_use_p50_ms: f64,
+    /// Median tick period.
+    pub tick_period_p50_ms: f64,
+    /// Maximum tick period.
+    pub tick_period_max_ms: f64,
+    /// Nominal tick period.
+    pub tick_period_nominal_ms: f64,
+    /// Nominal frame period.
+    pub frame_period_ms: f64,
+    /// Detection time alone (the detector's own measure), p99.
+    pub detect_only_p99_ms: f64,
+    /// Control ticks measured.
+    pub ticks: usize,
+    /// Frames measured.
+    pub frames: usize,
+    /// WebSocket messages received by all clients during the window.
+    pub ws_messages: u64,
+    /// WebSocket clients.
+    pub clients: usize,
+}
+
+fn p(samples: &Samples, q: f64, what: &'static str) -> Result<f64, LatencyError> {
+    samples.quantile(q).ok_or(LatencyError::NoSamples(what))
+}
+
+/// Runs the benchmark (inside a multi-threaded tokio runtime).
+pub async fn run(options: &LatencyOptions) -> Result<LatencyDetails, LatencyError> {
+    let config = Config {
+        bind: SocketAddr::from(([127, 0, 0, 1], 0)),
+        ..Config::default()
+    };
+    let nominal_ms = 1000.0 / config.control.rate_hz;
+    let frame_ms = 1000.0 / config.camera.fps;
+    let running = server::start(config).await?;
+    let fleet = running.fleet().clone();
+
+    // Wait until every robot is seen and online.
+    let ready_by = Instant::now() + Duration::from_secs(15);
+    loop {
+        let robots = fleet.robots();
+        if robots.iter().all(|r| {
+            r.link == crate::fleet::telemetry::LinkStateView::Online
+                && r.pose_age_ms.is_some_and(|a| a < 200.0)
+        }) {
+            break;
+        }
+        if Instant::now() > ready_by {
+            let r = format!("{robots:?}");
+            running.shutdown().await;
+            return Err(LatencyError::NotReady(r));
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+
+    // WebSocket clients that read everything (like dashboards).
+    let url = format!("ws://{}/api/v1/telemetry", running.addr);
+    let messages = Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let mut clients = Vec::with_capacity(options.clients);
+    for _ in 0..options.clients {
+        let (ws, _) = tokio_tungstenite::connect_async(url.as_str())
+            .await
+            .map_err(|e| LatencyError::WebSocket(e.to_string()))?;
+        let counter = messages.clone();
+        clients.push(tokio::spawn(async move {
+            let (_tx, mut rx) = ws.split();
+            while let Some(Ok(_)) = rx.next().await {
+                counter.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            }
+        }));
+    }
+
+    // Drive: a four-robot formation along environment 1's corridor.
+    let route = fleet.create_route(&RouteRequest {
+        start: [0, 3],
+        goal: [10, 5],
+        connectivity: None,
+        heuristic: None,
+    })?;
+    let formation = fleet.create_formation(&FormationRequest {
+        route_id: route.id,
+        members: (1..=4u32)
+            .map(|i| MemberRequest {
+                robot_id: i,
+                offset_m: -0.25 * (i - 1) as f64,
+                gains: None,
+            })
+            .collect(),
+        topology: Some(Topology::Unidirectional),
+        links: None,
+        coupling: None,
+        tolerances: None,
+        direction: None,
+    })?;
+    fleet.start_formation(formation.id)?;
+
+    // Detect latency: capture instant → the moment the new frame is visible on the channel.
+    let detect = Arc::new(Mutex::new((Samples::new(100_000), Samples::new(100_000))));
+    let mut poses = running.capture().poses.clone();
+    let detect_task = {
+        let detect = detect.clone();
+        tokio::spawn(async move {
+            while poses.changed().await.is_ok() {
+                let now = Instant::now();
+                let f = poses.borrow_and_update();
+                let mut d = detect.lock().unwrap_or_else(|p| p.into_inner());
+                d.0.push(now.saturating_duration_since(f.captured_at).as_secs_f64() * 1000.0);
+                d.1.push(f.detect_ms);
+            }
+        })
+    };
+
+    tokio::time::sleep(options.warmup).await;
+    fleet.clear_metrics();
+    {
+        let mut d = detect.lock().unwrap_or_else(|p| p.into_inner());
+        d.0.clear();
+        d.1.clear();
+    }
+    let before = messages.load(std::sync::atomic::Ordering::Relaxed);
+    tokio::time::sleep(options.duration).await;
+    let ws_messages = messages.load(std::sync::atomic::Ordering::Relaxed) - before;
+    let metrics = fleet.metrics();
+    let (detect_samples, detect_only) = {
+        let d = detect.lock().unwrap_or_else(|p| p.into_inner());
+        (d.0.clone(), d.1.clone())
+    };
+    detect_task.abort();
+    running.shutdown().await;
+    for c in clients {
+        c.abort();
+    }
+
+    Ok(LatencyDetails {
+        report: LatencyReport {
+            detect_p99_ms: p(&detect_samples, 0.99, "detect")?,
+            tick_to_write_p99_ms: p(&metrics.tick_to_write_ms, 0.99, "tick to write")?,
+            pose_age_at_use_p99_ms: p(&metrics.pose_age_at_use_ms, 0.99, "pose age")?,
+            tick_period_p99_ms: p(&metrics.tick_period_ms, 0.99, "tick period")?,
+        },
+        detect_p50_ms: p(&detect_samples, 0.5, "detect")?,
+        tick_to_write_p50_ms: p(&metrics.tick_to_write_ms, 0.5, "tick to write")?,
+        pose_age_at_use_p50_ms: p(&metrics.pose_age_at_use_ms, 0.5, "pose age")?,
+        tick_period_p50_ms: p(&metrics.tick_period_ms, 0.5, "tick period")?,
+        tick_period_max_ms: p(&metrics.tick_period_ms, 1.0, "tick period")?,
+        tick_period_nominal_ms: nominal_ms,
+        frame_period_ms: frame_ms,
+        detect_only_p99_ms: p(&detect_only, 0.99, "detect")?,
+        ticks: metrics.tick_period_ms.len(),
+        frames: detect_samples.len(),
+        ws_messages,
+        clients: options.clients,
+    })
+}

@@ -1,0 +1,22 @@
+//! Real-time scheduling for the control thread: the control loop asks the OS for a
+//! fixed-priority (`SCHED_FIFO`) slot so that HTTP, WebSocket and build work on a busy
+//! machine cannot delay a tick. Without the privilege (not root, no `CAP_SYS_NICE`) the
+//! loop runs at normal priority and says so once.
+
+/// The `SCHED_FIFO` priority the control thread asks for (1–99; low, above normal threads).
+pub const CONTROL_PRIORITY: i32 = 20;
+
+/// Gives the calling thread `SCHED_FIFO` at `priority`; an error when not permitted.
+pub fn raise_current_thread(priority: i32) -> std::io::Result<()> {
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: `pthread_self` is always valid for the calling thread and `param` is a fully
+    // initialised `sched_param` that outlives the call.
+    let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::from_raw_os_error(rc))
+    }
+}
