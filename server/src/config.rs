@@ -104,6 +104,10 @@ pub struct CameraConfig {
     pub marker_side_m: f64,
     /// ArUco dictionary (OpenCV predefined name), e.g. `DICT_4X4_50`.
     pub dictionary: crate::vision::Dictionary,
+    /// Encode an overlay JPEG for the dashboard's camera view every this many frames
+    /// (0 = never). The capture thread encodes before publishing that frame's poses, so
+    /// a non-zero value delays those poses by the encoding time.
+    pub jpeg_every: u32,
 }
 
 /// One robot of the fleet.
@@ -193,6 +197,7 @@ impl Default for CameraConfig {
             marker_height_m: 0.128,
             marker_side_m: crate::vision::DEFAULT_MARKER_SIDE_M,
             dictionary: crate::vision::Dictionary::default(),
+            jpeg_every: 0,
         }
     }
 }

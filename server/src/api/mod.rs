@@ -36,6 +36,9 @@ pub struct ApiState {
     pub cancel: CancellationToken,
     /// Tracks WebSocket tasks so shutdown can wait for them.
     pub tracker: TaskTracker,
+    /// The latest overlay JPEG of the camera (when `camera.jpeg_every` > 0), for the
+    /// dashboard's camera view.
+    pub camera_jpeg: watch::Receiver<Option<Arc<Vec<u8>>>>,
 }
 
 /// The `/api/v1` routes.

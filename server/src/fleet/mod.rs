@@ -19,5 +19,8 @@ pub mod runtime;
 pub mod server;
 pub mod telemetry;
 
+#[cfg(test)]
+mod tests;
+
 pub use error::FleetError;
 pub use runtime::{Fleet, WheelCommand};

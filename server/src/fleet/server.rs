@@ -200,7 +200,14 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         }
         CameraSourceConfig::File { path } => (None, Box::new(VideoFileSource::open(path, true)?)),
     };
-    let capture = spawn_capture(source, tracker(&config)?, CaptureOptions::default())?;
+    let capture = spawn_capture(
+        source,
+        tracker(&config)?,
+        CaptureOptions {
+            jpeg_every: config.camera.jpeg_every,
+            ..CaptureOptions::default()
+        },
+    )?;
 
     // The control thread first: the serial links run on its runtime.
     let mut control = ControlLoop::new()?;
@@ -240,6 +247,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         telemetry,
         cancel: cancel.clone(),
         tracker: tracker.clone(),
+        camera_jpeg: capture.jpeg.clone(),
     };
     let app = api::router(state, &config.web_dir, config.body_limit_bytes);
     let listener = tokio::net::TcpListener::bind(config.bind)

@@ -1,0 +1,200 @@
+//! Runtime tests without I/O: the fleet ticked in closed loop with the simulated world, on
+//! synthetic time.
+
+use crate::config::Config;
+use crate::control::wheels::WheelSpeeds;
+use crate::fleet::maps::embedded_map;
+use crate::fleet::model::{FormationRequest, MemberRequest, RouteRequest};
+use crate::fleet::ports::{ObservedPoses, SeenRobot};
+use crate::fleet::telemetry::{EventKind, FormationState};
+use crate::fleet::{Fleet, FleetError};
+use crate::sim::warehouse::wheel_params;
+use crate::sim::world::{World, WorldConfig};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+fn fleet() -> (Arc<Fleet>, World) {
+    let config = Arc::new(Config::default());
+    let map = embedded_map("env1.map").expect("env1");
+    let mut world = World::new(WorldConfig::default()).expect("world");
+    for r in &config.robots {
+        world
+            .add_robot(r.id, r.sim_start, wheel_params(r))
+            .expect("robot");
+    }
+    (Fleet::new(config, map, BTreeMap::new(), Vec::new()), world)
+}
+
+fn frame(world: &World, seq: u64, at: Instant) -> ObservedPoses {
+    ObservedPoses {
+        seq,
+        captured_at: at,
+        robots: world
+            .poses()
+            .into_iter()
+            .map(|(robot_id, pose)| SeenRobot { robot_id, pose })
+            .collect(),
+    }
+}
+
+fn two_robot_formation(f: &Fleet) -> u64 {
+    let route = f
+        .create_route(&RouteRequest {
+            start: [0, 3],
+            goal: [10, 5],
+            connectivity: None,
+            heuristic: None,
+        })
+        .expect("route");
+    let members = vec![
+        MemberRequest {
+            robot_id: 1,
+            offset_m: 0.0,
+            gains: None,
+        },
+        MemberRequest {
+            robot_id: 2,
+            offset_m: -0.25,
+            gains: None,
+        },
+    ];
+    f.create_formation(&FormationRequest {
+        route_id: route.id,
+        members,
+        topology: None,
+        links: None,
+        coupling: None,
+        tolerances: None,
+        direction: None,
+    })
+    .expect("formation")
+    .id
+}
+
+#[test]
+fn formation_completes_in_closed_loop_and_reports_every_waypoint() {
+    let (f, mut world) = fleet();
+    let mut events = f.subscribe_events();
+    let id = two_robot_formation(&f);
+    f.start_formation(id).expect("start");
+    let t0 = Instant::now();
+    let dt = 0.02;
+    let mut k = 0u64;
+    while f.formation(id).expect("formation").state == FormationState::Running {
+        k += 1;
+        assert!(k < 100 * 50, "not complete after 100 simulated seconds");
+        let now = t0 + Duration::from_secs_f64(k as f64 * dt);
+        let commands = f.tick(now, Some(&frame(&world, k, now)), dt);
+        for c in commands {
+            let w = WheelSpeeds {
+                left: c.left,
+                right: c.right,
+            };
+            world.set_wheel_command(c.robot_id, w).expect("command");
+        }
+        world.step(dt).expect("step");
+    }
+    let view = f.formation(id).expect("formation");
+    assert_eq!(view.state, FormationState::Completed);
+    assert_eq!(world.contact_events(), 0);
+    let mut reached = Vec::new();
+    let mut completed = false;
+    while let Ok(e) = events.try_recv() {
+        match e.event {
+            EventKind::WaypointReached { index, .. } => reached.push(index),
+            EventKind::Completed { formation_id, .. } => completed = formation_id == id,
+            _ => {}
+        }
+    }
+    assert!(completed);
+    assert_eq!(reached, (0..view.waypoint_count).collect::<Vec<_>>());
+    // Members are free again and commanded to zero.
+    for r in f.robots() {
+        assert_eq!(r.formation_id, None);
+        assert_eq!((r.wheels.left, r.wheels.right), (0.0, 0.0));
+    }
+}
+
+#[test]
+fn stale_pose_stops_the_robot_and_raises_a_fault_once() {
+    let (f, world) = fleet();
+    let mut events = f.subscribe_events();
+    let id = two_robot_formation(&f);
+    f.start_formation(id).expect("start");
+    let t0 = Instant::now();
+    let seen = frame(&world, 1, t0);
+    let moving = f.tick(t0 + Duration::from_millis(20), Some(&seen), 0.02);
+    assert!(moving.iter().any(|c| c.robot_id == 1 && c.left != 0.0));
+    // The same frame 300 ms later is older than the 250 ms timeout.
+    for ms in [300, 320] {
+        let stopped = f.tick(t0 + Duration::from_millis(ms), Some(&seen), 0.02);
+        assert!(stopped.iter().all(|c| (c.left, c.right) == (0.0, 0.0)));
+    }
+    let faults: Vec<_> = std::iter::from_fn(|| events.try_recv().ok())
+        .filter(|e| matches!(&e.event, EventKind::Fault { code, .. } if code == "pose_stale"))
+        .collect();
+    assert_eq!(faults.len(), 4, "one fault per robot, once: {faults:?}");
+    // A fresh frame: the robots drive again and each recovery is reported.
+    let fresh = frame(&world, 2, t0 + Duration::from_millis(330));
+    let moving = f.tick(t0 + Duration::from_millis(340), Some(&fresh), 0.02);
+    assert!(moving.iter().any(|c| c.robot_id == 1 && c.left != 0.0));
+}
+
+#[test]
+fn estop_zeroes_every_robot_pauses_and_blocks_start_until_cleared() {
+    let (f, world) = fleet();
+    let id = two_robot_formation(&f);
+    f.start_formation(id).expect("start");
+    let t0 = Instant::now();
+    assert!(f.estop());
+    let commands = f.tick(t0, Some(&frame(&world, 1, t0)), 0.02);
+    assert!(commands.iter().all(|c| (c.left, c.right) == (0.0, 0.0)));
+    assert_eq!(f.formation(id).expect("f").state, FormationState::Paused);
+    let e = f.resume_formation(id).expect_err("estop engaged");
+    assert_eq!(e.code(), "estop_engaged");
+    assert!(!f.estop_clear());
+    f.resume_formation(id).expect("resume");
+    let commands = f.tick(t0, Some(&frame(&world, 2, t0)), 0.02);
+    assert!(commands.iter().any(|c| c.left != 0.0));
+}
+
+#[test]
+fn routes_in_use_cannot_be_released_and_robots_cannot_join_twice() {
+    let (f, _) = fleet();
+    let id = two_robot_formation(&f);
+    let route = f.formation(id).expect("f").route_id;
+    assert!(matches!(
+        f.delete_route(route),
+        Err(FleetError::Conflict {
+            code: "route_in_use",
+            ..
+        })
+    ));
+    assert_eq!(f.route(route).expect("route").in_use_by, Some(id));
+    let other = f
+        .create_route(&RouteRequest {
+            start: [0, 1],
+            goal: [0, 0],
+            connectivity: None,
+            heuristic: None,
+        })
+        .expect("second route");
+    let busy = f.create_formation(&FormationRequest {
+        route_id: other.id,
+        members: vec![MemberRequest {
+            robot_id: 1,
+            offset_m: 0.0,
+            gains: None,
+        }],
+        topology: None,
+        links: None,
+        coupling: None,
+        tolerances: None,
+        direction: None,
+    });
+    assert_eq!(busy.map(|v| v.id).map_err(|e| e.code()), Err("robot_busy"));
+    f.abort_formation(id).expect("abort");
+    f.delete_route(route).expect("released");
+    assert!(matches!(f.route(route), Err(FleetError::NotFound { .. })));
+}
