@@ -232,3 +232,30 @@ async fn bad_requests_get_clear_4xx_errors() -> anyhow::Result<()> {
     s.server.shutdown().await;
     Ok(())
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn dashboard_is_served_with_index_fallback_and_api_404s_stay_json() -> anyhow::Result<()> {
+    let dir = tempfile::tempdir()?;
+    std::fs::write(
+        dir.path().join("index.html"),
+        "<html>convoy dashboard</html>",
+    )?;
+    std::fs::write(dir.path().join("app.js"), "console.log(1)")?;
+    let mut config = sim_config();
+    config.web_dir = dir.path().to_path_buf();
+    let s = TestServer::start(config).await?;
+    let base = format!("http://{}", s.server.addr);
+    for (path, want) in [
+        ("/", "convoy dashboard"),
+        ("/app.js", "console.log(1)"),
+        ("/runs/3", "convoy dashboard"),
+    ] {
+        let r = s.http.get(format!("{base}{path}")).send().await?;
+        assert_eq!(r.status().as_u16(), 200, "{path}");
+        assert!(r.text().await?.contains(want), "{path}");
+    }
+    let (st, b) = s.get("/does-not-exist").await?;
+    assert_error(st, &b, 404, "not_found", "/api/v1/does-not-exist");
+    s.server.shutdown().await;
+    Ok(())
+}
