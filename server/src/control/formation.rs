@@ -36,7 +36,7 @@
 //! thesis's `cota_xy` does); followers close up until their spacing error is inside
 //! `tolerance_xy`, then the run is complete and every command is zero.
 
-use crate::control::error::{RobotError, robot_frame_error, robot_from_world};
+use crate::control::error::{RobotError, robot_frame_error};
 use crate::control::regulation::Velocity;
 use crate::control::regulation::{Gains, GainsError, check_gain, sinc};
 use crate::control::sequencer::{Sequencer, SequencerError, Tolerances, bearing_or_hold};
@@ -132,12 +132,12 @@ pub enum FormationError {
     )]
     NotSpanning(usize),
     /// A member's gain is not positive.
-    #[error("member {member}: {source}")]
+    #[error("member {member}: {reason}")]
     Gain {
         /// The member.
         member: usize,
         /// What is wrong.
-        source: GainsError,
+        reason: GainsError,
     },
     /// A coupling gain is not positive.
     #[error("coupling: {0}")]
@@ -151,15 +151,15 @@ pub enum FormationError {
         value: f64,
     },
     /// A member's wheel parameters are invalid.
-    #[error("member {member}: {source}")]
+    #[error("member {member}: {reason}")]
     Wheel {
         /// The member.
         member: usize,
         /// What is wrong.
-        source: WheelError,
+        reason: WheelError,
     },
     /// The route or the tolerances are invalid.
-    #[error("route: {0}")]
+    #[error(transparent)]
     Route(#[from] SequencerError),
     /// `step` received the wrong number of poses or output slots.
     #[error("expected {expected} poses and output slots, got {poses} poses and {outputs} slots")]
@@ -228,7 +228,7 @@ impl Formation {
         for (member, m) in spec.members.iter().enumerate() {
             m.gains
                 .validate()
-                .map_err(|source| FormationError::Gain { member, source })?;
+                .map_err(|reason| FormationError::Gain { member, reason })?;
             if !m.offset_m.is_finite() {
                 return Err(FormationError::Offset {
                     member,
@@ -237,7 +237,7 @@ impl Formation {
             }
             m.wheel
                 .validate()
-                .map_err(|source| FormationError::Wheel { member, source })?;
+                .map_err(|reason| FormationError::Wheel { member, reason })?;
         }
         spec.coupling.validate().map_err(FormationError::Coupling)?;
         let mut inbound: Vec<Vec<usize>> = vec![Vec::new(); n];
@@ -383,7 +383,9 @@ impl Formation {
                 },
                 Some(p) => {
                     let target = poses[p].point();
-                    let held = self.held_theta[i].unwrap_or(pose.theta);
+                    let held = self.held_theta[i]
+                        .filter(|t| t.is_finite())
+                        .unwrap_or(pose.theta);
                     let theta = bearing_or_hold(pose, target, held, self.tolerances.theta_m);
                     self.held_theta[i] = Some(theta);
                     let e = robot_frame_error(pose, &Pose::new(target.x, target.y, theta));
@@ -397,8 +399,11 @@ impl Formation {
             }
             let mut u_x = 0.0;
             let mut u_y = 0.0;
+            let (sin, cos) = pose.theta.sin_cos();
             for &j in &self.neighbours[self.start[i]..self.start[i + 1]] {
-                let (d_x, d_y) = robot_from_world(pose, poses[j].point());
+                // d_ij: neighbour j's position in robot i's frame, (3.14)'s position part.
+                let (dx, dy) = (poses[j].x - pose.x, poses[j].y - pose.y);
+                let (d_x, d_y) = (cos * dx + sin * dy, -sin * dx + cos * dy);
                 let delta = member.offset_m - self.members[j].offset_m;
                 u_x += d_x + delta;
                 if self.members[j].offset_m > member.offset_m {
@@ -571,6 +576,29 @@ mod tests {
         )
         .unwrap();
         assert_eq!(f.parents(), &[None, Some(0), Some(0), Some(1)]);
+    }
+
+    #[test]
+    fn non_finite_poses_give_zero_wheel_speeds_not_a_panic() {
+        let mut f = Formation::new(
+            spec(&[0.25, 0.0], FormationSpec::bidirectional_chain_links(2)),
+            route(),
+        )
+        .unwrap();
+        let out = f
+            .step(&[Pose::new(f64::NAN, 0.0, 0.0), Pose::new(0.0, 0.25, 0.0)])
+            .unwrap();
+        for c in &out {
+            assert!(c.saturated);
+            assert_eq!(c.wheels, WheelSpeeds::default());
+            assert_eq!((c.v, c.omega), (0.0, 0.0));
+        }
+        // A good frame afterwards drives again.
+        let h = -std::f64::consts::FRAC_PI_2;
+        let out = f
+            .step(&[Pose::new(0.0, 0.0, h), Pose::new(0.0, 0.25, h)])
+            .unwrap();
+        assert!(out[0].v > 0.0, "{out:?}");
     }
 
     #[test]
