@@ -20,7 +20,7 @@ use tokio_util::sync::CancellationToken;
 pub enum ControlLoopError {
     /// The thread or its runtime could not be created.
     #[error("cannot start the control loop thread: {0}")]
-    Spawn(#[from] std::io::Error),
+    Spawn(std::io::Error),
 }
 
 type Start = (Arc<Fleet>, Box<dyn PoseFeed>);
@@ -43,7 +43,8 @@ impl ControlLoop {
         let token = cancel.clone();
         let runtime = tokio::runtime::Builder::new_current_thread()
             .enable_all()
-            .build()?;
+            .build()
+            .map_err(ControlLoopError::Spawn)?;
         let handle = runtime.handle().clone();
         let (start, started) = oneshot::channel::<Start>();
         let (prio_tx, prio_rx) = std::sync::mpsc::channel();
@@ -60,7 +61,8 @@ impl ControlLoop {
                         }
                     }
                 });
-            })?;
+            })
+            .map_err(ControlLoopError::Spawn)?;
         let realtime = prio_rx.recv().unwrap_or(false);
         Ok(Self {
             cancel,

@@ -36,24 +36,24 @@ pub enum ServerError {
     #[error(transparent)]
     Config(#[from] crate::config::ConfigError),
     /// The map could not be loaded.
-    #[error("map: {0}")]
+    #[error(transparent)]
     Map(#[from] MapError),
     /// The simulated warehouse could not start.
     #[error(transparent)]
     Warehouse(#[from] WarehouseError),
     /// The camera or detector could not start.
-    #[error("camera: {0}")]
+    #[error(transparent)]
     Vision(#[from] VisionError),
     /// The control loop could not start.
     #[error(transparent)]
     ControlLoop(#[from] ControlLoopError),
     /// The address could not be bound.
-    #[error("cannot listen on {addr}: {source}")]
+    #[error("cannot listen on {addr}: {error}")]
     Bind {
         /// The address asked for.
         addr: SocketAddr,
         /// Why.
-        source: std::io::Error,
+        error: std::io::Error,
     },
 }
 
@@ -252,13 +252,13 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     let app = api::router(state, &config.web_dir, config.body_limit_bytes);
     let listener = tokio::net::TcpListener::bind(config.bind)
         .await
-        .map_err(|source| ServerError::Bind {
+        .map_err(|error| ServerError::Bind {
             addr: config.bind,
-            source,
+            error,
         })?;
-    let addr = listener.local_addr().map_err(|source| ServerError::Bind {
+    let addr = listener.local_addr().map_err(|error| ServerError::Bind {
         addr: config.bind,
-        source,
+        error,
     })?;
     let http = tokio::spawn(api::serve(listener, app, cancel.clone().cancelled_owned()));
     Ok(RunningServer {

@@ -23,19 +23,19 @@ const MAX_STEP: Duration = Duration::from_millis(50);
 #[derive(Debug, thiserror::Error)]
 pub enum WarehouseError {
     /// A simulated robot's pseudo-terminal could not be created.
-    #[error("simulated robot {id}: {source}")]
+    #[error("simulated robot {id}: {error}")]
     Robot {
         /// The robot.
         id: u32,
         /// Why.
-        source: SimRobotError,
+        error: SimRobotError,
     },
     /// The world rejected a robot or a setting.
-    #[error("simulated world: {0}")]
+    #[error(transparent)]
     World(#[from] WorldError),
     /// The physics thread could not be started.
     #[error("cannot start the physics thread: {0}")]
-    Thread(#[from] std::io::Error),
+    Thread(std::io::Error),
 }
 
 /// The world shared by the physics thread, the camera and tests.
@@ -81,8 +81,8 @@ impl Warehouse {
         let mut sims = Vec::with_capacity(robots.len());
         for r in robots {
             w.add_robot(r.id, r.sim_start, wheel_params(r))?;
-            let sim = SimRobot::spawn(r.id)
-                .map_err(|source| WarehouseError::Robot { id: r.id, source })?;
+            let sim =
+                SimRobot::spawn(r.id).map_err(|error| WarehouseError::Robot { id: r.id, error })?;
             sims.push(sim);
         }
         let world = Arc::new(Mutex::new(w));
@@ -94,7 +94,8 @@ impl Warehouse {
             let commands: Vec<_> = sims.iter().map(|s| (s.id(), s.subscribe())).collect();
             std::thread::Builder::new()
                 .name("convoy-sim-physics".into())
-                .spawn(move || physics_loop(world, commands, step, stop))?
+                .spawn(move || physics_loop(world, commands, step, stop))
+                .map_err(WarehouseError::Thread)?
         };
         Ok(Self {
             robots: sims,
