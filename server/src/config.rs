@@ -14,12 +14,12 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
     /// The file could not be read.
-    #[error("cannot read config file {path}: {source}")]
+    #[error("cannot read config file {path}: {error}")]
     Read {
         /// The file asked for.
         path: PathBuf,
         /// The I/O error.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The file is not valid TOML for this schema.
     #[error("invalid config file {path}: {message}")]
@@ -104,6 +104,10 @@ pub struct CameraConfig {
     pub marker_side_m: f64,
     /// ArUco dictionary (OpenCV predefined name), e.g. `DICT_4X4_50`.
     pub dictionary: crate::vision::Dictionary,
+    /// Encode an overlay JPEG for the dashboard's camera view every this many frames
+    /// (0 = never; default 2, i.e. 15 fps at 30 fps). The capture thread publishes a
+    /// frame's poses before it encodes the JPEG, so the control loop never waits for it.
+    pub jpeg_every: u32,
 }
 
 /// One robot of the fleet.
@@ -193,6 +197,7 @@ impl Default for CameraConfig {
             marker_height_m: 0.128,
             marker_side_m: crate::vision::DEFAULT_MARKER_SIDE_M,
             dictionary: crate::vision::Dictionary::default(),
+            jpeg_every: 2,
         }
     }
 }
@@ -251,9 +256,9 @@ fn default_robots() -> Vec<RobotConfig> {
 impl Config {
     /// Reads a TOML file; keys it leaves out keep the embedded defaults.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        let text = std::fs::read_to_string(path).map_err(|error| ConfigError::Read {
             path: path.to_path_buf(),
-            source,
+            error,
         })?;
         let config = Self::from_toml(&text).map_err(|e| match e {
             ConfigError::Parse { message, .. } => ConfigError::Parse {

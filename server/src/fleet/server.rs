@@ -36,24 +36,24 @@ pub enum ServerError {
     #[error(transparent)]
     Config(#[from] crate::config::ConfigError),
     /// The map could not be loaded.
-    #[error("map: {0}")]
+    #[error(transparent)]
     Map(#[from] MapError),
     /// The simulated warehouse could not start.
     #[error(transparent)]
     Warehouse(#[from] WarehouseError),
     /// The camera or detector could not start.
-    #[error("camera: {0}")]
+    #[error(transparent)]
     Vision(#[from] VisionError),
     /// The control loop could not start.
     #[error(transparent)]
     ControlLoop(#[from] ControlLoopError),
     /// The address could not be bound.
-    #[error("cannot listen on {addr}: {source}")]
+    #[error("cannot listen on {addr}: {error}")]
     Bind {
         /// The address asked for.
         addr: SocketAddr,
         /// Why.
-        source: std::io::Error,
+        error: std::io::Error,
     },
 }
 
@@ -107,18 +107,21 @@ impl RunningServer {
             2.0 * self.fleet.config().control_period_s(),
         ))
         .await;
-        self.control.stop();
         self.cancel.cancel();
         self.tracker.close();
         let _ = tokio::time::timeout(Duration::from_secs(5), self.tracker.wait()).await;
         let _ = tokio::time::timeout(Duration::from_secs(5), self.http).await;
+        // Links command a last stop and end (they run on the control thread's runtime).
         self.link_cancel.cancel();
         for l in &self.links {
             let _ = tokio::time::timeout(Duration::from_secs(1), l.handle().stopped()).await;
         }
-        self.capture.stop();
+        let control = self.control;
+        let _ = tokio::task::spawn_blocking(move || control.stop()).await;
+        let capture = self.capture;
+        let _ = tokio::task::spawn_blocking(move || capture.stop()).await;
         if let Some(w) = self.warehouse {
-            w.stop();
+            let _ = tokio::task::spawn_blocking(move || w.stop()).await;
         }
     }
 }
@@ -200,12 +203,17 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     // Every 2nd frame (15 fps at 30 fps) is drawn with the overlay and JPEG-encoded for the
     // dashboard's camera view (`GET /api/v1/camera`).
     let capture_options = CaptureOptions {
-        jpeg_every: 2,
+        jpeg_every: config.camera.jpeg_every,
         grid: Some(map.clone()),
         ..CaptureOptions::default()
     };
     let capture = spawn_capture(source, tracker(&config)?, capture_options)?;
 
+    // The control thread first: the serial links run on its runtime.
+    let mut control = ControlLoop::new()?;
+    if !control.is_realtime() {
+        tracing::warn!("control loop runs without real-time priority (needs root or CAP_SYS_NICE)");
+    }
     let mut links = Vec::new();
     let mut by_robot: BTreeMap<u32, (Arc<dyn RobotLink>, Option<String>)> = BTreeMap::new();
     for r in &config.robots {
@@ -215,17 +223,20 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
             (None, None) => None,
         };
         let Some(path) = path else { continue };
-        let handle = spawn_link(LinkConfig::new(r.id, &path, r.baud), link_cancel.clone());
+        let handle = {
+            let _runtime = control.handle().enter();
+            spawn_link(LinkConfig::new(r.id, &path, r.baud), link_cancel.clone())
+        };
         let link = Arc::new(SerialLink::new(handle));
         links.push(link.clone());
         by_robot.insert(r.id, (link, Some(path.display().to_string())));
     }
 
     let fleet = Fleet::new(config.clone(), map, by_robot, shipped_maps(&config));
-    let control = ControlLoop::spawn(
+    control.start(
         fleet.clone(),
         Box::new(VisionFeed::new(capture.poses.clone())),
-    )?;
+    );
 
     let cancel = CancellationToken::new();
     let tracker = TaskTracker::new();
@@ -241,13 +252,13 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     let app = api::router(state, &config.web_dir, config.body_limit_bytes);
     let listener = tokio::net::TcpListener::bind(config.bind)
         .await
-        .map_err(|source| ServerError::Bind {
+        .map_err(|error| ServerError::Bind {
             addr: config.bind,
-            source,
+            error,
         })?;
-    let addr = listener.local_addr().map_err(|source| ServerError::Bind {
+    let addr = listener.local_addr().map_err(|error| ServerError::Bind {
         addr: config.bind,
-        source,
+        error,
     })?;
     let http = tokio::spawn(api::serve(listener, app, cancel.clone().cancelled_owned()));
     Ok(RunningServer {
