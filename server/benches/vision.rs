@@ -2,10 +2,12 @@
 //! full-frame detection with OpenCV's defaults vs the tracker (windows + periodic full
 //! search). The same frames as `convoy bench vision`; accuracy is asserted once up front.
 
-use convoy::vision::benchmark::{render_moving_frames, run_vision_bench};
+use convoy::sim::camera::{SimCamera, SimCameraConfig, StaticTruth};
+use convoy::vision::benchmark::{moving_robot_poses, render_moving_frames, run_vision_bench};
 use convoy::vision::{CameraModel, DetectorTuning, MarkerDetector, Tracker, TrackerConfig};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
+use std::sync::Arc;
 
 fn vision(c: &mut Criterion) {
     let report = run_vision_bench(60).expect("benchmark frames render and track");
@@ -27,6 +29,18 @@ fn vision(c: &mut Criterion) {
             black_box(found)
         })
     });
+    let tuned =
+        MarkerDetector::new(Default::default(), DetectorTuning::Tracking).expect("detector");
+    let mut k = 0;
+    group.bench_function("full_frame_tuned", |b| {
+        b.iter(|| {
+            let (frame, _) = &frames[k % frames.len()];
+            k += 1;
+            let found = tuned.detect(frame, None).expect("detect");
+            assert_eq!(found.len(), 4);
+            black_box(found)
+        })
+    });
     let mut tracker = Tracker::new(TrackerConfig::default(), model).expect("tracker");
     let mut k = 0;
     group.bench_function("tracked", |b| {
@@ -36,12 +50,24 @@ fn vision(c: &mut Criterion) {
             black_box(tracker.process(frame).expect("track"))
         })
     });
+    let config = SimCameraConfig {
+        paced: false,
+        ..SimCameraConfig::default()
+    };
+    let mut camera = SimCamera::new(config, Arc::new(StaticTruth::default())).expect("camera");
+    let mut k = 0;
+    group.bench_function("sim_camera_render", |b| {
+        b.iter(|| {
+            k += 1;
+            black_box(camera.render(&moving_robot_poses(k)).expect("render"))
+        })
+    });
     group.finish();
 }
 
 criterion_group! {
     name = benches;
-    config = Criterion::default().sample_size(30);
+    config = Criterion::default().sample_size(30).without_plots();
     targets = vision
 }
 criterion_main!(benches);

@@ -10,7 +10,7 @@ use convoy::pose::{Point, Pose};
 use convoy::sim::camera::{SimCamera, SimCameraConfig, StaticTruth};
 use convoy::vision::overlay::{self, OverlayScene};
 use convoy::vision::{CameraModel, Tracker, TrackerConfig, aruco};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 
@@ -25,6 +25,33 @@ pub struct Args {
 enum CameraCommand {
     /// Render a simulated frame with robots and the overlay to an image file.
     Snapshot(SnapshotArgs),
+    /// Record a video (MJPG .avi) of four simulated robots driving loops, for replay.
+    Record(RecordArgs),
+    /// Track the markers of a video file (or camera) and print one JSON line per frame.
+    Track(TrackArgs),
+}
+
+#[derive(clap::Args)]
+struct RecordArgs {
+    /// Output video file (.avi).
+    #[arg(long)]
+    out: PathBuf,
+    /// Number of frames (30 fps).
+    #[arg(long, default_value_t = 90)]
+    frames: usize,
+}
+
+#[derive(clap::Args)]
+struct TrackArgs {
+    /// Video file to replay.
+    #[arg(long, conflicts_with = "device")]
+    video: Option<PathBuf>,
+    /// V4L2 camera index (/dev/videoN), opened at 1280×720.
+    #[arg(long)]
+    device: Option<u32>,
+    /// Stop after this many frames.
+    #[arg(long)]
+    frames: Option<usize>,
 }
 
 #[derive(clap::Args)]
@@ -51,11 +78,13 @@ struct SnapshotArgs {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     match args.command {
         CameraCommand::Snapshot(a) => snapshot(a),
+        CameraCommand::Record(a) => record(a),
+        CameraCommand::Track(a) => track(a),
     }
 }
 
 fn snapshot(args: SnapshotArgs) -> anyhow::Result<ExitCode> {
-    let grid = load_movingai(&args.map)?;
+    let grid = convoy::map::load(&args.map)?;
     let robots = if args.robots.is_empty() {
         default_robots(&grid)
     } else {
@@ -111,6 +140,13 @@ fn snapshot(args: SnapshotArgs) -> anyhow::Result<ExitCode> {
         seen.robots.len(),
         robots.len()
     );
+    if seen.robots.len() < robots.len() {
+        let (w, h) = grid.size_m();
+        println!(
+            "  note: robots outside the camera's view are not seen (map {w:.2} m x {h:.2} m; \
+             the default camera sees about 4.02 m x 2.22 m from the origin)"
+        );
+    }
     for r in &seen.robots {
         println!(
             "  robot {} (marker {}): x {:.3} m, y {:.3} m, theta {:.1} deg",
@@ -173,52 +209,60 @@ fn parse_points(s: &str) -> anyhow::Result<Vec<Point>> {
         .collect()
 }
 
-/// Reads a MovingAI `.map` (`type`, `height`, `width`, `map`, then rows; `.`/`G`/`S` free,
-/// anything else blocked).
-/// (A stand-in until the planner's `convoy::map::load` is merged.)
-fn load_movingai(path: &Path) -> anyhow::Result<Grid> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut lines = text.lines();
-    let (mut width, mut height) = (None, None);
-    for line in lines.by_ref() {
-        let line = line.trim();
-        if line == "map" {
+fn record(args: RecordArgs) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(args.frames > 0, "--frames must be at least 1");
+    let frames =
+        convoy::vision::benchmark::render_moving_frames(args.frames, CameraModel::default())?;
+    let mut writer = aruco::VideoWriter::create(&args.out, 1280, 720, 30.0)?;
+    for (frame, _) in &frames {
+        writer.write(frame)?;
+    }
+    println!(
+        "wrote {} ({} frames, 1280x720, 30 fps)",
+        args.out.display(),
+        frames.len()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn track(args: TrackArgs) -> anyhow::Result<ExitCode> {
+    use convoy::vision::FrameSource;
+    let mut source: Box<dyn FrameSource> = match (&args.video, args.device) {
+        (Some(path), _) => Box::new(convoy::vision::VideoFileSource::open(path, false)?),
+        (None, Some(index)) => {
+            Box::new(convoy::vision::CameraSource::open(index, 1280, 720, 30.0)?)
+        }
+        (None, None) => bail!("give --video FILE or --device N"),
+    };
+    let mut tracker = Tracker::new(TrackerConfig::default(), CameraModel::default())?;
+    let mut seq = 0usize;
+    while let Some(captured) = source.next_frame()? {
+        if args.frames.is_some_and(|n| seq >= n) {
             break;
         }
-        if let Some(v) = line.strip_prefix("width ") {
-            width = Some(v.trim().parse::<u32>().context("width")?);
-        } else if let Some(v) = line.strip_prefix("height ") {
-            height = Some(v.trim().parse::<u32>().context("height")?);
-        }
+        let started = std::time::Instant::now();
+        let seen = tracker.process(&captured.frame)?;
+        let robots: Vec<serde_json::Value> = seen
+            .robots
+            .iter()
+            .map(|r| {
+                serde_json::json!({
+                    "robot_id": r.robot_id,
+                    "marker_id": r.marker_id,
+                    "x": r.pose.x,
+                    "y": r.pose.y,
+                    "theta": r.pose.theta,
+                })
+            })
+            .collect();
+        let line = serde_json::json!({
+            "seq": seq,
+            "detect_ms": started.elapsed().as_secs_f64() * 1e3,
+            "full_search": seen.full_search,
+            "robots": robots,
+        });
+        println!("{line}");
+        seq += 1;
     }
-    let (Some(w), Some(h)) = (width, height) else {
-        bail!("{}: missing width/height header", path.display());
-    };
-    let stem = path
-        .file_stem()
-        .map_or("map".into(), |s| s.to_string_lossy().into_owned());
-    let mut grid = Grid::new(stem, w, h)?;
-    let rows: Vec<&str> = lines.filter(|l| !l.trim().is_empty()).collect();
-    anyhow::ensure!(
-        rows.len() == h as usize,
-        "{}: {} rows, header says {h}",
-        path.display(),
-        rows.len()
-    );
-    for (y, row) in rows.iter().enumerate() {
-        let row = row.trim_end();
-        anyhow::ensure!(
-            row.chars().count() == w as usize,
-            "{}: row {y} is not {w} wide",
-            path.display()
-        );
-        for (x, ch) in row.chars().enumerate() {
-            grid.set_blocked(
-                Cell::new(x as u32, y as u32),
-                !matches!(ch, '.' | 'G' | 'S'),
-            )?;
-        }
-    }
-    Ok(grid)
+    Ok(ExitCode::SUCCESS)
 }
