@@ -58,6 +58,9 @@ pub struct Config {
     pub web_dir: PathBuf,
     /// Maximum accepted request body, in bytes.
     pub body_limit_bytes: usize,
+    /// The SQLite database (`convoy serve` defaults to `./data/convoy.db`); `None` = a fresh
+    /// temporary database removed at shutdown (in-process tests).
+    pub db: Option<PathBuf>,
 }
 
 /// Where frames come from.
@@ -176,6 +179,7 @@ impl Default for Config {
             auth: AuthConfig::default(),
             web_dir: PathBuf::from("web/dist"),
             body_limit_bytes: 1 << 20,
+            db: None,
         }
     }
 }

@@ -24,7 +24,9 @@ pub async fn create_formation(
     body: Result<Json<FormationRequest>, JsonRejection>,
 ) -> ApiResult<(StatusCode, Json<FormationView>)> {
     let Json(req) = body?;
-    Ok((StatusCode::CREATED, Json(s.fleet.create_formation(&req)?)))
+    let view = s.fleet.create_formation(&req)?;
+    crate::api::tasks::persisted(s.persist.formation_changed(&view).await)?;
+    Ok((StatusCode::CREATED, Json(view)))
 }
 
 /// Every formation.
@@ -62,7 +64,9 @@ macro_rules! action {
             id: Result<Path<u64>, PathRejection>,
         ) -> ApiResult<Json<FormationView>> {
             let Path(id) = id?;
-            Ok(Json(s.fleet.$method(id)?))
+            let view = s.fleet.$method(id)?;
+            crate::api::tasks::persisted(s.persist.formation_changed(&view).await)?;
+            Ok(Json(view))
         }
     };
 }

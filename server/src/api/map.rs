@@ -27,7 +27,9 @@ pub async fn put_map(
     body: Result<Json<MapView>, JsonRejection>,
 ) -> ApiResult<Json<MapView>> {
     let Json(view) = body?;
-    Ok(Json(s.fleet.replace_map(&view)?))
+    let view = s.fleet.replace_map(&view)?;
+    crate::api::tasks::persisted(s.persist.map_replaced(&s.fleet.grid()).await)?;
+    Ok(Json(view))
 }
 
 /// The maps shipped with the server.

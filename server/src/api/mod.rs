@@ -10,7 +10,9 @@ pub mod map;
 pub mod openapi;
 pub mod robots;
 pub mod routes;
+pub mod runs;
 pub mod system;
+pub mod tasks;
 pub mod telemetry;
 
 use crate::fleet::Fleet;
@@ -37,6 +39,10 @@ pub struct ApiState {
     pub cancel: CancellationToken,
     /// Tracks WebSocket tasks so shutdown can wait for them.
     pub tracker: TaskTracker,
+    /// The store thread: every accepted command is committed before the response.
+    pub persist: crate::fleet::persist::Persist,
+    /// The task runner (`/tasks`).
+    pub tasks: crate::fleet::tasks::TaskRunner,
 }
 
 /// The `/api/v1` routes.
@@ -70,6 +76,14 @@ pub fn api_routes() -> Router<ApiState> {
         )
         .route("/formations/{id}/abort", post(formations::abort_formation))
         .route("/telemetry", get(telemetry::telemetry))
+        .route("/tasks", get(tasks::list_tasks).post(tasks::submit_task))
+        .route("/tasks/{id}", get(tasks::get_task))
+        .route("/tasks/{id}/cancel", post(tasks::cancel_task))
+        .route("/tasks/{id}/resume", post(tasks::resume_task))
+        .route("/runs", get(runs::list_runs))
+        .route("/runs/{id}", get(runs::get_run))
+        .route("/runs/{id}/telemetry.csv", get(runs::run_csv))
+        .route("/runs/{id}/plots/{file}", get(runs::run_plot))
 }
 
 async fn api_not_found(uri: Uri) -> error::ApiError {

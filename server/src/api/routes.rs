@@ -21,7 +21,9 @@ pub async fn create_route(
     body: Result<Json<RouteRequest>, JsonRejection>,
 ) -> ApiResult<(StatusCode, Json<RouteView>)> {
     let Json(req) = body?;
-    Ok((StatusCode::CREATED, Json(s.fleet.create_route(&req)?)))
+    let view = s.fleet.create_route(&req)?;
+    crate::api::tasks::persisted(s.persist.route_created(&view).await)?;
+    Ok((StatusCode::CREATED, Json(view)))
 }
 
 /// Every reserved route.
@@ -58,5 +60,6 @@ pub async fn delete_route(
 ) -> ApiResult<StatusCode> {
     let Path(id) = id?;
     s.fleet.delete_route(id)?;
+    crate::api::tasks::persisted(s.persist.route_deleted(id).await)?;
     Ok(StatusCode::NO_CONTENT)
 }

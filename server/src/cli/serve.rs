@@ -17,7 +17,7 @@ pub struct Args {
     /// Address to listen on (overrides the config), e.g. 0.0.0.0:8080 for other machines.
     #[arg(long, value_name = "ADDR:PORT")]
     pub bind: Option<SocketAddr>,
-    /// SQLite database path (persistence arrives with tasks; accepted and not used yet).
+    /// SQLite database path (default: the config's `db`, else ./data/convoy.db).
     #[arg(long, value_name = "PATH")]
     pub db: Option<PathBuf>,
 }
@@ -31,6 +31,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if let Some(bind) = args.bind {
         config.bind = bind;
     }
+    config.db = Some(
+        args.db
+            .or(config.db.take())
+            .unwrap_or_else(|| PathBuf::from(convoy::store::DEFAULT_PATH)),
+    );
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()

@@ -11,10 +11,13 @@ pub mod law;
 pub mod maps;
 pub mod metrics;
 pub mod model;
+pub mod persist;
 pub mod ports;
 pub mod routing;
+pub mod runs;
 pub mod runtime;
 pub mod server;
+pub mod tasks;
 pub mod telemetry;
 
 pub use error::FleetError;

@@ -102,6 +102,8 @@ pub struct Fleet {
     config: Arc<Config>,
     simulated: bool,
     shipped_maps: Vec<crate::fleet::model::ShippedMap>,
+    /// Where the control tick offers run samples (set by the run recorder, issue 6).
+    run_sink: Mutex<Option<crate::fleet::runs::RunSink>>,
 }
 
 impl Fleet {
@@ -160,7 +162,122 @@ impl Fleet {
             simulated: config.is_simulated(),
             config,
             shipped_maps,
+            run_sink: Mutex::new(None),
         })
+    }
+
+    /// Sets where each control tick offers its run samples ([`crate::fleet::runs`]); the
+    /// tick never waits on it.
+    pub fn set_run_sink(&self, sink: crate::fleet::runs::RunSink) {
+        *self.run_sink.lock().unwrap_or_else(|p| p.into_inner()) = Some(sink);
+    }
+
+    /// Emits a discrete event (task state changes come from the task runner this way).
+    pub fn emit_event(&self, kind: EventKind) {
+        self.emit(kind);
+    }
+
+    /// Plans and reserves the routes of one task in one step: leg `i + 1` may reuse the cells
+    /// of the legs before it (the same formation drives them one after the other) but avoids
+    /// every other reservation. All legs are reserved, or none.
+    pub fn create_route_chain(&self, legs: &[RouteRequest]) -> Result<Vec<RouteView>, FleetError> {
+        let mut s = self.lock();
+        let reserved: Vec<Vec<Cell>> = s.routes.values().map(|r| r.cells.clone()).collect();
+        let mut records = Vec::with_capacity(legs.len());
+        for req in legs {
+            let start = Cell::new(req.start[0], req.start[1]);
+            let goal = Cell::new(req.goal[0], req.goal[1]);
+            let planned = routing::plan_route(
+                &s.map,
+                &reserved,
+                start,
+                goal,
+                req.connectivity.unwrap_or_default(),
+                req.heuristic,
+            )?;
+            records.push((start, goal, planned));
+        }
+        let mut views = Vec::with_capacity(records.len());
+        for (start, goal, planned) in records {
+            let id = s.next_route_id;
+            s.next_route_id += 1;
+            let record = RouteRecord {
+                id,
+                start,
+                goal,
+                cells: planned.cells,
+                waypoints: planned.waypoints,
+                cost: planned.cost,
+            };
+            views.push(Self::route_view(&s, &record));
+            s.routes.insert(id, record);
+        }
+        Ok(views)
+    }
+
+    /// Puts back a route read from the store after a restart (its cells reserved again).
+    pub fn restore_route(&self, id: u64, cells: Vec<Cell>, waypoints: Vec<Point>, cost: f64) {
+        let mut s = self.lock();
+        let (Some(&start), Some(&goal)) = (cells.first(), cells.last()) else {
+            return;
+        };
+        s.next_route_id = s.next_route_id.max(id + 1);
+        s.routes.insert(
+            id,
+            RouteRecord {
+                id,
+                start,
+                goal,
+                cells,
+                waypoints,
+                cost,
+            },
+        );
+    }
+
+    /// Makes new route and formation ids start above the given ones (ids the store already
+    /// used before a restart are never reused).
+    pub fn reserve_ids(&self, next_route_id: u64, next_formation_id: u64) {
+        let mut s = self.lock();
+        s.next_route_id = s.next_route_id.max(next_route_id);
+        s.next_formation_id = s.next_formation_id.max(next_formation_id);
+    }
+
+    /// Puts back a formation read from the store after a restart, with its old id, in
+    /// `state` (`paused` for one that was running: it does not move until resumed).
+    pub fn restore_formation(
+        &self,
+        id: u64,
+        req: &FormationRequest,
+        state: FormationState,
+    ) -> Result<FormationView, FleetError> {
+        {
+            let mut s = self.lock();
+            if s.formations.contains_key(&id) {
+                return Err(FleetError::conflict(
+                    "formation_exists",
+                    format!("formation {id} exists already"),
+                ));
+            }
+            s.next_formation_id = id;
+        }
+        let view = self.create_formation(req)?;
+        let mut s = self.lock();
+        s.next_formation_id = s.next_formation_id.max(id + 1);
+        if let Some(f) = s.formations.get_mut(&view.id) {
+            if state != FormationState::Created {
+                f.started_at = Some(Instant::now());
+            }
+            f.state = state;
+        }
+        if state.is_terminal() {
+            release_members(&mut s, view.id);
+        }
+        let now = Instant::now();
+        Ok(s.formations
+            .get(&view.id)
+            .map(|f| self.formation_view(f, now))
+            .unwrap_or(view))
     }
 
     fn lock(&self) -> MutexGuard<'_, State> {
@@ -720,6 +837,12 @@ impl Fleet {
         let timeout = Duration::from_millis(self.config.control.pose_timeout_ms);
         let mut events = Vec::new();
         let mut ages = Vec::new();
+        let sink = self
+            .run_sink
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone();
+        let mut samples = Vec::new();
         let mut s = self.lock();
         s.tick += 1;
         if let Some(frame) = frame
@@ -786,6 +909,15 @@ impl Fleet {
                 continue;
             }
             let steps = f.law.step(&poses, dt);
+            if sink.is_some() {
+                samples.push(crate::fleet::runs::RunSample::new(
+                    f.id,
+                    now.saturating_duration_since(self.started).as_secs_f64(),
+                    &f.members,
+                    &poses,
+                    &steps,
+                ));
+            }
             for (m, step) in f.members.iter_mut().zip(&steps) {
                 m.error = step.error;
                 if let Some(r) = robots.iter_mut().find(|r| r.config.id == m.robot_id) {
@@ -804,6 +936,9 @@ impl Fleet {
                 f.reached += 1;
             }
             if f.law.is_complete() {
+                if let Some(last) = samples.last_mut() {
+                    last.mark_complete(f.id);
+                }
                 f.state = FormationState::Completed;
                 f.finished_at = Some(now);
                 events.push(EventKind::Completed {
@@ -830,6 +965,11 @@ impl Fleet {
         let frame = telemetry_frame(&s, self.started, now);
         drop(s);
         self.telemetry.send_replace(Arc::new(frame));
+        if let Some(sink) = sink {
+            for sample in samples {
+                sink.offer(sample);
+            }
+        }
         if !ages.is_empty() {
             let mut m = self.metrics.lock().unwrap_or_else(|p| p.into_inner());
             for a in ages {

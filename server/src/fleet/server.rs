@@ -10,13 +10,17 @@ use crate::config::{CameraSource as CameraSourceConfig, Config};
 use crate::fleet::control_loop::{ControlLoop, ControlLoopError};
 use crate::fleet::hardware::{SerialLink, VisionFeed};
 use crate::fleet::maps::{load_map, shipped_maps};
+use crate::fleet::persist::{self, Persist};
 use crate::fleet::ports::RobotLink;
+use crate::fleet::runs::{self, Recorder, RunRegistry};
 use crate::fleet::runtime::Fleet;
+use crate::fleet::tasks::TaskRunner;
 use crate::link::serial::{LinkConfig, spawn_link};
 use crate::map::MapError;
 use crate::sim::camera::{SimCamera, SimCameraConfig};
 use crate::sim::warehouse::{Warehouse, WarehouseError};
 use crate::sim::world::WorldConfig;
+use crate::store::{Durability, StoreOptions, now_ms};
 use crate::vision::{
     CameraModel, CameraSource, CaptureHandle, CaptureOptions, FrameSource, MarkerAssignment,
     PinholeScaling, Tracker, TrackerConfig, VideoFileSource, VisionError, spawn_capture,
@@ -47,6 +51,12 @@ pub enum ServerError {
     /// The control loop could not start.
     #[error(transparent)]
     ControlLoop(#[from] ControlLoopError),
+    /// The database could not be opened or recovered (corrupt, foreign, newer, in use).
+    #[error("database: {0}")]
+    Store(#[from] crate::fleet::persist::PersistError),
+    /// A worker thread could not be started.
+    #[error("cannot start a thread: {0}")]
+    Thread(#[from] std::io::Error),
     /// The address could not be bound.
     #[error("cannot listen on {addr}: {source}")]
     Bind {
@@ -70,6 +80,10 @@ pub struct RunningServer {
     capture: CaptureHandle,
     links: Vec<Arc<SerialLink>>,
     warehouse: Option<Warehouse>,
+    persist: Persist,
+    tasks: TaskRunner,
+    recorder: Option<Recorder>,
+    temp_db: Option<std::path::PathBuf>,
 }
 
 impl RunningServer {
@@ -93,6 +107,16 @@ impl RunningServer {
         &self.capture
     }
 
+    /// The store thread.
+    pub fn persist(&self) -> &Persist {
+        &self.persist
+    }
+
+    /// The task runner.
+    pub fn tasks(&self) -> &TaskRunner {
+        &self.tasks
+    }
+
     /// `http://ADDR/`.
     pub fn url(&self) -> String {
         format!("http://{}/", self.addr)
@@ -108,6 +132,9 @@ impl RunningServer {
         ))
         .await;
         self.control.stop();
+        if let Some(r) = self.recorder {
+            r.stop();
+        }
         self.cancel.cancel();
         self.tracker.close();
         let _ = tokio::time::timeout(Duration::from_secs(5), self.tracker.wait()).await;
@@ -119,6 +146,13 @@ impl RunningServer {
         self.capture.stop();
         if let Some(w) = self.warehouse {
             w.stop();
+        }
+        if let Some(db) = self.temp_db {
+            for suffix in ["", "-wal", "-shm", "-journal"] {
+                let mut p = db.clone().into_os_string();
+                p.push(suffix);
+                let _ = std::fs::remove_file(p);
+            }
         }
     }
 }
@@ -155,6 +189,19 @@ fn tracker(config: &Config) -> Result<Tracker, VisionError> {
 /// free port; see [`RunningServer::addr`]). Must run inside a multi-threaded tokio runtime.
 pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     config.validate()?;
+    // The database first: a refused file stops start-up before anything moves.
+    let (db_path, temp_db) = match &config.db {
+        Some(p) => (p.clone(), None),
+        None => {
+            let p = temp_db_path();
+            (p.clone(), Some(p))
+        }
+    };
+    let persist = Persist::open(&StoreOptions {
+        path: db_path,
+        durability: Durability::default(),
+    })?;
+    let recovered = persist.call(|s| s.recover(now_ms())).await?;
     let config = Arc::new(config);
     let map = load_map(&config)?;
     let link_cancel = CancellationToken::new();
@@ -215,6 +262,14 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     }
 
     let fleet = Fleet::new(config.clone(), map, by_robot, shipped_maps(&config));
+    let report = persist::recover(&fleet, &persist, &recovered).await?;
+    let next_run = runs::recover_runs(&persist, &recovered.runs).await?;
+    let registry = RunRegistry::default();
+    let tasks = TaskRunner::new(fleet.clone(), persist.clone(), registry.clone());
+    tasks
+        .restore(recovered.tasks.clone(), &report.task_formations)
+        .await;
+    let recorder = Recorder::spawn(fleet.clone(), persist.clone(), registry, next_run)?;
     let control = ControlLoop::spawn(
         fleet.clone(),
         Box::new(VisionFeed::new(capture.poses.clone())),
@@ -224,11 +279,14 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     let tracker = TaskTracker::new();
     let telemetry =
         api::telemetry::spawn_hub(&fleet, config.telemetry.rate_hz, cancel.clone(), &tracker);
+    tracker.spawn(tasks.clone().run(cancel.clone()));
     let state = ApiState {
         fleet: fleet.clone(),
         telemetry,
         cancel: cancel.clone(),
         tracker: tracker.clone(),
+        persist: persist.clone(),
+        tasks: tasks.clone(),
     };
     let app = api::router(state, &config.web_dir, config.body_limit_bytes);
     let listener = tokio::net::TcpListener::bind(config.bind)
@@ -253,5 +311,23 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         capture,
         links,
         warehouse,
+        persist,
+        tasks,
+        recorder: Some(recorder),
+        temp_db,
     })
+}
+
+/// A fresh database path under the system temporary directory.
+fn temp_db_path() -> std::path::PathBuf {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static N: AtomicU64 = AtomicU64::new(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    std::env::temp_dir().join(format!(
+        "convoy-{}-{}-{nanos}.db",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    ))
 }

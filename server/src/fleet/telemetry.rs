@@ -199,6 +199,15 @@ pub enum EventKind {
         /// The robot concerned.
         robot_id: u32,
     },
+    /// A task changed state (queued, planning, running, paused, completed, failed, aborted).
+    TaskChanged {
+        /// Task id.
+        task_id: u64,
+        /// Its new state.
+        state: crate::task::TaskState,
+        /// Why (wait, pause or failure reason), when there is one.
+        message: Option<String>,
+    },
     /// The emergency stop was engaged: every robot commanded to zero.
     EstopEngaged,
     /// The emergency stop was cleared.

@@ -1,0 +1,689 @@
+//! Run recordings: every formation run's signals (t and per robot x, y, θ, v, ω, e_x, e_y,
+//! e_θ, ω_l, ω_r — the thesis's plots) and its summary (completion time, RMS errors, minimum
+//! distance between robots, faults).
+//!
+//! The control tick offers one [`RunSample`] per running formation through a [`RunSink`]
+//! (a bounded channel, `try_send`: a full channel drops the sample and counts it, the tick
+//! never waits). The recorder thread decimates to at most [`MAX_RATE_HZ`], keeps the run in
+//! memory for its summary, and appends CSV chunks to the store every [`FLUSH_PERIOD`] (so a
+//! run killed mid-way keeps what was flushed). Plots are drawn on request by [`render_plot`]
+//! with the same code as `convoy experiment --out` ([`crate::plot`]).
+
+use crate::fleet::model::MemberView;
+use crate::fleet::persist::Persist;
+use crate::fleet::ports::MemberStep;
+use crate::fleet::runtime::Fleet;
+use crate::fleet::telemetry::{EventKind, FormationState};
+use crate::map::Grid;
+use crate::plot::{self, PlotError};
+use crate::pose::{Point, Pose};
+use crate::recording::{Recording, RecordingError, RobotSample, SIGNALS};
+use crate::store::{RunRecord, StoreError, now_ms};
+use crate::task::TaskId;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, mpsc};
+use std::time::{Duration, Instant};
+use utoipa::ToSchema;
+
+/// Highest sample rate kept in a recording (the default control rate).
+pub const MAX_RATE_HZ: f64 = 50.0;
+/// How often recorded rows are appended to the store.
+pub const FLUSH_PERIOD: Duration = Duration::from_secs(1);
+/// Samples the channel holds before the tick starts dropping them (about 10 s at 4 × 50 Hz).
+pub const SINK_CAPACITY: usize = 2048;
+/// A formation whose samples stop for this long is checked: ended → the run is closed.
+pub const IDLE_CHECK: Duration = Duration::from_millis(300);
+/// The plots every run offers (`GET /runs/{id}/plots/{name}.png`).
+pub const PLOT_NAMES: [&str; 4] = ["paths", "velocities", "errors", "wheels"];
+
+/// One control tick's signals of one formation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSample {
+    /// The formation.
+    pub formation_id: u64,
+    /// Seconds since the server started.
+    pub t_s: f64,
+    /// Robot id and signals, leader first.
+    pub robots: Vec<(u32, RobotSample)>,
+    /// Whether the formation completed on this tick.
+    pub complete: bool,
+}
+
+impl RunSample {
+    /// The sample of a formation's tick: members, the poses used and the controller's steps.
+    pub fn new(
+        formation_id: u64,
+        t_s: f64,
+        members: &[MemberView],
+        poses: &[Pose],
+        steps: &[MemberStep],
+    ) -> Self {
+        let robots = members
+            .iter()
+            .zip(poses)
+            .zip(steps)
+            .map(|((m, p), s)| {
+                (
+                    m.robot_id,
+                    RobotSample {
+                        x: p.x,
+                        y: p.y,
+                        theta: p.theta,
+                        v: s.v,
+                        omega: s.omega,
+                        e_x: s.error.x,
+                        e_y: s.error.y,
+                        e_theta: s.error.theta,
+                        wheel_left: s.wheels.left,
+                        wheel_right: s.wheels.right,
+                    },
+                )
+            })
+            .collect();
+        Self {
+            formation_id,
+            t_s,
+            robots,
+            complete: false,
+        }
+    }
+
+    /// Marks the sample as its formation's last (if it is `formation_id`'s).
+    pub fn mark_complete(&mut self, formation_id: u64) {
+        if self.formation_id == formation_id {
+            self.complete = true;
+        }
+    }
+}
+
+/// The tick's end of the sample channel. Cheap to clone; [`RunSink::offer`] never blocks.
+#[derive(Debug, Clone)]
+pub struct RunSink {
+    tx: mpsc::SyncSender<RunSample>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl RunSink {
+    /// Hands a sample to the recorder, or drops (and counts) it if the channel is full.
+    pub fn offer(&self, sample: RunSample) {
+        if self.tx.try_send(sample).is_err() {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// Samples dropped so far because the recorder fell behind.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+}
+
+/// RMS tracking errors of one robot over a run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct RobotRms {
+    /// Robot id.
+    pub robot_id: u32,
+    /// RMS of e_x, metres.
+    pub e_x: f64,
+    /// RMS of e_y, metres.
+    pub e_y: f64,
+    /// RMS of e_θ, radians.
+    pub e_theta: f64,
+}
+
+/// A run's summary (`GET /api/v1/runs/{id}`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct RunSummary {
+    /// Run id.
+    pub id: u64,
+    /// The formation that drove it.
+    pub formation_id: u64,
+    /// The task it served, if any.
+    pub task_id: Option<TaskId>,
+    /// Robots, leader first.
+    pub robots: Vec<u32>,
+    /// `recording`, `completed`, `aborted`, or `interrupted` (the server stopped mid-run).
+    pub state: String,
+    /// Start, ms since the Unix epoch.
+    pub started_ms: u64,
+    /// End, ms since the Unix epoch.
+    pub finished_ms: Option<u64>,
+    /// Completion time: seconds from the first to the last recorded sample.
+    pub duration_s: f64,
+    /// Rows recorded.
+    pub samples: usize,
+    /// RMS errors per robot.
+    pub rms: Vec<RobotRms>,
+    /// Smallest distance between any two robots of the formation during the run, metres.
+    pub min_pair_distance_m: Option<f64>,
+    /// Faults reported for the formation or its robots during the run.
+    pub faults: Vec<String>,
+    /// Samples lost because the recorder fell behind (the control loop never waits).
+    pub dropped_samples: u64,
+    /// The route driven, metres (for the `paths` plot).
+    pub route_m: Vec<[f64; 2]>,
+    /// Plot names: `GET /api/v1/runs/{id}/plots/{name}.png`.
+    pub plots: Vec<String>,
+}
+
+impl RunSummary {
+    /// The summary stored in a run record (`None` if it does not decode).
+    pub fn from_record(record: &RunRecord) -> Option<Self> {
+        serde_json::from_value(record.summary.clone()).ok()
+    }
+
+    fn record(&self) -> RunRecord {
+        RunRecord {
+            id: self.id,
+            formation_id: Some(self.formation_id),
+            task_id: self.task_id,
+            started_ms: self.started_ms,
+            finished_ms: self.finished_ms,
+            summary: serde_json::to_value(self).unwrap_or_default(),
+        }
+    }
+}
+
+/// Formation → task, filled by the task runner so runs name their task.
+#[derive(Debug, Clone, Default)]
+pub struct RunRegistry(Arc<Mutex<BTreeMap<u64, TaskId>>>);
+
+impl RunRegistry {
+    /// Notes that `formation` works for `task`.
+    pub fn register(&self, formation: u64, task: TaskId) {
+        self.0
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .insert(formation, task);
+    }
+
+    fn task_of(&self, formation: u64) -> Option<TaskId> {
+        self.0
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .get(&formation)
+            .copied()
+    }
+}
+
+struct ActiveRun {
+    summary: RunSummary,
+    recording: Recording,
+    flushed: usize,
+    last_t: f64,
+    last_seen: Instant,
+    sum_sq: Vec<[f64; 3]>,
+}
+
+impl ActiveRun {
+    fn push(&mut self, sample: &RunSample) -> Result<(), RecordingError> {
+        let row: Vec<RobotSample> = sample.robots.iter().map(|(_, s)| *s).collect();
+        self.recording.push(sample.t_s, &row)?;
+        self.last_t = sample.t_s;
+        for (acc, s) in self.sum_sq.iter_mut().zip(&row) {
+            acc[0] += s.e_x * s.e_x;
+            acc[1] += s.e_y * s.e_y;
+            acc[2] += s.e_theta * s.e_theta;
+        }
+        for i in 0..row.len() {
+            for j in i + 1..row.len() {
+                let d = Point::new(row[i].x, row[i].y).distance(Point::new(row[j].x, row[j].y));
+                let m = self.summary.min_pair_distance_m.get_or_insert(d);
+                *m = m.min(d);
+            }
+        }
+        let n = self.recording.len();
+        self.summary.samples = n;
+        let t0 = self
+            .recording
+            .times()
+            .first()
+            .copied()
+            .unwrap_or(sample.t_s);
+        self.summary.duration_s = sample.t_s - t0;
+        self.summary.rms = self
+            .summary
+            .robots
+            .iter()
+            .zip(&self.sum_sq)
+            .map(|(id, acc)| RobotRms {
+                robot_id: *id,
+                e_x: (acc[0] / n as f64).sqrt(),
+                e_y: (acc[1] / n as f64).sqrt(),
+                e_theta: (acc[2] / n as f64).sqrt(),
+            })
+            .collect();
+        Ok(())
+    }
+
+    /// The rows not yet flushed, as CSV (with the header only in the first chunk).
+    fn pending_csv(&mut self) -> Option<String> {
+        if self.flushed >= self.recording.len() {
+            return None;
+        }
+        let mut part = Recording::new(self.recording.labels().to_vec());
+        for k in self.flushed..self.recording.len() {
+            let t = self.recording.times().get(k).copied()?;
+            let row = self.recording.row(k)?.to_vec();
+            part.push(t, &row).ok()?;
+        }
+        let mut buf = Vec::new();
+        part.write_csv(&mut buf).ok()?;
+        let text = String::from_utf8(buf).ok()?;
+        let text = if self.flushed == 0 {
+            text
+        } else {
+            text.split_once('\n').map(|(_, rest)| rest.to_string())?
+        };
+        self.flushed = self.recording.len();
+        Some(text)
+    }
+}
+
+/// The running recorder thread; [`Recorder::stop`] flushes every open run and ends it.
+pub struct Recorder {
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Recorder {
+    /// Starts the recorder and installs its sink in `fleet`. New run ids start at `next_id`.
+    pub fn spawn(
+        fleet: Arc<Fleet>,
+        persist: Persist,
+        registry: RunRegistry,
+        next_id: u64,
+    ) -> std::io::Result<Self> {
+        let (tx, rx) = mpsc::sync_channel(SINK_CAPACITY);
+        let sink = RunSink {
+            tx,
+            dropped: Arc::new(AtomicU64::new(0)),
+        };
+        fleet.set_run_sink(sink.clone());
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("convoy-runs".into())
+            .spawn(move || {
+                let mut worker = Worker {
+                    fleet,
+                    persist,
+                    registry,
+                    sink,
+                    next_id,
+                    active: BTreeMap::new(),
+                    last_flush: Instant::now(),
+                };
+                worker.run(&rx, &flag);
+            })?;
+        Ok(Self {
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    /// Flushes and closes the open runs (as `interrupted`) and waits for the thread.
+    pub fn stop(mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+struct Worker {
+    fleet: Arc<Fleet>,
+    persist: Persist,
+    registry: RunRegistry,
+    sink: RunSink,
+    next_id: u64,
+    active: BTreeMap<u64, ActiveRun>,
+    last_flush: Instant,
+}
+
+impl Worker {
+    fn run(&mut self, rx: &mpsc::Receiver<RunSample>, stop: &AtomicBool) {
+        let mut events = self.fleet.subscribe_events();
+        while !stop.load(Ordering::Relaxed) {
+            match rx.recv_timeout(Duration::from_millis(100)) {
+                Ok(sample) => self.take(sample),
+                Err(mpsc::RecvTimeoutError::Timeout) => {}
+                Err(mpsc::RecvTimeoutError::Disconnected) => break,
+            }
+            while let Ok(sample) = rx.try_recv() {
+                self.take(sample);
+            }
+            while let Ok(event) = events.try_recv() {
+                self.fault(&event.event);
+            }
+            self.check_idle();
+            if self.last_flush.elapsed() >= FLUSH_PERIOD {
+                self.flush_all();
+            }
+        }
+        let ids: Vec<u64> = self.active.keys().copied().collect();
+        for id in ids {
+            self.finish(id, "interrupted");
+        }
+    }
+
+    fn take(&mut self, sample: RunSample) {
+        let fid = sample.formation_id;
+        if !self.active.contains_key(&fid) {
+            self.open(&sample);
+        }
+        let complete = sample.complete;
+        if let Some(run) = self.active.get_mut(&fid) {
+            run.last_seen = Instant::now();
+            let due = sample.t_s - run.last_t >= 1.0 / MAX_RATE_HZ - 1e-3;
+            if (due || complete) && sample.robots.len() == run.recording.robots() {
+                // A non-increasing time (clock oddity) only loses that row.
+                let _ = run.push(&sample);
+            }
+        }
+        if complete {
+            self.finish(fid, "completed");
+        }
+    }
+
+    fn open(&mut self, sample: &RunSample) {
+        let id = self.next_id;
+        self.next_id += 1;
+        let robots: Vec<u32> = sample.robots.iter().map(|(r, _)| *r).collect();
+        let route_m = self
+            .fleet
+            .formation(sample.formation_id)
+            .ok()
+            .and_then(|f| self.fleet.route(f.route_id).ok().map(|r| (f, r)))
+            .map(|(f, r)| {
+                let mut w = r.waypoints_m;
+                if f.direction == crate::fleet::model::Direction::Reverse {
+                    w.reverse();
+                }
+                w
+            })
+            .unwrap_or_default();
+        let summary = RunSummary {
+            id,
+            formation_id: sample.formation_id,
+            task_id: self.registry.task_of(sample.formation_id),
+            robots: robots.clone(),
+            state: "recording".into(),
+            started_ms: now_ms(),
+            finished_ms: None,
+            duration_s: 0.0,
+            samples: 0,
+            rms: Vec::new(),
+            min_pair_distance_m: None,
+            faults: Vec::new(),
+            dropped_samples: 0,
+            route_m,
+            plots: PLOT_NAMES.iter().map(|s| s.to_string()).collect(),
+        };
+        let record = summary.record();
+        // A failed write is retried at the next flush (put_run is idempotent).
+        let _ = self.persist.call_blocking(move |s| s.put_run(&record));
+        let labels = robots.iter().map(|r| format!("r{r}")).collect();
+        self.active.insert(
+            sample.formation_id,
+            ActiveRun {
+                sum_sq: vec![[0.0; 3]; robots.len()],
+                summary,
+                recording: Recording::new(labels),
+                flushed: 0,
+                last_t: f64::NEG_INFINITY,
+                last_seen: Instant::now(),
+            },
+        );
+    }
+
+    fn fault(&mut self, event: &EventKind) {
+        if let EventKind::Fault {
+            message,
+            robot_id,
+            formation_id,
+            ..
+        } = event
+        {
+            for run in self.active.values_mut() {
+                let mine = *formation_id == Some(run.summary.formation_id)
+                    || robot_id.is_some_and(|r| run.summary.robots.contains(&r));
+                if mine {
+                    run.summary.faults.push(message.clone());
+                }
+            }
+        }
+    }
+
+    fn check_idle(&mut self) {
+        let idle: Vec<u64> = self
+            .active
+            .iter()
+            .filter(|(_, r)| r.last_seen.elapsed() >= IDLE_CHECK)
+            .map(|(id, _)| *id)
+            .collect();
+        for fid in idle {
+            match self.fleet.formation(fid).map(|f| f.state) {
+                Ok(FormationState::Completed) => self.finish(fid, "completed"),
+                Ok(FormationState::Aborted) | Err(_) => self.finish(fid, "aborted"),
+                Ok(_) => {
+                    if let Some(r) = self.active.get_mut(&fid) {
+                        r.last_seen = Instant::now();
+                    }
+                }
+            }
+        }
+    }
+
+    fn flush(&mut self, fid: u64) {
+        let dropped = self.sink.dropped();
+        let Some(run) = self.active.get_mut(&fid) else {
+            return;
+        };
+        run.summary.dropped_samples = dropped;
+        let record = run.summary.record();
+        let chunk = run.pending_csv();
+        let id = run.summary.id;
+        let result = self.persist.call_blocking(move |s| {
+            s.write(|w| {
+                w.put_run(&record)?;
+                if let Some(chunk) = chunk {
+                    w.append_recording(id, &chunk)?;
+                }
+                Ok::<(), StoreError>(())
+            })
+        });
+        if result.is_err() {
+            tracing::warn!(run = id, "run recording could not be stored");
+        }
+    }
+
+    fn flush_all(&mut self) {
+        let ids: Vec<u64> = self.active.keys().copied().collect();
+        for id in ids {
+            self.flush(id);
+        }
+        self.last_flush = Instant::now();
+    }
+
+    fn finish(&mut self, fid: u64, state: &str) {
+        if let Some(run) = self.active.get_mut(&fid) {
+            run.summary.state = state.to_string();
+            run.summary.finished_ms = Some(now_ms());
+        }
+        self.flush(fid);
+        self.active.remove(&fid);
+    }
+}
+
+/// Errors serving a run's CSV or plots.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// No plot of that name.
+    #[error("no plot named {name:?}; this run has: {}", PLOT_NAMES.join(", "))]
+    UnknownPlot {
+        /// The name asked for.
+        name: String,
+    },
+    /// The recording has no rows yet.
+    #[error("the run has no recorded samples yet")]
+    Empty,
+    /// The stored CSV does not parse.
+    #[error("stored recording line {line}: {message}")]
+    BadCsv {
+        /// 1-based line.
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// Drawing failed.
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+    /// The temporary PNG file could not be written or read.
+    #[error("plot file: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// Parses a recording's CSV (as [`Recording::write_csv`] writes it) back into a table.
+pub fn parse_csv(text: &str) -> Result<Recording, RunError> {
+    let mut lines = text.lines();
+    let header = lines.next().ok_or(RunError::Empty)?;
+    let cols: Vec<&str> = header.split(',').collect();
+    let n = SIGNALS.len();
+    if cols.first() != Some(&"t") || !(cols.len() - 1).is_multiple_of(n) {
+        return Err(RunError::BadCsv {
+            line: 1,
+            message: "header is not t then 10 columns per robot".into(),
+        });
+    }
+    let labels = cols[1..]
+        .chunks(n)
+        .map(|c| c[0].trim_end_matches("_x").to_string())
+        .collect();
+    let mut rec = Recording::new(labels);
+    for (k, line) in lines.enumerate() {
+        if line.is_empty() {
+            continue;
+        }
+        let bad = |message: String| RunError::BadCsv {
+            line: k + 2,
+            message,
+        };
+        let values: Vec<f64> = line
+            .split(',')
+            .map(|v| v.parse::<f64>().map_err(|e| bad(e.to_string())))
+            .collect::<Result<_, _>>()?;
+        if values.len() != cols.len() {
+            return Err(bad(format!(
+                "{} values, header has {}",
+                values.len(),
+                cols.len()
+            )));
+        }
+        let row: Vec<RobotSample> = values[1..]
+            .chunks(n)
+            .map(|v| RobotSample {
+                x: v[0],
+                y: v[1],
+                theta: v[2],
+                v: v[3],
+                omega: v[4],
+                e_x: v[5],
+                e_y: v[6],
+                e_theta: v[7],
+                wheel_left: v[8],
+                wheel_right: v[9],
+            })
+            .collect();
+        rec.push(values[0], &row).map_err(|e| bad(e.to_string()))?;
+    }
+    if rec.is_empty() {
+        return Err(RunError::Empty);
+    }
+    Ok(rec)
+}
+
+static PLOT_COUNTER: AtomicU64 = AtomicU64::new(0);
+
+/// Draws plot `name` of a run (one of [`PLOT_NAMES`]) as PNG bytes, with the plotting code of
+/// `convoy experiment --out`. Blocking (CPU work): call it off the async workers.
+pub fn render_plot(
+    name: &str,
+    summary: &RunSummary,
+    csv: &str,
+    grid: &Grid,
+) -> Result<Vec<u8>, RunError> {
+    if !PLOT_NAMES.contains(&name) {
+        return Err(RunError::UnknownPlot {
+            name: name.to_string(),
+        });
+    }
+    let recording = parse_csv(csv)?;
+    let file = std::env::temp_dir().join(format!(
+        "convoy-plot-{}-{}.png",
+        std::process::id(),
+        PLOT_COUNTER.fetch_add(1, Ordering::Relaxed)
+    ));
+    let title = format!("Run {}", summary.id);
+    let drawn = if name == "paths" {
+        let route: Vec<Point> = summary
+            .route_m
+            .iter()
+            .map(|p| Point::new(p[0], p[1]))
+            .collect();
+        plot::plot_paths(&recording, grid, &[route], &title, &file)
+    } else {
+        let panels = plot::thesis_panels();
+        match panels.iter().find(|(stem, _, _)| *stem == name) {
+            Some((_, panel_title, signals)) => plot::plot_signals(
+                &recording,
+                signals,
+                &format!("{title} - {panel_title}"),
+                &file,
+            ),
+            None => {
+                return Err(RunError::UnknownPlot {
+                    name: name.to_string(),
+                });
+            }
+        }
+    };
+    let bytes = drawn
+        .map_err(RunError::from)
+        .and_then(|()| Ok(std::fs::read(&file)?));
+    let _ = std::fs::remove_file(&file);
+    bytes
+}
+
+/// Marks runs the store holds as still `recording` (the server died mid-run) as
+/// `interrupted`; returns the next free run id.
+pub async fn recover_runs(
+    persist: &Persist,
+    runs: &[RunRecord],
+) -> Result<u64, crate::fleet::persist::PersistError> {
+    let next = runs.iter().map(|r| r.id + 1).max().unwrap_or(1);
+    let stale: Vec<RunRecord> = runs
+        .iter()
+        .filter_map(|r| {
+            let mut s = RunSummary::from_record(r)?;
+            (s.state == "recording").then(|| {
+                s.state = "interrupted".into();
+                s.record()
+            })
+        })
+        .collect();
+    if !stale.is_empty() {
+        persist
+            .call(move |s| {
+                s.write(|w| {
+                    for r in &stale {
+                        w.put_run(r)?;
+                    }
+                    Ok(())
+                })
+            })
+            .await?;
+    }
+    Ok(next)
+}
