@@ -843,8 +843,13 @@ impl Writer<'_> {
     /// Inserts or replaces a run record.
     pub fn put_run(&mut self, r: &RunRecord) -> Result<(), StoreError> {
         self.tx.execute(
-            "INSERT OR REPLACE INTO runs (id, formation_id, task_id, started_ms, finished_ms, \
-             summary) VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
+            // An upsert, not INSERT OR REPLACE: REPLACE deletes the row first, and the delete
+            // cascades to the run's recording chunks.
+            "INSERT INTO runs (id, formation_id, task_id, started_ms, finished_ms, summary) \
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6) ON CONFLICT (id) DO UPDATE SET \
+             formation_id = excluded.formation_id, task_id = excluded.task_id, \
+             started_ms = excluded.started_ms, finished_ms = excluded.finished_ms, \
+             summary = excluded.summary",
             rusqlite::params![
                 int("run id", r.id)?,
                 opt_int("formation id", r.formation_id)?,
