@@ -52,7 +52,7 @@ pub enum ServerError {
     #[error(transparent)]
     ControlLoop(#[from] ControlLoopError),
     /// The database could not be opened or recovered (corrupt, foreign, newer, in use).
-    #[error("database: {0}")]
+    #[error(transparent)]
     Store(#[from] crate::fleet::persist::PersistError),
     /// A worker thread could not be started.
     #[error("cannot start a thread: {0}")]
