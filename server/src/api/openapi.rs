@@ -3,9 +3,14 @@
 
 use crate::api::error::ErrorBody;
 use crate::api::telemetry::{LaggedStream, WsMessage};
-use crate::api::{formations, map, robots, routes, system, telemetry};
+use crate::api::{formations, map, robots, routes, runs, system, tasks, telemetry};
 use crate::fleet::model::*;
+use crate::fleet::runs::{RobotRms, RunSummary};
+use crate::fleet::tasks::TaskView;
 use crate::fleet::telemetry::*;
+use crate::task::{
+    PauseCause, Phase, Place, Progress, RobotChoice, TaskSpec, TaskState, TaskTimes, WaitReason,
+};
 use utoipa::OpenApi;
 
 /// The REST API's OpenAPI 3.1 document.
@@ -27,6 +32,9 @@ use utoipa::OpenApi;
         formations::start_formation, formations::pause_formation,
         formations::resume_formation, formations::abort_formation,
         telemetry::telemetry,
+        tasks::submit_task, tasks::list_tasks, tasks::get_task, tasks::cancel_task,
+        tasks::resume_task,
+        runs::list_runs, runs::get_run, runs::run_csv, runs::run_plot,
     ),
     components(schemas(
         ErrorBody, Health, EstopView, MapView, ShippedMap, RouteRequest, RouteView,
@@ -34,6 +42,8 @@ use utoipa::OpenApi;
         MemberRequest, MemberView, Gains, Coupling, Tolerances, Topology, Direction,
         Snapshot, TelemetryFrame, RobotTelemetry, FormationProgress, FormationState, Event,
         EventKind, PoseView, ErrorView, WheelsView, LinkStateView, WsMessage, LaggedStream,
+        TaskSpec, TaskView, Place, RobotChoice, TaskState, PauseCause, Progress, Phase,
+        TaskTimes, WaitReason, RunSummary, RobotRms,
     )),
     tags(
         (name = "system", description = "Health and emergency stop"),
@@ -42,22 +52,33 @@ use utoipa::OpenApi;
         (name = "robots", description = "Robot state"),
         (name = "formations", description = "Formations driving reserved routes"),
         (name = "telemetry", description = "WebSocket telemetry"),
+        (name = "tasks", description = "Delivery tasks: queue, formation, reserved routes, return trip"),
+        (name = "runs", description = "Recorded formation runs: summaries, CSV signals, PNG plots"),
     )
 )]
 pub struct ApiDoc;
 
-/// The OpenAPI document as pretty JSON (also valid YAML; written to `api-spec/openapi.yaml`).
+/// The OpenAPI document as YAML (committed as `api-spec/openapi.yaml`).
 pub fn openapi_text() -> String {
-    let mut text = ApiDoc::openapi()
-        .to_pretty_json()
-        .unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"));
-    text.push('\n');
-    text
+    ApiDoc::openapi()
+        .to_yaml()
+        .unwrap_or_else(|e| format!("error: {e}\n"))
+}
+
+/// The OpenAPI document as a JSON value (for validators).
+pub fn openapi_json() -> serde_json::Value {
+    serde_json::to_value(ApiDoc::openapi()).unwrap_or_default()
+}
+
+/// The AsyncAPI 3.0 document of the telemetry WebSocket as YAML (committed as
+/// `api-spec/asyncapi.yaml`).
+pub fn asyncapi_text() -> String {
+    yaml_serde::to_string(&asyncapi_json()).unwrap_or_else(|e| format!("error: {e}\n"))
 }
 
 /// The AsyncAPI 3.0 document of the telemetry WebSocket; message schemas are the same
-/// generated schemas as in the OpenAPI document (pretty JSON, valid YAML).
-pub fn asyncapi_text() -> String {
+/// generated schemas as in the OpenAPI document.
+pub fn asyncapi_json() -> serde_json::Value {
     let openapi = ApiDoc::openapi();
     let schemas = openapi
         .components
@@ -112,7 +133,5 @@ pub fn asyncapi_text() -> String {
             "schemas": schemas
         }
     });
-    let mut text = serde_json::to_string_pretty(&doc).unwrap_or_default();
-    text.push('\n');
-    text
+    doc
 }

@@ -7,12 +7,14 @@
 pub mod control_loop;
 pub mod error;
 pub mod hardware;
+pub mod latency;
 pub mod law;
 pub mod maps;
 pub mod metrics;
 pub mod model;
 pub mod persist;
 pub mod ports;
+pub mod realtime;
 pub mod routing;
 pub mod runs;
 pub mod runtime;
