@@ -687,3 +687,95 @@ pub async fn recover_runs(
     }
     Ok(next)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(t: f64, x: f64, e_x: f64) -> RunSample {
+        let s = |x: f64, e_x: f64| RobotSample {
+            x,
+            y: 1.0,
+            e_x,
+            ..RobotSample::default()
+        };
+        RunSample {
+            formation_id: 3,
+            t_s: t,
+            robots: vec![(1, s(x, e_x)), (2, s(x - 0.25, -e_x))],
+            complete: false,
+        }
+    }
+
+    fn run() -> ActiveRun {
+        ActiveRun {
+            summary: RunSummary {
+                id: 1,
+                formation_id: 3,
+                task_id: None,
+                robots: vec![1, 2],
+                state: "recording".into(),
+                started_ms: 0,
+                finished_ms: None,
+                duration_s: 0.0,
+                samples: 0,
+                rms: Vec::new(),
+                min_pair_distance_m: None,
+                faults: Vec::new(),
+                dropped_samples: 0,
+                route_m: Vec::new(),
+                plots: Vec::new(),
+            },
+            recording: Recording::new(vec!["r1".into(), "r2".into()]),
+            flushed: 0,
+            last_t: f64::NEG_INFINITY,
+            last_seen: Instant::now(),
+            sum_sq: vec![[0.0; 3]; 2],
+        }
+    }
+
+    #[test]
+    fn summary_has_rms_errors_min_pair_distance_and_duration() {
+        let mut r = run();
+        r.push(&sample(10.0, 1.0, 0.3)).expect("row");
+        r.push(&sample(10.5, 1.1, 0.4)).expect("row");
+        let s = &r.summary;
+        assert_eq!(s.samples, 2);
+        assert!((s.duration_s - 0.5).abs() < 1e-12);
+        // RMS of 0.3 and 0.4 = sqrt((0.09 + 0.16) / 2).
+        assert!((s.rms[0].e_x - (0.125f64).sqrt()).abs() < 1e-12);
+        assert!((s.rms[1].e_x - (0.125f64).sqrt()).abs() < 1e-12);
+        assert!((s.min_pair_distance_m.expect("pair") - 0.25).abs() < 1e-9);
+    }
+
+    #[test]
+    fn csv_chunks_concatenate_to_one_table_that_parses_back() {
+        let mut r = run();
+        r.push(&sample(1.0, 1.0, 0.1)).expect("row");
+        let first = r.pending_csv().expect("first chunk");
+        assert!(first.starts_with("t,r1_x,"));
+        assert!(r.pending_csv().is_none(), "nothing new");
+        r.push(&sample(1.02, 1.5, 0.2)).expect("row");
+        r.push(&sample(1.04, 2.0, 0.3)).expect("row");
+        let second = r.pending_csv().expect("second chunk");
+        assert!(!second.starts_with('t'), "header only once");
+        let table = parse_csv(&(first + &second)).expect("parses");
+        assert_eq!(table.len(), 3);
+        assert_eq!(table.labels(), ["r1", "r2"]);
+        assert_eq!(table.row(2).expect("row")[0].x, 2.0);
+        assert_eq!(table.row(2).expect("row")[1].e_x, -0.3);
+    }
+
+    #[test]
+    fn bad_csv_and_unknown_plots_are_refused() {
+        assert!(matches!(parse_csv(""), Err(RunError::Empty)));
+        assert!(matches!(
+            parse_csv("t,a,b\n1,2,3\n"),
+            Err(RunError::BadCsv { line: 1, .. })
+        ));
+        let grid = crate::fleet::maps::embedded_map("env1.map").expect("env1");
+        let summary = run().summary;
+        let err = render_plot("speed", &summary, "t\n", &grid).expect_err("unknown");
+        assert!(err.to_string().contains("velocities"), "{err}");
+    }
+}

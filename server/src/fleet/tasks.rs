@@ -892,3 +892,118 @@ impl TaskRunner {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::task::{Place, RobotChoice};
+
+    fn env1() -> Grid {
+        crate::fleet::maps::embedded_map("env1.map").expect("env1")
+    }
+
+    #[test]
+    fn first_leg_goes_from_the_nearest_robot_to_the_pickup_then_on() {
+        let grid = env1();
+        let robots = [
+            (2, Cell::new(0, 2)),
+            (1, Cell::new(0, 3)),
+            (3, Cell::new(0, 1)),
+        ];
+        let (order, legs, skip) = plan_legs(
+            Phase::ToPickup,
+            Cell::new(0, 4),
+            Cell::new(2, 2),
+            &robots,
+            &grid,
+        )
+        .expect("legs");
+        assert_eq!(order, vec![1, 2, 3], "nearest the pickup leads");
+        assert!(!skip);
+        assert_eq!(legs.len(), 2);
+        assert_eq!((legs[0].start, legs[0].goal), ([0, 3], [0, 4]));
+        assert_eq!((legs[1].start, legs[1].goal), ([0, 4], [2, 2]));
+    }
+
+    #[test]
+    fn a_leader_on_the_pickup_skips_the_first_leg() {
+        let grid = env1();
+        let robots = [(1, Cell::new(0, 4))];
+        let (_, legs, skip) = plan_legs(
+            Phase::ToPickup,
+            Cell::new(0, 4),
+            Cell::new(2, 2),
+            &robots,
+            &grid,
+        )
+        .expect("legs");
+        assert!(skip);
+        assert_eq!(legs.len(), 1);
+        assert_eq!(leg_of(Phase::ToPickup, &[7]), None);
+        assert_eq!(
+            leg_of(Phase::ToDropoff, &[7]),
+            Some((7, Direction::Forward))
+        );
+    }
+
+    #[test]
+    fn return_leg_drives_the_last_route_backwards_with_the_order_reversed() {
+        assert_eq!(
+            leg_of(Phase::ToPickup, &[4, 5]),
+            Some((4, Direction::Forward))
+        );
+        assert_eq!(
+            leg_of(Phase::Return, &[4, 5]),
+            Some((5, Direction::Reverse))
+        );
+        let spec = TaskSpec {
+            from: Place::Cell([0, 4]),
+            to: Place::Cell([2, 2]),
+            robots: RobotChoice::Count(3),
+            topology: crate::task::Topology::Bidirectional,
+            offset_m: 0.3,
+            return_trip: true,
+            priority: 0,
+        };
+        let mut task = Task::new(1, spec, 0);
+        task.robots = vec![1, 2, 3];
+        let fwd = leg_request(&task, 5, Direction::Forward);
+        let ids: Vec<u32> = fwd.members.iter().map(|m| m.robot_id).collect();
+        let offsets: Vec<f64> = fwd.members.iter().map(|m| m.offset_m).collect();
+        assert_eq!(ids, vec![1, 2, 3]);
+        assert_eq!(offsets, vec![0.0, -0.3, -0.6]);
+        assert_eq!(fwd.topology, Some(Topology::Bidirectional));
+        let back = leg_request(&task, 5, Direction::Reverse);
+        let ids: Vec<u32> = back.members.iter().map(|m| m.robot_id).collect();
+        assert_eq!(ids, vec![3, 2, 1], "the rear robot leads the way back");
+        assert_eq!(back.direction, Some(Direction::Reverse));
+    }
+
+    #[test]
+    fn replanned_return_puts_the_robot_nearest_the_pickup_last() {
+        let grid = env1();
+        let robots = [(1, Cell::new(2, 0)), (2, Cell::new(2, 1))];
+        let (order, legs, _) = plan_legs(
+            Phase::Return,
+            Cell::new(0, 4),
+            Cell::new(2, 0),
+            &robots,
+            &grid,
+        )
+        .expect("legs");
+        assert_eq!(order, vec![1, 2], "reversed for the return: robot 2 leads");
+        assert_eq!((legs[0].start, legs[0].goal), ([0, 4], [2, 1]));
+    }
+
+    #[test]
+    fn a_task_without_robots_is_refused() {
+        let err = plan_legs(
+            Phase::ToDropoff,
+            Cell::new(0, 4),
+            Cell::new(2, 2),
+            &[],
+            &env1(),
+        );
+        assert!(err.is_err());
+    }
+}
