@@ -260,3 +260,41 @@ async fn conflicting_task_waits_with_its_reason_starts_after_and_cancels() {
     assert_eq!(all.as_array().map(Vec::len), Some(2));
     server.shutdown().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn estop_pauses_a_running_task_and_resume_drives_it_to_the_end() {
+    let _one = SERIAL.lock().await;
+    let (server, api) = start_in_process().await;
+    let id = api
+        .submit(json!({"from": [0, 4], "to": [2, 2], "robots": [1]}))
+        .await;
+    api.wait_task(id, Duration::from_secs(10), |t| {
+        t["state"] == "running" && t["progress"]["current"] == 1
+    })
+    .await;
+    let (status, _) = api.post_empty("/estop").await;
+    assert_eq!(status, 200);
+    let paused = api
+        .wait_task(id, Duration::from_secs(5), state_is("paused"))
+        .await;
+    assert_eq!(paused["pause_cause"], "estop");
+    assert!(
+        !api.route_ids().await.is_empty(),
+        "a paused task keeps its reservation"
+    );
+    let (status, err) = api.post_empty(&format!("/tasks/{id}/resume")).await;
+    assert_eq!(status, 409, "{err}");
+    assert_eq!(err["error"], "estop_engaged");
+    let (status, _) = api.post_empty("/estop/clear").await;
+    assert_eq!(status, 200);
+    let (status, resumed) = api.post_empty(&format!("/tasks/{id}/resume")).await;
+    assert_eq!(status, 200, "{resumed}");
+    assert_eq!(resumed["state"], "running");
+    assert_eq!(
+        resumed["route_ids"], paused["route_ids"],
+        "same routes, not replanned"
+    );
+    api.wait_task(id, DRIVE, state_is("completed")).await;
+    assert!(api.route_ids().await.is_empty());
+    server.shutdown().await;
+}
