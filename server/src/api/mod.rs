@@ -42,6 +42,9 @@ pub struct ApiState {
     pub persist: crate::fleet::persist::Persist,
     /// The task runner (`/tasks`).
     pub tasks: crate::fleet::tasks::TaskRunner,
+    /// The latest overlay JPEG of the camera (when `camera.jpeg_every` > 0), for the
+    /// dashboard's camera view.
+    pub camera_jpeg: watch::Receiver<Option<Arc<Vec<u8>>>>,
 }
 
 /// The `/api/v1` routes.

@@ -22,5 +22,8 @@ pub mod server;
 pub mod tasks;
 pub mod telemetry;
 
+#[cfg(test)]
+mod tests;
+
 pub use error::FleetError;
 pub use runtime::{Fleet, WheelCommand};

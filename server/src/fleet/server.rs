@@ -247,7 +247,14 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         }
         CameraSourceConfig::File { path } => (None, Box::new(VideoFileSource::open(path, true)?)),
     };
-    let capture = spawn_capture(source, tracker(&config)?, CaptureOptions::default())?;
+    let capture = spawn_capture(
+        source,
+        tracker(&config)?,
+        CaptureOptions {
+            jpeg_every: config.camera.jpeg_every,
+            ..CaptureOptions::default()
+        },
+    )?;
 
     // The control thread first: the serial links run on its runtime.
     let mut control = ControlLoop::new()?;
@@ -298,6 +305,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         tracker: tracker.clone(),
         persist: persist.clone(),
         tasks: tasks.clone(),
+        camera_jpeg: capture.jpeg.clone(),
     };
     let app = api::router(state, &config.web_dir, config.body_limit_bytes);
     let listener = tokio::net::TcpListener::bind(config.bind)
