@@ -286,6 +286,30 @@ components:
         - robot_id
         - kind
         type: object
+      - description: A task changed state (queued, planning, running, paused, completed, failed, aborted).
+        properties:
+          kind:
+            enum:
+            - task_changed
+            type: string
+          message:
+            description: Why (wait, pause or failure reason), when there is one.
+            type:
+            - string
+            - 'null'
+          state:
+            $ref: '#/components/schemas/TaskState'
+            description: Its new state.
+          task_id:
+            description: Task id.
+            format: int64
+            minimum: 0
+            type: integer
+        required:
+        - task_id
+        - state
+        - kind
+        type: object
       - description: 'The emergency stop was engaged: every robot commanded to zero.'
         properties:
           kind:
@@ -638,6 +662,34 @@ components:
       - gains
       - error
       type: object
+    PauseCause:
+      description: Why a running task was paused.
+      enum:
+      - operator
+      - estop
+      - restart
+      type: string
+    Phase:
+      description: One leg of a task's trip.
+      enum:
+      - to_pickup
+      - to_dropoff
+      - return
+      type: string
+    Place:
+      description: |-
+        A place on the map: a cell `[column, row]` or the name of a station of the map in use.
+
+        JSON: `[12, 3]` or `"dock-a"`.
+      oneOf:
+      - description: 'A cell given as `[column, row]` (MovingAI order: row 0 at the top).'
+        items:
+          format: int32
+          minimum: 0
+          type: integer
+        type: array
+      - description: A station name from the map's metadata sidecar.
+        type: string
     PoseView:
       description: A planar pose in the world frame (metres, radians), as sent to clients.
       properties:
@@ -657,6 +709,78 @@ components:
       - x
       - y
       - theta
+      type: object
+    Progress:
+      description: |-
+        How far a task is: which phase, and how many of the phase's route points were reached.
+
+        `fraction` weights every phase equally (a phase counts `reached / total` of its share);
+        it is a display figure, not a distance.
+      properties:
+        current:
+          minimum: 0
+          type: integer
+        fraction:
+          format: double
+          type: number
+        phases:
+          items:
+            $ref: '#/components/schemas/Phase'
+          type: array
+        reached:
+          minimum: 0
+          type: integer
+        total:
+          minimum: 0
+          type: integer
+      required:
+      - phases
+      - current
+      - reached
+      - total
+      - fraction
+      type: object
+    RobotChoice:
+      description: |-
+        Which robots do the task: named robots, or a number of free robots the server chooses
+        (the free robots nearest the pickup, see [`crate::task::select_nearest`]).
+
+        JSON: `[1, 2]` (ids) or `2` (count).
+      oneOf:
+      - description: 'These robots (order not significant: the server orders them along the route).'
+        items:
+          format: int32
+          minimum: 0
+          type: integer
+        type: array
+      - description: This many free robots, chosen by the server.
+        minimum: 0
+        type: integer
+    RobotRms:
+      description: RMS tracking errors of one robot over a run.
+      properties:
+        e_theta:
+          description: RMS of e_θ, radians.
+          format: double
+          type: number
+        e_x:
+          description: RMS of e_x, metres.
+          format: double
+          type: number
+        e_y:
+          description: RMS of e_y, metres.
+          format: double
+          type: number
+        robot_id:
+          description: Robot id.
+          format: int32
+          minimum: 0
+          type: integer
+      required:
+      - robot_id
+      - e_x
+      - e_y
+      - e_theta
       type: object
     RobotTelemetry:
       description: One robot in a telemetry frame.
@@ -886,6 +1010,102 @@ components:
       - waypoints_m
       - cost
       type: object
+    RunSummary:
+      description: A run's summary (`GET /api/v1/runs/{id}`).
+      properties:
+        dropped_samples:
+          description: Samples lost because the recorder fell behind (the control loop never waits).
+          format: int64
+          minimum: 0
+          type: integer
+        duration_s:
+          description: 'Completion time: seconds from the first to the last recorded sample.'
+          format: double
+          type: number
+        faults:
+          description: Faults reported for the formation or its robots during the run.
+          items:
+            type: string
+          type: array
+        finished_ms:
+          description: End, ms since the Unix epoch.
+          format: int64
+          minimum: 0
+          type:
+          - integer
+          - 'null'
+        formation_id:
+          description: The formation that drove it.
+          format: int64
+          minimum: 0
+          type: integer
+        id:
+          description: Run id.
+          format: int64
+          minimum: 0
+          type: integer
+        min_pair_distance_m:
+          description: Smallest distance between any two robots of the formation during the run, metres.
+          format: double
+          type:
+          - number
+          - 'null'
+        plots:
+          description: 'Plot names: `GET /api/v1/runs/{id}/plots/{name}.png`.'
+          items:
+            type: string
+          type: array
+        rms:
+          description: RMS errors per robot.
+          items:
+            $ref: '#/components/schemas/RobotRms'
+          type: array
+        robots:
+          description: Robots, leader first.
+          items:
+            format: int32
+            minimum: 0
+            type: integer
+          type: array
+        route_m:
+          description: The route driven, metres (for the `paths` plot).
+          items:
+            items:
+              format: double
+              type: number
+            type: array
+          type: array
+        samples:
+          description: Rows recorded.
+          minimum: 0
+          type: integer
+        started_ms:
+          description: Start, ms since the Unix epoch.
+          format: int64
+          minimum: 0
+          type: integer
+        state:
+          description: '`recording`, `completed`, `aborted`, or `interrupted` (the server stopped mid-run).'
+          type: string
+        task_id:
+          oneOf:
+          - $ref: '#/components/schemas/u64'
+            description: The task it served, if any.
+          - type: 'null'
+      required:
+      - id
+      - formation_id
+      - robots
+      - state
+      - started_ms
+      - duration_s
+      - samples
+      - rms
+      - faults
+      - dropped_samples
+      - route_m
+      - plots
+      type: object
     ShippedMap:
       description: A map shipped with the server (`GET /maps`).
       properties:
@@ -929,6 +1149,150 @@ components:
       - robots
       - formations
       - telemetry
+      type: object
+    TaskSpec:
+      additionalProperties: false
+      description: A delivery task as submitted (`POST /api/v1/tasks`).
+      properties:
+        from:
+          $ref: '#/components/schemas/Place'
+          description: 'Pickup place: the formation first drives here from where its leader stands.'
+        offset_m:
+          description: |-
+            Spacing between consecutive robots along the route, metres (default 0.25; the
+            magnitude of the thesis's Δ_x offsets of (4.4)).
+          format: double
+          type: number
+        priority:
+          description: Larger starts first among queued tasks (default 0); ties go by submission order.
+          format: int32
+          type: integer
+        return_trip:
+          description: Drive back to the pickup along the same reserved route after the drop-off.
+          type: boolean
+        robots:
+          $ref: '#/components/schemas/RobotChoice'
+          description: The robots that form the formation.
+        to:
+          $ref: '#/components/schemas/Place'
+          description: Drop-off place.
+        topology:
+          $ref: '#/components/schemas/Topology'
+          description: Link topology of the formation (default unidirectional).
+      required:
+      - from
+      - to
+      - robots
+      type: object
+    TaskState:
+      description: Where a task is in its life cycle.
+      enum:
+      - queued
+      - planning
+      - running
+      - paused
+      - completed
+      - failed
+      - aborted
+      type: string
+    TaskTimes:
+      description: When things happened to a task, in milliseconds since the Unix epoch.
+      properties:
+        finished_ms:
+          description: Entered a terminal state.
+          format: int64
+          minimum: 0
+          type:
+          - integer
+          - 'null'
+        started_ms:
+          description: First entered `running`.
+          format: int64
+          minimum: 0
+          type:
+          - integer
+          - 'null'
+        submitted_ms:
+          description: Accepted.
+          format: int64
+          minimum: 0
+          type: integer
+        updated_ms:
+          description: Last change of any kind.
+          format: int64
+          minimum: 0
+          type: integer
+      required:
+      - submitted_ms
+      - updated_ms
+      type: object
+    TaskView:
+      description: A task as the API returns it (`GET /api/v1/tasks/{id}`).
+      properties:
+        failure:
+          description: Why it failed (state `failed`).
+          type:
+          - string
+          - 'null'
+        formation_id:
+          description: The formation driving the current leg, if any.
+          format: int64
+          minimum: 0
+          type:
+          - integer
+          - 'null'
+        id:
+          $ref: '#/components/schemas/u64'
+          description: Task id.
+        pause_cause:
+          oneOf:
+          - $ref: '#/components/schemas/PauseCause'
+            description: Why it is paused (state `paused`).
+          - type: 'null'
+        progress:
+          $ref: '#/components/schemas/Progress'
+          description: Current phase, route points reached, overall fraction.
+        robots:
+          description: Assigned robots, leader first (empty until planned).
+          items:
+            format: int32
+            minimum: 0
+            type: integer
+          type: array
+        route_ids:
+          description: Reserved routes of the task (empty until planned; released at the end).
+          items:
+            format: int64
+            minimum: 0
+            type: integer
+          type: array
+        spec:
+          $ref: '#/components/schemas/TaskSpec'
+          description: What was asked.
+        state:
+          $ref: '#/components/schemas/TaskState'
+          description: '`queued`, `planning`, `running`, `paused`, `completed`, `failed` or `aborted`.'
+        times:
+          $ref: '#/components/schemas/TaskTimes'
+          description: Timestamps, ms since the Unix epoch.
+        wait_message:
+          description: Why it waits, as a sentence ("robots 2, 3 busy").
+          type:
+          - string
+          - 'null'
+        wait_reason:
+          oneOf:
+          - $ref: '#/components/schemas/WaitReason'
+            description: Why it waits (state `queued`), structured.
+          - type: 'null'
+      required:
+      - id
+      - spec
+      - state
+      - progress
+      - robots
+      - route_ids
+      - times
       type: object
     TelemetryFrame:
       description: The periodic telemetry message.
@@ -981,11 +1345,145 @@ components:
       - theta_m
       type: object
     Topology:
-      description: Communication topology of a formation.
+      description: How the formation's robots are linked (the thesis's CU and CB, §4.3).
       enum:
       - unidirectional
       - bidirectional
       type: string
+    WaitReason:
+      description: Why a queued task does not start yet. Shown to clients (`Display` gives the sentence).
+      oneOf:
+      - description: Named robots are in other formations.
+        properties:
+          kind:
+            enum:
+            - robots_busy
+            type: string
+          robots:
+            description: The busy robots.
+            items:
+              format: int32
+              minimum: 0
+              type: integer
+            type: array
+        required:
+        - robots
+        - kind
+        type: object
+      - description: Named robots are offline or unknown to the fleet.
+        properties:
+          kind:
+            enum:
+            - robots_offline
+            type: string
+          robots:
+            description: The offline robots.
+            items:
+              format: int32
+              minimum: 0
+              type: integer
+            type: array
+        required:
+        - robots
+        - kind
+        type: object
+      - description: Named robots are free but held for a task ahead in the queue.
+        properties:
+          kind:
+            enum:
+            - robots_held
+            type: string
+          robots:
+            description: The held robots.
+            items:
+              format: int32
+              minimum: 0
+              type: integer
+            type: array
+          task:
+            $ref: '#/components/schemas/u64'
+            description: The task holding them.
+        required:
+        - robots
+        - task
+        - kind
+        type: object
+      - description: Fewer free robots than the count asks for.
+        properties:
+          free:
+            description: Free robots not held for tasks ahead.
+            minimum: 0
+            type: integer
+          kind:
+            enum:
+            - not_enough_free_robots
+            type: string
+          needed:
+            description: Robots asked for.
+            minimum: 0
+            type: integer
+        required:
+        - needed
+        - free
+        - kind
+        type: object
+      - description: The pickup or drop-off lies in a reserved route.
+        properties:
+          cells:
+            description: The task's cells in that route, `[column, row]`.
+            items:
+              items:
+                format: int32
+                minimum: 0
+                type: integer
+              type: array
+            type: array
+          kind:
+            enum:
+            - cells_reserved
+            type: string
+          route:
+            description: The route reserving them.
+            format: int64
+            minimum: 0
+            type: integer
+        required:
+        - route
+        - cells
+        - kind
+        type: object
+      - description: The pickup or drop-off is also that of a task starting in the same pass.
+        properties:
+          cells:
+            description: The shared cells, `[column, row]`.
+            items:
+              items:
+                format: int32
+                minimum: 0
+                type: integer
+              type: array
+            type: array
+          kind:
+            enum:
+            - cells_claimed
+            type: string
+          task:
+            $ref: '#/components/schemas/u64'
+            description: The starting task.
+        required:
+        - task
+        - cells
+        - kind
+        type: object
+      - description: Planning found no route that avoids the reserved cells (set by the runtime).
+        properties:
+          kind:
+            enum:
+            - no_free_route
+            type: string
+        required:
+        - kind
+        type: object
     WheelsView:
       description: Left and right wheel speeds, rad/s.
       properties:
@@ -1059,6 +1557,10 @@ components:
         - skipped
         - type
         type: object
+    u64:
+      format: int64
+      minimum: 0
+      type: integer
 info:
   description: Server-to-client messages on GET /api/v1/telemetry. The first message of every connection is a `snapshot`; then `telemetry` at the configured rate (default 10 Hz), `event` messages as they happen, and `lagged` when the client was too slow and frames or events were skipped. Clients send nothing.
   title: Convoy telemetry WebSocket

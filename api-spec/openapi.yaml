@@ -592,6 +592,343 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+  /api/v1/runs:
+    get:
+      tags:
+      - runs
+      summary: Every recorded formation run, by id.
+      operationId: list_runs
+      responses:
+        '200':
+          description: Run summaries
+          content:
+            application/json:
+              schema:
+                type: array
+                items:
+                  $ref: '#/components/schemas/RunSummary'
+        '503':
+          description: The database is unavailable
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/runs/{id}:
+    get:
+      tags:
+      - runs
+      summary: 'One run''s summary: completion time, RMS errors, minimum pair distance, faults, plot names.'
+      operationId: get_run
+      parameters:
+      - name: id
+        in: path
+        description: Run id
+        required: true
+        schema:
+          type: integer
+          format: int64
+          minimum: 0
+      responses:
+        '200':
+          description: The run summary
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RunSummary'
+        '400':
+          description: Malformed id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such run
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/runs/{id}/plots/{name}.png:
+    get:
+      tags:
+      - runs
+      summary: |-
+        A plot of the run as PNG, drawn like `convoy experiment --out`: `paths`, `velocities`,
+        `errors` or `wheels` (the names are listed in the run summary's `plots`).
+      operationId: run_plot
+      parameters:
+      - name: id
+        in: path
+        description: Run id
+        required: true
+        schema:
+          type: integer
+          format: int64
+          minimum: 0
+      - name: name
+        in: path
+        description: paths, velocities, errors or wheels
+        required: true
+        schema:
+          type: string
+      responses:
+        '200':
+          description: PNG image
+          content:
+            image/png:
+              schema:
+                type: array
+                items:
+                  type: integer
+                  format: int32
+                  minimum: 0
+        '400':
+          description: Malformed id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such run or plot name
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: No samples recorded yet
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/runs/{id}/telemetry.csv:
+    get:
+      tags:
+      - runs
+      summary: |-
+        The run's signals as CSV: `t`, then per robot `rN_x, rN_y, rN_theta, rN_v, rN_omega,
+        rN_e_x, rN_e_y, rN_e_theta, rN_w_l, rN_w_r` (what was flushed so far while recording).
+      operationId: run_csv
+      parameters:
+      - name: id
+        in: path
+        description: Run id
+        required: true
+        schema:
+          type: integer
+          format: int64
+          minimum: 0
+      responses:
+        '200':
+          description: CSV
+          content:
+            text/csv:
+              schema:
+                type: string
+        '400':
+          description: Malformed id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such run
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/tasks:
+    get:
+      tags:
+      - tasks
+      summary: Every task, by id (submission order).
+      operationId: list_tasks
+      responses:
+        '200':
+          description: Tasks
+          content:
+            application/json:
+              schema:
+                type: array
+                items:
+                  $ref: '#/components/schemas/TaskView'
+    post:
+      tags:
+      - tasks
+      summary: |-
+        Submits a delivery task: `{from, to, robots: [ids] | count, topology?, offset_m?,
+        return_trip, priority?}` (places are `[column, row]` or station names). Stored before the
+        answer; starts when robots and cells allow (priority, then submission order).
+      operationId: submit_task
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/TaskSpec'
+        required: true
+      responses:
+        '201':
+          description: Accepted (state `queued`)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/TaskView'
+        '400':
+          description: Malformed JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: Body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: Not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Unknown station or robot, blocked or outside cell, same pickup and drop-off, bad count or offset
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The database did not take the task
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/tasks/{id}:
+    get:
+      tags:
+      - tasks
+      summary: 'One task: state, progress, timestamps, failure and wait reasons.'
+      operationId: get_task
+      parameters:
+      - name: id
+        in: path
+        description: Task id
+        required: true
+        schema:
+          type: integer
+          format: int64
+          minimum: 0
+      responses:
+        '200':
+          description: The task
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/TaskView'
+        '400':
+          description: Malformed id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such task
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/tasks/{id}/cancel:
+    post:
+      tags:
+      - tasks
+      summary: 'Cancels a task that has not ended: its robots stop, its reservation is released.'
+      operationId: cancel_task
+      parameters:
+      - name: id
+        in: path
+        description: Task id
+        required: true
+        schema:
+          type: integer
+          format: int64
+          minimum: 0
+      responses:
+        '200':
+          description: Cancelled (state `aborted`)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/TaskView'
+        '400':
+          description: Malformed id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such task
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: The task has already ended
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The database did not take the change
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/tasks/{id}/resume:
+    post:
+      tags:
+      - tasks
+      summary: |-
+        Resumes a paused task; one paused by a server restart is replanned from where its robots
+        stand.
+      operationId: resume_task
+      parameters:
+      - name: id
+        in: path
+        description: Task id
+        required: true
+        schema:
+          type: integer
+          format: int64
+          minimum: 0
+      responses:
+        '200':
+          description: Resumed (state `running`, or `queued` with a wait reason)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/TaskView'
+        '400':
+          description: Malformed id
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: No such task
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: Not paused, or e-stop engaged
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The database did not take the change
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /api/v1/telemetry:
     get:
       tags:
@@ -859,6 +1196,30 @@ components:
             type: integer
             format: int32
             description: The robot concerned.
+            minimum: 0
+      - type: object
+        description: A task changed state (queued, planning, running, paused, completed, failed, aborted).
+        required:
+        - task_id
+        - state
+        - kind
+        properties:
+          kind:
+            type: string
+            enum:
+            - task_changed
+          message:
+            type:
+            - string
+            - 'null'
+            description: Why (wait, pause or failure reason), when there is one.
+          state:
+            $ref: '#/components/schemas/TaskState'
+            description: Its new state.
+          task_id:
+            type: integer
+            format: int64
+            description: Task id.
             minimum: 0
       - type: object
         description: 'The emergency stop was engaged: every robot commanded to zero.'
@@ -1213,6 +1574,34 @@ components:
           format: int32
           description: Robot id.
           minimum: 0
+    PauseCause:
+      type: string
+      description: Why a running task was paused.
+      enum:
+      - operator
+      - estop
+      - restart
+    Phase:
+      type: string
+      description: One leg of a task's trip.
+      enum:
+      - to_pickup
+      - to_dropoff
+      - return
+    Place:
+      oneOf:
+      - type: array
+        items:
+          type: integer
+          format: int32
+          minimum: 0
+        description: 'A cell given as `[column, row]` (MovingAI order: row 0 at the top).'
+      - type: string
+        description: A station name from the map's metadata sidecar.
+      description: |-
+        A place on the map: a cell `[column, row]` or the name of a station of the map in use.
+
+        JSON: `[12, 3]` or `"dock-a"`.
     PoseView:
       type: object
       description: A planar pose in the world frame (metres, radians), as sent to clients.
@@ -1233,6 +1622,78 @@ components:
           type: number
           format: double
           description: Metres along the world y axis.
+    Progress:
+      type: object
+      description: |-
+        How far a task is: which phase, and how many of the phase's route points were reached.
+
+        `fraction` weights every phase equally (a phase counts `reached / total` of its share);
+        it is a display figure, not a distance.
+      required:
+      - phases
+      - current
+      - reached
+      - total
+      - fraction
+      properties:
+        current:
+          type: integer
+          minimum: 0
+        fraction:
+          type: number
+          format: double
+        phases:
+          type: array
+          items:
+            $ref: '#/components/schemas/Phase'
+        reached:
+          type: integer
+          minimum: 0
+        total:
+          type: integer
+          minimum: 0
+    RobotChoice:
+      oneOf:
+      - type: array
+        items:
+          type: integer
+          format: int32
+          minimum: 0
+        description: 'These robots (order not significant: the server orders them along the route).'
+      - type: integer
+        description: This many free robots, chosen by the server.
+        minimum: 0
+      description: |-
+        Which robots do the task: named robots, or a number of free robots the server chooses
+        (the free robots nearest the pickup, see [`crate::task::select_nearest`]).
+
+        JSON: `[1, 2]` (ids) or `2` (count).
+    RobotRms:
+      type: object
+      description: RMS tracking errors of one robot over a run.
+      required:
+      - robot_id
+      - e_x
+      - e_y
+      - e_theta
+      properties:
+        e_theta:
+          type: number
+          format: double
+          description: RMS of e_θ, radians.
+        e_x:
+          type: number
+          format: double
+          description: RMS of e_x, metres.
+        e_y:
+          type: number
+          format: double
+          description: RMS of e_y, metres.
+        robot_id:
+          type: integer
+          format: int32
+          description: Robot id.
+          minimum: 0
     RobotTelemetry:
       type: object
       description: One robot in a telemetry frame.
@@ -1461,6 +1922,102 @@ components:
               type: number
               format: double
           description: Corner-trimmed route points in metres `[x, y]` (thesis Algorithm 3).
+    RunSummary:
+      type: object
+      description: A run's summary (`GET /api/v1/runs/{id}`).
+      required:
+      - id
+      - formation_id
+      - robots
+      - state
+      - started_ms
+      - duration_s
+      - samples
+      - rms
+      - faults
+      - dropped_samples
+      - route_m
+      - plots
+      properties:
+        dropped_samples:
+          type: integer
+          format: int64
+          description: Samples lost because the recorder fell behind (the control loop never waits).
+          minimum: 0
+        duration_s:
+          type: number
+          format: double
+          description: 'Completion time: seconds from the first to the last recorded sample.'
+        faults:
+          type: array
+          items:
+            type: string
+          description: Faults reported for the formation or its robots during the run.
+        finished_ms:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          description: End, ms since the Unix epoch.
+          minimum: 0
+        formation_id:
+          type: integer
+          format: int64
+          description: The formation that drove it.
+          minimum: 0
+        id:
+          type: integer
+          format: int64
+          description: Run id.
+          minimum: 0
+        min_pair_distance_m:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: Smallest distance between any two robots of the formation during the run, metres.
+        plots:
+          type: array
+          items:
+            type: string
+          description: 'Plot names: `GET /api/v1/runs/{id}/plots/{name}.png`.'
+        rms:
+          type: array
+          items:
+            $ref: '#/components/schemas/RobotRms'
+          description: RMS errors per robot.
+        robots:
+          type: array
+          items:
+            type: integer
+            format: int32
+            minimum: 0
+          description: Robots, leader first.
+        route_m:
+          type: array
+          items:
+            type: array
+            items:
+              type: number
+              format: double
+          description: The route driven, metres (for the `paths` plot).
+        samples:
+          type: integer
+          description: Rows recorded.
+          minimum: 0
+        started_ms:
+          type: integer
+          format: int64
+          description: Start, ms since the Unix epoch.
+          minimum: 0
+        state:
+          type: string
+          description: '`recording`, `completed`, `aborted`, or `interrupted` (the server stopped mid-run).'
+        task_id:
+          oneOf:
+          - $ref: '#/components/schemas/u64'
+            description: The task it served, if any.
+          - type: 'null'
     ShippedMap:
       type: object
       description: A map shipped with the server (`GET /maps`).
@@ -1505,6 +2062,150 @@ components:
         telemetry:
           $ref: '#/components/schemas/TelemetryFrame'
           description: The latest telemetry frame.
+    TaskSpec:
+      type: object
+      description: A delivery task as submitted (`POST /api/v1/tasks`).
+      required:
+      - from
+      - to
+      - robots
+      properties:
+        from:
+          $ref: '#/components/schemas/Place'
+          description: 'Pickup place: the formation first drives here from where its leader stands.'
+        offset_m:
+          type: number
+          format: double
+          description: |-
+            Spacing between consecutive robots along the route, metres (default 0.25; the
+            magnitude of the thesis's Δ_x offsets of (4.4)).
+        priority:
+          type: integer
+          format: int32
+          description: Larger starts first among queued tasks (default 0); ties go by submission order.
+        return_trip:
+          type: boolean
+          description: Drive back to the pickup along the same reserved route after the drop-off.
+        robots:
+          $ref: '#/components/schemas/RobotChoice'
+          description: The robots that form the formation.
+        to:
+          $ref: '#/components/schemas/Place'
+          description: Drop-off place.
+        topology:
+          $ref: '#/components/schemas/Topology'
+          description: Link topology of the formation (default unidirectional).
+      additionalProperties: false
+    TaskState:
+      type: string
+      description: Where a task is in its life cycle.
+      enum:
+      - queued
+      - planning
+      - running
+      - paused
+      - completed
+      - failed
+      - aborted
+    TaskTimes:
+      type: object
+      description: When things happened to a task, in milliseconds since the Unix epoch.
+      required:
+      - submitted_ms
+      - updated_ms
+      properties:
+        finished_ms:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          description: Entered a terminal state.
+          minimum: 0
+        started_ms:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          description: First entered `running`.
+          minimum: 0
+        submitted_ms:
+          type: integer
+          format: int64
+          description: Accepted.
+          minimum: 0
+        updated_ms:
+          type: integer
+          format: int64
+          description: Last change of any kind.
+          minimum: 0
+    TaskView:
+      type: object
+      description: A task as the API returns it (`GET /api/v1/tasks/{id}`).
+      required:
+      - id
+      - spec
+      - state
+      - progress
+      - robots
+      - route_ids
+      - times
+      properties:
+        failure:
+          type:
+          - string
+          - 'null'
+          description: Why it failed (state `failed`).
+        formation_id:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          description: The formation driving the current leg, if any.
+          minimum: 0
+        id:
+          $ref: '#/components/schemas/u64'
+          description: Task id.
+        pause_cause:
+          oneOf:
+          - $ref: '#/components/schemas/PauseCause'
+            description: Why it is paused (state `paused`).
+          - type: 'null'
+        progress:
+          $ref: '#/components/schemas/Progress'
+          description: Current phase, route points reached, overall fraction.
+        robots:
+          type: array
+          items:
+            type: integer
+            format: int32
+            minimum: 0
+          description: Assigned robots, leader first (empty until planned).
+        route_ids:
+          type: array
+          items:
+            type: integer
+            format: int64
+            minimum: 0
+          description: Reserved routes of the task (empty until planned; released at the end).
+        spec:
+          $ref: '#/components/schemas/TaskSpec'
+          description: What was asked.
+        state:
+          $ref: '#/components/schemas/TaskState'
+          description: '`queued`, `planning`, `running`, `paused`, `completed`, `failed` or `aborted`.'
+        times:
+          $ref: '#/components/schemas/TaskTimes'
+          description: Timestamps, ms since the Unix epoch.
+        wait_message:
+          type:
+          - string
+          - 'null'
+          description: Why it waits, as a sentence ("robots 2, 3 busy").
+        wait_reason:
+          oneOf:
+          - $ref: '#/components/schemas/WaitReason'
+            description: Why it waits (state `queued`), structured.
+          - type: 'null'
     TelemetryFrame:
       type: object
       description: The periodic telemetry message.
@@ -1557,10 +2258,144 @@ components:
       additionalProperties: false
     Topology:
       type: string
-      description: Communication topology of a formation.
+      description: How the formation's robots are linked (the thesis's CU and CB, §4.3).
       enum:
       - unidirectional
       - bidirectional
+    WaitReason:
+      oneOf:
+      - type: object
+        description: Named robots are in other formations.
+        required:
+        - robots
+        - kind
+        properties:
+          kind:
+            type: string
+            enum:
+            - robots_busy
+          robots:
+            type: array
+            items:
+              type: integer
+              format: int32
+              minimum: 0
+            description: The busy robots.
+      - type: object
+        description: Named robots are offline or unknown to the fleet.
+        required:
+        - robots
+        - kind
+        properties:
+          kind:
+            type: string
+            enum:
+            - robots_offline
+          robots:
+            type: array
+            items:
+              type: integer
+              format: int32
+              minimum: 0
+            description: The offline robots.
+      - type: object
+        description: Named robots are free but held for a task ahead in the queue.
+        required:
+        - robots
+        - task
+        - kind
+        properties:
+          kind:
+            type: string
+            enum:
+            - robots_held
+          robots:
+            type: array
+            items:
+              type: integer
+              format: int32
+              minimum: 0
+            description: The held robots.
+          task:
+            $ref: '#/components/schemas/u64'
+            description: The task holding them.
+      - type: object
+        description: Fewer free robots than the count asks for.
+        required:
+        - needed
+        - free
+        - kind
+        properties:
+          free:
+            type: integer
+            description: Free robots not held for tasks ahead.
+            minimum: 0
+          kind:
+            type: string
+            enum:
+            - not_enough_free_robots
+          needed:
+            type: integer
+            description: Robots asked for.
+            minimum: 0
+      - type: object
+        description: The pickup or drop-off lies in a reserved route.
+        required:
+        - route
+        - cells
+        - kind
+        properties:
+          cells:
+            type: array
+            items:
+              type: array
+              items:
+                type: integer
+                format: int32
+                minimum: 0
+            description: The task's cells in that route, `[column, row]`.
+          kind:
+            type: string
+            enum:
+            - cells_reserved
+          route:
+            type: integer
+            format: int64
+            description: The route reserving them.
+            minimum: 0
+      - type: object
+        description: The pickup or drop-off is also that of a task starting in the same pass.
+        required:
+        - task
+        - cells
+        - kind
+        properties:
+          cells:
+            type: array
+            items:
+              type: array
+              items:
+                type: integer
+                format: int32
+                minimum: 0
+            description: The shared cells, `[column, row]`.
+          kind:
+            type: string
+            enum:
+            - cells_claimed
+          task:
+            $ref: '#/components/schemas/u64'
+            description: The starting task.
+      - type: object
+        description: Planning found no route that avoids the reserved cells (set by the runtime).
+        required:
+        - kind
+        properties:
+          kind:
+            type: string
+            enum:
+            - no_free_route
+      description: Why a queued task does not start yet. Shown to clients (`Display` gives the sentence).
     WheelsView:
       type: object
       description: Left and right wheel speeds, rad/s.
@@ -1634,6 +2469,10 @@ components:
             enum:
             - lagged
       description: Every message the server sends on the telemetry WebSocket, tagged by `type`.
+    u64:
+      type: integer
+      format: int64
+      minimum: 0
 tags:
 - name: system
   description: Health and emergency stop
@@ -1649,3 +2488,7 @@ tags:
   description: WebSocket telemetry
 - name: camera
   description: 'WebSocket camera view: overlaid JPEG frames'
+- name: tasks
+  description: 'Delivery tasks: queue, formation, reserved routes, return trip'
+- name: runs
+  description: 'Recorded formation runs: summaries, CSV signals, PNG plots'

@@ -12,11 +12,14 @@ pub mod law;
 pub mod maps;
 pub mod metrics;
 pub mod model;
+pub mod persist;
 pub mod ports;
 pub mod realtime;
 pub mod routing;
+pub mod runs;
 pub mod runtime;
 pub mod server;
+pub mod tasks;
 pub mod telemetry;
 
 #[cfg(test)]
