@@ -249,9 +249,11 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     };
     // Every 2nd frame (15 fps at 30 fps) is drawn with the overlay and JPEG-encoded for the
     // dashboard's camera view (`GET /api/v1/camera`).
+    let (route_points_tx, route_points) = tokio::sync::watch::channel(Vec::new());
     let capture_options = CaptureOptions {
         jpeg_every: config.camera.jpeg_every,
         grid: Some(map.clone()),
+        routes: Some(route_points),
         ..CaptureOptions::default()
     };
     let capture = spawn_capture(source, tracker(&config)?, capture_options)?;
@@ -298,6 +300,11 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     let telemetry =
         api::telemetry::spawn_hub(&fleet, config.telemetry.rate_hz, cancel.clone(), &tracker);
     tracker.spawn(tasks.clone().run(cancel.clone()));
+    tracker.spawn(publish_route_points(
+        fleet.clone(),
+        route_points_tx,
+        cancel.clone(),
+    ));
     let state = ApiState {
         fleet: fleet.clone(),
         telemetry,
@@ -349,4 +356,38 @@ fn temp_db_path() -> std::path::PathBuf {
         std::process::id(),
         N.fetch_add(1, Ordering::Relaxed)
     ))
+}
+
+/// Keeps the camera overlay's route points (trimmed waypoints of every reserved route) in step
+/// with the fleet, twice a second; the capture thread reads the latest set when it draws.
+async fn publish_route_points(
+    fleet: Arc<Fleet>,
+    points: tokio::sync::watch::Sender<Vec<Vec<crate::pose::Point>>>,
+    cancel: CancellationToken,
+) {
+    let mut every = tokio::time::interval(Duration::from_millis(500));
+    every.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    loop {
+        tokio::select! {
+            _ = cancel.cancelled() => return,
+            _ = every.tick() => {}
+        }
+        let routes: Vec<Vec<crate::pose::Point>> = fleet
+            .routes()
+            .iter()
+            .map(|r| {
+                r.waypoints_m
+                    .iter()
+                    .map(|p| crate::pose::Point::new(p[0], p[1]))
+                    .collect()
+            })
+            .collect();
+        points.send_if_modified(|current| {
+            let changed = *current != routes;
+            if changed {
+                *current = routes;
+            }
+            changed
+        });
+    }
 }

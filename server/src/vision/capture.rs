@@ -8,7 +8,7 @@ use super::overlay::{self, OverlayScene};
 use super::source::FrameSource;
 use super::tracker::Tracker;
 use crate::map::Grid;
-use crate::pose::Pose;
+use crate::pose::{Point, Pose};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -94,6 +94,8 @@ pub struct CaptureOptions {
     pub jpeg_quality: u8,
     /// Map drawn under the markers in the JPEG (grid and blocked cells), if any.
     pub grid: Option<Grid>,
+    /// Route points (metres) drawn in the JPEG, kept current by the fleet, if any.
+    pub routes: Option<watch::Receiver<Vec<Vec<Point>>>>,
 }
 
 impl Default for CaptureOptions {
@@ -102,6 +104,7 @@ impl Default for CaptureOptions {
             jpeg_every: 0,
             jpeg_quality: 75,
             grid: None,
+            routes: None,
         }
     }
 }
@@ -217,6 +220,11 @@ fn overlay_jpeg(
 ) -> Result<Vec<u8>, VisionError> {
     let scene = OverlayScene {
         grid: options.grid.as_ref(),
+        routes: options
+            .routes
+            .as_ref()
+            .map(|r| r.borrow().clone())
+            .unwrap_or_default(),
         robots: robots.to_vec(),
         axis_length_m: 0.1,
         ..OverlayScene::default()
@@ -273,6 +281,8 @@ mod tests {
             jpeg_every: 2,
             jpeg_quality: 70,
             grid: Some(crate::map::Grid::new("t", 11, 6).unwrap()),
+            // The overlay reads the latest route points, even after the sender is gone.
+            routes: Some(watch::channel(vec![vec![Point::new(0.5, 0.5), Point::new(1.5, 0.5)]]).1),
         };
         let started = Instant::now();
         let handle = spawn_capture(Box::new(camera), tracker, options).unwrap();
