@@ -52,8 +52,10 @@ pub struct Config {
     pub control: ControlConfig,
     /// WebSocket telemetry.
     pub telemetry: TelemetryConfig,
-    /// Access control (issue 8; the token is accepted but not enforced yet).
+    /// Access control (issue 8): bearer token, read protection, CORS allow-list.
     pub auth: AuthConfig,
+    /// Collision guard and safety filter (issue 8); distances default from the diameter.
+    pub safety: crate::safety::SafetyConfig,
     /// Directory of the built dashboard (`web/dist`), served at `/` when it exists.
     pub web_dir: PathBuf,
     /// Maximum accepted request body, in bytes.
@@ -137,6 +139,9 @@ pub struct ControlConfig {
     pub rate_hz: f64,
     /// A robot whose pose is older than this gets zero wheel speeds, ms (default 250).
     pub pose_timeout_ms: u64,
+    /// A formation with a member unseen or offline is held at zero and resumes by itself
+    /// when all are back (default `true`); `false` pauses it for an operator to resume.
+    pub resume_when_seen: bool,
 }
 
 /// WebSocket telemetry.
@@ -145,14 +150,26 @@ pub struct ControlConfig {
 pub struct TelemetryConfig {
     /// Telemetry frames per second sent to each client (default 10).
     pub rate_hz: f64,
+    /// Most WebSocket clients connected at once; more get 503 (default 256).
+    pub max_clients: usize,
+    /// Largest WebSocket message or frame accepted from a client, bytes (default 4096).
+    pub max_message_bytes: usize,
 }
 
-/// Access control (issue 8 enforces it).
+/// Access control (issue 8). The token can also come from `convoy serve --token` or the
+/// `CONVOY_TOKEN` environment variable.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AuthConfig {
     /// Bearer token for mutating endpoints; `None` = open.
     pub token: Option<String>,
+    /// Whether reads (GET, the telemetry WebSocket, the dashboard) need the token too
+    /// (default `false`: open). Browsers cannot set headers on a WebSocket, so there the
+    /// token may also be given as `?token=…`.
+    pub protect_reads: bool,
+    /// Origins allowed to call the API from a browser (CORS), e.g.
+    /// `["http://localhost:5173"]`; `["*"]` allows any; empty (default) = same origin only.
+    pub cors_origins: Vec<String>,
 }
 
 /// Wheel radius of the thesis-like simulated robots, metres (the thesis does not state it;
@@ -174,6 +191,7 @@ impl Default for Config {
             control: ControlConfig::default(),
             telemetry: TelemetryConfig::default(),
             auth: AuthConfig::default(),
+            safety: crate::safety::SafetyConfig::default(),
             web_dir: PathBuf::from("web/dist"),
             body_limit_bytes: 1 << 20,
         }
@@ -217,13 +235,18 @@ impl Default for ControlConfig {
         Self {
             rate_hz: 50.0,
             pose_timeout_ms: 250,
+            resume_when_seen: true,
         }
     }
 }
 
 impl Default for TelemetryConfig {
     fn default() -> Self {
-        Self { rate_hz: 10.0 }
+        Self {
+            rate_hz: 10.0,
+            max_clients: 256,
+            max_message_bytes: 4096,
+        }
     }
 }
 
@@ -304,6 +327,15 @@ impl Config {
                 "camera.height_m = {} must exceed camera.marker_height_m = {}",
                 self.camera.height_m, self.camera.marker_height_m
             ));
+        }
+        self.safety
+            .validate()
+            .map_err(|e| ConfigError::Invalid(format!("safety: {e}")))?;
+        if self.telemetry.max_clients == 0 || self.telemetry.max_message_bytes == 0 {
+            return invalid("telemetry.max_clients and max_message_bytes must be > 0".into());
+        }
+        if self.auth.token.as_deref().is_some_and(|t| t.trim().is_empty()) {
+            return invalid("auth.token must not be empty".into());
         }
         if self.robots.is_empty() {
             return invalid("at least one [[robots]] entry is required".into());

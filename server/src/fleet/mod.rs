@@ -6,6 +6,7 @@
 
 pub mod control_loop;
 pub mod error;
+pub mod guard;
 pub mod hardware;
 pub mod law;
 pub mod maps;

@@ -313,6 +313,8 @@ pub struct FormationView {
     pub elapsed_s: f64,
     /// Why the formation ended, when aborted.
     pub reason: Option<String>,
+    /// Collision-guard trips and safety-filter interventions of its members (issue 8).
+    pub safety: crate::fleet::guard::SafetyCounters,
 }
 
 /// A robot's state.
@@ -346,6 +348,8 @@ pub struct RobotView {
     pub wheel_base_m: f64,
     /// Wheel speed limit, rad/s.
     pub max_wheel_speed_rad_s: f64,
+    /// Collision-guard trips and safety-filter interventions (issue 8).
+    pub safety: crate::fleet::guard::SafetyCounters,
 }
 
 /// `GET /health`.

@@ -6,6 +6,7 @@
 
 use crate::config::{Config, RobotConfig};
 use crate::fleet::error::FleetError;
+use crate::fleet::guard::{SafetyCounters, SafetyInput, SafetyStage, with_velocity};
 use crate::fleet::law::{self, LawInput};
 use crate::fleet::metrics::LoopMetrics;
 use crate::fleet::model::{
@@ -61,6 +62,8 @@ struct RobotRecord {
     formation: Option<u64>,
     stale: bool,
     link_state: LinkStateView,
+    link_lost: bool,
+    safety: SafetyCounters,
 }
 
 struct FormationRecord {
@@ -77,6 +80,7 @@ struct FormationRecord {
     finished_at: Option<Instant>,
     reached: usize,
     reason: Option<String>,
+    safety: SafetyCounters,
 }
 
 struct State {
@@ -89,6 +93,11 @@ struct State {
     estop: bool,
     tick: u64,
     last_frame_seq: Option<u64>,
+    /// Formations the e-stop paused; clearing it resumes them (issue 8).
+    estop_paused: Vec<u64>,
+    /// The safety filter and collision guard (issue 8), run every tick; `None` (invalid
+    /// parameters, which `Config::validate` rejects first) stops every robot.
+    safety: Option<SafetyStage>,
 }
 
 /// The fleet: state, event channel and telemetry watch. Shared as `Arc<Fleet>`.
@@ -132,6 +141,8 @@ impl Fleet {
                     formation: None,
                     stale: false,
                     link_state: LinkStateView::Offline,
+                    link_lost: false,
+                    safety: SafetyCounters::default(),
                 }
             })
             .collect();
@@ -147,6 +158,10 @@ impl Fleet {
             estop: false,
             tick: 0,
             last_frame_seq: None,
+            estop_paused: Vec::new(),
+            safety: SafetyStage::new(config.safety)
+                .inspect_err(|e| tracing::error!("invalid safety parameters ({e}): robots held"))
+                .ok(),
         };
         let first = Arc::new(telemetry_frame(&state, started, started));
         let (telemetry, _) = watch::channel(first);
@@ -354,6 +369,7 @@ impl Fleet {
             wheel_radius_m: r.config.wheel_radius_m,
             wheel_base_m: r.config.wheel_base_m,
             max_wheel_speed_rad_s: r.config.max_wheel_speed_rad_s,
+            safety: r.safety,
         }
     }
 
@@ -391,6 +407,7 @@ impl Fleet {
             progress: progress(f.reached, count, f.state),
             elapsed_s: elapsed_s(f, now),
             reason: f.reason.clone(),
+            safety: f.safety,
         }
     }
 
@@ -520,6 +537,7 @@ impl Fleet {
             finished_at: None,
             reached: 0,
             reason: None,
+            safety: SafetyCounters::default(),
         };
         let view = self.formation_view(&record, Instant::now());
         s.formations.insert(id, record);
@@ -655,6 +673,7 @@ impl Fleet {
                 paused.push(f.id);
             }
         }
+        s.estop_paused.extend(paused.iter().copied());
         for r in s.robots.iter_mut() {
             r.command = MemberStep::default();
         }
@@ -673,14 +692,27 @@ impl Fleet {
         true
     }
 
-    /// Clears the emergency stop; paused formations stay paused until resumed.
+    /// Clears the emergency stop and resumes the formations it paused (those still paused;
+    /// formations an operator paused before the e-stop stay paused).
     pub fn estop_clear(&self) -> bool {
         let mut s = self.lock();
         let was = s.estop;
         s.estop = false;
+        let mut resumed = Vec::new();
+        for id in std::mem::take(&mut s.estop_paused) {
+            if let Some(f) = s.formations.get_mut(&id)
+                && f.state == FormationState::Paused
+            {
+                f.state = FormationState::Running;
+                resumed.push(id);
+            }
+        }
         drop(s);
         if was {
             self.emit(EventKind::EstopCleared);
+        }
+        for id in resumed {
+            self.emit(EventKind::Resumed { formation_id: id });
         }
         false
     }
@@ -734,10 +766,20 @@ impl Fleet {
             }
         }
         for r in s.robots.iter_mut() {
+            let link_was = r.link_state;
             r.link_state = r
                 .link
                 .as_ref()
                 .map_or(LinkStateView::Offline, |l| l.state());
+            if let Some(e) = crate::fleet::guard::link_event(
+                r.config.id,
+                r.formation,
+                link_was,
+                r.link_state,
+                &mut r.link_lost,
+            ) {
+                events.push(e);
+            }
             let fresh = r
                 .seen_at
                 .is_some_and(|t| now.saturating_duration_since(t) <= timeout);
@@ -773,7 +815,12 @@ impl Fleet {
             let mut all_fresh = true;
             for m in &f.members {
                 match robots.iter().find(|r| r.config.id == m.robot_id) {
-                    Some(r) if !r.stale && r.pose.is_some() && r.seen_at.is_some() => {
+                    Some(r)
+                        if !r.stale
+                            && r.pose.is_some()
+                            && r.seen_at.is_some()
+                            && r.link_state == LinkStateView::Online =>
+                    {
                         poses.push(r.pose.unwrap_or_default());
                         if let Some(t) = r.seen_at {
                             ages.push(ms(now.saturating_duration_since(t)));
@@ -783,6 +830,12 @@ impl Fleet {
                 }
             }
             if !all_fresh {
+                // Held (zero wheel speeds) while a member is unseen or offline; resumes by
+                // itself when all are back, unless configured to pause for an operator.
+                if !self.config.control.resume_when_seen {
+                    f.state = FormationState::Paused;
+                    events.push(EventKind::Paused { formation_id: f.id });
+                }
                 continue;
             }
             let steps = f.law.step(&poses, dt);
@@ -817,6 +870,9 @@ impl Fleet {
                     }
                 }
             }
+        }
+        if !estop {
+            apply_safety(&mut s, &mut events);
         }
         let commands = s
             .robots
@@ -876,6 +932,92 @@ impl Fleet {
         }
         if let Some(l) = latency {
             m.tick_to_write_ms.push(l);
+        }
+    }
+}
+
+/// Runs the safety filter and guard on every robot with a known pose (issue 8), rewrites
+/// the commands it changed, counts interventions and trips, and pauses formations whose
+/// members tripped the guard.
+fn apply_safety(s: &mut State, events: &mut Vec<EventKind>) {
+    let members: Vec<usize> = (0..s.robots.len())
+        .filter(|&k| s.robots[k].pose.is_some())
+        .collect();
+    let inputs: Vec<SafetyInput> = members
+        .iter()
+        .map(|&k| {
+            let r = &s.robots[k];
+            SafetyInput {
+                robot_id: r.config.id,
+                pose: r.pose.unwrap_or_default(),
+                command: (r.command.v, r.command.omega),
+            }
+        })
+        .collect();
+    let Some(stage) = s.safety.as_mut() else {
+        s.robots
+            .iter_mut()
+            .for_each(|r| r.command = MemberStep::default());
+        return;
+    };
+    if inputs.len() < 2 {
+        return;
+    }
+    let out = stage.apply(&inputs);
+    let guard_m = stage.config().guard_distance_m();
+    for (&k, (input, &cmd)) in members.iter().zip(inputs.iter().zip(&out.commands)) {
+        if cmd != input.command {
+            let r = &mut s.robots[k];
+            r.command = with_velocity(r.command, &r.config, cmd);
+        }
+    }
+    for id in &out.filtered {
+        if let Some(r) = s.robots.iter_mut().find(|r| r.config.id == *id) {
+            r.safety.filter_interventions += 1;
+            if let Some(f) = r.formation.and_then(|f| s.formations.get_mut(&f)) {
+                f.safety.filter_interventions += 1;
+            }
+        }
+    }
+    for trip in &out.new_trips {
+        let mut paused = Vec::new();
+        for id in [trip.a, trip.b] {
+            if let Some(r) = s.robots.iter_mut().find(|r| r.config.id == id) {
+                r.safety.guard_trips += 1;
+                if let Some(f) = r.formation.and_then(|f| s.formations.get_mut(&f)) {
+                    f.safety.guard_trips += 1;
+                    if f.state == FormationState::Running {
+                        f.state = FormationState::Paused;
+                        paused.push(f.id);
+                    }
+                }
+            }
+        }
+        let formation_id = paused.first().copied().or_else(|| {
+            s.robots
+                .iter()
+                .find(|r| r.config.id == trip.a || r.config.id == trip.b)
+                .and_then(|r| r.formation)
+        });
+        events.push(EventKind::Fault {
+            code: "collision_guard".into(),
+            message: format!(
+                "robots {} and {} are {:.3} m apart (below 1.25·D = {:.3} m): both stopped{}",
+                trip.a,
+                trip.b,
+                trip.distance_m,
+                guard_m,
+                if paused.is_empty() {
+                    String::new()
+                } else {
+                    format!(", formation {paused:?} paused")
+                }
+            ),
+            robot_id: Some(trip.a),
+            formation_id,
+        });
+        for id in paused {
+            events.push(EventKind::Paused { formation_id: id });
         }
     }
 }

@@ -1,0 +1,268 @@
+//! Safety in the control loop (issue 8): the per-tick stage that runs the barrier-certificate
+//! [`SafetyFilter`] and then the collision [`Guard`] on the unicycle commands `(v, ω)` of
+//! every robot, after the formation law and before the wheel commands go out.
+//!
+//! ```text
+//! formation law → (v, ω) per robot → SafetyFilter → Guard → wheels (3.9)/(3.10) → serial
+//! ```
+//!
+//! Every robot with a known pose takes part: robots outside a formation (or stopped) are
+//! commanded `(0, 0)`, which the filter treats as held obstacles. Robots never seen are left
+//! out (there is nothing to avoid). Pure: no I/O, no clocks; the runtime applies the result.
+
+use crate::config::RobotConfig;
+use crate::control::regulation::Velocity;
+use crate::control::wheels::{Saturation, WheelParams};
+use crate::fleet::ports::MemberStep;
+use crate::fleet::telemetry::{EventKind, LinkStateView, WheelsView};
+use crate::pose::Pose;
+use crate::safety::{Guard, GuardTrip, SafetyConfig, SafetyError, SafetyFilter};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeSet;
+use utoipa::ToSchema;
+
+/// How often the safety layers acted on a robot or a formation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
+pub struct SafetyCounters {
+    /// Times the collision guard stopped this robot (or a member of this formation) because
+    /// two robots were closer than `1.25·D`. Counted once per trip, not per tick.
+    pub guard_trips: u64,
+    /// Control ticks in which the safety filter changed this robot's (or a member's) command.
+    pub filter_interventions: u64,
+}
+
+/// One robot's input to the safety stage.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafetyInput {
+    /// Robot id.
+    pub robot_id: u32,
+    /// Its latest pose (world frame).
+    pub pose: Pose,
+    /// The command `(v, ω)` the law produced (m/s, rad/s); `(0, 0)` for a robot not driving.
+    pub command: (f64, f64),
+}
+
+/// What the safety stage decided in one tick.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SafetyOutcome {
+    /// Final `(v, ω)` per input robot, same order as the input.
+    pub commands: Vec<(f64, f64)>,
+    /// Ids of robots whose command the filter changed.
+    pub filtered: Vec<u32>,
+    /// Pairs closer than the guard distance this tick (both robots stopped).
+    pub trips: Vec<GuardTrip>,
+    /// Pairs that newly tripped this tick (closer now, not in the previous tick): the ones to
+    /// raise a fault for and count.
+    pub new_trips: Vec<GuardTrip>,
+}
+
+/// The per-tick safety stage: the filter and guard, plus the set of pairs currently tripped
+/// (so a pair that stays close is counted and reported once).
+#[derive(Debug, Clone)]
+pub struct SafetyStage {
+    filter: SafetyFilter,
+    guard: Guard,
+    tripped: BTreeSet<(u32, u32)>,
+}
+
+impl SafetyStage {
+    /// A stage with validated parameters.
+    pub fn new(config: SafetyConfig) -> Result<Self, SafetyError> {
+        Ok(Self {
+            filter: SafetyFilter::new(config)?,
+            guard: Guard::new(config.robot_diameter_m)?,
+            tripped: BTreeSet::new(),
+        })
+    }
+
+    /// The parameters in use.
+    pub fn config(&self) -> &SafetyConfig {
+        self.filter.config()
+    }
+
+    /// Runs the filter, then the guard, on one tick's commands. Robots with a non-finite pose
+    /// or command are stopped and left out of the pairwise checks (the filter and guard reject
+    /// non-finite input; a bad sample must not disable safety for everyone else).
+    pub fn apply(&mut self, inputs: &[SafetyInput]) -> SafetyOutcome {
+        let mut commands: Vec<(f64, f64)> = inputs.iter().map(|i| i.command).collect();
+        let valid: Vec<usize> = (0..inputs.len())
+            .filter(|&k| {
+                let p = inputs[k].pose;
+                let (v, w) = inputs[k].command;
+                let ok = [p.x, p.y, p.theta, v, w].iter().all(|x| x.is_finite());
+                if !ok {
+                    commands[k] = (0.0, 0.0);
+                }
+                ok
+            })
+            .collect();
+        let poses: Vec<(u32, Pose)> = valid
+            .iter()
+            .map(|&k| (inputs[k].robot_id, inputs[k].pose))
+            .collect();
+        let mut subset: Vec<(f64, f64)> = valid.iter().map(|&k| commands[k]).collect();
+        let mut filtered = Vec::new();
+        if subset.iter().any(|&(v, w)| v != 0.0 || w != 0.0) {
+            match self.filter.apply(&poses, &mut subset) {
+                Ok(report) => filtered = report.intervened_ids(),
+                // Cannot happen with the finite, same-length input built above; if it did,
+                // stopping everyone is the safe answer.
+                Err(_) => subset.iter_mut().for_each(|c| *c = (0.0, 0.0)),
+            }
+        }
+        let trips = self
+            .guard
+            .enforce(&poses, &mut subset)
+            .unwrap_or_else(|_| {
+                subset.iter_mut().for_each(|c| *c = (0.0, 0.0));
+                Vec::new()
+            });
+        for (&k, c) in valid.iter().zip(&subset) {
+            commands[k] = *c;
+        }
+        let now: BTreeSet<(u32, u32)> = trips.iter().map(|t| pair_key(t.a, t.b)).collect();
+        let new_trips = trips
+            .iter()
+            .filter(|t| !self.tripped.contains(&pair_key(t.a, t.b)))
+            .copied()
+            .collect();
+        self.tripped = now;
+        SafetyOutcome {
+            commands,
+            filtered,
+            trips,
+            new_trips,
+        }
+    }
+}
+
+/// The event for a robot's link changing state: a `link_offline` fault when an online link
+/// goes offline, `Recovered` when a lost link returns (`lost` remembers a fault was raised, so
+/// the first connection at start-up is not reported as a recovery).
+pub fn link_event(
+    robot_id: u32,
+    formation_id: Option<u64>,
+    was: LinkStateView,
+    now: LinkStateView,
+    lost: &mut bool,
+) -> Option<EventKind> {
+    match (was, now) {
+        (LinkStateView::Online, LinkStateView::Offline) => {
+            *lost = true;
+            Some(EventKind::Fault {
+                code: "link_offline".into(),
+                message: format!(
+                    "robot {robot_id}: serial link lost, robot offline{}",
+                    formation_id.map_or(String::new(), |f| format!(
+                        ", formation {f} held until it returns"
+                    ))
+                ),
+                robot_id: Some(robot_id),
+                formation_id,
+            })
+        }
+        (LinkStateView::Offline, LinkStateView::Online) if *lost => {
+            *lost = false;
+            Some(EventKind::Recovered {
+                code: "link_offline".into(),
+                robot_id,
+            })
+        }
+        _ => None,
+    }
+}
+
+fn pair_key(a: u32, b: u32) -> (u32, u32) {
+    (a.min(b), a.max(b))
+}
+
+/// Replaces a law step's velocity by `(v, ω)` and recomputes its wheel speeds (3.9)/(3.10),
+/// saturated as the law does (both wheels scaled by one factor, keeping the arc).
+pub fn with_velocity(step: MemberStep, robot: &RobotConfig, command: (f64, f64)) -> MemberStep {
+    let params = WheelParams {
+        radius_m: robot.wheel_radius_m,
+        track_m: robot.wheel_base_m,
+        max_wheel_rad_s: robot.max_wheel_speed_rad_s,
+        saturation: Saturation::Scale,
+    };
+    let (wheels, saturated) = params.saturated_wheels(Velocity {
+        v: command.0,
+        omega: command.1,
+    });
+    MemberStep {
+        v: command.0,
+        omega: command.1,
+        wheels: WheelsView {
+            left: wheels.left,
+            right: wheels.right,
+        },
+        saturated: step.saturated || saturated,
+        ..step
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn input(id: u32, x: f64, theta: f64, v: f64) -> SafetyInput {
+        SafetyInput {
+            robot_id: id,
+            pose: Pose::new(x, 0.0, theta),
+            command: (v, 0.0),
+        }
+    }
+
+    #[test]
+    fn robots_closing_in_are_slowed_before_the_guard() {
+        let mut stage = SafetyStage::new(SafetyConfig::default()).unwrap();
+        // Head-on at 0.25 m (above D_s = 0.195 m), closing at 0.4 m/s.
+        let out = stage.apply(&[
+            input(1, 0.0, 0.0, 0.2),
+            input(2, 0.25, std::f64::consts::PI, 0.2),
+        ]);
+        assert!(out.trips.is_empty());
+        assert_eq!(out.filtered, vec![1, 2]);
+        assert!(out.commands[0].0 < 0.2 && out.commands[1].0 < 0.2, "{out:?}");
+    }
+
+    #[test]
+    fn guard_stops_both_and_reports_a_pair_once() {
+        let mut stage = SafetyStage::new(SafetyConfig::default()).unwrap();
+        let close = [input(1, 0.0, 0.0, 0.1), input(2, 0.15, 0.0, 0.1), input(3, 1.0, 0.0, 0.1)];
+        let out = stage.apply(&close);
+        assert_eq!(out.trips.len(), 1);
+        assert_eq!((out.new_trips[0].a, out.new_trips[0].b), (1, 2));
+        assert_eq!(out.commands[0], (0.0, 0.0));
+        assert_eq!(out.commands[1], (0.0, 0.0));
+        assert_eq!(out.commands[2], (0.1, 0.0));
+        let again = stage.apply(&close);
+        assert_eq!(again.trips.len(), 1);
+        assert!(again.new_trips.is_empty());
+    }
+
+    #[test]
+    fn a_non_finite_pose_stops_that_robot_only() {
+        let mut stage = SafetyStage::new(SafetyConfig::default()).unwrap();
+        let out = stage.apply(&[
+            SafetyInput {
+                robot_id: 1,
+                pose: Pose::new(f64::NAN, 0.0, 0.0),
+                command: (0.1, 0.0),
+            },
+            input(2, 2.0, 0.0, 0.1),
+        ]);
+        assert_eq!(out.commands, vec![(0.0, 0.0), (0.1, 0.0)]);
+    }
+
+    #[test]
+    fn with_velocity_recomputes_wheels() {
+        let robot = RobotConfig::default();
+        let step = with_velocity(MemberStep::default(), &robot, (0.07, 0.0));
+        assert!((step.wheels.left - 2.0).abs() < 1e-9, "{step:?}");
+        assert!((step.wheels.right - 2.0).abs() < 1e-9);
+        let fast = with_velocity(MemberStep::default(), &robot, (1.0, 0.0));
+        assert!(fast.saturated);
+        assert!((fast.wheels.left - robot.max_wheel_speed_rad_s).abs() < 1e-9);
+    }
+}
