@@ -4,7 +4,9 @@
 //! bodies are limited to `body_limit_bytes`; the built dashboard (`web/dist`) is served at
 //! `/` with an `index.html` fallback when the directory exists.
 
+pub mod access;
 pub mod error;
+pub mod faults;
 pub mod formations;
 pub mod map;
 pub mod openapi;
@@ -70,6 +72,7 @@ pub fn api_routes() -> Router<ApiState> {
         )
         .route("/formations/{id}/abort", post(formations::abort_formation))
         .route("/telemetry", get(telemetry::telemetry))
+        .route("/sim/faults", post(faults::inject_fault))
 }
 
 async fn api_not_found(uri: Uri) -> error::ApiError {

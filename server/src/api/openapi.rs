@@ -3,7 +3,9 @@
 
 use crate::api::error::ErrorBody;
 use crate::api::telemetry::{LaggedStream, WsMessage};
-use crate::api::{formations, map, robots, routes, system, telemetry};
+use crate::api::faults::{FaultAck, FaultRequest};
+use crate::api::{faults, formations, map, robots, routes, system, telemetry};
+use crate::fleet::guard::SafetyCounters;
 use crate::fleet::model::*;
 use crate::fleet::telemetry::*;
 use utoipa::OpenApi;
@@ -27,6 +29,7 @@ use utoipa::OpenApi;
         formations::start_formation, formations::pause_formation,
         formations::resume_formation, formations::abort_formation,
         telemetry::telemetry,
+        faults::inject_fault,
     ),
     components(schemas(
         ErrorBody, Health, EstopView, MapView, ShippedMap, RouteRequest, RouteView,
@@ -34,6 +37,7 @@ use utoipa::OpenApi;
         MemberRequest, MemberView, Gains, Coupling, Tolerances, Topology, Direction,
         Snapshot, TelemetryFrame, RobotTelemetry, FormationProgress, FormationState, Event,
         EventKind, PoseView, ErrorView, WheelsView, LinkStateView, WsMessage, LaggedStream,
+        SafetyCounters, FaultRequest, FaultAck,
     )),
     tags(
         (name = "system", description = "Health and emergency stop"),
@@ -42,6 +46,7 @@ use utoipa::OpenApi;
         (name = "robots", description = "Robot state"),
         (name = "formations", description = "Formations driving reserved routes"),
         (name = "telemetry", description = "WebSocket telemetry"),
+        (name = "sim", description = "Fault injection (simulated mode only)"),
     )
 )]
 pub struct ApiDoc;

@@ -109,12 +109,20 @@ fn to_text(message: &WsMessage) -> Utf8Bytes {
 #[utoipa::path(get, path = "/api/v1/telemetry", tag = "telemetry",
     responses((status = 101, description = "Switching to the WebSocket protocol; messages are described in api-spec/asyncapi.yaml"),
               (status = 400, description = "Not a WebSocket upgrade request", body = crate::api::error::ErrorBody)))]
-pub async fn telemetry(State(s): State<ApiState>, ws: WebSocketUpgrade) -> Response {
+pub async fn telemetry(
+    State(s): State<ApiState>,
+    slot: Option<axum::Extension<crate::api::access::WsSlot>>,
+    ws: WebSocketUpgrade,
+) -> Response {
+    // Client message limits and the client slot (issue 8, `api::access`).
+    let limit = s.fleet.config().telemetry.max_message_bytes;
+    let ws = ws.max_message_size(limit).max_frame_size(limit);
     let fleet = s.fleet.clone();
     let frames = s.telemetry.clone();
     let cancel = s.cancel.clone();
     let tracker = s.tracker.clone();
     ws.on_upgrade(move |socket| async move {
+        let _slot = slot;
         tracker
             .track_future(client(socket, fleet, frames, cancel))
             .await;

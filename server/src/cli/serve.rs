@@ -20,6 +20,10 @@ pub struct Args {
     /// SQLite database path (persistence arrives with tasks; accepted and not used yet).
     #[arg(long, value_name = "PATH")]
     pub db: Option<PathBuf>,
+    /// Bearer token required by every mutating endpoint (overrides CONVOY_TOKEN and the
+    /// config file's auth.token).
+    #[arg(long, value_name = "TOKEN")]
+    pub token: Option<String>,
 }
 
 /// Runs `convoy serve` until Ctrl-C or SIGTERM.
@@ -30,6 +34,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
     if let Some(bind) = args.bind {
         config.bind = bind;
+    }
+    if let Some(token) = args
+        .token
+        .clone()
+        .or_else(|| std::env::var("CONVOY_TOKEN").ok().filter(|t| !t.is_empty()))
+    {
+        config.auth.token = Some(token);
+        config.validate()?;
     }
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()

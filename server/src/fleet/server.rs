@@ -5,7 +5,9 @@
 //! Shutdown order: zero wheel speeds to every robot first (and time for the links to write
 //! them), then the control loop, WebSocket tasks, HTTP server, links, camera, simulator.
 
+use crate::api::access::AccessPolicy;
 use crate::api::{self, ApiState};
+use crate::sim::faults::{CameraFaults, FaultInjector, FaultyCamera, FaultyTruth};
 use crate::config::{CameraSource as CameraSourceConfig, Config};
 use crate::fleet::control_loop::{ControlLoop, ControlLoopError};
 use crate::fleet::hardware::{SerialLink, VisionFeed};
@@ -47,6 +49,9 @@ pub enum ServerError {
     /// The control loop could not start.
     #[error(transparent)]
     ControlLoop(#[from] ControlLoopError),
+    /// The access layers could not be built (e.g. a bad CORS origin).
+    #[error(transparent)]
+    Access(#[from] crate::api::access::AccessError),
     /// The address could not be bound.
     #[error("cannot listen on {addr}: {source}")]
     Bind {
@@ -69,7 +74,9 @@ pub struct RunningServer {
     control: ControlLoop,
     capture: CaptureHandle,
     links: Vec<Arc<SerialLink>>,
-    warehouse: Option<Warehouse>,
+    warehouse: Option<Arc<Warehouse>>,
+    faults: Option<Arc<FaultInjector>>,
+    access: AccessPolicy,
 }
 
 impl RunningServer {
@@ -80,7 +87,17 @@ impl RunningServer {
 
     /// The embedded simulated warehouse, when the config runs it.
     pub fn warehouse(&self) -> Option<&Warehouse> {
-        self.warehouse.as_ref()
+        self.warehouse.as_deref()
+    }
+
+    /// The fault injector of the simulated warehouse (issue 8).
+    pub fn faults(&self) -> Option<&Arc<FaultInjector>> {
+        self.faults.as_ref()
+    }
+
+    /// The access policy (token, WebSocket client count).
+    pub fn access(&self) -> &AccessPolicy {
+        &self.access
     }
 
     /// The serial links, one per robot (status counters).
@@ -117,7 +134,9 @@ impl RunningServer {
             let _ = tokio::time::timeout(Duration::from_secs(1), l.handle().stopped()).await;
         }
         self.capture.stop();
-        if let Some(w) = self.warehouse {
+        drop(self.faults);
+        // The last holder stops it (Warehouse also stops on drop).
+        if let Some(w) = self.warehouse.and_then(|w| Arc::into_inner(w)) {
             w.stop();
         }
     }
@@ -155,14 +174,20 @@ fn tracker(config: &Config) -> Result<Tracker, VisionError> {
 /// free port; see [`RunningServer::addr`]). Must run inside a multi-threaded tokio runtime.
 pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     config.validate()?;
+    // Checked before anything starts, so a bad origin leaves nothing running.
+    api::access::cors_layer(&config.auth.cors_origins)?;
     let config = Arc::new(config);
     let map = load_map(&config)?;
     let link_cancel = CancellationToken::new();
 
+    let camera_faults = Arc::new(CameraFaults::default());
     let (warehouse, source): (Option<Warehouse>, Box<dyn FrameSource>) = match &config.camera.source
     {
         CameraSourceConfig::Simulated => {
             let w = Warehouse::spawn(&config.robots, WorldConfig::default())?;
+            let markers: Vec<(u32, u32)> =
+                config.robots.iter().map(|r| (r.id, r.marker_id)).collect();
+            let truth = Arc::new(FaultyTruth::new(w.truth(), camera_faults.clone(), &markers));
             let cam = SimCamera::new(
                 SimCameraConfig {
                     width: config.camera.width_px,
@@ -174,8 +199,9 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
                     marker_side_m: config.camera.marker_side_m,
                     ..SimCameraConfig::default()
                 },
-                w.truth(),
+                truth,
             )?;
+            let cam = FaultyCamera::new(Box::new(cam), camera_faults.clone());
             (Some(w), Box::new(cam))
         }
         CameraSourceConfig::Device { device } => {
@@ -230,7 +256,15 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         cancel: cancel.clone(),
         tracker: tracker.clone(),
     };
-    let app = api::router(state, &config.web_dir, config.body_limit_bytes);
+    let warehouse = warehouse.map(Arc::new);
+    let faults = warehouse
+        .as_ref()
+        .map(|w| Arc::new(FaultInjector::new(w.clone(), camera_faults)));
+    let mut app = api::router(state, &config.web_dir, config.body_limit_bytes);
+    if let Some(f) = &faults {
+        app = app.layer(axum::Extension(f.clone()));
+    }
+    let (app, access) = api::access::apply(app, &config.auth, &config.telemetry)?;
     let listener = tokio::net::TcpListener::bind(config.bind)
         .await
         .map_err(|source| ServerError::Bind {
@@ -253,5 +287,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         capture,
         links,
         warehouse,
+        faults,
+        access,
     })
 }

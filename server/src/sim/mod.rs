@@ -3,6 +3,7 @@
 //! (serial bytes, camera frames) goes through the same code paths as real hardware.
 
 pub mod camera;
+pub mod faults;
 pub mod robot;
 pub mod warehouse;
 pub mod world;
