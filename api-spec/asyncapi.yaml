@@ -304,6 +304,198 @@ components:
         required:
         - kind
         type: object
+    FaultAck:
+      description: The answer to an injected fault.
+      properties:
+        duration_s:
+          description: Seconds until the fault ends by itself, if timed.
+          format: double
+          type:
+          - number
+          - 'null'
+        kind:
+          description: The fault kind applied, e.g. `hide_marker`.
+          type: string
+        robot_id:
+          description: The robot concerned, if any.
+          format: int32
+          minimum: 0
+          type:
+          - integer
+          - 'null'
+      required:
+      - kind
+      type: object
+    FaultRequest:
+      description: A fault to inject, tagged by `kind`.
+      oneOf:
+      - description: Hide a robot's marker from the camera for `duration_s` seconds.
+        properties:
+          duration_s:
+            description: Seconds, (0, 600].
+            format: double
+            type: number
+          kind:
+            enum:
+            - hide_marker
+            type: string
+          robot_id:
+            description: Robot id.
+            format: int32
+            minimum: 0
+            type: integer
+        required:
+        - robot_id
+        - duration_s
+        - kind
+        type: object
+      - description: Black out a rectangle of the camera image for `duration_s` seconds.
+        properties:
+          duration_s:
+            description: Seconds, (0, 600].
+            format: double
+            type: number
+          height:
+            description: Height, pixels (> 0).
+            format: int32
+            type: integer
+          kind:
+            enum:
+            - occlude
+            type: string
+          width:
+            description: Width, pixels (> 0).
+            format: int32
+            type: integer
+          x:
+            description: Left column, pixels.
+            format: int32
+            type: integer
+          y:
+            description: Top row, pixels.
+            format: int32
+            type: integer
+        required:
+        - x
+        - y
+        - width
+        - height
+        - duration_s
+        - kind
+        type: object
+      - description: Freeze the camera (the same old image, every pose ages) for `duration_s` seconds.
+        properties:
+          duration_s:
+            description: Seconds, (0, 600].
+            format: double
+            type: number
+          kind:
+            enum:
+            - freeze_camera
+            type: string
+        required:
+        - duration_s
+        - kind
+        type: object
+      - description: Cut a robot's serial link (the port vanishes); restored after `duration_s` if given.
+        properties:
+          duration_s:
+            description: Seconds until the port returns by itself, (0, 600]; absent = until `restore_link`.
+            format: double
+            type:
+            - number
+            - 'null'
+          kind:
+            enum:
+            - cut_link
+            type: string
+          robot_id:
+            description: Robot id.
+            format: int32
+            minimum: 0
+            type: integer
+        required:
+        - robot_id
+        - kind
+        type: object
+      - description: Restore a cut serial link (the port returns).
+        properties:
+          kind:
+            enum:
+            - restore_link
+            type: string
+          robot_id:
+            description: Robot id.
+            format: int32
+            minimum: 0
+            type: integer
+        required:
+        - robot_id
+        - kind
+        type: object
+      - description: Gaussian noise on a robot's marker pose as the camera sees it, for `duration_s`.
+        properties:
+          duration_s:
+            description: Seconds, (0, 600].
+            format: double
+            type: number
+          kind:
+            enum:
+            - pose_noise
+            type: string
+          robot_id:
+            description: Robot id.
+            format: int32
+            minimum: 0
+            type: integer
+          sigma_m:
+            description: Standard deviation of x and y, metres, [0, 0.5].
+            format: double
+            type: number
+          sigma_rad:
+            description: Standard deviation of the heading, radians, [0, 1]; default 0.
+            format: double
+            type: number
+        required:
+        - robot_id
+        - sigma_m
+        - duration_s
+        - kind
+        type: object
+      - description: Push a robot by `(dx, dy)` metres in the simulated world (|dx|, |dy| ≤ 1).
+        properties:
+          dx:
+            description: Shift along x, metres.
+            format: double
+            type: number
+          dy:
+            description: Shift along y, metres.
+            format: double
+            type: number
+          kind:
+            enum:
+            - push
+            type: string
+          robot_id:
+            description: Robot id.
+            format: int32
+            minimum: 0
+            type: integer
+        required:
+        - robot_id
+        - dx
+        - dy
+        - kind
+        type: object
+      - description: End every camera fault now (links stay as they are).
+        properties:
+          kind:
+            enum:
+            - clear
+            type: string
+        required:
+        - kind
+        type: object
     FormationProgress:
       description: Progress of a formation in a telemetry frame.
       properties:
@@ -443,6 +635,9 @@ components:
           format: int64
           minimum: 0
           type: integer
+        safety:
+          $ref: '#/components/schemas/SafetyCounters'
+          description: Collision-guard trips and safety-filter interventions of its members (issue 8).
         state:
           $ref: '#/components/schemas/FormationState'
           description: Life-cycle state.
@@ -470,6 +665,7 @@ components:
       - waypoint_count
       - progress
       - elapsed_s
+      - safety
       type: object
     Gains:
       additionalProperties: false
@@ -764,6 +960,9 @@ components:
           type:
           - number
           - 'null'
+        safety:
+          $ref: '#/components/schemas/SafetyCounters'
+          description: Collision-guard trips and safety-filter interventions (issue 8).
         serial:
           description: Serial port path, when known.
           type:
@@ -795,6 +994,7 @@ components:
       - wheel_radius_m
       - wheel_base_m
       - max_wheel_speed_rad_s
+      - safety
       type: object
     RouteRequest:
       additionalProperties: false
@@ -885,6 +1085,25 @@ components:
       - cells
       - waypoints_m
       - cost
+      type: object
+    SafetyCounters:
+      description: How often the safety layers acted on a robot or a formation.
+      properties:
+        filter_interventions:
+          description: Control ticks in which the safety filter changed this robot's (or a member's) command.
+          format: int64
+          minimum: 0
+          type: integer
+        guard_trips:
+          description: |-
+            Times the collision guard stopped this robot (or a member of this formation) because
+            two robots were closer than `1.25·D`. Counted once per trip, not per tick.
+          format: int64
+          minimum: 0
+          type: integer
+      required:
+      - guard_trips
+      - filter_interventions
       type: object
     ShippedMap:
       description: A map shipped with the server (`GET /maps`).

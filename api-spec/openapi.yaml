@@ -577,6 +577,67 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+  /api/v1/sim/faults:
+    post:
+      tags:
+      - sim
+      summary: Injects a fault into the simulated warehouse.
+      operationId: inject_fault
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/FaultRequest'
+        required: true
+      responses:
+        '200':
+          description: Fault applied
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/FaultAck'
+        '400':
+          description: Malformed JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '401':
+          description: Missing or wrong bearer token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Not in simulated mode, or no such robot
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: The simulator could not apply it
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: Body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: Not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Invalid fault parameters
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /api/v1/telemetry:
     get:
       tags:
@@ -864,6 +925,198 @@ components:
             enum:
             - estop_cleared
       description: What happened, in a discrete event.
+    FaultAck:
+      type: object
+      description: The answer to an injected fault.
+      required:
+      - kind
+      properties:
+        duration_s:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: Seconds until the fault ends by itself, if timed.
+        kind:
+          type: string
+          description: The fault kind applied, e.g. `hide_marker`.
+        robot_id:
+          type:
+          - integer
+          - 'null'
+          format: int32
+          description: The robot concerned, if any.
+          minimum: 0
+    FaultRequest:
+      oneOf:
+      - type: object
+        description: Hide a robot's marker from the camera for `duration_s` seconds.
+        required:
+        - robot_id
+        - duration_s
+        - kind
+        properties:
+          duration_s:
+            type: number
+            format: double
+            description: Seconds, (0, 600].
+          kind:
+            type: string
+            enum:
+            - hide_marker
+          robot_id:
+            type: integer
+            format: int32
+            description: Robot id.
+            minimum: 0
+      - type: object
+        description: Black out a rectangle of the camera image for `duration_s` seconds.
+        required:
+        - x
+        - y
+        - width
+        - height
+        - duration_s
+        - kind
+        properties:
+          duration_s:
+            type: number
+            format: double
+            description: Seconds, (0, 600].
+          height:
+            type: integer
+            format: int32
+            description: Height, pixels (> 0).
+          kind:
+            type: string
+            enum:
+            - occlude
+          width:
+            type: integer
+            format: int32
+            description: Width, pixels (> 0).
+          x:
+            type: integer
+            format: int32
+            description: Left column, pixels.
+          y:
+            type: integer
+            format: int32
+            description: Top row, pixels.
+      - type: object
+        description: Freeze the camera (the same old image, every pose ages) for `duration_s` seconds.
+        required:
+        - duration_s
+        - kind
+        properties:
+          duration_s:
+            type: number
+            format: double
+            description: Seconds, (0, 600].
+          kind:
+            type: string
+            enum:
+            - freeze_camera
+      - type: object
+        description: Cut a robot's serial link (the port vanishes); restored after `duration_s` if given.
+        required:
+        - robot_id
+        - kind
+        properties:
+          duration_s:
+            type:
+            - number
+            - 'null'
+            format: double
+            description: Seconds until the port returns by itself, (0, 600]; absent = until `restore_link`.
+          kind:
+            type: string
+            enum:
+            - cut_link
+          robot_id:
+            type: integer
+            format: int32
+            description: Robot id.
+            minimum: 0
+      - type: object
+        description: Restore a cut serial link (the port returns).
+        required:
+        - robot_id
+        - kind
+        properties:
+          kind:
+            type: string
+            enum:
+            - restore_link
+          robot_id:
+            type: integer
+            format: int32
+            description: Robot id.
+            minimum: 0
+      - type: object
+        description: Gaussian noise on a robot's marker pose as the camera sees it, for `duration_s`.
+        required:
+        - robot_id
+        - sigma_m
+        - duration_s
+        - kind
+        properties:
+          duration_s:
+            type: number
+            format: double
+            description: Seconds, (0, 600].
+          kind:
+            type: string
+            enum:
+            - pose_noise
+          robot_id:
+            type: integer
+            format: int32
+            description: Robot id.
+            minimum: 0
+          sigma_m:
+            type: number
+            format: double
+            description: Standard deviation of x and y, metres, [0, 0.5].
+          sigma_rad:
+            type: number
+            format: double
+            description: Standard deviation of the heading, radians, [0, 1]; default 0.
+      - type: object
+        description: Push a robot by `(dx, dy)` metres in the simulated world (|dx|, |dy| ≤ 1).
+        required:
+        - robot_id
+        - dx
+        - dy
+        - kind
+        properties:
+          dx:
+            type: number
+            format: double
+            description: Shift along x, metres.
+          dy:
+            type: number
+            format: double
+            description: Shift along y, metres.
+          kind:
+            type: string
+            enum:
+            - push
+          robot_id:
+            type: integer
+            format: int32
+            description: Robot id.
+            minimum: 0
+      - type: object
+        description: End every camera fault now (links stay as they are).
+        required:
+        - kind
+        properties:
+          kind:
+            type: string
+            enum:
+            - clear
+      description: A fault to inject, tagged by `kind`.
     FormationProgress:
       type: object
       description: Progress of a formation in a telemetry frame.
@@ -973,6 +1226,7 @@ components:
       - waypoint_count
       - progress
       - elapsed_s
+      - safety
       properties:
         coupling:
           $ref: '#/components/schemas/Coupling'
@@ -1017,6 +1271,9 @@ components:
           format: int64
           description: The route it drives.
           minimum: 0
+        safety:
+          $ref: '#/components/schemas/SafetyCounters'
+          description: Collision-guard trips and safety-filter interventions of its members (issue 8).
         state:
           $ref: '#/components/schemas/FormationState'
           description: Life-cycle state.
@@ -1293,6 +1550,7 @@ components:
       - wheel_radius_m
       - wheel_base_m
       - max_wheel_speed_rad_s
+      - safety
       properties:
         error:
           $ref: '#/components/schemas/ErrorView'
@@ -1336,6 +1594,9 @@ components:
           - 'null'
           format: double
           description: Age of that pose, ms.
+        safety:
+          $ref: '#/components/schemas/SafetyCounters'
+          description: Collision-guard trips and safety-filter interventions (issue 8).
         serial:
           type:
           - string
@@ -1446,6 +1707,25 @@ components:
               type: number
               format: double
           description: Corner-trimmed route points in metres `[x, y]` (thesis Algorithm 3).
+    SafetyCounters:
+      type: object
+      description: How often the safety layers acted on a robot or a formation.
+      required:
+      - guard_trips
+      - filter_interventions
+      properties:
+        filter_interventions:
+          type: integer
+          format: int64
+          description: Control ticks in which the safety filter changed this robot's (or a member's) command.
+          minimum: 0
+        guard_trips:
+          type: integer
+          format: int64
+          description: |-
+            Times the collision guard stopped this robot (or a member of this formation) because
+            two robots were closer than `1.25·D`. Counted once per trip, not per tick.
+          minimum: 0
     ShippedMap:
       type: object
       description: A map shipped with the server (`GET /maps`).
@@ -1632,3 +1912,5 @@ tags:
   description: Formations driving reserved routes
 - name: telemetry
   description: WebSocket telemetry
+- name: sim
+  description: Fault injection (simulated mode only)

@@ -334,7 +334,12 @@ impl Config {
         if self.telemetry.max_clients == 0 || self.telemetry.max_message_bytes == 0 {
             return invalid("telemetry.max_clients and max_message_bytes must be > 0".into());
         }
-        if self.auth.token.as_deref().is_some_and(|t| t.trim().is_empty()) {
+        if self
+            .auth
+            .token
+            .as_deref()
+            .is_some_and(|t| t.trim().is_empty())
+        {
             return invalid("auth.token must not be empty".into());
         }
         if self.robots.is_empty() {

@@ -167,9 +167,8 @@ pub fn cors_layer(origins: &[String]) -> Result<Option<CorsLayer>, AccessError> 
         let values = origins
             .iter()
             .map(|o| {
-                HeaderValue::from_str(o.trim_end_matches('/')).map_err(|_| {
-                    AccessError::InvalidOrigin { origin: o.clone() }
-                })
+                HeaderValue::from_str(o.trim_end_matches('/'))
+                    .map_err(|_| AccessError::InvalidOrigin { origin: o.clone() })
             })
             .collect::<Result<Vec<_>, _>>()?;
         AllowOrigin::list(values)

@@ -4,12 +4,12 @@
 //! The injector reaches the handler as an `Extension<Arc<FaultInjector>>` layer that the
 //! server adds only when it runs the simulator.
 
-use crate::api::error::{ApiError, ApiResult, ErrorBody};
 use crate::api::ApiState;
+use crate::api::error::{ApiError, ApiResult, ErrorBody};
 use crate::sim::faults::{FaultError, FaultInjector, PoseNoise};
 use crate::vision::PixelRect;
-use axum::extract::rejection::JsonRejection;
 use axum::extract::State;
+use axum::extract::rejection::JsonRejection;
 use axum::http::StatusCode;
 use axum::{Extension, Json};
 use serde::{Deserialize, Serialize};
@@ -122,7 +122,9 @@ fn within(name: &str, value: f64, max: f64) -> Result<(), ApiError> {
     if value.is_finite() && value.abs() <= max {
         Ok(())
     } else {
-        Err(invalid(format!("{name} = {value} must be finite, |{name}| <= {max}")))
+        Err(invalid(format!(
+            "{name} = {value} must be finite, |{name}| <= {max}"
+        )))
     }
 }
 

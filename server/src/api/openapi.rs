@@ -2,8 +2,8 @@
 //! the JSON schemas of the WebSocket messages for `api-spec/asyncapi.yaml`.
 
 use crate::api::error::ErrorBody;
-use crate::api::telemetry::{LaggedStream, WsMessage};
 use crate::api::faults::{FaultAck, FaultRequest};
+use crate::api::telemetry::{LaggedStream, WsMessage};
 use crate::api::{faults, formations, map, robots, routes, system, telemetry};
 use crate::fleet::guard::SafetyCounters;
 use crate::fleet::model::*;

@@ -110,13 +110,10 @@ impl SafetyStage {
                 Err(_) => subset.iter_mut().for_each(|c| *c = (0.0, 0.0)),
             }
         }
-        let trips = self
-            .guard
-            .enforce(&poses, &mut subset)
-            .unwrap_or_else(|_| {
-                subset.iter_mut().for_each(|c| *c = (0.0, 0.0));
-                Vec::new()
-            });
+        let trips = self.guard.enforce(&poses, &mut subset).unwrap_or_else(|_| {
+            subset.iter_mut().for_each(|c| *c = (0.0, 0.0));
+            Vec::new()
+        });
         for (&k, c) in valid.iter().zip(&subset) {
             commands[k] = *c;
         }
@@ -223,13 +220,20 @@ mod tests {
         ]);
         assert!(out.trips.is_empty());
         assert_eq!(out.filtered, vec![1, 2]);
-        assert!(out.commands[0].0 < 0.2 && out.commands[1].0 < 0.2, "{out:?}");
+        assert!(
+            out.commands[0].0 < 0.2 && out.commands[1].0 < 0.2,
+            "{out:?}"
+        );
     }
 
     #[test]
     fn guard_stops_both_and_reports_a_pair_once() {
         let mut stage = SafetyStage::new(SafetyConfig::default()).unwrap();
-        let close = [input(1, 0.0, 0.0, 0.1), input(2, 0.15, 0.0, 0.1), input(3, 1.0, 0.0, 0.1)];
+        let close = [
+            input(1, 0.0, 0.0, 0.1),
+            input(2, 0.15, 0.0, 0.1),
+            input(3, 1.0, 0.0, 0.1),
+        ];
         let out = stage.apply(&close);
         assert_eq!(out.trips.len(), 1);
         assert_eq!((out.new_trips[0].a, out.new_trips[0].b), (1, 2));

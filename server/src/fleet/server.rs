@@ -7,7 +7,6 @@
 
 use crate::api::access::AccessPolicy;
 use crate::api::{self, ApiState};
-use crate::sim::faults::{CameraFaults, FaultInjector, FaultyCamera, FaultyTruth};
 use crate::config::{CameraSource as CameraSourceConfig, Config};
 use crate::fleet::control_loop::{ControlLoop, ControlLoopError};
 use crate::fleet::hardware::{SerialLink, VisionFeed};
@@ -17,6 +16,7 @@ use crate::fleet::runtime::Fleet;
 use crate::link::serial::{LinkConfig, spawn_link};
 use crate::map::MapError;
 use crate::sim::camera::{SimCamera, SimCameraConfig};
+use crate::sim::faults::{CameraFaults, FaultInjector, FaultyCamera, FaultyTruth};
 use crate::sim::warehouse::{Warehouse, WarehouseError};
 use crate::sim::world::WorldConfig;
 use crate::vision::{

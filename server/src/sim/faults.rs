@@ -131,11 +131,18 @@ pub struct FaultyTruth {
 
 impl FaultyTruth {
     /// Wraps `inner`; `markers` maps robot ids to marker ids.
-    pub fn new(inner: Arc<dyn TruthSource>, faults: Arc<CameraFaults>, markers: &[(u32, u32)]) -> Self {
+    pub fn new(
+        inner: Arc<dyn TruthSource>,
+        faults: Arc<CameraFaults>,
+        markers: &[(u32, u32)],
+    ) -> Self {
         Self {
             inner,
             faults,
-            robots: markers.iter().map(|(robot, marker)| (*marker, *robot)).collect(),
+            robots: markers
+                .iter()
+                .map(|(robot, marker)| (*marker, *robot))
+                .collect(),
             rng: Mutex::new(ChaCha8Rng::seed_from_u64(8)),
         }
     }
@@ -168,9 +175,8 @@ impl TruthSource for FaultyTruth {
 
 fn jitter(pose: Pose, noise: &PoseNoise, rng: &mut ChaCha8Rng) -> Pose {
     // Standard deviations are validated finite and non-negative by the API.
-    let sample = |sigma: f64, rng: &mut ChaCha8Rng| {
-        Normal::new(0.0, sigma).map_or(0.0, |n| n.sample(rng))
-    };
+    let sample =
+        |sigma: f64, rng: &mut ChaCha8Rng| Normal::new(0.0, sigma).map_or(0.0, |n| n.sample(rng));
     Pose::new(
         pose.x + sample(noise.sigma_m, rng),
         pose.y + sample(noise.sigma_m, rng),
@@ -311,7 +317,10 @@ mod tests {
     fn hidden_markers_disappear_and_come_back() {
         let faults = Arc::new(CameraFaults::default());
         let truth = FaultyTruth::new(
-            Arc::new(StaticTruth(vec![(11, Pose::new(1.0, 1.0, 0.0)), (12, Pose::default())])),
+            Arc::new(StaticTruth(vec![
+                (11, Pose::new(1.0, 1.0, 0.0)),
+                (12, Pose::default()),
+            ])),
             faults.clone(),
             &[(1, 11), (2, 12)],
         );
@@ -326,7 +335,10 @@ mod tests {
     fn pose_noise_jitters_only_that_robot() {
         let faults = Arc::new(CameraFaults::default());
         let truth = FaultyTruth::new(
-            Arc::new(StaticTruth(vec![(11, Pose::new(1.0, 1.0, 0.0)), (12, Pose::default())])),
+            Arc::new(StaticTruth(vec![
+                (11, Pose::new(1.0, 1.0, 0.0)),
+                (12, Pose::default()),
+            ])),
             faults.clone(),
             &[(1, 11), (2, 12)],
         );

@@ -4,5 +4,6 @@
 
 mod api_errors;
 mod drive;
+mod hardening;
 mod specs;
 mod websocket;
