@@ -333,7 +333,9 @@ components:
         properties:
           duration_s:
             description: Seconds, (0, 600].
+            exclusiveMinimum: 0
             format: double
+            maximum: 600
             type: number
           kind:
             enum:
@@ -353,11 +355,15 @@ components:
         properties:
           duration_s:
             description: Seconds, (0, 600].
+            exclusiveMinimum: 0
             format: double
+            maximum: 600
             type: number
           height:
             description: Height, pixels (> 0).
             format: int32
+            maximum: 8192
+            minimum: 1
             type: integer
           kind:
             enum:
@@ -366,14 +372,20 @@ components:
           width:
             description: Width, pixels (> 0).
             format: int32
+            maximum: 8192
+            minimum: 1
             type: integer
           x:
             description: Left column, pixels.
             format: int32
+            maximum: 8192
+            minimum: -8192
             type: integer
           y:
             description: Top row, pixels.
             format: int32
+            maximum: 8192
+            minimum: -8192
             type: integer
         required:
         - x
@@ -387,7 +399,9 @@ components:
         properties:
           duration_s:
             description: Seconds, (0, 600].
+            exclusiveMinimum: 0
             format: double
+            maximum: 600
             type: number
           kind:
             enum:
@@ -401,7 +415,9 @@ components:
         properties:
           duration_s:
             description: Seconds until the port returns by itself, (0, 600]; absent = until `restore_link`.
+            exclusiveMinimum: 0
             format: double
+            maximum: 600
             type:
             - number
             - 'null'
@@ -437,7 +453,9 @@ components:
         properties:
           duration_s:
             description: Seconds, (0, 600].
+            exclusiveMinimum: 0
             format: double
+            maximum: 600
             type: number
           kind:
             enum:
@@ -451,10 +469,14 @@ components:
           sigma_m:
             description: Standard deviation of x and y, metres, [0, 0.5].
             format: double
+            maximum: 0.5
+            minimum: 0
             type: number
           sigma_rad:
             description: Standard deviation of the heading, radians, [0, 1]; default 0.
             format: double
+            maximum: 1
+            minimum: 0
             type: number
         required:
         - robot_id
@@ -467,10 +489,14 @@ components:
           dx:
             description: Shift along x, metres.
             format: double
+            maximum: 1
+            minimum: -1
             type: number
           dy:
             description: Shift along y, metres.
             format: double
+            maximum: 1
+            minimum: -1
             type: number
           kind:
             enum:

@@ -960,6 +960,8 @@ components:
             type: number
             format: double
             description: Seconds, (0, 600].
+            maximum: 600
+            exclusiveMinimum: 0
           kind:
             type: string
             enum:
@@ -983,10 +985,14 @@ components:
             type: number
             format: double
             description: Seconds, (0, 600].
+            maximum: 600
+            exclusiveMinimum: 0
           height:
             type: integer
             format: int32
             description: Height, pixels (> 0).
+            maximum: 8192
+            minimum: 1
           kind:
             type: string
             enum:
@@ -995,14 +1001,20 @@ components:
             type: integer
             format: int32
             description: Width, pixels (> 0).
+            maximum: 8192
+            minimum: 1
           x:
             type: integer
             format: int32
             description: Left column, pixels.
+            maximum: 8192
+            minimum: -8192
           y:
             type: integer
             format: int32
             description: Top row, pixels.
+            maximum: 8192
+            minimum: -8192
       - type: object
         description: Freeze the camera (the same old image, every pose ages) for `duration_s` seconds.
         required:
@@ -1013,6 +1025,8 @@ components:
             type: number
             format: double
             description: Seconds, (0, 600].
+            maximum: 600
+            exclusiveMinimum: 0
           kind:
             type: string
             enum:
@@ -1029,6 +1043,8 @@ components:
             - 'null'
             format: double
             description: Seconds until the port returns by itself, (0, 600]; absent = until `restore_link`.
+            maximum: 600
+            exclusiveMinimum: 0
           kind:
             type: string
             enum:
@@ -1065,6 +1081,8 @@ components:
             type: number
             format: double
             description: Seconds, (0, 600].
+            maximum: 600
+            exclusiveMinimum: 0
           kind:
             type: string
             enum:
@@ -1078,10 +1096,14 @@ components:
             type: number
             format: double
             description: Standard deviation of x and y, metres, [0, 0.5].
+            maximum: 0.5
+            minimum: 0
           sigma_rad:
             type: number
             format: double
             description: Standard deviation of the heading, radians, [0, 1]; default 0.
+            maximum: 1
+            minimum: 0
       - type: object
         description: Push a robot by `(dx, dy)` metres in the simulated world (|dx|, |dy| ≤ 1).
         required:
@@ -1094,10 +1116,14 @@ components:
             type: number
             format: double
             description: Shift along x, metres.
+            maximum: 1
+            minimum: -1
           dy:
             type: number
             format: double
             description: Shift along y, metres.
+            maximum: 1
+            minimum: -1
           kind:
             type: string
             enum:

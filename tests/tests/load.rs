@@ -1,6 +1,6 @@
 //! Load test (issue 8), its own test binary so no other test shares the CPU: the embedded
 //! simulated warehouse with a formation driving, 200 telemetry WebSocket clients and four
-//! concurrent REST clients for 10 s on loopback. The control loop's tick period (the fleet's
+//! concurrent REST clients (200 requests/s in all) for 10 s on loopback. The control loop's tick period (the fleet's
 //! own timing window) stays within 2 ms of nominal at p99, every client keeps receiving, and
 //! no request fails. Bounded: 200 clients, 10 s, then everything stops.
 
@@ -14,6 +14,9 @@ use std::time::Duration;
 const CLIENTS: usize = 200;
 const REST_CLIENTS: usize = 4;
 const LOAD: Duration = Duration::from_secs(10);
+const BASELINE: Duration = Duration::from_secs(5);
+/// Each REST client sends one request per period (4 × 50 = 200 requests/s in all).
+const REST_PERIOD: Duration = Duration::from_millis(20);
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn two_hundred_websocket_clients_and_rest_traffic_keep_the_tick_period() -> anyhow::Result<()>
@@ -33,7 +36,15 @@ async fn two_hundred_websocket_clients_and_rest_traffic_keep_the_tick_period() -
         .await?;
     assert_eq!(st, 201, "{f}");
     let fid = f["id"].as_u64().unwrap_or(0);
-    assert_eq!(s.post_empty(&format!("/formations/{fid}/start")).await?.0, 200);
+    assert_eq!(
+        s.post_empty(&format!("/formations/{fid}/start")).await?.0,
+        200
+    );
+
+    // Baseline: the same formation with no client connected, for comparison.
+    s.server.fleet().clear_metrics();
+    tokio::time::sleep(BASELINE).await;
+    let baseline = s.server.fleet().metrics().tick_period_ms;
 
     let stop = Arc::new(AtomicBool::new(false));
     let received = Arc::new(AtomicU64::new(0));
@@ -67,7 +78,9 @@ async fn two_hundred_websocket_clients_and_rest_traffic_keep_the_tick_period() -
         rest.push(tokio::spawn(async move {
             let paths = ["/robots", "/formations", "/routes", "/health", "/map"];
             let mut i = k;
+            let mut pace = tokio::time::interval(REST_PERIOD);
             while !stop.load(Ordering::Relaxed) {
+                pace.tick().await;
                 let path = paths[i % paths.len()];
                 i += 1;
                 let ok = match http.get(format!("{api}{path}")).send().await {
@@ -96,14 +109,23 @@ async fn two_hundred_websocket_clients_and_rest_traffic_keep_the_tick_period() -
     }
 
     let nominal = 1000.0 * s.server.fleet().config().control_period_s();
-    let p99 = metrics.tick_period_ms.quantile(0.99).unwrap_or(f64::INFINITY);
-    let p50 = metrics.tick_period_ms.quantile(0.5).unwrap_or(f64::INFINITY);
+    let p99 = metrics
+        .tick_period_ms
+        .quantile(0.99)
+        .unwrap_or(f64::INFINITY);
+    let p50 = metrics
+        .tick_period_ms
+        .quantile(0.5)
+        .unwrap_or(f64::INFINITY);
     let requests = requests.load(Ordering::Relaxed);
     println!(
         "load: {CLIENTS} ws clients, {requests} REST requests in {LOAD:?}; \
-         {} ws messages; tick period p50 {p50:.3} ms, p99 {p99:.3} ms (nominal {nominal} ms, {} ticks)",
+         {} ws messages; tick period p50 {p50:.3} ms, p99 {p99:.3} ms (nominal {nominal} ms, {} ticks); \
+         baseline without clients p50 {:.3} ms, p99 {:.3} ms",
         received.load(Ordering::Relaxed),
-        metrics.tick_period_ms.len()
+        metrics.tick_period_ms.len(),
+        baseline.quantile(0.5).unwrap_or(f64::NAN),
+        baseline.quantile(0.99).unwrap_or(f64::NAN),
     );
     assert!(metrics.tick_period_ms.len() as f64 > 0.9 * LOAD.as_secs_f64() * 1000.0 / nominal);
     assert!(

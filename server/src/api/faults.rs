@@ -35,24 +35,31 @@ pub enum FaultRequest {
         /// Robot id.
         robot_id: u32,
         /// Seconds, (0, 600].
+        #[schema(exclusive_minimum = 0.0, maximum = 600.0)]
         duration_s: f64,
     },
     /// Black out a rectangle of the camera image for `duration_s` seconds.
     Occlude {
         /// Left column, pixels.
+        #[schema(minimum = -8192, maximum = 8192)]
         x: i32,
         /// Top row, pixels.
+        #[schema(minimum = -8192, maximum = 8192)]
         y: i32,
         /// Width, pixels (> 0).
+        #[schema(minimum = 1, maximum = 8192)]
         width: i32,
         /// Height, pixels (> 0).
+        #[schema(minimum = 1, maximum = 8192)]
         height: i32,
         /// Seconds, (0, 600].
+        #[schema(exclusive_minimum = 0.0, maximum = 600.0)]
         duration_s: f64,
     },
     /// Freeze the camera (the same old image, every pose ages) for `duration_s` seconds.
     FreezeCamera {
         /// Seconds, (0, 600].
+        #[schema(exclusive_minimum = 0.0, maximum = 600.0)]
         duration_s: f64,
     },
     /// Cut a robot's serial link (the port vanishes); restored after `duration_s` if given.
@@ -61,6 +68,7 @@ pub enum FaultRequest {
         robot_id: u32,
         /// Seconds until the port returns by itself, (0, 600]; absent = until `restore_link`.
         #[serde(default)]
+        #[schema(exclusive_minimum = 0.0, maximum = 600.0)]
         duration_s: Option<f64>,
     },
     /// Restore a cut serial link (the port returns).
@@ -73,11 +81,14 @@ pub enum FaultRequest {
         /// Robot id.
         robot_id: u32,
         /// Standard deviation of x and y, metres, [0, 0.5].
+        #[schema(minimum = 0.0, maximum = 0.5)]
         sigma_m: f64,
         /// Standard deviation of the heading, radians, [0, 1]; default 0.
         #[serde(default)]
+        #[schema(minimum = 0.0, maximum = 1.0)]
         sigma_rad: f64,
         /// Seconds, (0, 600].
+        #[schema(exclusive_minimum = 0.0, maximum = 600.0)]
         duration_s: f64,
     },
     /// Push a robot by `(dx, dy)` metres in the simulated world (|dx|, |dy| ≤ 1).
@@ -85,8 +96,10 @@ pub enum FaultRequest {
         /// Robot id.
         robot_id: u32,
         /// Shift along x, metres.
+        #[schema(minimum = -1.0, maximum = 1.0)]
         dx: f64,
         /// Shift along y, metres.
+        #[schema(minimum = -1.0, maximum = 1.0)]
         dy: f64,
     },
     /// End every camera fault now (links stay as they are).
