@@ -136,7 +136,7 @@ impl RunningServer {
         self.capture.stop();
         drop(self.faults);
         // The last holder stops it (Warehouse also stops on drop).
-        if let Some(w) = self.warehouse.and_then(|w| Arc::into_inner(w)) {
+        if let Some(w) = self.warehouse.and_then(Arc::into_inner) {
             w.stop();
         }
     }
