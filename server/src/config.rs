@@ -142,9 +142,6 @@ pub struct ControlConfig {
     /// A formation with a member unseen or offline is held at zero and resumes by itself
     /// when all are back (default `true`); `false` pauses it for an operator to resume.
     pub resume_when_seen: bool,
-    /// `SCHED_FIFO` priority of the control thread, 1–99 (default 10); 0 = normal
-    /// scheduling. Needs CAP_SYS_NICE; without it a warning is logged and the loop runs.
-    pub realtime_priority: u8,
 }
 
 /// WebSocket telemetry.
@@ -239,7 +236,6 @@ impl Default for ControlConfig {
             rate_hz: 50.0,
             pose_timeout_ms: 250,
             resume_when_seen: true,
-            realtime_priority: 10,
         }
     }
 }
@@ -330,12 +326,6 @@ impl Config {
             return invalid(format!(
                 "camera.height_m = {} must exceed camera.marker_height_m = {}",
                 self.camera.height_m, self.camera.marker_height_m
-            ));
-        }
-        if self.control.realtime_priority > crate::fleet::realtime::MAX_PRIORITY {
-            return invalid(format!(
-                "control.realtime_priority = {} must be in 0..=99",
-                self.control.realtime_priority
             ));
         }
         self.safety

@@ -29,16 +29,12 @@ impl ControlLoop {
     pub fn spawn(fleet: Arc<Fleet>, poses: Box<dyn PoseFeed>) -> Result<Self, ControlLoopError> {
         let cancel = CancellationToken::new();
         let token = cancel.clone();
-        let priority = fleet.config().control.realtime_priority;
         let runtime = tokio::runtime::Builder::new_current_thread()
             .enable_time()
             .build()?;
         let thread = std::thread::Builder::new()
             .name("convoy-control".into())
-            .spawn(move || {
-                crate::fleet::realtime::promote_control_thread(priority);
-                runtime.block_on(run(fleet, poses, token))
-            })?;
+            .spawn(move || runtime.block_on(run(fleet, poses, token)))?;
         Ok(Self {
             cancel,
             thread: Some(thread),

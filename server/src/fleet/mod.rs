@@ -13,7 +13,6 @@ pub mod maps;
 pub mod metrics;
 pub mod model;
 pub mod ports;
-pub mod realtime;
 pub mod routing;
 pub mod runtime;
 pub mod server;
