@@ -8,15 +8,20 @@ pub mod control_loop;
 pub mod error;
 pub mod guard;
 pub mod hardware;
+pub mod latency;
 pub mod law;
 pub mod maps;
 pub mod metrics;
 pub mod model;
 pub mod ports;
+pub mod realtime;
 pub mod routing;
 pub mod runtime;
 pub mod server;
 pub mod telemetry;
+
+#[cfg(test)]
+mod tests;
 
 pub use error::FleetError;
 pub use runtime::{Fleet, WheelCommand};
