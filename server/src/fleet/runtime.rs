@@ -819,7 +819,9 @@ impl Fleet {
                         if !r.stale
                             && r.pose.is_some()
                             && r.seen_at.is_some()
-                            && r.link_state == LinkStateView::Online =>
+                            // A configured link that is offline holds the formation
+                            // (issue 8); a robot without one (tests) is not held.
+                            && (r.link.is_none() || r.link_state == LinkStateView::Online) =>
                     {
                         poses.push(r.pose.unwrap_or_default());
                         if let Some(t) = r.seen_at {

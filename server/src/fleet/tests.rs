@@ -154,7 +154,8 @@ fn estop_zeroes_every_robot_pauses_and_blocks_start_until_cleared() {
     let e = f.resume_formation(id).expect_err("estop engaged");
     assert_eq!(e.code(), "estop_engaged");
     assert!(!f.estop_clear());
-    f.resume_formation(id).expect("resume");
+    // Clearing resumes the formations the e-stop paused (issue 8).
+    assert_eq!(f.formation(id).expect("f").state, FormationState::Running);
     let commands = f.tick(t0, Some(&frame(&world, 2, t0)), 0.02);
     assert!(commands.iter().any(|c| c.left != 0.0));
 }
