@@ -789,6 +789,7 @@ async fn faults_are_404_outside_simulated_mode() -> anyhow::Result<()> {
         telemetry,
         cancel: cancel.clone(),
         tracker,
+        camera_jpeg: tokio::sync::watch::channel(None).1,
     };
     let app = convoy::api::router(state, std::path::Path::new("/nonexistent"), 1 << 20);
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
