@@ -4,11 +4,9 @@
 //! The injector reaches the handler as an `Extension<Arc<FaultInjector>>` layer that the
 //! server adds only when it runs the simulator.
 
-use crate::api::ApiState;
 use crate::api::error::{ApiError, ApiResult, ErrorBody};
 use crate::sim::faults::{FaultError, FaultInjector, PoseNoise};
 use crate::vision::PixelRect;
-use axum::extract::State;
 use axum::extract::rejection::JsonRejection;
 use axum::http::StatusCode;
 use axum::{Extension, Json};
@@ -176,7 +174,6 @@ impl From<FaultError> for ApiError {
               (status = 415, description = "Not JSON", body = ErrorBody),
               (status = 422, description = "Invalid fault parameters", body = ErrorBody)))]
 pub async fn inject_fault(
-    State(_state): State<ApiState>,
     injector: Option<Extension<Arc<FaultInjector>>>,
     body: Result<Json<FaultRequest>, JsonRejection>,
 ) -> ApiResult<Json<FaultAck>> {
@@ -290,4 +287,31 @@ pub async fn inject_fault(
         }
     };
     Ok(Json(out))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[tokio::test]
+    async fn outside_simulated_mode_faults_are_404_not_simulated() {
+        let e = inject_fault(
+            None,
+            Ok(Json(FaultRequest::FreezeCamera { duration_s: 1.0 })),
+        )
+        .await
+        .expect_err("no simulator");
+        assert_eq!(e.status, StatusCode::NOT_FOUND);
+        assert_eq!(e.code, "not_simulated");
+    }
+
+    #[test]
+    fn durations_and_bounds_are_checked() {
+        assert!(duration(0.5).is_ok());
+        assert_eq!(duration(0.0).unwrap_err().code, "invalid_fault");
+        assert!(duration(f64::NAN).is_err());
+        assert!(duration(601.0).is_err());
+        assert!(within("dx", 0.3, MAX_PUSH_M).is_ok());
+        assert!(within("dx", f64::INFINITY, MAX_PUSH_M).is_err());
+    }
 }

@@ -4,10 +4,15 @@
 use crate::api::error::ErrorBody;
 use crate::api::faults::{FaultAck, FaultRequest};
 use crate::api::telemetry::{LaggedStream, WsMessage};
-use crate::api::{faults, formations, map, robots, routes, system, telemetry};
+use crate::api::{faults, formations, map, robots, routes, runs, system, tasks, telemetry};
 use crate::fleet::guard::SafetyCounters;
 use crate::fleet::model::*;
+use crate::fleet::runs::{RobotRms, RunSummary};
+use crate::fleet::tasks::TaskView;
 use crate::fleet::telemetry::*;
+use crate::task::{
+    PauseCause, Phase, Place, Progress, RobotChoice, TaskSpec, TaskState, TaskTimes, WaitReason,
+};
 use utoipa::OpenApi;
 
 /// The REST API's OpenAPI 3.1 document.
@@ -30,6 +35,9 @@ use utoipa::OpenApi;
         formations::resume_formation, formations::abort_formation,
         telemetry::telemetry,
         faults::inject_fault,
+        tasks::submit_task, tasks::list_tasks, tasks::get_task, tasks::cancel_task,
+        tasks::resume_task,
+        runs::list_runs, runs::get_run, runs::run_csv, runs::run_plot,
     ),
     components(schemas(
         ErrorBody, Health, EstopView, MapView, ShippedMap, RouteRequest, RouteView,
@@ -38,6 +46,8 @@ use utoipa::OpenApi;
         Snapshot, TelemetryFrame, RobotTelemetry, FormationProgress, FormationState, Event,
         EventKind, PoseView, ErrorView, WheelsView, LinkStateView, WsMessage, LaggedStream,
         SafetyCounters, FaultRequest, FaultAck,
+        TaskSpec, TaskView, Place, RobotChoice, TaskState, PauseCause, Progress, Phase,
+        TaskTimes, WaitReason, RunSummary, RobotRms,
     )),
     tags(
         (name = "system", description = "Health and emergency stop"),
@@ -47,6 +57,8 @@ use utoipa::OpenApi;
         (name = "formations", description = "Formations driving reserved routes"),
         (name = "telemetry", description = "WebSocket telemetry"),
         (name = "sim", description = "Fault injection (simulated mode only)"),
+        (name = "tasks", description = "Delivery tasks: queue, formation, reserved routes, return trip"),
+        (name = "runs", description = "Recorded formation runs: summaries, CSV signals, PNG plots"),
     )
 )]
 pub struct ApiDoc;

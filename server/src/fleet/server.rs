@@ -11,14 +11,18 @@ use crate::config::{CameraSource as CameraSourceConfig, Config};
 use crate::fleet::control_loop::{ControlLoop, ControlLoopError};
 use crate::fleet::hardware::{SerialLink, VisionFeed};
 use crate::fleet::maps::{load_map, shipped_maps};
+use crate::fleet::persist::{self, Persist};
 use crate::fleet::ports::RobotLink;
+use crate::fleet::runs::{self, Recorder, RunRegistry};
 use crate::fleet::runtime::Fleet;
+use crate::fleet::tasks::TaskRunner;
 use crate::link::serial::{LinkConfig, spawn_link};
 use crate::map::MapError;
 use crate::sim::camera::{SimCamera, SimCameraConfig};
 use crate::sim::faults::{CameraFaults, FaultInjector, FaultyCamera, FaultyTruth};
 use crate::sim::warehouse::{Warehouse, WarehouseError};
 use crate::sim::world::WorldConfig;
+use crate::store::{Durability, StoreOptions, now_ms};
 use crate::vision::{
     CameraModel, CameraSource, CaptureHandle, CaptureOptions, FrameSource, MarkerAssignment,
     PinholeScaling, Tracker, TrackerConfig, VideoFileSource, VisionError, spawn_capture,
@@ -52,6 +56,12 @@ pub enum ServerError {
     /// The access layers could not be built (e.g. a bad CORS origin).
     #[error(transparent)]
     Access(#[from] crate::api::access::AccessError),
+    /// The database could not be opened or recovered (corrupt, foreign, newer, in use).
+    #[error(transparent)]
+    Store(#[from] crate::fleet::persist::PersistError),
+    /// A worker thread could not be started.
+    #[error("cannot start a thread: {0}")]
+    Thread(#[from] std::io::Error),
     /// The address could not be bound.
     #[error("cannot listen on {addr}: {source}")]
     Bind {
@@ -77,6 +87,10 @@ pub struct RunningServer {
     warehouse: Option<Arc<Warehouse>>,
     faults: Option<Arc<FaultInjector>>,
     access: AccessPolicy,
+    persist: Persist,
+    tasks: TaskRunner,
+    recorder: Option<Recorder>,
+    temp_db: Option<std::path::PathBuf>,
 }
 
 impl RunningServer {
@@ -110,6 +124,16 @@ impl RunningServer {
         &self.capture
     }
 
+    /// The store thread.
+    pub fn persist(&self) -> &Persist {
+        &self.persist
+    }
+
+    /// The task runner.
+    pub fn tasks(&self) -> &TaskRunner {
+        &self.tasks
+    }
+
     /// `http://ADDR/`.
     pub fn url(&self) -> String {
         format!("http://{}/", self.addr)
@@ -135,12 +159,22 @@ impl RunningServer {
         }
         let control = self.control;
         let _ = tokio::task::spawn_blocking(move || control.stop()).await;
+        if let Some(r) = self.recorder {
+            let _ = tokio::task::spawn_blocking(move || r.stop()).await;
+        }
         let capture = self.capture;
         let _ = tokio::task::spawn_blocking(move || capture.stop()).await;
         drop(self.faults);
         // The last holder stops it (Warehouse also stops on drop).
         if let Some(w) = self.warehouse.and_then(Arc::into_inner) {
             let _ = tokio::task::spawn_blocking(move || w.stop()).await;
+        }
+        if let Some(db) = self.temp_db {
+            for suffix in ["", "-wal", "-shm", "-journal"] {
+                let mut p = db.clone().into_os_string();
+                p.push(suffix);
+                let _ = std::fs::remove_file(p);
+            }
         }
     }
 }
@@ -179,6 +213,19 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     config.validate()?;
     // Checked before anything starts, so a bad origin leaves nothing running.
     api::access::cors_layer(&config.auth.cors_origins)?;
+    // The database first: a refused file stops start-up before anything moves.
+    let (db_path, temp_db) = match &config.db {
+        Some(p) => (p.clone(), None),
+        None => {
+            let p = temp_db_path();
+            (p.clone(), Some(p))
+        }
+    };
+    let persist = Persist::open(&StoreOptions {
+        path: db_path,
+        durability: Durability::default(),
+    })?;
+    let recovered = persist.call(|s| s.recover(now_ms())).await?;
     let config = Arc::new(config);
     let map = load_map(&config)?;
     let link_cancel = CancellationToken::new();
@@ -259,6 +306,14 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     }
 
     let fleet = Fleet::new(config.clone(), map, by_robot, shipped_maps(&config));
+    let report = persist::recover(&fleet, &persist, &recovered).await?;
+    let next_run = runs::recover_runs(&persist, &recovered.runs).await?;
+    let registry = RunRegistry::default();
+    let tasks = TaskRunner::new(fleet.clone(), persist.clone(), registry.clone());
+    tasks
+        .restore(recovered.tasks.clone(), &report.task_formations)
+        .await;
+    let recorder = Recorder::spawn(fleet.clone(), persist.clone(), registry, next_run)?;
     control.start(
         fleet.clone(),
         Box::new(VisionFeed::new(capture.poses.clone())),
@@ -268,12 +323,15 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     let tracker = TaskTracker::new();
     let telemetry =
         api::telemetry::spawn_hub(&fleet, config.telemetry.rate_hz, cancel.clone(), &tracker);
+    tracker.spawn(tasks.clone().run(cancel.clone()));
     let state = ApiState {
         fleet: fleet.clone(),
         telemetry,
         cancel: cancel.clone(),
         tracker: tracker.clone(),
         camera_jpeg: capture.jpeg.clone(),
+        persist: persist.clone(),
+        tasks: tasks.clone(),
     };
     let warehouse = warehouse.map(Arc::new);
     let faults = warehouse
@@ -308,5 +366,23 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         warehouse,
         faults,
         access,
+        persist,
+        tasks,
+        recorder: Some(recorder),
+        temp_db,
     })
+}
+
+/// A fresh database path under the system temporary directory.
+fn temp_db_path() -> std::path::PathBuf {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static N: AtomicU64 = AtomicU64::new(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    std::env::temp_dir().join(format!(
+        "convoy-{}-{}-{nanos}.db",
+        std::process::id(),
+        N.fetch_add(1, Ordering::Relaxed)
+    ))
 }

@@ -2,7 +2,7 @@
 //! into a running formation over HTTP (`POST /api/v1/sim/faults`); the tests read every
 //! control tick's telemetry frame in-process and the simulated world's ground truth.
 
-use convoy::config::{CameraSource, Config};
+use convoy::config::Config;
 use convoy::fleet::Fleet;
 use convoy::fleet::telemetry::{
     EventKind, FormationState, LinkStateView, RobotTelemetry, TelemetryFrame,
@@ -768,46 +768,5 @@ async fn faults_are_validated_and_unknown_robots_are_404() -> anyhow::Result<()>
     let (st, _) = fault(&s, json!({"kind": "clear"})).await?;
     assert_eq!(st, 200);
     s.server.shutdown().await;
-    Ok(())
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn faults_are_404_outside_simulated_mode() -> anyhow::Result<()> {
-    // The API alone over a fleet without a simulator (a hardware config, no links).
-    let mut config = sim_config();
-    config.camera.source = CameraSource::File {
-        path: "/nonexistent.mp4".into(),
-    };
-    let config = Arc::new(config);
-    let map = convoy::fleet::maps::load_map(&config)?;
-    let fleet = Fleet::new(config.clone(), map, Default::default(), Vec::new());
-    let cancel = tokio_util::sync::CancellationToken::new();
-    let tracker = tokio_util::task::TaskTracker::new();
-    let telemetry = convoy::api::telemetry::spawn_hub(&fleet, 10.0, cancel.clone(), &tracker);
-    let state = convoy::api::ApiState {
-        fleet,
-        telemetry,
-        cancel: cancel.clone(),
-        tracker,
-        camera_jpeg: tokio::sync::watch::channel(None).1,
-    };
-    let app = convoy::api::router(state, std::path::Path::new("/nonexistent"), 1 << 20);
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-    let addr = listener.local_addr()?;
-    let server = tokio::spawn(convoy::api::serve(
-        listener,
-        app,
-        cancel.clone().cancelled_owned(),
-    ));
-    let r = reqwest::Client::new()
-        .post(format!("http://{addr}/api/v1/sim/faults"))
-        .json(&json!({"kind": "freeze_camera", "duration_s": 1.0}))
-        .send()
-        .await?;
-    assert_eq!(r.status(), 404);
-    let body: Value = r.json().await?;
-    assert_eq!(body["error"], "not_simulated", "{body}");
-    cancel.cancel();
-    let _ = server.await;
     Ok(())
 }
