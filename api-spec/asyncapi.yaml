@@ -1301,6 +1301,9 @@ components:
               type: number
             type: array
           type: array
+        safety:
+          $ref: '#/components/schemas/SafetyCounters'
+          description: Collision-guard trips and safety-filter interventions of the formation (issue 8).
         samples:
           description: Rows recorded.
           minimum: 0

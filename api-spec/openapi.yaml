@@ -2273,6 +2273,9 @@ components:
               type: number
               format: double
           description: The route driven, metres (for the `paths` plot).
+        safety:
+          $ref: '#/components/schemas/SafetyCounters'
+          description: Collision-guard trips and safety-filter interventions of the formation (issue 8).
         samples:
           type: integer
           description: Rows recorded.

@@ -161,6 +161,9 @@ pub struct RunSummary {
     pub faults: Vec<String>,
     /// Samples lost because the recorder fell behind (the control loop never waits).
     pub dropped_samples: u64,
+    /// Collision-guard trips and safety-filter interventions of the formation (issue 8).
+    #[serde(default)]
+    pub safety: crate::fleet::guard::SafetyCounters,
     /// The route driven, metres (for the `paths` plot).
     pub route_m: Vec<[f64; 2]>,
     /// Plot names: `GET /api/v1/runs/{id}/plots/{name}.png`.
@@ -418,6 +421,7 @@ impl Worker {
             min_pair_distance_m: None,
             faults: Vec::new(),
             dropped_samples: 0,
+            safety: Default::default(),
             route_m,
             plots: PLOT_NAMES.iter().map(|s| s.to_string()).collect(),
         };
@@ -478,9 +482,13 @@ impl Worker {
 
     fn flush(&mut self, fid: u64) {
         let dropped = self.sink.dropped();
+        let safety = self.fleet.formation(fid).ok().map(|f| f.safety);
         let Some(run) = self.active.get_mut(&fid) else {
             return;
         };
+        if let Some(safety) = safety {
+            run.summary.safety = safety;
+        }
         run.summary.dropped_samples = dropped;
         let record = run.summary.record();
         let chunk = run.pending_csv();
@@ -723,6 +731,7 @@ mod tests {
                 min_pair_distance_m: None,
                 faults: Vec::new(),
                 dropped_samples: 0,
+                safety: Default::default(),
                 route_m: Vec::new(),
                 plots: Vec::new(),
             },

@@ -382,13 +382,17 @@ impl TaskRunner {
         }
         let fleet = &self.inner.fleet;
         let live = entry.formation.and_then(|f| fleet.formation(f).ok());
+        // Clearing the e-stop already resumes the formations it paused (issue 8): then
+        // resuming the task only catches up with its formation.
         let replan = entry.task.pause_cause == Some(PauseCause::Restart)
-            || !live
-                .as_ref()
-                .is_some_and(|f| f.state == FormationState::Paused);
+            || !live.as_ref().is_some_and(|f| {
+                matches!(f.state, FormationState::Paused | FormationState::Running)
+            });
         if !replan {
-            let fid = live.map(|f| f.id).unwrap_or_default();
-            let view = fleet.resume_formation(fid)?;
+            let view = match live {
+                Some(f) if f.state == FormationState::Running => f,
+                live => fleet.resume_formation(live.map(|f| f.id).unwrap_or_default())?,
+            };
             let mut task = entry.task.clone();
             task.apply(&TaskEvent::Resume, now_ms())
                 .map_err(|e| FleetError::conflict("invalid_state", e.to_string()))?;
