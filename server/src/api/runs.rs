@@ -19,7 +19,17 @@ fn not_found(id: u64) -> ApiError {
     )
 }
 
+/// Ids beyond SQLite's signed 64-bit range cannot name a stored run: 404, not a store error.
+fn storable(id: u64) -> ApiResult<u64> {
+    if i64::try_from(id).is_ok() {
+        Ok(id)
+    } else {
+        Err(not_found(id))
+    }
+}
+
 async fn summary(s: &ApiState, id: u64) -> ApiResult<RunSummary> {
+    let id = storable(id)?;
     let record = persisted(s.persist.call(move |st| st.run(id)).await)?.ok_or(not_found(id))?;
     RunSummary::from_record(&record).ok_or_else(|| {
         ApiError::new(
@@ -67,6 +77,7 @@ pub async fn run_csv(
     id: Result<Path<u64>, PathRejection>,
 ) -> ApiResult<Response> {
     let Path(id) = id?;
+    let id = storable(id)?;
     let csv = persisted(s.persist.call(move |st| st.recording(id)).await)?.ok_or(not_found(id))?;
     Ok(([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], csv).into_response())
 }
