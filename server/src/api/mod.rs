@@ -5,6 +5,7 @@
 //! `/` with an `index.html` fallback when the directory exists.
 
 pub mod access;
+pub mod camera;
 pub mod error;
 pub mod faults;
 pub mod formations;
@@ -40,9 +41,8 @@ pub struct ApiState {
     pub cancel: CancellationToken,
     /// Tracks WebSocket tasks so shutdown can wait for them.
     pub tracker: TaskTracker,
-    /// The latest overlay JPEG of the camera (when `camera.jpeg_every` > 0), for the
-    /// dashboard's camera view.
-    pub camera_jpeg: watch::Receiver<Option<Arc<Vec<u8>>>>,
+    /// Overlaid camera frames for `GET /camera` ([`camera::CameraFeed::none`] without a camera).
+    pub camera: camera::CameraFeed,
     /// The store thread: every accepted command is committed before the response.
     pub persist: crate::fleet::persist::Persist,
     /// The task runner (`/tasks`).
@@ -81,6 +81,7 @@ pub fn api_routes() -> Router<ApiState> {
         .route("/formations/{id}/abort", post(formations::abort_formation))
         .route("/telemetry", get(telemetry::telemetry))
         .route("/sim/faults", post(faults::inject_fault))
+        .route("/camera", get(camera::camera))
         .route("/tasks", get(tasks::list_tasks).post(tasks::submit_task))
         .route("/tasks/{id}", get(tasks::get_task))
         .route("/tasks/{id}/cancel", post(tasks::cancel_task))

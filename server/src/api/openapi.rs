@@ -4,7 +4,7 @@
 use crate::api::error::ErrorBody;
 use crate::api::faults::{FaultAck, FaultRequest};
 use crate::api::telemetry::{LaggedStream, WsMessage};
-use crate::api::{faults, formations, map, robots, routes, runs, system, tasks, telemetry};
+use crate::api::{camera, faults, formations, map, robots, routes, runs, system, tasks, telemetry};
 use crate::fleet::guard::SafetyCounters;
 use crate::fleet::model::*;
 use crate::fleet::runs::{RobotRms, RunSummary};
@@ -35,6 +35,7 @@ use utoipa::OpenApi;
         formations::resume_formation, formations::abort_formation,
         telemetry::telemetry,
         faults::inject_fault,
+        camera::camera,
         tasks::submit_task, tasks::list_tasks, tasks::get_task, tasks::cancel_task,
         tasks::resume_task,
         runs::list_runs, runs::get_run, runs::run_csv, runs::run_plot,
@@ -57,6 +58,7 @@ use utoipa::OpenApi;
         (name = "formations", description = "Formations driving reserved routes"),
         (name = "telemetry", description = "WebSocket telemetry"),
         (name = "sim", description = "Fault injection (simulated mode only)"),
+        (name = "camera", description = "WebSocket camera view: overlaid JPEG frames"),
         (name = "tasks", description = "Delivery tasks: queue, formation, reserved routes, return trip"),
         (name = "runs", description = "Recorded formation runs: summaries, CSV signals, PNG plots"),
     )

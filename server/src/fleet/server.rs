@@ -42,13 +42,13 @@ pub enum ServerError {
     #[error(transparent)]
     Config(#[from] crate::config::ConfigError),
     /// The map could not be loaded.
-    #[error("map: {0}")]
+    #[error(transparent)]
     Map(#[from] MapError),
     /// The simulated warehouse could not start.
     #[error(transparent)]
     Warehouse(#[from] WarehouseError),
     /// The camera or detector could not start.
-    #[error("camera: {0}")]
+    #[error(transparent)]
     Vision(#[from] VisionError),
     /// The control loop could not start.
     #[error(transparent)]
@@ -63,12 +63,12 @@ pub enum ServerError {
     #[error("cannot start a thread: {0}")]
     Thread(#[from] std::io::Error),
     /// The address could not be bound.
-    #[error("cannot listen on {addr}: {source}")]
+    #[error("cannot listen on {addr}: {error}")]
     Bind {
         /// The address asked for.
         addr: SocketAddr,
         /// Why.
-        source: std::io::Error,
+        error: std::io::Error,
     },
 }
 
@@ -273,14 +273,14 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         }
         CameraSourceConfig::File { path } => (None, Box::new(VideoFileSource::open(path, true)?)),
     };
-    let capture = spawn_capture(
-        source,
-        tracker(&config)?,
-        CaptureOptions {
-            jpeg_every: config.camera.jpeg_every,
-            ..CaptureOptions::default()
-        },
-    )?;
+    // Every 2nd frame (15 fps at 30 fps) is drawn with the overlay and JPEG-encoded for the
+    // dashboard's camera view (`GET /api/v1/camera`).
+    let capture_options = CaptureOptions {
+        jpeg_every: config.camera.jpeg_every,
+        grid: Some(map.clone()),
+        ..CaptureOptions::default()
+    };
+    let capture = spawn_capture(source, tracker(&config)?, capture_options)?;
 
     // The control thread first: the serial links run on its runtime.
     let mut control = ControlLoop::new()?;
@@ -329,7 +329,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         telemetry,
         cancel: cancel.clone(),
         tracker: tracker.clone(),
-        camera_jpeg: capture.jpeg.clone(),
+        camera: api::camera::CameraFeed::new(capture.jpeg.clone()),
         persist: persist.clone(),
         tasks: tasks.clone(),
     };
@@ -344,13 +344,13 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     let (app, access) = api::access::apply(app, &config.auth, &config.telemetry)?;
     let listener = tokio::net::TcpListener::bind(config.bind)
         .await
-        .map_err(|source| ServerError::Bind {
+        .map_err(|error| ServerError::Bind {
             addr: config.bind,
-            source,
+            error,
         })?;
-    let addr = listener.local_addr().map_err(|source| ServerError::Bind {
+    let addr = listener.local_addr().map_err(|error| ServerError::Bind {
         addr: config.bind,
-        source,
+        error,
     })?;
     let http = tokio::spawn(api::serve(listener, app, cancel.clone().cancelled_owned()));
     Ok(RunningServer {

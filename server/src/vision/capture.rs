@@ -185,12 +185,14 @@ fn capture_loop(
         for r in &result.robots {
             last_seen.insert(r.robot_id, captured.captured_at);
         }
-        if options.jpeg_every > 0
-            && seq % options.jpeg_every as u64 == 1 % options.jpeg_every as u64
-        {
-            let bytes = overlay_jpeg(&captured.frame, &tracker, &result.robots, &options)?;
-            jpeg_tx.send_replace(Some(Arc::new(bytes)));
-        }
+        // Poses first: the control loop must not wait for the overlay JPEG.
+        let jpeg_due = options.jpeg_every > 0
+            && seq % options.jpeg_every as u64 == 1 % options.jpeg_every as u64;
+        let robots = if jpeg_due {
+            result.robots.clone()
+        } else {
+            Vec::new()
+        };
         pose_tx.send_replace(PoseFrame {
             seq,
             captured_at: captured.captured_at,
@@ -199,6 +201,10 @@ fn capture_loop(
             robots: result.robots,
             last_seen: last_seen.clone(),
         });
+        if jpeg_due {
+            let bytes = overlay_jpeg(&captured.frame, &tracker, &robots, &options)?;
+            jpeg_tx.send_replace(Some(Arc::new(bytes)));
+        }
     }
     Ok(())
 }
