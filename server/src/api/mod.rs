@@ -4,8 +4,10 @@
 //! bodies are limited to `body_limit_bytes`; the built dashboard (`web/dist`) is served at
 //! `/` with an `index.html` fallback when the directory exists.
 
+pub mod access;
 pub mod camera;
 pub mod error;
+pub mod faults;
 pub mod formations;
 pub mod map;
 pub mod openapi;
@@ -78,6 +80,7 @@ pub fn api_routes() -> Router<ApiState> {
         )
         .route("/formations/{id}/abort", post(formations::abort_formation))
         .route("/telemetry", get(telemetry::telemetry))
+        .route("/sim/faults", post(faults::inject_fault))
         .route("/camera", get(camera::camera))
         .route("/tasks", get(tasks::list_tasks).post(tasks::submit_task))
         .route("/tasks/{id}", get(tasks::get_task))

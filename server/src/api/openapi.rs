@@ -2,8 +2,10 @@
 //! the JSON schemas of the WebSocket messages for `api-spec/asyncapi.yaml`.
 
 use crate::api::error::ErrorBody;
+use crate::api::faults::{FaultAck, FaultRequest};
 use crate::api::telemetry::{LaggedStream, WsMessage};
-use crate::api::{camera, formations, map, robots, routes, runs, system, tasks, telemetry};
+use crate::api::{camera, faults, formations, map, robots, routes, runs, system, tasks, telemetry};
+use crate::fleet::guard::SafetyCounters;
 use crate::fleet::model::*;
 use crate::fleet::runs::{RobotRms, RunSummary};
 use crate::fleet::tasks::TaskView;
@@ -32,6 +34,7 @@ use utoipa::OpenApi;
         formations::start_formation, formations::pause_formation,
         formations::resume_formation, formations::abort_formation,
         telemetry::telemetry,
+        faults::inject_fault,
         camera::camera,
         tasks::submit_task, tasks::list_tasks, tasks::get_task, tasks::cancel_task,
         tasks::resume_task,
@@ -43,6 +46,7 @@ use utoipa::OpenApi;
         MemberRequest, MemberView, Gains, Coupling, Tolerances, Topology, Direction,
         Snapshot, TelemetryFrame, RobotTelemetry, FormationProgress, FormationState, Event,
         EventKind, PoseView, ErrorView, WheelsView, LinkStateView, WsMessage, LaggedStream,
+        SafetyCounters, FaultRequest, FaultAck,
         TaskSpec, TaskView, Place, RobotChoice, TaskState, PauseCause, Progress, Phase,
         TaskTimes, WaitReason, RunSummary, RobotRms,
     )),
@@ -53,6 +57,7 @@ use utoipa::OpenApi;
         (name = "robots", description = "Robot state"),
         (name = "formations", description = "Formations driving reserved routes"),
         (name = "telemetry", description = "WebSocket telemetry"),
+        (name = "sim", description = "Fault injection (simulated mode only)"),
         (name = "camera", description = "WebSocket camera view: overlaid JPEG frames"),
         (name = "tasks", description = "Delivery tasks: queue, formation, reserved routes, return trip"),
         (name = "runs", description = "Recorded formation runs: summaries, CSV signals, PNG plots"),

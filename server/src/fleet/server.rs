@@ -5,6 +5,7 @@
 //! Shutdown order: zero wheel speeds to every robot first (and time for the links to write
 //! them), then the control loop, WebSocket tasks, HTTP server, links, camera, simulator.
 
+use crate::api::access::AccessPolicy;
 use crate::api::{self, ApiState};
 use crate::config::{CameraSource as CameraSourceConfig, Config};
 use crate::fleet::control_loop::{ControlLoop, ControlLoopError};
@@ -18,6 +19,7 @@ use crate::fleet::tasks::TaskRunner;
 use crate::link::serial::{LinkConfig, spawn_link};
 use crate::map::MapError;
 use crate::sim::camera::{SimCamera, SimCameraConfig};
+use crate::sim::faults::{CameraFaults, FaultInjector, FaultyCamera, FaultyTruth};
 use crate::sim::warehouse::{Warehouse, WarehouseError};
 use crate::sim::world::WorldConfig;
 use crate::store::{Durability, StoreOptions, now_ms};
@@ -51,6 +53,9 @@ pub enum ServerError {
     /// The control loop could not start.
     #[error(transparent)]
     ControlLoop(#[from] ControlLoopError),
+    /// The access layers could not be built (e.g. a bad CORS origin).
+    #[error(transparent)]
+    Access(#[from] crate::api::access::AccessError),
     /// The database could not be opened or recovered (corrupt, foreign, newer, in use).
     #[error(transparent)]
     Store(#[from] crate::fleet::persist::PersistError),
@@ -79,7 +84,9 @@ pub struct RunningServer {
     control: ControlLoop,
     capture: CaptureHandle,
     links: Vec<Arc<SerialLink>>,
-    warehouse: Option<Warehouse>,
+    warehouse: Option<Arc<Warehouse>>,
+    faults: Option<Arc<FaultInjector>>,
+    access: AccessPolicy,
     persist: Persist,
     tasks: TaskRunner,
     recorder: Option<Recorder>,
@@ -94,7 +101,17 @@ impl RunningServer {
 
     /// The embedded simulated warehouse, when the config runs it.
     pub fn warehouse(&self) -> Option<&Warehouse> {
-        self.warehouse.as_ref()
+        self.warehouse.as_deref()
+    }
+
+    /// The fault injector of the simulated warehouse (issue 8).
+    pub fn faults(&self) -> Option<&Arc<FaultInjector>> {
+        self.faults.as_ref()
+    }
+
+    /// The access policy (token, WebSocket client count).
+    pub fn access(&self) -> &AccessPolicy {
+        &self.access
     }
 
     /// The serial links, one per robot (status counters).
@@ -147,7 +164,9 @@ impl RunningServer {
         }
         let capture = self.capture;
         let _ = tokio::task::spawn_blocking(move || capture.stop()).await;
-        if let Some(w) = self.warehouse {
+        drop(self.faults);
+        // The last holder stops it (Warehouse also stops on drop).
+        if let Some(w) = self.warehouse.and_then(Arc::into_inner) {
             let _ = tokio::task::spawn_blocking(move || w.stop()).await;
         }
         if let Some(db) = self.temp_db {
@@ -192,6 +211,8 @@ fn tracker(config: &Config) -> Result<Tracker, VisionError> {
 /// free port; see [`RunningServer::addr`]). Must run inside a multi-threaded tokio runtime.
 pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     config.validate()?;
+    // Checked before anything starts, so a bad origin leaves nothing running.
+    api::access::cors_layer(&config.auth.cors_origins)?;
     // The database first: a refused file stops start-up before anything moves.
     let (db_path, temp_db) = match &config.db {
         Some(p) => (p.clone(), None),
@@ -209,10 +230,14 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     let map = load_map(&config)?;
     let link_cancel = CancellationToken::new();
 
+    let camera_faults = Arc::new(CameraFaults::default());
     let (warehouse, source): (Option<Warehouse>, Box<dyn FrameSource>) = match &config.camera.source
     {
         CameraSourceConfig::Simulated => {
             let w = Warehouse::spawn(&config.robots, WorldConfig::default())?;
+            let markers: Vec<(u32, u32)> =
+                config.robots.iter().map(|r| (r.id, r.marker_id)).collect();
+            let truth = Arc::new(FaultyTruth::new(w.truth(), camera_faults.clone(), &markers));
             let cam = SimCamera::new(
                 SimCameraConfig {
                     width: config.camera.width_px,
@@ -224,8 +249,9 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
                     marker_side_m: config.camera.marker_side_m,
                     ..SimCameraConfig::default()
                 },
-                w.truth(),
+                truth,
             )?;
+            let cam = FaultyCamera::new(Box::new(cam), camera_faults.clone());
             (Some(w), Box::new(cam))
         }
         CameraSourceConfig::Device { device } => {
@@ -314,7 +340,15 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         persist: persist.clone(),
         tasks: tasks.clone(),
     };
-    let app = api::router(state, &config.web_dir, config.body_limit_bytes);
+    let warehouse = warehouse.map(Arc::new);
+    let faults = warehouse
+        .as_ref()
+        .map(|w| Arc::new(FaultInjector::new(w.clone(), camera_faults)));
+    let mut app = api::router(state, &config.web_dir, config.body_limit_bytes);
+    if let Some(f) = &faults {
+        app = app.layer(axum::Extension(f.clone()));
+    }
+    let (app, access) = api::access::apply(app, &config.auth, &config.telemetry)?;
     let listener = tokio::net::TcpListener::bind(config.bind)
         .await
         .map_err(|error| ServerError::Bind {
@@ -337,6 +371,8 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         capture,
         links,
         warehouse,
+        faults,
+        access,
         persist,
         tasks,
         recorder: Some(recorder),
