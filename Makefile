@@ -5,7 +5,7 @@ SHELL := /bin/bash
 .DEFAULT_GOAL := run
 CARGO ?= cargo
 # Debian packages the build and the tests need; installed only when absent.
-APT_PACKAGES := pkg-config clang libclang-dev libopencv-dev libopencv-contrib-dev \
+APT_PACKAGES := curl pkg-config clang libclang-dev libopencv-dev libopencv-contrib-dev \
                 fonts-dejavu-core chromium
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 BIN := target/release/convoy
@@ -39,9 +39,11 @@ web: deps web/dist/index.html
 run: build web
 	$(BIN) serve $(ARGS)
 
-## Run every test: Rust unit + integration tests, then the dashboard in headless Chromium.
+## Run every test: Rust unit + integration tests, schemathesis against the OpenAPI spec,
+## then the dashboard in headless Chromium.
 test: build web
 	$(CARGO) test --release --workspace
+	tests/schemathesis/run.sh
 	cd web && npm test
 
 ## fmt + clippy (same profile as the tests).
