@@ -132,7 +132,18 @@ impl Drop for ViewerGuard {
 #[utoipa::path(get, path = "/api/v1/camera", tag = "camera",
     responses((status = 101, description = "Switching to the WebSocket protocol; each binary message is one JPEG frame of the overlaid camera image"),
               (status = 400, description = "Not a WebSocket upgrade request", body = crate::api::error::ErrorBody)))]
-pub async fn camera(State(s): State<ApiState>, ws: WebSocketUpgrade) -> Response {
+pub async fn camera(
+    State(s): State<ApiState>,
+    ws: Result<WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
+) -> Response {
+    let ws = match ws {
+        Ok(ws) => ws,
+        Err(rejection) => {
+            return axum::response::IntoResponse::into_response(crate::api::error::ApiError::from(
+                rejection,
+            ));
+        }
+    };
     let feed = s.camera.clone();
     let cancel = s.cancel.clone();
     let tracker = s.tracker.clone();

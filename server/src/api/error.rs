@@ -92,6 +92,16 @@ impl From<JsonRejection> for ApiError {
     }
 }
 
+impl From<axum::extract::ws::rejection::WebSocketUpgradeRejection> for ApiError {
+    fn from(rejection: axum::extract::ws::rejection::WebSocketUpgradeRejection) -> Self {
+        ApiError::new(
+            rejection.status(),
+            "not_websocket",
+            format!("this endpoint is a WebSocket: {}", rejection.body_text()),
+        )
+    }
+}
+
 impl From<PathRejection> for ApiError {
     fn from(r: PathRejection) -> Self {
         Self::new(StatusCode::BAD_REQUEST, "invalid_path", r.body_text())

@@ -112,8 +112,16 @@ fn to_text(message: &WsMessage) -> Utf8Bytes {
 pub async fn telemetry(
     State(s): State<ApiState>,
     slot: Option<axum::Extension<crate::api::access::WsSlot>>,
-    ws: WebSocketUpgrade,
+    ws: Result<WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
 ) -> Response {
+    let ws = match ws {
+        Ok(ws) => ws,
+        Err(rejection) => {
+            return axum::response::IntoResponse::into_response(crate::api::error::ApiError::from(
+                rejection,
+            ));
+        }
+    };
     // Client message limits and the client slot (issue 8, `api::access`).
     let limit = s.fleet.config().telemetry.max_message_bytes;
     let ws = ws.max_message_size(limit).max_frame_size(limit);
