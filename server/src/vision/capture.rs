@@ -227,7 +227,6 @@ fn overlay_jpeg(
             .unwrap_or_default(),
         robots: robots.to_vec(),
         axis_length_m: 0.1,
-        ..OverlayScene::default()
     };
     let drawn = aruco::draw_overlay(frame, &overlay::shapes(tracker.model(), &scene))?;
     drawn.encode_jpeg(options.jpeg_quality)
