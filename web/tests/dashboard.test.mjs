@@ -177,19 +177,19 @@ test('e-stop stops the moving robots and shows it', async () => {
 });
 
 test('pause, resume and completion from the formation controls', async () => {
-  // The e-stop paused the formation; it stays paused after the clear until resumed.
-  const sel = '[data-testid^=formation-][data-state=paused]';
-  const paused = await waitFor(() => page.$(sel), 5000, 'a paused formation');
-  const id = (await paused.getAttribute('data-testid')).replace('formation-', '');
+  // Clearing the e-stop resumed the formation it had paused (issue 8: "clear resumes");
+  // now drive that formation from its card.
+  const sel = '[data-testid^=formation-][data-state=running]';
+  const running = await waitFor(() => page.$(sel), 5000, 'the formation running again after the clear');
+  const id = (await running.getAttribute('data-testid')).replace('formation-', '');
   const card = `[data-testid=formation-${id}]`;
-  await page.click(`${card} [data-action=resume]`);
-  await waitFor(async () => (await page.getAttribute(card, 'data-state')) === 'running', 5000, 'running after resume');
   await page.click(`${card} [data-action=pause]`);
   await waitFor(async () => (await page.getAttribute(card, 'data-state')) === 'paused', 5000, 'paused');
   await sleep(500);
   const a = await robots();
   assert.ok(a.every((r) => r.v === 0), 'paused robots are commanded to stop');
   await page.click(`${card} [data-action=resume]`);
+  await waitFor(async () => (await page.getAttribute(card, 'data-state')) === 'running', 5000, 'running after resume');
   await waitFor(async () => (await page.getAttribute(card, 'data-state')) === 'completed', 60000, 'completed after resume');
 });
 
