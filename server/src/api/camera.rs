@@ -38,10 +38,13 @@ pub struct CameraFeed {
 impl CameraFeed {
     /// A feed of the JPEGs published on `frames` (e.g. `vision::CaptureHandle::jpeg`).
     pub fn new(frames: JpegWatch) -> Self {
-        Self {
-            frames,
-            viewers: Arc::new(AtomicUsize::new(0)),
-        }
+        Self::with_viewers(frames, Arc::new(AtomicUsize::new(0)))
+    }
+
+    /// A feed whose viewer count is shared with the producer (the capture thread encodes
+    /// only while it is above zero).
+    pub fn with_viewers(frames: JpegWatch, viewers: Arc<AtomicUsize>) -> Self {
+        Self { frames, viewers }
     }
 
     /// A feed nobody publishes to (a server without a camera): clients connect and wait.

@@ -276,10 +276,12 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     // Every 2nd frame (15 fps at 30 fps) is drawn with the overlay and JPEG-encoded for the
     // dashboard's camera view (`GET /api/v1/camera`).
     let (route_points_tx, route_points) = tokio::sync::watch::channel(Vec::new());
+    let camera_viewers = Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let capture_options = CaptureOptions {
         jpeg_every: config.camera.jpeg_every,
         grid: Some(map.clone()),
         routes: Some(route_points),
+        jpeg_demand: Some(camera_viewers.clone()),
         ..CaptureOptions::default()
     };
     let capture = spawn_capture(source, tracker(&config)?, capture_options)?;
@@ -336,7 +338,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         telemetry,
         cancel: cancel.clone(),
         tracker: tracker.clone(),
-        camera: api::camera::CameraFeed::new(capture.jpeg.clone()),
+        camera: api::camera::CameraFeed::with_viewers(capture.jpeg.clone(), camera_viewers),
         persist: persist.clone(),
         tasks: tasks.clone(),
     };

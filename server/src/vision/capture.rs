@@ -11,7 +11,7 @@ use crate::map::Grid;
 use crate::pose::{Point, Pose};
 use std::collections::BTreeMap;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use tokio::sync::watch;
@@ -96,6 +96,9 @@ pub struct CaptureOptions {
     pub grid: Option<Grid>,
     /// Route points (metres) drawn in the JPEG, kept current by the fleet, if any.
     pub routes: Option<watch::Receiver<Vec<Vec<Point>>>>,
+    /// Encode JPEGs only while this count (the dashboard's camera viewers) is above zero;
+    /// `None` encodes regardless. Keeps the encoder off the cores when nobody watches.
+    pub jpeg_demand: Option<Arc<AtomicUsize>>,
 }
 
 impl Default for CaptureOptions {
@@ -105,6 +108,7 @@ impl Default for CaptureOptions {
             jpeg_quality: 75,
             grid: None,
             routes: None,
+            jpeg_demand: None,
         }
     }
 }
@@ -190,7 +194,11 @@ fn capture_loop(
         }
         // Poses first: the control loop must not wait for the overlay JPEG.
         let jpeg_due = options.jpeg_every > 0
-            && seq % options.jpeg_every as u64 == 1 % options.jpeg_every as u64;
+            && seq % options.jpeg_every as u64 == 1 % options.jpeg_every as u64
+            && options
+                .jpeg_demand
+                .as_ref()
+                .is_none_or(|viewers| viewers.load(Ordering::Relaxed) > 0);
         let robots = if jpeg_due {
             result.robots.clone()
         } else {
@@ -282,6 +290,7 @@ mod tests {
             grid: Some(crate::map::Grid::new("t", 11, 6).unwrap()),
             // The overlay reads the latest route points, even after the sender is gone.
             routes: Some(watch::channel(vec![vec![Point::new(0.5, 0.5), Point::new(1.5, 0.5)]]).1),
+            jpeg_demand: None,
         };
         let started = Instant::now();
         let handle = spawn_capture(Box::new(camera), tracker, options).unwrap();
