@@ -1,6 +1,6 @@
 //! Criterion bench of ArUco tracking on 1280×720 rendered frames of four moving robots:
-//! full-frame detection with OpenCV's defaults vs the tracker (windows + periodic full
-//! search). The same frames as `convoy bench vision`; accuracy is asserted once up front.
+//! full-frame detection with OpenCV's defaults vs the tracker (search windows; a tile sweep
+//! only while a configured marker is missing). The same frames as `convoy bench vision`; accuracy is asserted once up front.
 
 use convoy::sim::camera::{SimCamera, SimCameraConfig, StaticTruth};
 use convoy::vision::benchmark::{moving_robot_poses, render_moving_frames, run_vision_bench};
@@ -17,7 +17,7 @@ fn vision(c: &mut Criterion) {
     let model = CameraModel::default();
     let frames = render_moving_frames(300, model).expect("frames render");
     let mut group = c.benchmark_group("vision_1280x720_4_robots");
-    let reference =
+    let mut reference =
         MarkerDetector::new(Default::default(), DetectorTuning::OpenCvDefaults).expect("detector");
     let mut k = 0;
     group.bench_function("full_frame_opencv_defaults", |b| {
@@ -29,7 +29,7 @@ fn vision(c: &mut Criterion) {
             black_box(found)
         })
     });
-    let tuned =
+    let mut tuned =
         MarkerDetector::new(Default::default(), DetectorTuning::Tracking).expect("detector");
     let mut k = 0;
     group.bench_function("full_frame_tuned", |b| {
@@ -44,6 +44,21 @@ fn vision(c: &mut Criterion) {
     let mut tracker = Tracker::new(TrackerConfig::default(), model).expect("tracker");
     let mut k = 0;
     group.bench_function("tracked", |b| {
+        b.iter(|| {
+            let (frame, _) = &frames[k % frames.len()];
+            k += 1;
+            black_box(tracker.process(frame).expect("track"))
+        })
+    });
+    // A fifth configured robot that is not in view: the sweep runs on every frame.
+    let mut absent = TrackerConfig::default();
+    absent.markers.push(convoy::vision::MarkerAssignment {
+        marker_id: 4,
+        robot_id: 5,
+    });
+    let mut tracker = Tracker::new(absent, model).expect("tracker");
+    let mut k = 0;
+    group.bench_function("tracked_one_configured_robot_absent", |b| {
         b.iter(|| {
             let (frame, _) = &frames[k % frames.len()];
             k += 1;

@@ -85,6 +85,13 @@ fn latency(args: LatencyArgs) -> anyhow::Result<ExitCode> {
             d.detect_p50_ms, r.detect_p99_ms, d.detect_only_p99_ms
         );
         println!(
+            "  windowed frames p99 {:.3} ms; full-search frames ({:.1} %) p99 {}",
+            d.detect_windowed_p99_ms,
+            100.0 * d.full_search_fraction,
+            d.detect_full_search_p99_ms
+                .map_or("-".to_string(), |v| format!("{v:.3} ms"))
+        );
+        println!(
             "tick -> last byte written:           p50 {:.3} ms, p99 {:.3} ms",
             d.tick_to_write_p50_ms, r.tick_to_write_p99_ms
         );
@@ -119,8 +126,12 @@ fn vision(args: VisionArgs) -> anyhow::Result<ExitCode> {
             report.full_frame_ms_median
         );
         println!(
-            "tracked (windows + periodic full):    median {:.3} ms",
-            report.tracked_ms_median
+            "tracked (search windows):             median {:.3} ms, p99 {:.3} ms",
+            report.tracked_ms_median, report.tracked_ms_p99
+        );
+        println!(
+            "tracked, a 5th robot out of view:     median {:.3} ms, p99 {:.3} ms (sweep every frame)",
+            report.tracked_one_absent_ms_median, report.tracked_one_absent_ms_p99
         );
         println!(
             "full-frame detect (tuned parameters): median {:.3} ms",

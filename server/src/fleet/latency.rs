@@ -90,6 +90,12 @@ pub struct LatencyDetails {
     pub frame_period_ms: f64,
     /// Detection time alone (the detector's own measure), p99.
     pub detect_only_p99_ms: f64,
+    /// Capture → published, p99, over the frames searched only in tracking windows.
+    pub detect_windowed_p99_ms: f64,
+    /// Capture → published, p99, over the frames that ran a full-frame search.
+    pub detect_full_search_p99_ms: Option<f64>,
+    /// Fraction of the measured frames that ran a full-frame search.
+    pub full_search_fraction: f64,
     /// Control ticks measured.
     pub ticks: usize,
     /// Frames measured.
@@ -98,6 +104,41 @@ pub struct LatencyDetails {
     pub ws_messages: u64,
     /// WebSocket clients.
     pub clients: usize,
+}
+
+/// Per-frame detection samples, split by search kind.
+struct DetectSamples {
+    /// Capture → published, every frame.
+    all: Samples,
+    /// The detector's own time, every frame.
+    detector: Samples,
+    /// Capture → published, frames searched in windows only.
+    windowed: Samples,
+    /// Capture → published, frames with a full-frame search.
+    full: Samples,
+}
+
+impl Default for DetectSamples {
+    fn default() -> Self {
+        Self {
+            all: Samples::new(100_000),
+            detector: Samples::new(100_000),
+            windowed: Samples::new(100_000),
+            full: Samples::new(100_000),
+        }
+    }
+}
+
+impl DetectSamples {
+    fn push(&mut self, latency_ms: f64, detector_ms: f64, full_search: bool) {
+        self.all.push(latency_ms);
+        self.detector.push(detector_ms);
+        if full_search {
+            self.full.push(latency_ms);
+        } else {
+            self.windowed.push(latency_ms);
+        }
+    }
 }
 
 fn p(samples: &Samples, q: f64, what: &'static str) -> Result<f64, LatencyError> {
@@ -175,7 +216,7 @@ pub async fn run(options: &LatencyOptions) -> Result<LatencyDetails, LatencyErro
     fleet.start_formation(formation.id)?;
 
     // Detect latency: capture instant → the moment the new frame is visible on the channel.
-    let detect = Arc::new(Mutex::new((Samples::new(100_000), Samples::new(100_000))));
+    let detect = Arc::new(Mutex::new(DetectSamples::default()));
     let mut poses = running.capture().poses.clone();
     let detect_task = {
         let detect = detect.clone();
@@ -183,9 +224,9 @@ pub async fn run(options: &LatencyOptions) -> Result<LatencyDetails, LatencyErro
             while poses.changed().await.is_ok() {
                 let now = Instant::now();
                 let f = poses.borrow_and_update();
+                let latency_ms = now.saturating_duration_since(f.captured_at).as_secs_f64() * 1e3;
                 let mut d = detect.lock().unwrap_or_else(|p| p.into_inner());
-                d.0.push(now.saturating_duration_since(f.captured_at).as_secs_f64() * 1000.0);
-                d.1.push(f.detect_ms);
+                d.push(latency_ms, f.detect_ms, f.full_search);
             }
         })
     };
@@ -194,16 +235,15 @@ pub async fn run(options: &LatencyOptions) -> Result<LatencyDetails, LatencyErro
     fleet.clear_metrics();
     {
         let mut d = detect.lock().unwrap_or_else(|p| p.into_inner());
-        d.0.clear();
-        d.1.clear();
+        *d = DetectSamples::default();
     }
     let before = messages.load(std::sync::atomic::Ordering::Relaxed);
     tokio::time::sleep(options.duration).await;
     let ws_messages = messages.load(std::sync::atomic::Ordering::Relaxed) - before;
     let metrics = fleet.metrics();
-    let (detect_samples, detect_only) = {
-        let d = detect.lock().unwrap_or_else(|p| p.into_inner());
-        (d.0.clone(), d.1.clone())
+    let d = {
+        let mut d = detect.lock().unwrap_or_else(|p| p.into_inner());
+        std::mem::take(&mut *d)
     };
     detect_task.abort();
     running.shutdown().await;
@@ -213,21 +253,24 @@ pub async fn run(options: &LatencyOptions) -> Result<LatencyDetails, LatencyErro
 
     Ok(LatencyDetails {
         report: LatencyReport {
-            detect_p99_ms: p(&detect_samples, 0.99, "detect")?,
+            detect_p99_ms: p(&d.all, 0.99, "detect")?,
             tick_to_write_p99_ms: p(&metrics.tick_to_write_ms, 0.99, "tick to write")?,
             pose_age_at_use_p99_ms: p(&metrics.pose_age_at_use_ms, 0.99, "pose age")?,
             tick_period_p99_ms: p(&metrics.tick_period_ms, 0.99, "tick period")?,
         },
-        detect_p50_ms: p(&detect_samples, 0.5, "detect")?,
+        detect_p50_ms: p(&d.all, 0.5, "detect")?,
         tick_to_write_p50_ms: p(&metrics.tick_to_write_ms, 0.5, "tick to write")?,
         pose_age_at_use_p50_ms: p(&metrics.pose_age_at_use_ms, 0.5, "pose age")?,
         tick_period_p50_ms: p(&metrics.tick_period_ms, 0.5, "tick period")?,
         tick_period_max_ms: p(&metrics.tick_period_ms, 1.0, "tick period")?,
         tick_period_nominal_ms: nominal_ms,
         frame_period_ms: frame_ms,
-        detect_only_p99_ms: p(&detect_only, 0.99, "detect")?,
+        detect_only_p99_ms: p(&d.detector, 0.99, "detect")?,
+        detect_windowed_p99_ms: p(&d.windowed, 0.99, "windowed detect")?,
+        detect_full_search_p99_ms: d.full.quantile(0.99),
+        full_search_fraction: d.full.len() as f64 / d.all.len().max(1) as f64,
         ticks: metrics.tick_period_ms.len(),
-        frames: detect_samples.len(),
+        frames: d.all.len(),
         ws_messages,
         clients: options.clients,
     })

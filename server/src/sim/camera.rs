@@ -400,7 +400,7 @@ mod tests {
             (2, Pose::new(3.0, 1.5, 2.0)),
         ];
         let mut cam = camera(config.clone());
-        // Track for a few frames (windows engaged after the first full search).
+        // Track for a few frames (windows engaged after the first, full-frame, search).
         for k in 0..5 {
             poses[0].1.x += 0.01 * k as f64;
             let seen = tracker.process(&cam.render(&poses).unwrap()).unwrap();
@@ -423,7 +423,10 @@ mod tests {
             "occluded marker reported"
         );
         assert_eq!(seen.robots.len(), 2);
-        assert!(seen.full_search, "a loss triggers a full-frame search");
+        assert!(
+            !seen.full_search && seen.swept_tiles == TrackerConfig::default().sweep_tiles_per_frame,
+            "a loss sweeps at the re-acquire rate, not the full frame: {seen:?}"
+        );
         // Move marker 2 out of view, half out of view, and outside the frame entirely.
         poses[2].1 = Pose::new(4.2, 1.5, 0.0);
         let seen = tracker.process(&cam.render(&poses).unwrap()).unwrap();
@@ -434,18 +437,113 @@ mod tests {
             seen.robots.iter().all(|r| r.marker_id != 2),
             "half-visible marker reported"
         );
-        // Back in view: seen again at the right place.
-        // Back in view: seen again at the right place within `reacquire_every` frames.
+        // Back in view: seen again at the right place within one re-acquire sweep of the
+        // frame (28 tiles, 4 per frame).
         poses[2].1 = Pose::new(3.5, 1.5, 0.5);
         let frame = cam.render(&poses).unwrap();
-        let reacquire = TrackerConfig::default().reacquire_every;
-        let back = (0..reacquire)
+        let back = (0..7)
             .find_map(|_| {
                 let seen = tracker.process(&frame).unwrap();
                 seen.robots.iter().find(|r| r.marker_id == 2).copied()
             })
             .expect("seen again");
         assert!(back.pose.point().distance(Point::new(3.5, 1.5)) < 0.01);
+    }
+
+    #[test]
+    fn tracked_markers_cost_no_full_frame_or_sweep_search() {
+        let model = CameraModel::default();
+        let mut cam = camera(unpaced(model));
+        let mut tracker = Tracker::new(TrackerConfig::default(), model).unwrap();
+        for k in 0..60 {
+            let truth = crate::vision::benchmark::moving_robot_poses(k);
+            let seen = tracker.process(&cam.render(&truth).unwrap()).unwrap();
+            assert_eq!(seen.robots.len(), 4, "frame {k}");
+            // Only the very first frame (nothing tracked yet) is searched in full.
+            assert_eq!(seen.full_search, k == 0, "frame {k}");
+            assert_eq!(seen.swept_tiles, 0, "frame {k}: nothing to re-acquire");
+        }
+    }
+
+    #[test]
+    fn briefly_hidden_marker_is_seen_on_the_frame_it_reappears() {
+        let model = CameraModel::default();
+        let mut config = unpaced(model);
+        let mut tracker = Tracker::new(TrackerConfig::default(), model).unwrap();
+        let poses = vec![
+            (0, Pose::new(1.0, 1.0, 0.3)),
+            (1, Pose::new(2.0, 1.0, -1.0)),
+            (2, Pose::new(3.0, 1.5, 2.0)),
+            (3, Pose::new(0.6, 1.8, 1.0)),
+        ];
+        let mut cam = camera(config.clone());
+        for _ in 0..3 {
+            assert_eq!(
+                tracker
+                    .process(&cam.render(&poses).unwrap())
+                    .unwrap()
+                    .robots
+                    .len(),
+                4
+            );
+        }
+        // A hand over marker 1 for 10 frames (1/3 s): not seen, its track coasts.
+        let px = model.image_from_floor(poses[1].1.point()).unwrap();
+        config.occlusions = vec![PixelRect {
+            x: px.x as i32 - 30,
+            y: px.y as i32 - 30,
+            width: 60,
+            height: 60,
+        }];
+        let mut hidden = camera(config);
+        for _ in 0..10 {
+            let seen = tracker.process(&hidden.render(&poses).unwrap()).unwrap();
+            assert!(seen.robots.iter().all(|r| r.marker_id != 1));
+            assert_eq!(seen.robots.len(), 3);
+        }
+        // Back, 3 cm from where it was hidden: found at once in the coasting window, which
+        // the sweep alone (4 of 28 tiles a frame) could not promise.
+        let mut moved = poses.clone();
+        moved[1].1.x += 0.03;
+        let seen = tracker.process(&cam.render(&moved).unwrap()).unwrap();
+        let back = seen
+            .robots
+            .iter()
+            .find(|r| r.marker_id == 1)
+            .expect("seen on the first frame back");
+        assert!(back.pose.point().distance(moved[1].1.point()) < 0.01);
+    }
+
+    #[test]
+    fn sweep_finds_a_marker_that_appears_anywhere_within_one_pass() {
+        let model = CameraModel::default();
+        let mut cam = camera(unpaced(model));
+        let mut tracker = Tracker::new(TrackerConfig::default(), model).unwrap();
+        let mut poses = vec![
+            (0, Pose::new(1.0, 1.0, 0.3)),
+            (1, Pose::new(2.0, 1.0, -1.0)),
+        ];
+        // Two of four configured markers in view: every frame sweeps 4 tiles, none in full.
+        for k in 0..10 {
+            let seen = tracker.process(&cam.render(&poses).unwrap()).unwrap();
+            assert_eq!(seen.robots.len(), 2);
+            assert_eq!(seen.full_search, k == 0);
+            if k > 0 {
+                assert_eq!(seen.swept_tiles, 4);
+            }
+        }
+        // Marker 3 appears in the far corner, nowhere near a track: found within one pass of
+        // the 28 tiles (7 frames), then tracked in its own window.
+        poses.push((3, Pose::new(3.8, 2.0, 0.0)));
+        let frame = cam.render(&poses).unwrap();
+        let found = (1..=7).any(|_| {
+            let seen = tracker.process(&frame).unwrap();
+            assert!(!seen.full_search);
+            seen.robots.iter().any(|r| r.marker_id == 3)
+        });
+        assert!(found, "not found within 7 frames");
+        let seen = tracker.process(&frame).unwrap();
+        assert_eq!(seen.robots.len(), 3);
     }
 
     #[test]

@@ -194,14 +194,22 @@ pub enum DetectorTuning {
     /// OpenCV's defaults (the reference full-frame detector).
     OpenCvDefaults,
     /// Tuned for overhead markers of ≈ 20–60 px: one adaptive-threshold window size instead
-    /// of three, sub-pixel corner refinement.
+    /// of three, sub-pixel corner refinement, and a minimum marker perimeter in pixels
+    /// ([`MIN_MARKER_PERIMETER_PX`]) rather than as a fraction of the searched image, so that
+    /// small search windows do not examine every speck of noise as a candidate.
     Tracking,
 }
+
+/// The smallest marker perimeter the tuned detector considers, pixels (a 12 px side; the
+/// thesis's 8 cm marker is ≈ 26 px at 1280×720 from 3 m).
+pub const MIN_MARKER_PERIMETER_PX: f64 = 48.0;
 
 /// ArUco detection for one dictionary and parameter set.
 pub struct MarkerDetector {
     dictionary: core::Ptr<aruco::Dictionary>,
     params: core::Ptr<aruco::DetectorParameters>,
+    /// Minimum perimeter in pixels, turned into OpenCV's per-image rate at each call.
+    min_perimeter_px: Option<f64>,
 }
 
 fn opencv_dictionary(d: Dictionary) -> i32 {
@@ -241,18 +249,35 @@ impl MarkerDetector {
         Ok(Self {
             dictionary: dictionary_ptr(dictionary)?,
             params,
+            min_perimeter_px: (tuning == DetectorTuning::Tracking)
+                .then_some(MIN_MARKER_PERIMETER_PX),
         })
+    }
+
+    /// OpenCV measures the minimum perimeter as a fraction of the searched image's larger
+    /// side; keep it at `min_perimeter_px` whatever the image or window size.
+    fn scale_min_perimeter(&mut self, width: i32, height: i32) {
+        if let Some(px) = self.min_perimeter_px {
+            let side = width.max(height).max(1) as f64;
+            self.params
+                .set_min_marker_perimeter_rate((px / side).min(4.0));
+        }
     }
 
     /// Detects markers in the whole frame or only inside `window` (clipped to the frame);
     /// corners are returned in full-frame pixels.
-    pub fn detect(&self, frame: &Frame, window: Option<PixelRect>) -> Result<Vec<MarkerCorners>> {
+    pub fn detect(
+        &mut self,
+        frame: &Frame,
+        window: Option<PixelRect>,
+    ) -> Result<Vec<MarkerCorners>> {
         let gray = frame.gray_mat()?;
         let mut corners = Vector::<Vector<Point2f>>::new();
         let mut ids = Vector::<i32>::new();
         let mut rejected = Vector::<Vector<Point2f>>::new();
         let (dx, dy) = match window {
             None => {
+                self.scale_min_perimeter(frame.width() as i32, frame.height() as i32);
                 aruco::detect_markers(
                     &*gray,
                     &self.dictionary,
@@ -268,6 +293,7 @@ impl MarkerDetector {
                     return Ok(Vec::new());
                 };
                 let roi = Mat::roi(&*gray, Rect::new(r.x, r.y, r.width, r.height))?;
+                self.scale_min_perimeter(r.width, r.height);
                 aruco::detect_markers(
                     &roi,
                     &self.dictionary,

@@ -6,7 +6,7 @@
 use super::VisionError;
 use super::aruco::{DetectorTuning, Frame, MarkerDetector};
 use super::camera_model::CameraModel;
-use super::tracker::{Tracker, TrackerConfig};
+use super::tracker::{MarkerAssignment, Tracker, TrackerConfig};
 use crate::pose::{Pose, wrap_angle};
 use crate::sim::camera::{SimCamera, SimCameraConfig, StaticTruth};
 use serde::Serialize;
@@ -22,12 +22,23 @@ pub struct VisionBenchReport {
     pub robots: usize,
     /// Median full-frame `detect_markers` time with OpenCV's default parameters, ms.
     pub full_frame_ms_median: f64,
-    /// Median tracker time per frame (windows + periodic full search), ms.
+    /// Median tracker time per frame (search windows), ms.
     pub tracked_ms_median: f64,
+    /// 99th percentile of the tracker time per frame, ms (not in the JSON).
+    #[serde(skip)]
+    pub tracked_ms_p99: f64,
+    /// Median tracker time per frame with a fifth configured robot out of view, so that the
+    /// re-acquire sweep runs on every frame, ms (not in the JSON).
+    #[serde(skip)]
+    pub tracked_one_absent_ms_median: f64,
+    /// 99th percentile of the same, ms (not in the JSON).
+    #[serde(skip)]
+    pub tracked_one_absent_ms_p99: f64,
     /// Median full-frame time with the tracker's tuned parameters, ms (not in the JSON).
     #[serde(skip)]
     pub full_frame_tuned_ms_median: f64,
-    /// Mean tracker time per frame, ms (includes the periodic full searches; not in the JSON).
+    /// Mean tracker time per frame, ms (includes the first frame's full search; not in the
+    /// JSON).
     #[serde(skip)]
     pub tracked_ms_mean: f64,
     /// Fraction of frames searched in full by the tracker (not in the JSON).
@@ -84,7 +95,8 @@ pub fn render_moving_frames(
         .collect()
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+fn median(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
     if v.is_empty() {
         return f64::NAN;
     }
@@ -97,14 +109,32 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
+/// The nearest-rank 99th percentile.
+fn p99(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let rank = (0.99 * v.len() as f64).ceil() as usize;
+    v[rank.clamp(1, v.len()) - 1]
+}
+
 /// Runs the benchmark over `frames` rendered frames (rendering is not timed). A robot the
 /// tracker misses counts as an error of infinity (the report then shows it).
 pub fn run_vision_bench(frames: usize) -> Result<VisionBenchReport, VisionError> {
     let model = CameraModel::default();
     let rendered = render_moving_frames(frames.max(1), model)?;
-    let reference = MarkerDetector::new(Default::default(), DetectorTuning::OpenCvDefaults)?;
-    let tuned = MarkerDetector::new(Default::default(), DetectorTuning::Tracking)?;
+    let mut reference = MarkerDetector::new(Default::default(), DetectorTuning::OpenCvDefaults)?;
+    let mut tuned = MarkerDetector::new(Default::default(), DetectorTuning::Tracking)?;
     let mut tracker = Tracker::new(TrackerConfig::default(), model)?;
+    let mut absent_config = TrackerConfig::default();
+    absent_config.markers.push(MarkerAssignment {
+        marker_id: 4,
+        robot_id: 5,
+    });
+    let mut absent_tracker = Tracker::new(absent_config, model)?;
+    let mut absent_ms = Vec::with_capacity(rendered.len());
     let mut tuned_ms = Vec::with_capacity(rendered.len());
     let mut full_ms = Vec::with_capacity(rendered.len());
     let mut tracked_ms = Vec::with_capacity(rendered.len());
@@ -122,6 +152,9 @@ pub fn run_vision_bench(frames: usize) -> Result<VisionBenchReport, VisionError>
         let seen = tracker.process(frame)?;
         tracked_ms.push(t1.elapsed().as_secs_f64() * 1e3);
         full_searches += usize::from(seen.full_search);
+        let t3 = Instant::now();
+        std::hint::black_box(absent_tracker.process(frame)?);
+        absent_ms.push(t3.elapsed().as_secs_f64() * 1e3);
         for (marker_id, pose) in truth {
             match seen.robots.iter().find(|r| r.marker_id == *marker_id) {
                 Some(r) => {
@@ -142,11 +175,14 @@ pub fn run_vision_bench(frames: usize) -> Result<VisionBenchReport, VisionError>
     Ok(VisionBenchReport {
         frame: format!("{w}x{h}"),
         robots: 4,
-        full_frame_ms_median: median(full_ms),
-        full_frame_tuned_ms_median: median(tuned_ms),
+        full_frame_ms_median: median(&full_ms),
+        full_frame_tuned_ms_median: median(&tuned_ms),
+        tracked_ms_p99: p99(&tracked_ms),
+        tracked_one_absent_ms_median: median(&absent_ms),
+        tracked_one_absent_ms_p99: p99(&absent_ms),
         tracked_ms_mean: tracked_ms.iter().sum::<f64>() / tracked_ms.len().max(1) as f64,
         full_search_fraction: full_searches as f64 / rendered.len() as f64,
-        tracked_ms_median: median(tracked_ms),
+        tracked_ms_median: median(&tracked_ms),
         position_error_m_max: pos_max,
         heading_error_deg_max: heading_max,
     })

@@ -53,7 +53,7 @@ pub fn calibrate(
     references: &[ReferenceMarker],
     distortion: Option<LensDistortion>,
 ) -> Result<CameraModel, VisionError> {
-    let detector = MarkerDetector::new(dictionary, DetectorTuning::Tracking)?;
+    let mut detector = MarkerDetector::new(dictionary, DetectorTuning::Tracking)?;
     let detections = detector.detect(frame, None)?;
     let h = fit_floor_homography(&detections, references, distortion.as_ref())?;
     Ok(CameraModel::homography(h).with_distortion(distortion))

@@ -6,7 +6,8 @@
 //! - [`marker`]: dictionaries, detected corners, pose from corners — pure.
 //! - [`aruco`]: the only OpenCV code (frames, detection, rendering, warping, video I/O,
 //!   overlay drawing, JPEG/PNG encoding).
-//! - [`tracker`]: search windows around predicted poses, periodic and on-loss full search.
+//! - [`tracker`]: search windows around predicted poses, coasting lost tracks, a tile sweep to
+//!   re-acquire missing markers.
 //! - [`calibration`]: homography from reference markers.
 //! - [`source`]: the [`FrameSource`] trait, camera and video-file sources.
 //! - [`capture`]: the capture thread publishing [`PoseFrame`]s on a `watch` channel.

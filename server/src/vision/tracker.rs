@@ -1,9 +1,12 @@
 //! Marker tracking: detection in small search windows around each robot's predicted pixel
-//! position, with a full-frame search periodically and whenever a tracked marker is lost.
+//! position. While some configured marker is not tracked, a sweep searches a few overlapping
+//! tiles of the frame per frame until it is found again, so that no single frame pays for a
+//! full-frame search once any marker is tracked. The whole frame is searched only while no
+//! marker is tracked at all (start-up, camera covered).
 //!
-//! A robot is reported only when its marker is detected in *this* frame (in its window or
-//! by the full-frame search of the same frame): a lost marker is "not seen", never a stale
-//! pose.
+//! A robot is reported only when its marker is detected in *this* frame (in its window, an
+//! enlarged window after a miss, or a sweep tile of the same frame): a lost marker is "not
+//! seen", never a stale pose.
 
 use super::VisionError;
 use super::aruco::{DetectorTuning, Frame, MarkerDetector};
@@ -32,15 +35,30 @@ pub struct TrackerConfig {
     pub dictionary: Dictionary,
     /// Marker id → robot id.
     pub markers: Vec<MarkerAssignment>,
-    /// Full-frame search every this many frames (also on loss). 1 = always full frame.
-    pub full_search_every: u32,
     /// Search window side as a multiple of the marker's side in pixels (plus the predicted
-    /// motion).
+    /// motion). A marker missing from its window is searched once more, in the same frame,
+    /// in a window [`LOST_WINDOW_FACTOR`] times as large around its last position.
     pub window_scale: f64,
-    /// While some configured markers are not tracked, search the full frame at least every
-    /// this many frames to pick them up again.
-    pub reacquire_every: u32,
+    /// Side of the square tiles of the background sweep, pixels (at least 64). Tiles overlap
+    /// by a quarter of their side, so every marker up to that size (64 px by default; the
+    /// thesis's 8 cm marker is ≈ 26 px) lies wholly inside some tile.
+    pub sweep_tile_px: u32,
+    /// Tiles searched per frame while some configured marker is not tracked (at least 1).
+    /// A 1280×720 frame has 28 tiles of 256 px: four per frame cover it in 7 frames
+    /// (233 ms at 30 fps). Once every configured marker is tracked there is nothing left to
+    /// find and the sweep stops.
+    pub sweep_tiles_per_frame: u32,
 }
+
+/// The enlarged window searched around a marker that is missing from its tracking window
+/// (a multiple of that window's side): in the same frame, then in each later frame while the
+/// track coasts.
+pub const LOST_WINDOW_FACTOR: f64 = 2.5;
+
+/// Frames a lost marker's track is kept (searched in the enlarged window around its last
+/// position, as well as by the sweep) before it is forgotten: 0.5 s at 30 fps, covering a
+/// hand or a passing object over the marker.
+pub const COAST_FRAMES: u32 = 15;
 
 impl Default for TrackerConfig {
     fn default() -> Self {
@@ -52,9 +70,9 @@ impl Default for TrackerConfig {
                     robot_id: i + 1,
                 })
                 .collect(),
-            full_search_every: 30,
             window_scale: 2.6,
-            reacquire_every: 5,
+            sweep_tile_px: 256,
+            sweep_tiles_per_frame: 4,
         }
     }
 }
@@ -64,6 +82,8 @@ struct Track {
     centre_px: Point,
     velocity_px: Point,
     side_px: f64,
+    /// Consecutive frames the marker was not found (0 = seen in the last frame).
+    missed: u32,
 }
 
 /// What one frame gave.
@@ -71,8 +91,10 @@ struct Track {
 pub struct TrackResult {
     /// Robots seen in this frame, by robot id order.
     pub robots: Vec<RobotObservation>,
-    /// Whether a full-frame search ran.
+    /// Whether a full-frame search ran (only while no marker was tracked).
     pub full_search: bool,
+    /// Sweep tiles searched in this frame.
+    pub swept_tiles: u32,
 }
 
 /// The marker tracker (owns its OpenCV detector: `Send`, not `Sync`).
@@ -82,8 +104,63 @@ pub struct Tracker {
     robot_of_marker: BTreeMap<u32, u32>,
     tracks: BTreeMap<u32, Track>,
     config: TrackerConfig,
-    frames: u64,
-    frames_since_full: u64,
+    sweep: Sweep,
+}
+
+/// The background sweep: the frame cut into overlapping square tiles, visited in turn.
+#[derive(Debug, Clone, Default)]
+struct Sweep {
+    /// The frame size the tiles were cut for.
+    frame: (u32, u32),
+    tiles: Vec<PixelRect>,
+    next: usize,
+}
+
+impl Sweep {
+    /// The next `count` tiles (wrapping) of a `width × height` frame.
+    fn take(&mut self, width: u32, height: u32, tile: u32, count: u32) -> Vec<PixelRect> {
+        if self.frame != (width, height) {
+            self.frame = (width, height);
+            self.tiles = tiles(width, height, tile);
+            self.next = 0;
+        }
+        let count = (count as usize).min(self.tiles.len());
+        let picked = (0..count)
+            .map(|k| self.tiles[(self.next + k) % self.tiles.len()])
+            .collect();
+        if !self.tiles.is_empty() {
+            self.next = (self.next + count) % self.tiles.len();
+        }
+        picked
+    }
+}
+
+/// Square tiles of side `tile` covering `width × height`, overlapping by `tile / 4`, row by
+/// row (the last row and column are shifted in to end at the frame's edge).
+fn tiles(width: u32, height: u32, tile: u32) -> Vec<PixelRect> {
+    let starts = |extent: u32| -> Vec<i32> {
+        let side = tile.min(extent);
+        let step = (tile - tile / 4).max(1);
+        let mut v: Vec<i32> = (0..)
+            .map(|k| k * step)
+            .take_while(|&s| s + side < extent)
+            .map(|s| s as i32)
+            .collect();
+        v.push((extent - side) as i32);
+        v
+    };
+    let (xs, ys) = (starts(width), starts(height));
+    let (w, h) = (tile.min(width) as i32, tile.min(height) as i32);
+    ys.iter()
+        .flat_map(|&y| {
+            xs.iter().map(move |&x| PixelRect {
+                x,
+                y,
+                width: w,
+                height: h,
+            })
+        })
+        .collect()
 }
 
 impl Tracker {
@@ -110,14 +187,24 @@ impl Tracker {
                 config.window_scale
             )));
         }
+        if !(64..=4096).contains(&config.sweep_tile_px) {
+            return Err(VisionError::InvalidConfig(format!(
+                "sweep_tile_px {} must be in 64..=4096",
+                config.sweep_tile_px
+            )));
+        }
+        if config.sweep_tiles_per_frame == 0 {
+            return Err(VisionError::InvalidConfig(
+                "sweep_tiles_per_frame must be at least 1".into(),
+            ));
+        }
         Ok(Self {
             detector: MarkerDetector::new(config.dictionary, DetectorTuning::Tracking)?,
             model,
             robot_of_marker,
             tracks: BTreeMap::new(),
             config,
-            frames: 0,
-            frames_since_full: 0,
+            sweep: Sweep::default(),
         })
     }
 
@@ -138,49 +225,70 @@ impl Tracker {
 
     /// Finds the robots in a frame.
     pub fn process(&mut self, frame: &Frame) -> Result<TrackResult, VisionError> {
-        let every = self.config.full_search_every.max(1) as u64;
-        let missing = self.tracks.len() < self.robot_of_marker.len();
-        let periodic = self.frames.is_multiple_of(every)
-            || (missing && self.frames_since_full + 1 >= self.config.reacquire_every.max(1) as u64);
-        self.frames += 1;
         let mut found: BTreeMap<u32, MarkerCorners> = BTreeMap::new();
-        let mut full_search = periodic || self.tracks.is_empty();
-        if !full_search {
+        let full_search = self.tracks.is_empty();
+        let mut swept_tiles = 0;
+        if full_search {
+            search(
+                &mut self.detector,
+                &self.robot_of_marker,
+                frame,
+                None,
+                &mut found,
+            )?;
+        } else {
             for (marker_id, track) in &self.tracks {
+                if found.contains_key(marker_id) {
+                    continue; // already seen in a neighbour's window
+                }
                 let predicted = Point::new(
                     track.centre_px.x + track.velocity_px.x,
                     track.centre_px.y + track.velocity_px.y,
                 );
                 let motion = track.velocity_px.x.hypot(track.velocity_px.y);
                 let side = track.side_px * self.config.window_scale + 2.0 * motion + 8.0;
-                let window = PixelRect {
-                    x: (predicted.x - side / 2.0).floor() as i32,
-                    y: (predicted.y - side / 2.0).floor() as i32,
-                    width: side.ceil() as i32,
-                    height: side.ceil() as i32,
-                };
-                for m in self.detector.detect(frame, Some(window))? {
-                    if self.robot_of_marker.contains_key(&m.id) {
-                        found.entry(m.id).or_insert(m);
-                    }
+                if track.missed == 0 {
+                    let window = square(predicted, side);
+                    search(
+                        &mut self.detector,
+                        &self.robot_of_marker,
+                        frame,
+                        Some(window),
+                        &mut found,
+                    )?;
                 }
                 if !found.contains_key(marker_id) {
-                    full_search = true;
-                    break;
+                    let wider = square(track.centre_px, side * LOST_WINDOW_FACTOR);
+                    search(
+                        &mut self.detector,
+                        &self.robot_of_marker,
+                        frame,
+                        Some(wider),
+                        &mut found,
+                    )?;
                 }
             }
-        }
-        if full_search {
-            self.frames_since_full = 0;
-            found.clear();
-            for m in self.detector.detect(frame, None)? {
-                if self.robot_of_marker.contains_key(&m.id) {
-                    found.entry(m.id).or_insert(m);
-                }
+            let all_tracked = self.robot_of_marker.keys().all(|m| found.contains_key(m));
+            let tiles = if all_tracked {
+                Vec::new()
+            } else {
+                self.sweep.take(
+                    frame.width(),
+                    frame.height(),
+                    self.config.sweep_tile_px,
+                    self.config.sweep_tiles_per_frame,
+                )
+            };
+            for tile in tiles {
+                swept_tiles += 1;
+                search(
+                    &mut self.detector,
+                    &self.robot_of_marker,
+                    frame,
+                    Some(tile),
+                    &mut found,
+                )?;
             }
-        }
-        if !full_search {
-            self.frames_since_full += 1;
         }
         let mut tracks = BTreeMap::new();
         let mut robots = Vec::with_capacity(found.len());
@@ -193,8 +301,10 @@ impl Tracker {
             };
             let centre = m.centre_px();
             let velocity = match self.tracks.get(&marker_id) {
-                Some(old) => Point::new(centre.x - old.centre_px.x, centre.y - old.centre_px.y),
-                None => Point::default(),
+                Some(old) if old.missed == 0 => {
+                    Point::new(centre.x - old.centre_px.x, centre.y - old.centre_px.y)
+                }
+                _ => Point::default(),
             };
             tracks.insert(
                 marker_id,
@@ -202,6 +312,7 @@ impl Tracker {
                     centre_px: centre,
                     velocity_px: velocity,
                     side_px: m.side_px(),
+                    missed: 0,
                 },
             );
             robots.push(RobotObservation {
@@ -212,10 +323,101 @@ impl Tracker {
             });
         }
         robots.sort_by_key(|r| r.robot_id);
+        // Markers not found in this frame coast for a while at their last position.
+        for (marker_id, old) in &self.tracks {
+            if !tracks.contains_key(marker_id) && old.missed + 1 < COAST_FRAMES {
+                tracks.insert(
+                    *marker_id,
+                    Track {
+                        velocity_px: Point::default(),
+                        missed: old.missed + 1,
+                        ..*old
+                    },
+                );
+            }
+        }
         self.tracks = tracks;
         Ok(TrackResult {
             robots,
             full_search,
+            swept_tiles,
         })
+    }
+}
+
+/// Detects markers in `window` (or the whole frame) and adds the configured ones to `found`
+/// (the first detection of each id wins).
+fn search(
+    detector: &mut MarkerDetector,
+    robot_of_marker: &BTreeMap<u32, u32>,
+    frame: &Frame,
+    window: Option<PixelRect>,
+    found: &mut BTreeMap<u32, MarkerCorners>,
+) -> Result<(), VisionError> {
+    for m in detector.detect(frame, window)? {
+        if robot_of_marker.contains_key(&m.id) {
+            found.entry(m.id).or_insert(m);
+        }
+    }
+    Ok(())
+}
+
+/// The square of side `side` pixels centred on `centre`.
+fn square(centre: Point, side: f64) -> PixelRect {
+    PixelRect {
+        x: (centre.x - side / 2.0).floor() as i32,
+        y: (centre.y - side / 2.0).floor() as i32,
+        width: side.ceil() as i32,
+        height: side.ceil() as i32,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sweep_tiles_cover_the_frame_with_quarter_overlap() {
+        let t = tiles(1280, 720, 256);
+        assert_eq!(t.len(), 28, "7 columns x 4 rows");
+        // Every pixel is inside some tile, and every 64 px square lies wholly in one.
+        for y in (0..720 - 64).step_by(7) {
+            for x in (0..1280 - 64).step_by(7) {
+                assert!(
+                    t.iter().any(|r| r.x <= x
+                        && r.y <= y
+                        && x + 64 <= r.x + r.width
+                        && y + 64 <= r.y + r.height),
+                    "64 px square at ({x}, {y}) not inside a tile"
+                );
+            }
+        }
+        assert!(
+            t.iter()
+                .all(|r| r.x >= 0 && r.y >= 0 && r.x + r.width <= 1280 && r.y + r.height <= 720)
+        );
+        // A frame smaller than a tile is one tile, the whole frame.
+        assert_eq!(
+            tiles(200, 100, 256),
+            vec![PixelRect {
+                x: 0,
+                y: 0,
+                width: 200,
+                height: 100
+            }]
+        );
+    }
+
+    #[test]
+    fn sweep_visits_every_tile_in_turn_and_wraps() {
+        let mut sweep = Sweep::default();
+        let mut seen = Vec::new();
+        for _ in 0..7 {
+            seen.extend(sweep.take(1280, 720, 256, 4));
+        }
+        assert_eq!(seen, tiles(1280, 720, 256));
+        assert_eq!(sweep.take(1280, 720, 256, 1), vec![seen[0]]);
+        // A new frame size restarts the sweep on the new tiles.
+        assert_eq!(sweep.take(640, 480, 256, 1), vec![tiles(640, 480, 256)[0]]);
     }
 }
