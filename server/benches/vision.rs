@@ -41,30 +41,26 @@ fn vision(c: &mut Criterion) {
             black_box(found)
         })
     });
-    let mut tracker = Tracker::new(TrackerConfig::default(), model).expect("tracker");
-    let mut k = 0;
-    group.bench_function("tracked", |b| {
-        b.iter(|| {
-            let (frame, _) = &frames[k % frames.len()];
-            k += 1;
-            black_box(tracker.process(frame).expect("track"))
-        })
-    });
     // A fifth configured robot that is not in view: the sweep runs on every frame.
     let mut absent = TrackerConfig::default();
     absent.markers.push(convoy::vision::MarkerAssignment {
         marker_id: 4,
         robot_id: 5,
     });
-    let mut tracker = Tracker::new(absent, model).expect("tracker");
-    let mut k = 0;
-    group.bench_function("tracked_one_configured_robot_absent", |b| {
-        b.iter(|| {
-            let (frame, _) = &frames[k % frames.len()];
-            k += 1;
-            black_box(tracker.process(frame).expect("track"))
-        })
-    });
+    for (name, config) in [
+        ("tracked", TrackerConfig::default()),
+        ("tracked_one_configured_robot_absent", absent),
+    ] {
+        let mut tracker = Tracker::new(config, model).expect("tracker");
+        let mut k = 0;
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                let (frame, _) = &frames[k % frames.len()];
+                k += 1;
+                black_box(tracker.process(frame).expect("track"))
+            })
+        });
+    }
     let config = SimCameraConfig {
         paced: false,
         ..SimCameraConfig::default()

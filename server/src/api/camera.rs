@@ -11,9 +11,10 @@
 //! encoding a JPEG costs CPU.
 
 use crate::api::ApiState;
+use crate::api::upgrade::Upgrade;
 use axum::body::Bytes;
 use axum::extract::State;
-use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::ws::{Message, WebSocket};
 use axum::response::Response;
 use futures_util::{SinkExt, StreamExt};
 use std::sync::Arc;
@@ -135,18 +136,7 @@ impl Drop for ViewerGuard {
 #[utoipa::path(get, path = "/api/v1/camera", tag = "camera",
     responses((status = 101, description = "Switching to the WebSocket protocol; each binary message is one JPEG frame of the overlaid camera image"),
               (status = 400, description = "Not a WebSocket upgrade request", body = crate::api::error::ErrorBody)))]
-pub async fn camera(
-    State(s): State<ApiState>,
-    ws: Result<WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
-) -> Response {
-    let ws = match ws {
-        Ok(ws) => ws,
-        Err(rejection) => {
-            return axum::response::IntoResponse::into_response(crate::api::error::ApiError::from(
-                rejection,
-            ));
-        }
-    };
+pub async fn camera(State(s): State<ApiState>, Upgrade(ws): Upgrade) -> Response {
     let feed = s.camera.clone();
     let cancel = s.cancel.clone();
     let tracker = s.tracker.clone();
@@ -203,7 +193,7 @@ mod tests {
     async fn serve(feed: CameraFeed, cancel: CancellationToken) -> std::net::SocketAddr {
         let app = Router::new().route(
             "/api/v1/camera",
-            get(move |ws: WebSocketUpgrade| {
+            get(move |ws: axum::extract::ws::WebSocketUpgrade| {
                 let feed = feed.clone();
                 let cancel = cancel.clone();
                 async move { ws.on_upgrade(move |s| stream_frames(s, feed, cancel)) }

@@ -17,6 +17,7 @@ pub mod runs;
 pub mod system;
 pub mod tasks;
 pub mod telemetry;
+pub mod upgrade;
 
 use crate::fleet::Fleet;
 use axum::Router;

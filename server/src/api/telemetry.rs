@@ -8,11 +8,12 @@
 //! the channel's capacity behind gets `lagged` for the events it missed.
 
 use crate::api::ApiState;
+use crate::api::upgrade::Upgrade;
 use crate::fleet::Fleet;
 use crate::fleet::model::Snapshot;
 use crate::fleet::telemetry::{Event, TelemetryFrame};
 use axum::extract::State;
-use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
+use axum::extract::ws::{Message, Utf8Bytes, WebSocket};
 use axum::response::Response;
 use futures_util::{SinkExt, StreamExt};
 use serde::{Deserialize, Serialize};
@@ -112,16 +113,8 @@ fn to_text(message: &WsMessage) -> Utf8Bytes {
 pub async fn telemetry(
     State(s): State<ApiState>,
     slot: Option<axum::Extension<crate::api::access::WsSlot>>,
-    ws: Result<WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
+    Upgrade(ws): Upgrade,
 ) -> Response {
-    let ws = match ws {
-        Ok(ws) => ws,
-        Err(rejection) => {
-            return axum::response::IntoResponse::into_response(crate::api::error::ApiError::from(
-                rejection,
-            ));
-        }
-    };
     // Client message limits and the client slot (issue 8, `api::access`).
     let limit = s.fleet.config().telemetry.max_message_bytes;
     let ws = ws.max_message_size(limit).max_frame_size(limit);

@@ -212,22 +212,10 @@ impl Fleet {
             )?;
             records.push((start, goal, planned));
         }
-        let mut views = Vec::with_capacity(records.len());
-        for (start, goal, planned) in records {
-            let id = s.next_route_id;
-            s.next_route_id += 1;
-            let record = RouteRecord {
-                id,
-                start,
-                goal,
-                cells: planned.cells,
-                waypoints: planned.waypoints,
-                cost: planned.cost,
-            };
-            views.push(Self::route_view(&s, &record));
-            s.routes.insert(id, record);
-        }
-        Ok(views)
+        Ok(records
+            .into_iter()
+            .map(|(start, goal, planned)| Self::reserve(&mut s, start, goal, planned))
+            .collect())
     }
 
     /// Puts back a route read from the store after a restart (its cells reserved again).
@@ -422,6 +410,16 @@ impl Fleet {
             req.connectivity.unwrap_or_default(),
             req.heuristic,
         )?;
+        Ok(Self::reserve(&mut s, start, goal, planned))
+    }
+
+    /// Records a planned route under the next route id (its cells are reserved from now on).
+    fn reserve(
+        s: &mut State,
+        start: Cell,
+        goal: Cell,
+        planned: routing::PlannedRoute,
+    ) -> RouteView {
         let id = s.next_route_id;
         s.next_route_id += 1;
         let record = RouteRecord {
@@ -432,9 +430,9 @@ impl Fleet {
             waypoints: planned.waypoints,
             cost: planned.cost,
         };
-        let view = Self::route_view(&s, &record);
+        let view = Self::route_view(s, &record);
         s.routes.insert(id, record);
-        Ok(view)
+        view
     }
 
     /// Every reserved route.

@@ -342,20 +342,7 @@ impl TaskRunner {
             .map_err(|e| FleetError::conflict("invalid_state", e.to_string()))?;
         let formation = self.stop_formation(entry.formation, entry.task.id);
         let released = self.release_routes(&task.route_ids);
-        let stored = task.clone();
-        self.inner
-            .persist
-            .call(move |s| {
-                s.write(|w| {
-                    for r in &released {
-                        w.delete_route(*r)?;
-                    }
-                    if let Some(f) = &formation {
-                        w.put_formation(f)?;
-                    }
-                    w.put_task(&stored)
-                })
-            })
+        self.store_teardown(released, formation, task.clone())
             .await?;
         entry.task = task;
         entry.formation = None;
@@ -427,20 +414,7 @@ impl TaskRunner {
         task.apply(&TaskEvent::Plan, now_ms())
             .map_err(|e| FleetError::conflict("invalid_state", e.to_string()))?;
         task.route_ids.clear();
-        let stored = task.clone();
-        self.inner
-            .persist
-            .call(move |s| {
-                s.write(|w| {
-                    for r in &released {
-                        w.delete_route(*r)?;
-                    }
-                    if let Some(f) = &formation {
-                        w.put_formation(f)?;
-                    }
-                    w.put_task(&stored)
-                })
-            })
+        self.store_teardown(released, formation, task.clone())
             .await?;
         entry.task = task;
         entry.formation = None;
@@ -542,6 +516,30 @@ impl TaskRunner {
         FleetView { robots, reserved }
     }
 
+    /// Stores the end of a task's formation in one transaction: the released routes are
+    /// deleted, the formation's final record (if any) and the task are written.
+    async fn store_teardown(
+        &self,
+        released: Vec<u64>,
+        formation: Option<crate::store::FormationRecord>,
+        task: Task,
+    ) -> Result<(), PersistError> {
+        self.inner
+            .persist
+            .call(move |s| {
+                s.write(|w| {
+                    for r in &released {
+                        w.delete_route(*r)?;
+                    }
+                    if let Some(f) = &formation {
+                        w.put_formation(f)?;
+                    }
+                    w.put_task(&task)
+                })
+            })
+            .await
+    }
+
     async fn store_task(&self, task: &Task) {
         let t = task.clone();
         if let Err(e) = self.inner.persist.call(move |s| s.put_task(&t)).await {
@@ -560,21 +558,8 @@ impl TaskRunner {
             return;
         }
         entry.formation = None;
-        let stored = entry.task.clone();
         let _ = self
-            .inner
-            .persist
-            .call(move |s| {
-                s.write(|w| {
-                    for r in &released {
-                        w.delete_route(*r)?;
-                    }
-                    if let Some(f) = &formation {
-                        w.put_formation(f)?;
-                    }
-                    w.put_task(&stored)
-                })
-            })
+            .store_teardown(released, formation, entry.task.clone())
             .await;
         self.changed(&entry.view());
     }
@@ -875,19 +860,8 @@ impl TaskRunner {
                 if task.apply(&TaskEvent::Complete, now).is_err() {
                     return;
                 }
-                let stored = task.clone();
                 let _ = self
-                    .inner
-                    .persist
-                    .call(move |s| {
-                        s.write(|w| {
-                            for r in &released {
-                                w.delete_route(*r)?;
-                            }
-                            w.put_formation(&done_record)?;
-                            w.put_task(&stored)
-                        })
-                    })
+                    .store_teardown(released, Some(done_record), task.clone())
                     .await;
                 entry.task = task;
                 entry.formation = None;

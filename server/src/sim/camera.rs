@@ -248,6 +248,17 @@ mod tests {
         }
     }
 
+    /// A 60 px black square over the marker of a robot at `pose`.
+    fn cover(model: &CameraModel, pose: Pose) -> PixelRect {
+        let px = model.image_from_floor(pose.point()).unwrap();
+        PixelRect {
+            x: px.x as i32 - 30,
+            y: px.y as i32 - 30,
+            width: 60,
+            height: 60,
+        }
+    }
+
     fn camera(config: SimCameraConfig) -> SimCamera {
         SimCamera::new(config, Arc::new(StaticTruth::default())).unwrap()
     }
@@ -407,13 +418,7 @@ mod tests {
             assert_eq!(seen.robots.len(), 3);
         }
         // Occlude robot marker 1 (robot id 2) completely.
-        let px = model.image_from_floor(poses[1].1.point()).unwrap();
-        config.occlusions = vec![PixelRect {
-            x: px.x as i32 - 30,
-            y: px.y as i32 - 30,
-            width: 60,
-            height: 60,
-        }];
+        config.occlusions = vec![cover(&model, poses[1].1)];
         let mut occluded_cam = camera(config.clone());
         let seen = tracker
             .process(&occluded_cam.render(&poses).unwrap())
@@ -488,13 +493,7 @@ mod tests {
             );
         }
         // A hand over marker 1 for 10 frames (1/3 s): not seen, its track coasts.
-        let px = model.image_from_floor(poses[1].1.point()).unwrap();
-        config.occlusions = vec![PixelRect {
-            x: px.x as i32 - 30,
-            y: px.y as i32 - 30,
-            width: 60,
-            height: 60,
-        }];
+        config.occlusions = vec![cover(&model, poses[1].1)];
         let mut hidden = camera(config);
         for _ in 0..10 {
             let seen = tracker.process(&hidden.render(&poses).unwrap()).unwrap();

@@ -288,6 +288,22 @@ fn read_map(conn: &Connection) -> Result<Option<MapRecord>, StoreError> {
     .transpose()
 }
 
+/// Runs `sql` and reads every row as the tuple `R` (columns in `SELECT` order).
+fn select_rows<R>(
+    conn: &Connection,
+    sql: &str,
+    params: &[&dyn rusqlite::ToSql],
+) -> Result<Vec<R>, StoreError>
+where
+    R: for<'a> TryFrom<&'a rusqlite::Row<'a>, Error = rusqlite::Error>,
+{
+    let mut stmt = conn.prepare(sql)?;
+    let rows = stmt
+        .query_map(params, |r| R::try_from(r))?
+        .collect::<rusqlite::Result<Vec<R>>>()?;
+    Ok(rows)
+}
+
 type RouteRow = (i64, String, String, f64, bool, Option<i64>, i64);
 
 fn read_routes(
@@ -299,21 +315,8 @@ fn read_routes(
         "SELECT id, cells, waypoints_m, cost, reserved, task_id, created_ms FROM routes {filter} \
          ORDER BY id"
     );
-    let mut stmt = conn.prepare(&sql)?;
-    let rows = stmt
-        .query_map(params, |r| {
-            Ok((
-                r.get(0)?,
-                r.get(1)?,
-                r.get(2)?,
-                r.get(3)?,
-                r.get(4)?,
-                r.get(5)?,
-                r.get(6)?,
-            ))
-        })?
-        .collect::<rusqlite::Result<Vec<RouteRow>>>()?;
-    rows.into_iter()
+    select_rows::<RouteRow>(conn, &sql, params)?
+        .into_iter()
         .map(|(id, cells, waypoints, cost, reserved, task_id, created)| {
             let id = uint("route id", id)?;
             let w = |col: &str| format!("route {id} column {col}");
@@ -340,20 +343,8 @@ fn read_formations(
     let sql = format!(
         "SELECT id, route_id, task_id, state, spec, updated_ms FROM formations {filter} ORDER BY id"
     );
-    let mut stmt = conn.prepare(&sql)?;
-    let rows = stmt
-        .query_map(params, |r| {
-            Ok((
-                r.get(0)?,
-                r.get(1)?,
-                r.get(2)?,
-                r.get(3)?,
-                r.get(4)?,
-                r.get(5)?,
-            ))
-        })?
-        .collect::<rusqlite::Result<Vec<FormationRow>>>()?;
-    rows.into_iter()
+    select_rows::<FormationRow>(conn, &sql, params)?
+        .into_iter()
         .map(|(id, route_id, task_id, state, spec, updated)| {
             let id = uint("formation id", id)?;
             let w = |col: &str| format!("formation {id} column {col}");
@@ -380,20 +371,8 @@ fn read_runs(
         "SELECT id, formation_id, task_id, started_ms, finished_ms, summary FROM runs {filter} \
          ORDER BY id"
     );
-    let mut stmt = conn.prepare(&sql)?;
-    let rows = stmt
-        .query_map(params, |r| {
-            Ok((
-                r.get(0)?,
-                r.get(1)?,
-                r.get(2)?,
-                r.get(3)?,
-                r.get(4)?,
-                r.get(5)?,
-            ))
-        })?
-        .collect::<rusqlite::Result<Vec<RunRow>>>()?;
-    rows.into_iter()
+    select_rows::<RunRow>(conn, &sql, params)?
+        .into_iter()
         .map(|(id, formation_id, task_id, started, finished, summary)| {
             let id = uint("run id", id)?;
             let w = |col: &str| format!("run {id} column {col}");

@@ -374,30 +374,13 @@ pub fn warp_into(dst: &mut Frame, src: &Frame, quad: &[Point; 4]) -> Result<()> 
     if quad.iter().any(|p| !(p.x.is_finite() && p.y.is_finite())) {
         return Ok(());
     }
-    let min_x = quad
-        .iter()
-        .map(|p| p.x)
-        .fold(f64::INFINITY, f64::min)
-        .floor()
-        - 1.0;
-    let min_y = quad
-        .iter()
-        .map(|p| p.y)
-        .fold(f64::INFINITY, f64::min)
-        .floor()
-        - 1.0;
-    let max_x = quad
-        .iter()
-        .map(|p| p.x)
-        .fold(f64::NEG_INFINITY, f64::max)
-        .ceil()
-        + 1.0;
-    let max_y = quad
-        .iter()
-        .map(|p| p.y)
-        .fold(f64::NEG_INFINITY, f64::max)
-        .ceil()
-        + 1.0;
+    let extreme = |coord: fn(&Point) -> f64, init: f64, pick: fn(f64, f64) -> f64| {
+        quad.iter().map(coord).fold(init, pick)
+    };
+    let min_x = extreme(|p| p.x, f64::INFINITY, f64::min).floor() - 1.0;
+    let min_y = extreme(|p| p.y, f64::INFINITY, f64::min).floor() - 1.0;
+    let max_x = extreme(|p| p.x, f64::NEG_INFINITY, f64::max).ceil() + 1.0;
+    let max_y = extreme(|p| p.y, f64::NEG_INFINITY, f64::max).ceil() + 1.0;
     if max_x - min_x > 4096.0 || max_y - min_y > 4096.0 {
         return Err(VisionError::BadFrame("warp target is too large".into()));
     }
