@@ -1161,6 +1161,8 @@ components:
             format: int32
             minimum: 0
             type: integer
+          maxItems: 2
+          minItems: 2
           type: array
         heuristic:
           oneOf:
@@ -1173,6 +1175,8 @@ components:
             format: int32
             minimum: 0
             type: integer
+          maxItems: 2
+          minItems: 2
           type: array
       required:
       - start

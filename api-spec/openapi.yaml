@@ -2138,6 +2138,8 @@ components:
             format: int32
             minimum: 0
           description: Goal cell `[column, row]`.
+          maxItems: 2
+          minItems: 2
         heuristic:
           oneOf:
           - $ref: '#/components/schemas/HeuristicParam'
@@ -2150,6 +2152,8 @@ components:
             format: int32
             minimum: 0
           description: Start cell `[column, row]`.
+          maxItems: 2
+          minItems: 2
       additionalProperties: false
     RouteView:
       type: object

@@ -148,8 +148,10 @@ pub enum HeuristicParam {
 #[serde(deny_unknown_fields)]
 pub struct RouteRequest {
     /// Start cell `[column, row]`.
+    #[schema(min_items = 2, max_items = 2)]
     pub start: [u32; 2],
     /// Goal cell `[column, row]`.
+    #[schema(min_items = 2, max_items = 2)]
     pub goal: [u32; 2],
     /// `four` (default) or `eight`.
     #[serde(default)]
@@ -178,15 +180,9 @@ pub struct RouteView {
     pub in_use_by: Option<u64>,
 }
 
-/// Communication topology of a formation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum Topology {
-    /// CU: each member listens to the one before it (chain from the leader).
-    Unidirectional,
-    /// CB: neighbours in the chain listen to each other.
-    Bidirectional,
-}
+/// Communication topology of a formation: one type (and one OpenAPI schema) for formation
+/// and task requests.
+pub use crate::task::Topology;
 
 /// Which way a formation drives its route.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]

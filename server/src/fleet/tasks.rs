@@ -16,7 +16,7 @@
 
 use crate::fleet::error::FleetError;
 use crate::fleet::model::{
-    Direction, FormationRequest, FormationView, MemberRequest, RobotView, RouteRequest, Topology,
+    Direction, FormationRequest, FormationView, MemberRequest, RobotView, RouteRequest,
 };
 use crate::fleet::persist::{Persist, PersistError, formation_record, route_record};
 use crate::fleet::runs::RunRegistry;
@@ -189,13 +189,6 @@ pub fn plan_legs(
     Ok((ordered.into_iter().map(|(id, _)| id).collect(), legs, skip))
 }
 
-fn topology(t: crate::task::Topology) -> Topology {
-    match t {
-        crate::task::Topology::Unidirectional => Topology::Unidirectional,
-        crate::task::Topology::Bidirectional => Topology::Bidirectional,
-    }
-}
-
 /// The formation request of one leg: members leader first, each `offset_m` behind the one
 /// ahead (Δ = 0, −d, −2d, … along the route); the return leg reverses the order.
 pub fn leg_request(task: &Task, route_id: u64, direction: Direction) -> FormationRequest {
@@ -214,7 +207,7 @@ pub fn leg_request(task: &Task, route_id: u64, direction: Direction) -> Formatio
                 gains: None,
             })
             .collect(),
-        topology: Some(topology(task.spec.topology)),
+        topology: Some(task.spec.topology),
         links: None,
         coupling: None,
         tolerances: None,
