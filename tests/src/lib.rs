@@ -145,3 +145,105 @@ pub fn spec_path(name: &str) -> std::path::PathBuf {
         .join("api-spec")
         .join(name)
 }
+
+/// A validator of `WsMessage` (every message of the telemetry WebSocket) built from the
+/// committed `api-spec/asyncapi.yaml`.
+pub fn ws_message_validator() -> anyhow::Result<jsonschema::Validator> {
+    let text = std::fs::read_to_string(spec_path("asyncapi.yaml"))?;
+    let doc: Value = yaml_serde::from_str(&text)?;
+    let schema = serde_json::json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "$ref": "#/components/schemas/WsMessage",
+        "components": { "schemas": doc["components"]["schemas"].clone() },
+    });
+    jsonschema::validator_for(&schema).map_err(|e| anyhow::anyhow!("WsMessage schema: {e}"))
+}
+
+/// Panics with every schema error when `m` is not a valid `WsMessage`.
+pub fn assert_valid(v: &jsonschema::Validator, m: &Value) {
+    let errors: Vec<String> = v.iter_errors(m).map(|e| e.to_string()).collect();
+    assert!(errors.is_empty(), "{errors:?} in {m}");
+}
+
+/// What [`follow_to_completion`] saw of one formation on the telemetry WebSocket.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FollowedRun {
+    /// Whether a `started` event of the formation arrived.
+    pub saw_started: bool,
+    /// The `index` of every `waypoint_reached` event of the formation, in arrival order.
+    pub reached: Vec<Option<u64>>,
+    /// Telemetry frames received.
+    pub telemetry_frames: usize,
+    /// `duration_s` of the `completed` event.
+    pub duration_s: f64,
+    /// Every message received, in order.
+    pub messages: Vec<Value>,
+}
+
+/// Follows the telemetry WebSocket until formation `fid` completes, validating every
+/// message against the AsyncAPI `WsMessage` schema. Fails on a closed socket, a `fault` or
+/// `aborted` event of the formation, or no completion within `timeout`.
+pub async fn follow_to_completion(
+    ws: &mut Ws,
+    validator: &jsonschema::Validator,
+    fid: u64,
+    timeout: Duration,
+) -> anyhow::Result<FollowedRun> {
+    let t0 = tokio::time::Instant::now();
+    let mut run = FollowedRun {
+        saw_started: false,
+        reached: Vec::new(),
+        telemetry_frames: 0,
+        duration_s: 0.0,
+        messages: Vec::new(),
+    };
+    loop {
+        if t0.elapsed() > timeout {
+            anyhow::bail!("formation {fid} did not complete in {timeout:?}");
+        }
+        let Some(m) = ws.next_json(Duration::from_secs(5)).await else {
+            anyhow::bail!("telemetry socket closed or silent for 5 s");
+        };
+        assert_valid(validator, &m);
+        run.messages.push(m.clone());
+        match m["type"].as_str() {
+            Some("telemetry") => run.telemetry_frames += 1,
+            Some("event") => {
+                let e = &m["event"];
+                let mine = e["formation_id"].as_u64() == Some(fid);
+                match e["kind"].as_str() {
+                    Some("started") if mine => run.saw_started = true,
+                    Some("waypoint_reached") if mine => run.reached.push(e["index"].as_u64()),
+                    Some("completed") if mine => {
+                        run.duration_s = e["duration_s"].as_f64().unwrap_or_default();
+                        return Ok(run);
+                    }
+                    Some("fault") => anyhow::bail!("fault during the run: {m}"),
+                    Some("aborted") if mine => anyhow::bail!("formation aborted: {m}"),
+                    _ => {}
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+/// The centre of `cell` (`[column, row]`, row 0 at the top) in world metres, for a map as
+/// `GET /map` returns it.
+pub fn cell_centre_m(map: &Value, cell: &Value) -> Option<(f64, f64)> {
+    let size = map["cell_size_m"].as_f64()?;
+    let height = map["height"].as_f64()?;
+    let (ox, oy) = (map["origin_m"][0].as_f64()?, map["origin_m"][1].as_f64()?);
+    let (col, row) = (cell[0].as_f64()?, cell[1].as_f64()?);
+    Some((ox + (col + 0.5) * size, oy + (height - row - 0.5) * size))
+}
+
+/// Ground truth: the simulated world's pose of robot `id` (`None` outside simulated mode).
+pub fn true_pose(s: &TestServer, id: u32) -> Option<convoy::pose::Pose> {
+    let world = s.server.warehouse()?.world();
+    let w = world.lock().ok()?;
+    w.poses()
+        .into_iter()
+        .find(|(i, _)| *i == id)
+        .map(|(_, p)| p)
+}

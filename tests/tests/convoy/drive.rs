@@ -1,15 +1,18 @@
 //! The product's main path: plan a route and create a formation over HTTP, start it, follow
 //! the WebSocket until it completes; every robot reaches the goal in formation, no collision.
 
-use convoy_tests::{TestServer, sim_config};
+use convoy_tests::{
+    FollowedRun, TestServer, assert_valid, follow_to_completion, sim_config, ws_message_validator,
+};
 use serde_json::json;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// Robot diameter of the simulated robots (the world's default), metres.
 const ROBOT_DIAMETER_M: f64 = 0.15;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn four_robot_formation_drives_env1_to_goal_in_formation() -> anyhow::Result<()> {
+    let validator = ws_message_validator()?;
     let s = TestServer::start(sim_config()).await?;
     s.wait_ready(Duration::from_secs(10)).await?;
     let mut ws = s.telemetry().await?;
@@ -40,34 +43,31 @@ async fn four_robot_formation_drives_env1_to_goal_in_formation() -> anyhow::Resu
     let fid = f["id"].as_u64().expect("formation id");
     let (st, started) = s.post_empty(&format!("/formations/{fid}/start")).await?;
     assert_eq!((st, started["state"].as_str()), (200, Some("running")));
-    let t0 = Instant::now();
 
-    // Follow the WebSocket until the formation completes.
-    let mut reached = Vec::new();
-    let mut saw_started = false;
-    let mut telemetry_frames = 0;
-    let mut completed = None;
-    while completed.is_none() {
+    // Follow the WebSocket until the formation completes; every message (snapshot,
+    // telemetry, events) must match the AsyncAPI document.
+    assert_valid(&validator, &first);
+    let run = follow_to_completion(&mut ws, &validator, fid, Duration::from_secs(120)).await?;
+    let FollowedRun {
+        saw_started,
+        reached,
+        telemetry_frames,
+        duration_s: duration,
+        messages,
+    } = run;
+    // Every kind of message the run produces was seen (and so validated).
+    for kind in ["telemetry", "event"] {
         assert!(
-            t0.elapsed() < Duration::from_secs(120),
-            "no completion in 120 s"
+            messages.iter().any(|m| m["type"] == kind),
+            "no {kind} message"
         );
-        let Some(m) = ws.next_json(Duration::from_secs(5)).await else {
-            panic!("telemetry socket closed");
-        };
-        match m["type"].as_str() {
-            Some("telemetry") => telemetry_frames += 1,
-            Some("event") => match m["event"]["kind"].as_str() {
-                Some("started") => saw_started = true,
-                Some("waypoint_reached") => reached.push(m["event"]["index"].as_u64()),
-                Some("completed") => completed = m["event"]["duration_s"].as_f64(),
-                Some("fault") => panic!("fault during the run: {m}"),
-                _ => {}
-            },
-            _ => {}
-        }
     }
-    let duration = completed.unwrap_or_default();
+    for kind in ["started", "waypoint_reached", "completed"] {
+        assert!(
+            messages.iter().any(|m| m["event"]["kind"] == kind),
+            "no {kind} event"
+        );
+    }
     assert!(saw_started, "no started event");
     let count = route["waypoints_m"].as_array().map(Vec::len).unwrap_or(0) as u64;
     assert_eq!(

@@ -4,6 +4,7 @@
 
 mod api_errors;
 mod drive;
+mod formations;
 mod hardening;
 mod specs;
 mod websocket;

@@ -1,33 +1,17 @@
 //! The telemetry WebSocket: every message matches `api-spec/asyncapi.yaml`; telemetry comes
-//! at the configured rate; a slow client is told it lagged and never stalls the loop;
+//! at the configured rate; a slow client is told it lagged (telemetry and events) and never
+//! stalls the loop; injected faults arrive as schema-valid `fault`/`recovered` events;
 //! shutdown closes connected clients.
 
-use convoy_tests::{TestServer, sim_config, spec_path};
+use convoy_tests::{TestServer, assert_valid, sim_config, ws_message_validator};
 use futures_util::StreamExt;
 use serde_json::{Value, json};
 use std::time::{Duration, Instant};
 use tokio_tungstenite::tungstenite::Message;
 
-/// A validator of `WsMessage` from the committed AsyncAPI document.
-fn ws_message_validator() -> jsonschema::Validator {
-    let text = std::fs::read_to_string(spec_path("asyncapi.yaml")).expect("asyncapi.yaml");
-    let doc: Value = yaml_serde::from_str(&text).expect("asyncapi.yaml is YAML");
-    let schema = json!({
-        "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "$ref": "#/components/schemas/WsMessage",
-        "components": { "schemas": doc["components"]["schemas"].clone() },
-    });
-    jsonschema::validator_for(&schema).expect("WsMessage schema compiles")
-}
-
-fn assert_valid(v: &jsonschema::Validator, m: &Value) {
-    let errors: Vec<String> = v.iter_errors(m).map(|e| e.to_string()).collect();
-    assert!(errors.is_empty(), "{errors:?} in {m}");
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn messages_match_asyncapi_and_arrive_at_the_configured_rate() -> anyhow::Result<()> {
-    let validator = ws_message_validator();
+    let validator = ws_message_validator()?;
     // A message that is not a WsMessage is rejected (the validator is not vacuous).
     assert!(!validator.is_valid(&json!({"type": "telemetry", "tick": "x"})));
     let s = TestServer::start(sim_config()).await?;
@@ -54,8 +38,11 @@ async fn messages_match_asyncapi_and_arrive_at_the_configured_rate() -> anyhow::
 
     let t0 = Instant::now();
     let mut telemetry = 0;
-    let mut kinds = Vec::new();
-    let mut moving = false;
+    let mut kinds: Vec<String> = Vec::new();
+    // Whether a frame between the `started` and `estop_engaged` events commanded motion,
+    // and the commanded (v, ω) of the last frame of the window (long after the e-stop).
+    let mut moving_before_estop = false;
+    let mut last_commands = Vec::new();
     while t0.elapsed() < Duration::from_secs(2) {
         let m = ws.next_json(Duration::from_secs(2)).await.expect("message");
         assert_valid(&validator, &m);
@@ -64,7 +51,21 @@ async fn messages_match_asyncapi_and_arrive_at_the_configured_rate() -> anyhow::
                 telemetry += 1;
                 let robots = m["robots"].as_array().expect("robots");
                 assert_eq!(robots.len(), 4);
-                moving |= robots.iter().any(|r| r["v"].as_f64().unwrap_or(0.0) != 0.0);
+                let commands: Vec<(f64, f64)> = robots
+                    .iter()
+                    .map(|r| {
+                        (
+                            r["v"].as_f64().unwrap_or(f64::NAN),
+                            r["omega"].as_f64().unwrap_or(f64::NAN),
+                        )
+                    })
+                    .collect();
+                let driving = kinds.iter().any(|k| k == "started")
+                    && !kinds.iter().any(|k| k == "estop_engaged");
+                if driving && commands.iter().any(|(v, _)| *v != 0.0) {
+                    moving_before_estop = true;
+                }
+                last_commands = commands;
                 assert!(
                     robots
                         .iter()
@@ -88,7 +89,16 @@ async fn messages_match_asyncapi_and_arrive_at_the_configured_rate() -> anyhow::
     for r in robots.as_array().expect("robots") {
         assert_eq!(r["wheels"], json!({"left": 0.0, "right": 0.0}), "{r}");
     }
-    let _ = moving;
+    // The formation really drove before the e-stop, and the telemetry shows it stopped.
+    assert!(
+        moving_before_estop,
+        "no frame commanded motion before the e-stop"
+    );
+    assert_eq!(last_commands.len(), 4);
+    assert!(
+        last_commands.iter().all(|c| *c == (0.0, 0.0)),
+        "last frame, 2 s after the e-stop, still commands {last_commands:?}"
+    );
 
     // Shutdown closes the connected client and completes.
     let t = Instant::now();
@@ -111,12 +121,16 @@ async fn messages_match_asyncapi_and_arrive_at_the_configured_rate() -> anyhow::
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn slow_client_is_told_it_lagged_and_never_stalls_the_loop() -> anyhow::Result<()> {
+    let validator = ws_message_validator()?;
     let mut config = sim_config();
     // Fast telemetry (~2 MB/s) so a client that stops reading fills the socket buffers
     // (the server's send buffer autotunes up to 4 MB here) within a few seconds.
     config.telemetry.rate_hz = 1000.0;
+    let control_hz = config.control.rate_hz;
+    let telemetry_hz = config.telemetry.rate_hz;
     let s = TestServer::start(config).await?;
     s.wait_ready(Duration::from_secs(10)).await?;
+    let fleet = s.server.fleet().clone();
 
     // A client with a tiny receive buffer that stops reading.
     let socket = tokio::net::TcpSocket::new_v4()?;
@@ -125,8 +139,9 @@ async fn slow_client_is_told_it_lagged_and_never_stalls_the_loop() -> anyhow::Re
     let (mut slow, _) = tokio_tungstenite::client_async(s.telemetry_url(), stream).await?;
     let mut fast = s.telemetry().await?;
 
-    let (_, before) = s.get("/health").await?;
     let t0 = Instant::now();
+    let (_, before) = s.get("/health").await?;
+    fleet.clear_metrics();
     let mut fast_frames = 0;
     while t0.elapsed() < Duration::from_secs(5) {
         if fast.next_json(Duration::from_secs(1)).await.is_some() {
@@ -134,32 +149,162 @@ async fn slow_client_is_told_it_lagged_and_never_stalls_the_loop() -> anyhow::Re
         }
     }
     let (_, after) = s.get("/health").await?;
-    // The control loop kept its 50 Hz while the slow client was stuck.
+    let elapsed = t0.elapsed().as_secs_f64();
+    let tick_periods = fleet.metrics().tick_period_ms;
+    // The control loop kept its rate while the slow client was stuck: at least 90 % of the
+    // nominal ticks of the measured window (which the two /health reads lie inside), and
+    // no more than the nominal count (a loop that bursts to catch up would exceed it).
     let ticks = after["ticks"].as_u64().unwrap_or(0) - before["ticks"].as_u64().unwrap_or(0);
-    assert!(ticks >= 90, "only {ticks} control ticks in 2 s");
-    // The other client kept getting frames.
+    let nominal = elapsed * control_hz;
     assert!(
-        fast_frames >= 200,
-        "fast client got {fast_frames} messages in 2 s"
+        ticks as f64 >= 0.9 * nominal,
+        "only {ticks} control ticks in {elapsed:.2} s (nominal {nominal:.0})"
+    );
+    assert!(
+        ticks as f64 <= nominal + 2.0,
+        "{ticks} control ticks in {elapsed:.2} s (nominal {nominal:.0})"
+    );
+    // Its measured tick period stayed at the nominal 20 ms: p99 within 2 ms.
+    let nominal_ms = 1000.0 / control_hz;
+    let p99 = tick_periods.quantile(0.99).expect("tick period samples");
+    assert!(
+        tick_periods.len() as f64 >= 0.9 * nominal,
+        "{} tick period samples",
+        tick_periods.len()
+    );
+    assert!(
+        (p99 - nominal_ms).abs() <= 2.0,
+        "tick period p99 {p99:.2} ms, nominal {nominal_ms} ms"
+    );
+    // The other client kept getting frames: a quarter of the nominal telemetry at least.
+    let nominal_frames = elapsed * telemetry_hz;
+    assert!(
+        fast_frames as f64 >= 0.25 * nominal_frames,
+        "fast client got {fast_frames} messages in {elapsed:.2} s (nominal {nominal_frames:.0})"
     );
 
-    // The slow client now reads: somewhere in what it gets is a `lagged` message.
-    let mut lagged = None;
+    // While the slow client's sender is stuck, more events than the channel holds happen:
+    // each e-stop engage and clear is one event.
+    let bursts = 1000;
+    for _ in 0..bursts {
+        fleet.estop();
+        fleet.estop_clear();
+    }
+
+    // The slow client now reads: what it gets matches the AsyncAPI document, and among it
+    // are a `lagged` telemetry message and a `lagged` events message.
+    let mut lagged_telemetry = None;
+    let mut lagged_events = None;
     let t1 = Instant::now();
-    while lagged.is_none() && t1.elapsed() < Duration::from_secs(10) {
+    while (lagged_telemetry.is_none() || lagged_events.is_none())
+        && t1.elapsed() < Duration::from_secs(15)
+    {
         let Ok(Some(Ok(Message::Text(t)))) =
             tokio::time::timeout(Duration::from_secs(1), slow.next()).await
         else {
             continue;
         };
         let m: Value = serde_json::from_str(&t)?;
+        assert_valid(&validator, &m);
         if m["type"] == "lagged" {
-            lagged = Some(m);
+            match m["stream"].as_str() {
+                Some("telemetry") => lagged_telemetry = Some(m),
+                Some("events") => lagged_events = Some(m),
+                other => panic!("lagged message for stream {other:?}: {m}"),
+            }
         }
     }
-    let lagged = lagged.expect("no lagged message");
-    assert_eq!(lagged["stream"], "telemetry");
+    let lagged = lagged_telemetry.expect("no lagged telemetry message");
     assert!(lagged["skipped"].as_u64().unwrap_or(0) > 0, "{lagged}");
+    // 2000 events into a channel of EVENT_CAPACITY while the sender is stalled: all but
+    // the channel's capacity were skipped (less the few it may have taken before it stalled).
+    let lagged = lagged_events.expect("no lagged events message");
+    let skipped = lagged["skipped"].as_u64().unwrap_or(0);
+    let overflow = 2 * bursts - convoy::fleet::runtime::EVENT_CAPACITY as u64;
+    assert!(
+        (overflow - 64..=overflow).contains(&skipped),
+        "{skipped} events skipped, expected about {overflow}: {lagged}"
+    );
+    s.server.shutdown().await;
+    Ok(())
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn fault_and_recovered_events_match_asyncapi() -> anyhow::Result<()> {
+    let validator = ws_message_validator()?;
+    let s = TestServer::start(sim_config()).await?;
+    s.wait_ready(Duration::from_secs(10)).await?;
+    let mut ws = s.telemetry().await?;
+    let snapshot = ws
+        .next_json(Duration::from_secs(5))
+        .await
+        .expect("snapshot");
+    assert_eq!(snapshot["type"], "snapshot");
+
+    // Hide robot 3's marker from the camera: its pose goes stale (a `fault` event), then it
+    // is seen again (a `recovered` event). Robot 3 is idle, so no formation is named.
+    let (st, ack) = s
+        .post(
+            "/sim/faults",
+            &json!({"kind": "hide_marker", "robot_id": 3, "duration_s": 0.6}),
+        )
+        .await?;
+    assert_eq!(
+        (st, ack["kind"].as_str()),
+        (200, Some("hide_marker")),
+        "{ack}"
+    );
+    let mut fault = None;
+    let mut recovered = None;
+    let t0 = Instant::now();
+    while recovered.is_none() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "fault {fault:?}, recovered {recovered:?} after 10 s"
+        );
+        let m = ws.next_json(Duration::from_secs(2)).await.expect("message");
+        assert_valid(&validator, &m);
+        if m["type"] != "event" {
+            continue;
+        }
+        match m["event"]["kind"].as_str() {
+            Some("fault") => {
+                assert!(fault.is_none(), "a second fault: {m}");
+                fault = Some(m);
+            }
+            Some("recovered") => {
+                assert!(fault.is_some(), "recovered before the fault: {m}");
+                recovered = Some(m);
+            }
+            _ => {}
+        }
+    }
+    let fault = fault.expect("fault");
+    let e = &fault["event"];
+    assert_eq!(e["code"], "pose_stale", "{fault}");
+    assert_eq!(e["robot_id"], 3, "{fault}");
+    assert_eq!(e["formation_id"], Value::Null, "{fault}");
+    assert!(
+        e["message"].as_str().is_some_and(|m| m.contains("robot 3")),
+        "{fault}"
+    );
+    let recovered = recovered.expect("recovered");
+    assert_eq!(recovered["event"]["code"], "pose_stale", "{recovered}");
+    assert_eq!(recovered["event"]["robot_id"], 3, "{recovered}");
+    assert!(
+        recovered["seq"].as_u64() > fault["seq"].as_u64(),
+        "{fault} then {recovered}"
+    );
+    // The schema really checks fault events: a wrong field type or a missing field fails.
+    let mut bad = fault.clone();
+    bad["event"]["robot_id"] = json!("three");
+    assert!(!validator.is_valid(&bad), "{bad}");
+    let mut bad = fault.clone();
+    bad["event"]
+        .as_object_mut()
+        .expect("event object")
+        .remove("code");
+    assert!(!validator.is_valid(&bad), "{bad}");
     s.server.shutdown().await;
     Ok(())
 }
