@@ -943,7 +943,7 @@ mod tests {
         let offsets: Vec<f64> = fwd.members.iter().map(|m| m.offset_m).collect();
         assert_eq!(ids, vec![1, 2, 3]);
         assert_eq!(offsets, vec![0.0, -0.3, -0.6]);
-        assert_eq!(fwd.topology, Some(Topology::Bidirectional));
+        assert_eq!(fwd.topology, Some(crate::task::Topology::Bidirectional));
         let back = leg_request(&task, 5, Direction::Reverse);
         let ids: Vec<u32> = back.members.iter().map(|m| m.robot_id).collect();
         assert_eq!(ids, vec![3, 2, 1], "the rear robot leads the way back");

@@ -268,7 +268,7 @@ async fn coupling_tolerances_and_gains_are_echoed() -> anyhow::Result<()> {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn shipped_maps_are_listed_with_env1_first() -> anyhow::Result<()> {
+async fn shipped_maps_are_listed_including_env1() -> anyhow::Result<()> {
     let s = TestServer::start(sim_config()).await?;
     let (st, maps) = s.get("/maps").await?;
     assert_eq!(st, 200, "{maps}");
