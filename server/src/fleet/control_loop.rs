@@ -124,3 +124,99 @@ pub async fn run(fleet: Arc<Fleet>, mut poses: Box<dyn PoseFeed>, cancel: Cancel
     // Let the link tasks (on this runtime) write the zero commands before the thread ends.
     tokio::time::sleep(2 * period).await;
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::fleet::maps::embedded_map;
+    use crate::fleet::ports::ObservedPoses;
+    use std::collections::BTreeMap;
+    use std::sync::Mutex;
+
+    /// A pose feed that records when each tick reads it and stalls the tick once.
+    struct StallingFeed {
+        calls: Arc<Mutex<Vec<Instant>>>,
+        stall_on: usize,
+        stall: Duration,
+    }
+
+    impl PoseFeed for StallingFeed {
+        fn latest(&mut self) -> Option<ObservedPoses> {
+            let mut calls = self.calls.lock().unwrap();
+            calls.push(Instant::now());
+            if calls.len() == self.stall_on {
+                drop(calls);
+                // Blocks the control thread's runtime, as a slow tick would.
+                std::thread::sleep(self.stall);
+            }
+            None
+        }
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn missed_ticks_are_skipped_not_bursted() {
+        let config = Arc::new(Config::default());
+        let period = Duration::from_secs_f64(config.control_period_s());
+        assert_eq!(period, Duration::from_millis(20));
+        let fleet = Fleet::new(
+            config,
+            embedded_map("env1.map").unwrap(),
+            BTreeMap::new(),
+            Vec::new(),
+        );
+        let calls = Arc::new(Mutex::new(Vec::new()));
+        let stall_on = 10;
+        let stall = Duration::from_millis(200);
+        let feed = StallingFeed {
+            calls: calls.clone(),
+            stall_on,
+            stall,
+        };
+        let cancel = CancellationToken::new();
+        let stopper = {
+            let cancel = cancel.clone();
+            tokio::spawn(async move {
+                tokio::time::sleep(Duration::from_millis(1200)).await;
+                cancel.cancel();
+            })
+        };
+        run(fleet, Box::new(feed), cancel).await;
+        stopper.await.unwrap();
+
+        let calls = calls.lock().unwrap().clone();
+        assert!(calls.len() > stall_on + 10, "{} ticks", calls.len());
+        let periods: Vec<Duration> = calls.windows(2).map(|w| w[1] - w[0]).collect();
+        // The stalled tick's period covers the stall.
+        assert!(periods[stall_on - 1] >= stall, "{periods:?}");
+        // After the stall: the overdue tick fires once at once, then the schedule resumes.
+        // A burst would fire the ~9 missed ticks back to back (periods near 0).
+        let after = &periods[stall_on..];
+        let short = after
+            .iter()
+            .filter(|p| **p < Duration::from_millis(15))
+            .count();
+        assert!(
+            short <= 2,
+            "{short} short periods after the stall: {after:?}"
+        );
+        let very_short = after
+            .iter()
+            .filter(|p| **p < Duration::from_millis(5))
+            .count();
+        assert!(very_short <= 1, "catch-up burst after the stall: {after:?}");
+        // Tick count: elapsed / 20 ms minus the ~9 skipped ticks, not elapsed / 20 caught up.
+        let elapsed = calls[calls.len() - 1] - calls[0];
+        let scheduled = elapsed.as_secs_f64() / period.as_secs_f64();
+        let skipped = stall.as_secs_f64() / period.as_secs_f64() - 1.0;
+        let ticks = (calls.len() - 1) as f64;
+        assert!(
+            ticks <= scheduled - skipped / 2.0,
+            "{ticks} ticks in {elapsed:?}: missed ticks were caught up"
+        );
+        assert!(
+            ticks >= 0.6 * (scheduled - skipped),
+            "{ticks} ticks in {elapsed:?}: the loop fell far behind"
+        );
+    }
+}

@@ -6,7 +6,7 @@ use crate::control::wheels::WheelSpeeds;
 use crate::fleet::maps::embedded_map;
 use crate::fleet::model::{FormationRequest, MemberRequest, RouteRequest};
 use crate::fleet::ports::{ObservedPoses, SeenRobot};
-use crate::fleet::telemetry::{EventKind, FormationState};
+use crate::fleet::telemetry::{Event, EventKind, FormationState};
 use crate::fleet::{Fleet, FleetError};
 use crate::sim::warehouse::wheel_params;
 use crate::sim::world::{World, WorldConfig};
@@ -139,6 +139,35 @@ fn stale_pose_stops_the_robot_and_raises_a_fault_once() {
     let fresh = frame(&world, 2, t0 + Duration::from_millis(330));
     let moving = f.tick(t0 + Duration::from_millis(340), Some(&fresh), 0.02);
     assert!(moving.iter().any(|c| c.robot_id == 1 && c.left != 0.0));
+}
+
+#[test]
+fn pose_younger_than_250_ms_still_drives_the_robot() {
+    let (f, world) = fleet();
+    let mut events = f.subscribe_events();
+    let id = two_robot_formation(&f);
+    f.start_formation(id).expect("start");
+    let t0 = Instant::now();
+    let seen = frame(&world, 1, t0);
+    // The same frame reused: 20 ms, 200 ms and 240 ms old, all within the 250 ms limit.
+    for ms in [20, 200, 240] {
+        let commands = f.tick(t0 + Duration::from_millis(ms), Some(&seen), 0.02);
+        assert!(
+            commands.iter().any(|c| c.robot_id == 1 && c.left != 0.0),
+            "robot 1 stopped with a {ms} ms old pose: {commands:?}"
+        );
+    }
+    let stale = |events: &mut tokio::sync::broadcast::Receiver<Event>| {
+        std::iter::from_fn(|| events.try_recv().ok())
+            .filter(|e| matches!(&e.event, EventKind::Fault { code, .. } if code == "pose_stale"))
+            .count()
+    };
+    assert_eq!(stale(&mut events), 0, "no stale-pose fault below 250 ms");
+    assert_eq!(f.formation(id).expect("f").state, FormationState::Running);
+    // Just past the limit the same frame stops it: the boundary is 250 ms.
+    let stopped = f.tick(t0 + Duration::from_millis(260), Some(&seen), 0.02);
+    assert!(stopped.iter().all(|c| (c.left, c.right) == (0.0, 0.0)));
+    assert!(stale(&mut events) > 0, "no stale-pose fault at 260 ms");
 }
 
 #[test]

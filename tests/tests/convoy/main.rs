@@ -5,5 +5,6 @@
 mod api_errors;
 mod drive;
 mod hardening;
+mod shutdown;
 mod specs;
 mod websocket;

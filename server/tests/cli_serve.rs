@@ -1,0 +1,238 @@
+//! `convoy serve` end to end: the real binary on a free port, stopped by SIGTERM.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::sync::mpsc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// A running `convoy serve` with its output read on background threads.
+struct Serve {
+    child: Child,
+    /// `127.0.0.1:PORT` from the "serving http://ADDR/" line.
+    addr: String,
+    stdout: JoinHandle<String>,
+    stderr: JoinHandle<String>,
+}
+
+fn drain(mut r: impl Read + Send + 'static) -> JoinHandle<String> {
+    std::thread::spawn(move || {
+        let mut s = String::new();
+        let _ = r.read_to_string(&mut s);
+        s
+    })
+}
+
+/// Starts `convoy serve --bind 127.0.0.1:0 --db DIR/convoy.db EXTRA...` in `dir` and waits
+/// for the URL line.
+fn serve(dir: &Path, extra: &[&str]) -> Serve {
+    let db = dir.join("convoy.db");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_convoy"))
+        .args(["serve", "--bind", "127.0.0.1:0", "--db"])
+        .arg(&db)
+        .args(extra)
+        .current_dir(dir)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn convoy serve");
+    let stderr = drain(child.stderr.take().unwrap());
+    let (tx, rx) = mpsc::channel();
+    let mut lines = BufReader::new(child.stdout.take().unwrap());
+    let stdout = std::thread::spawn(move || {
+        let mut all = String::new();
+        let mut line = String::new();
+        while lines.read_line(&mut line).unwrap_or(0) > 0 {
+            let _ = tx.send(line.clone());
+            all.push_str(&line);
+            line.clear();
+        }
+        all
+    });
+    let first = rx.recv_timeout(Duration::from_secs(30));
+    let addr = first.as_deref().ok().and_then(|l| {
+        l.strip_prefix("convoy: serving http://")
+            .and_then(|rest| rest.split('/').next())
+            .map(str::to_string)
+    });
+    let Some(addr) = addr else {
+        let _ = child.kill();
+        let _ = child.wait();
+        panic!(
+            "no URL line: {first:?}; stderr: {}",
+            stderr.join().unwrap_or_default()
+        );
+    };
+    Serve {
+        child,
+        addr,
+        stdout,
+        stderr,
+    }
+}
+
+impl Serve {
+    /// GET `path` over HTTP/1.1, returning the status code and the body as JSON.
+    fn get(&self, path: &str) -> (u16, serde_json::Value) {
+        let mut stream = TcpStream::connect(&self.addr).unwrap();
+        stream
+            .set_read_timeout(Some(Duration::from_secs(10)))
+            .unwrap();
+        write!(
+            stream,
+            "GET {path} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n\r\n",
+            self.addr
+        )
+        .unwrap();
+        let mut response = String::new();
+        stream.read_to_string(&mut response).unwrap();
+        let (head, body) = response.split_once("\r\n\r\n").expect("HTTP response");
+        let status = head
+            .split(' ')
+            .nth(1)
+            .and_then(|s| s.parse().ok())
+            .unwrap_or_else(|| panic!("bad status line: {head}"));
+        let body = serde_json::from_str(body).unwrap_or(serde_json::Value::Null);
+        (status, body)
+    }
+
+    /// Sends SIGTERM and waits up to `timeout` for the exit; returns status, stdout, stderr.
+    fn terminate(mut self, timeout: Duration) -> (ExitStatus, String, String) {
+        let pid = libc::pid_t::try_from(self.child.id()).unwrap();
+        // SAFETY: kill(2) with a pid we spawned and still own (not yet waited for).
+        assert_eq!(unsafe { libc::kill(pid, libc::SIGTERM) }, 0);
+        let deadline = Instant::now() + timeout;
+        let status = loop {
+            if let Some(status) = self.child.try_wait().unwrap() {
+                break status;
+            }
+            if Instant::now() > deadline {
+                let _ = self.child.kill();
+                let _ = self.child.wait();
+                panic!(
+                    "convoy serve did not exit within {timeout:?} of SIGTERM: {}",
+                    self.stderr.join().unwrap_or_default()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        };
+        let stdout = self.stdout.join().unwrap();
+        let stderr = self.stderr.join().unwrap();
+        (status, stdout, stderr)
+    }
+}
+
+fn map(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../maps")
+        .join(name)
+}
+
+#[test]
+fn sigterm_stops_robots_and_exits_cleanly() {
+    let dir = tempfile::tempdir().unwrap();
+    let s = serve(dir.path(), &[]);
+    let (status, health) = s.get("/api/v1/health");
+    assert_eq!(status, 200, "{health}");
+    assert_eq!(health["status"], "ok");
+    assert_eq!(health["simulated"], true);
+    let (exit, stdout, stderr) = s.terminate(Duration::from_secs(10));
+    assert_eq!(exit.code(), Some(0), "{exit:?}\n{stdout}\n{stderr}");
+    assert!(
+        stderr.contains("convoy: stopping robots, shutting down"),
+        "{stderr}"
+    );
+    assert!(dir.path().join("convoy.db").exists(), "--db not used");
+}
+
+#[test]
+fn config_file_takes_effect() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("convoy.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "map = {:?}\n\n[control]\nrate_hz = 25.0\n",
+            map("thesis-5x5.map").to_string_lossy()
+        ),
+    )
+    .unwrap();
+    let s = serve(dir.path(), &["--config", config.to_str().unwrap()]);
+    let (status, m) = s.get("/api/v1/map");
+    assert_eq!(status, 200, "{m}");
+    assert_eq!(m["name"], "thesis-5x5", "{m}");
+    assert_eq!(
+        (m["width"].as_u64(), m["height"].as_u64()),
+        (Some(5), Some(5))
+    );
+    assert_eq!(m["rows"][0], ".@@.@", "{m}");
+    // Let the control loop run a while, then check it ticks at 25 Hz, not the default 50.
+    std::thread::sleep(Duration::from_millis(1500));
+    let (status, health) = s.get("/api/v1/health");
+    assert_eq!(status, 200, "{health}");
+    let ticks = health["ticks"].as_f64().unwrap();
+    let uptime = health["uptime_s"].as_f64().unwrap();
+    assert!(ticks > 0.0 && uptime >= 1.0, "{health}");
+    let rate = ticks / uptime;
+    assert!(
+        rate < 37.5,
+        "control rate {rate} Hz, configured 25: {health}"
+    );
+    let (exit, stdout, stderr) = s.terminate(Duration::from_secs(10));
+    assert_eq!(exit.code(), Some(0), "{exit:?}\n{stdout}\n{stderr}");
+}
+
+#[test]
+fn bad_config_file_is_refused_with_a_message() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |text: &str| {
+        let config = dir.path().join("bad.toml");
+        std::fs::write(&config, text).unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_convoy"))
+            .args(["serve", "--bind", "127.0.0.1:0", "--config"])
+            .arg(&config)
+            .arg("--db")
+            .arg(dir.path().join("convoy.db"))
+            .current_dir(dir.path())
+            .stdin(Stdio::null())
+            .output()
+            .expect("run convoy");
+        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(
+            out.status.code().is_some_and(|c| c != 0),
+            "{:?}: {stderr}",
+            out.status
+        );
+        assert!(
+            !String::from_utf8_lossy(&out.stdout).contains("serving"),
+            "it started anyway"
+        );
+        stderr
+    };
+    let stderr = run("[control]\nrate_hz = -1.0\n");
+    assert!(
+        stderr.contains("control.rate_hz = -1 must be > 0"),
+        "{stderr}"
+    );
+    let stderr = run("[control]\nrate_hx = 25.0\n");
+    assert!(
+        stderr.contains("bad.toml") && stderr.contains("rate_hx"),
+        "{stderr}"
+    );
+    let missing = dir.path().join("missing.toml");
+    let out = Command::new(env!("CARGO_BIN_EXE_convoy"))
+        .args(["serve", "--bind", "127.0.0.1:0", "--config"])
+        .arg(&missing)
+        .current_dir(dir.path())
+        .output()
+        .expect("run convoy");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("cannot read config file") && stderr.contains("missing.toml"),
+        "{stderr}"
+    );
+}
