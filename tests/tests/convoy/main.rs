@@ -6,5 +6,6 @@ mod api_errors;
 mod drive;
 mod formations;
 mod hardening;
+mod shutdown;
 mod specs;
 mod websocket;
