@@ -13,6 +13,8 @@ struct Serve {
     child: Child,
     /// `127.0.0.1:PORT` from the "serving http://ADDR/" line.
     addr: String,
+    /// That first line, whole.
+    banner: String,
     stdout: JoinHandle<String>,
     stderr: JoinHandle<String>,
 }
@@ -69,6 +71,7 @@ fn serve(dir: &Path, extra: &[&str]) -> Serve {
     Serve {
         child,
         addr,
+        banner: first.unwrap_or_default(),
         stdout,
         stderr,
     }
@@ -139,6 +142,12 @@ fn sigterm_stops_robots_and_exits_cleanly() {
     assert_eq!(status, 200, "{health}");
     assert_eq!(health["status"], "ok");
     assert_eq!(health["simulated"], true);
+    assert!(
+        s.banner
+            .contains("(simulated warehouse: map env1, 4 robots)"),
+        "{}",
+        s.banner
+    );
     let (exit, stdout, stderr) = s.terminate(Duration::from_secs(10));
     assert_eq!(exit.code(), Some(0), "{exit:?}\n{stdout}\n{stderr}");
     assert!(
@@ -169,6 +178,11 @@ fn config_file_takes_effect() {
         (Some(5), Some(5))
     );
     assert_eq!(m["rows"][0], ".@@.@", "{m}");
+    assert!(
+        s.banner.contains("map thesis-5x5, 4 robots"),
+        "{}",
+        s.banner
+    );
     // Let the control loop run a while, then check it ticks at 25 Hz, not the default 50.
     std::thread::sleep(Duration::from_millis(1500));
     let (status, health) = s.get("/api/v1/health");

@@ -55,11 +55,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     runtime.block_on(async move {
         let simulated = config.is_simulated();
         let running = server::start(config).await?;
-        let mode = if simulated {
-            "simulated warehouse: environment 1, 4 robots"
-        } else {
-            "hardware"
-        };
+        let fleet = running.fleet();
+        let mode = format!(
+            "{}: map {}, {} robots",
+            if simulated {
+                "simulated warehouse"
+            } else {
+                "hardware"
+            },
+            fleet.grid().name(),
+            fleet.robots().len()
+        );
         println!("convoy: serving {} ({mode})", running.url());
         wait_for_signal().await?;
         eprintln!("convoy: stopping robots, shutting down");
