@@ -69,7 +69,9 @@ impl TestServer {
         Ok((r.status().as_u16(), r.json().await.unwrap_or(Value::Null)))
     }
 
-    /// Sends a raw body with a content type and method.
+    /// Sends a raw body with a content type and method, on a connection closed afterwards:
+    /// the server may answer (413, 400) before reading all of a bad body and then close the
+    /// connection, which a pooled client would otherwise reuse for the next request.
     pub async fn raw(
         &self,
         method: reqwest::Method,
@@ -81,6 +83,7 @@ impl TestServer {
             .http
             .request(method, format!("{}{path}", self.api))
             .header("content-type", content_type)
+            .header("connection", "close")
             .body(body)
             .send()
             .await?;
