@@ -164,17 +164,19 @@ async fn slow_client_is_told_it_lagged_and_never_stalls_the_loop() -> anyhow::Re
         ticks as f64 <= nominal + 2.0,
         "{ticks} control ticks in {elapsed:.2} s (nominal {nominal:.0})"
     );
-    // Its measured tick period stayed at the nominal 20 ms: p99 within 2 ms.
+    // No tick waited on the stuck client: the longest period stays under five nominal
+    // periods. (The p99-within-2-ms target is measured by `tests/load.rs`, which runs alone;
+    // here the other tests' servers share the two cores.)
     let nominal_ms = 1000.0 / control_hz;
-    let p99 = tick_periods.quantile(0.99).expect("tick period samples");
+    let longest = tick_periods.quantile(1.0).expect("tick period samples");
     assert!(
         tick_periods.len() as f64 >= 0.9 * nominal,
         "{} tick period samples",
         tick_periods.len()
     );
     assert!(
-        (p99 - nominal_ms).abs() <= 2.0,
-        "tick period p99 {p99:.2} ms, nominal {nominal_ms} ms"
+        longest < 5.0 * nominal_ms,
+        "a tick period of {longest:.2} ms (nominal {nominal_ms} ms): the loop stalled"
     );
     // The other client kept getting frames: a quarter of the nominal telemetry at least.
     let nominal_frames = elapsed * telemetry_hz;
