@@ -14,6 +14,7 @@ pub mod map;
 pub mod plan;
 pub mod plot;
 pub mod pose;
+pub mod realtime;
 pub mod recording;
 pub mod safety;
 pub mod sim;

@@ -1,14 +1,14 @@
 //! The control loop: a tokio interval at the control rate (default 50 Hz, missed ticks
 //! skipped, never bursted) on a dedicated thread with its own current-thread runtime, at
-//! real-time priority when the OS allows ([`crate::fleet::realtime`]). The serial link tasks
+//! real-time priority when the OS allows ([`crate::realtime`]). The serial link tasks
 //! run on the same runtime ([`ControlLoop::handle`]), so a tick's commands are written right
 //! after the tick, without waiting for a busy shared runtime. Each tick reads the latest
 //! poses (never waits), runs [`Fleet::tick`] and hands the wheel commands to the links
 //! (never waits either).
 
 use crate::fleet::ports::PoseFeed;
-use crate::fleet::realtime;
 use crate::fleet::runtime::Fleet;
+use crate::realtime;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio::sync::oneshot;

@@ -215,16 +215,20 @@ pub async fn run(options: &LatencyOptions) -> Result<LatencyDetails, LatencyErro
     })?;
     fleet.start_formation(formation.id)?;
 
-    // Detect latency: capture instant → the moment the new frame is visible on the channel.
+    // Detect latency: capture instant → the capture thread publishing the frame's poses
+    // (stamped on that thread, so this observer task's own wake-up delay is not counted).
     let detect = Arc::new(Mutex::new(DetectSamples::default()));
     let mut poses = running.capture().poses.clone();
     let detect_task = {
         let detect = detect.clone();
         tokio::spawn(async move {
             while poses.changed().await.is_ok() {
-                let now = Instant::now();
                 let f = poses.borrow_and_update();
-                let latency_ms = now.saturating_duration_since(f.captured_at).as_secs_f64() * 1e3;
+                let latency_ms = f
+                    .published_at
+                    .saturating_duration_since(f.captured_at)
+                    .as_secs_f64()
+                    * 1e3;
                 let mut d = detect.lock().unwrap_or_else(|p| p.into_inner());
                 d.push(latency_ms, f.detect_ms, f.full_search);
             }

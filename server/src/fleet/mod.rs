@@ -15,7 +15,6 @@ pub mod metrics;
 pub mod model;
 pub mod persist;
 pub mod ports;
-pub mod realtime;
 pub mod routing;
 pub mod runs;
 pub mod runtime;

@@ -282,9 +282,16 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         grid: Some(map.clone()),
         routes: Some(route_points),
         jpeg_demand: Some(camera_viewers.clone()),
+        // Poses feed the control loop: detection must not wait behind HTTP and WebSocket work.
+        realtime_priority: Some(crate::realtime::CAPTURE_PRIORITY),
         ..CaptureOptions::default()
     };
     let capture = spawn_capture(source, tracker(&config)?, capture_options)?;
+    if !capture.realtime {
+        tracing::warn!(
+            "capture thread runs without real-time priority (needs root or CAP_SYS_NICE)"
+        );
+    }
 
     // The control thread first: the serial links run on its runtime.
     let mut control = ControlLoop::new()?;

@@ -36,6 +36,9 @@ pub struct PoseFrame {
     pub seq: u64,
     /// When the source captured the frame.
     pub captured_at: Instant,
+    /// When the capture thread published these poses (`published_at − captured_at` is the
+    /// frame's capture → poses-published latency).
+    pub published_at: Instant,
     /// Time spent detecting, milliseconds.
     pub detect_ms: f64,
     /// Whether this frame was searched in full (not only in tracking windows).
@@ -49,9 +52,11 @@ pub struct PoseFrame {
 impl PoseFrame {
     /// The empty frame published before the first capture.
     pub fn empty() -> Self {
+        let now = Instant::now();
         Self {
             seq: 0,
-            captured_at: Instant::now(),
+            captured_at: now,
+            published_at: now,
             detect_ms: 0.0,
             full_search: false,
             robots: Vec::new(),
@@ -99,6 +104,10 @@ pub struct CaptureOptions {
     /// Encode JPEGs only while this count (the dashboard's camera viewers) is above zero;
     /// `None` encodes regardless. Keeps the encoder off the cores when nobody watches.
     pub jpeg_demand: Option<Arc<AtomicUsize>>,
+    /// Run the capture thread at this `SCHED_FIFO` priority ([`crate::realtime`]) when the
+    /// OS allows; `None` = normal priority. Whether it was granted is
+    /// [`CaptureHandle::realtime`].
+    pub realtime_priority: Option<i32>,
 }
 
 impl Default for CaptureOptions {
@@ -109,6 +118,7 @@ impl Default for CaptureOptions {
             grid: None,
             routes: None,
             jpeg_demand: None,
+            realtime_priority: None,
         }
     }
 }
@@ -121,6 +131,8 @@ pub struct CaptureHandle {
     pub jpeg: watch::Receiver<Option<Arc<Vec<u8>>>>,
     /// Running / stopped / failed.
     pub status: watch::Receiver<CaptureStatus>,
+    /// Whether the thread runs at the real-time priority it asked for.
+    pub realtime: bool,
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
 }
@@ -152,9 +164,14 @@ pub fn spawn_capture(
     let (status_tx, status) = watch::channel(CaptureStatus::Running);
     let stop = Arc::new(AtomicBool::new(false));
     let stop_flag = Arc::clone(&stop);
+    let priority = options.realtime_priority;
+    let (prio_tx, prio_rx) = std::sync::mpsc::channel();
     let thread = std::thread::Builder::new()
         .name("convoy-capture".into())
         .spawn(move || {
+            let granted =
+                priority.is_some_and(|p| crate::realtime::raise_current_thread(p).is_ok());
+            let _ = prio_tx.send(granted);
             let outcome = capture_loop(source, tracker, options, &stop_flag, &pose_tx, &jpeg_tx);
             let _ = status_tx.send(match outcome {
                 Ok(()) => CaptureStatus::Stopped,
@@ -162,10 +179,12 @@ pub fn spawn_capture(
             });
         })
         .map_err(|e| VisionError::Thread(e.to_string()))?;
+    let realtime = prio_rx.recv().unwrap_or(false);
     Ok(CaptureHandle {
         poses,
         jpeg,
         status,
+        realtime,
         stop,
         thread: Some(thread),
     })
@@ -207,6 +226,7 @@ fn capture_loop(
         pose_tx.send_replace(PoseFrame {
             seq,
             captured_at: captured.captured_at,
+            published_at: Instant::now(),
             detect_ms,
             full_search: result.full_search,
             robots: result.robots,
@@ -291,6 +311,7 @@ mod tests {
             // The overlay reads the latest route points, even after the sender is gone.
             routes: Some(watch::channel(vec![vec![Point::new(0.5, 0.5), Point::new(1.5, 0.5)]]).1),
             jpeg_demand: None,
+            realtime_priority: None,
         };
         let started = Instant::now();
         let handle = spawn_capture(Box::new(camera), tracker, options).unwrap();
@@ -307,6 +328,9 @@ mod tests {
         assert!(r1.pose.point().distance(crate::pose::Point::new(1.0, 1.0)) < 0.01);
         assert!(f.pose_age(1, Instant::now()).unwrap() < Duration::from_millis(500));
         assert!(f.detect_ms > 0.0);
+        // Published after capture, and after at least the detection time.
+        let latency_ms = (f.published_at - f.captured_at).as_secs_f64() * 1e3;
+        assert!(latency_ms >= f.detect_ms, "{latency_ms} ms < detect {} ms", f.detect_ms);
         // Robot 2's marker vanishes: later frames omit it, its age grows.
         truth.0.lock().unwrap().truncate(1);
         let later = wait_for(&mut poses, |g| g.seq > f.seq + 2 && g.robot(2).is_none());

@@ -1,10 +1,16 @@
-//! Real-time scheduling for the control thread: the control loop asks the OS for a
-//! fixed-priority (`SCHED_FIFO`) slot so that HTTP, WebSocket and build work on a busy
-//! machine cannot delay a tick. Without the privilege (not root, no `CAP_SYS_NICE`) the
-//! loop runs at normal priority and says so once.
+//! Real-time scheduling for the two threads on the control path: the control loop and the
+//! camera capture thread ask the OS for a fixed-priority (`SCHED_FIFO`) slot so that HTTP,
+//! WebSocket and build work on a busy machine cannot delay a tick or a frame's poses.
+//! Without the privilege (not root, no `CAP_SYS_NICE`) they run at normal priority and the
+//! server says so once.
 
 /// The `SCHED_FIFO` priority the control thread asks for (1–99; low, above normal threads).
 pub const CONTROL_PRIORITY: i32 = 20;
+
+/// The `SCHED_FIFO` priority the capture thread asks for: below the control thread (a tick
+/// pre-empts detection), above every normal thread. Detection and the simulated camera's
+/// rendering take ≈ 1 ms of each 33 ms frame.
+pub const CAPTURE_PRIORITY: i32 = 10;
 
 /// Gives the calling thread `SCHED_FIFO` at `priority`; an error when not permitted.
 pub fn raise_current_thread(priority: i32) -> std::io::Result<()> {
