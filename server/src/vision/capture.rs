@@ -330,7 +330,11 @@ mod tests {
         assert!(f.detect_ms > 0.0);
         // Published after capture, and after at least the detection time.
         let latency_ms = (f.published_at - f.captured_at).as_secs_f64() * 1e3;
-        assert!(latency_ms >= f.detect_ms, "{latency_ms} ms < detect {} ms", f.detect_ms);
+        assert!(
+            latency_ms >= f.detect_ms,
+            "{latency_ms} ms < detect {} ms",
+            f.detect_ms
+        );
         // Robot 2's marker vanishes: later frames omit it, its age grows.
         truth.0.lock().unwrap().truncate(1);
         let later = wait_for(&mut poses, |g| g.seq > f.seq + 2 && g.robot(2).is_none());

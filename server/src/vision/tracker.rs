@@ -39,9 +39,9 @@ pub struct TrackerConfig {
     /// motion). A marker missing from its window is searched once more, in the same frame,
     /// in a window [`LOST_WINDOW_FACTOR`] times as large around its last position.
     pub window_scale: f64,
-    /// Side of the square tiles of the background sweep, pixels (at least 64). Tiles overlap
-    /// by a quarter of their side, so every marker up to that size (64 px by default; the
-    /// thesis's 8 cm marker is ≈ 26 px) lies wholly inside some tile.
+    /// Side of the square tiles of the re-acquire sweep, pixels (at least 64). Tiles overlap
+    /// by a quarter of their side, so every marker up to a quarter of a tile across (64 px
+    /// by default; the thesis's 8 cm marker is ≈ 26 px) lies wholly inside some tile.
     pub sweep_tile_px: u32,
     /// Tiles searched per frame while some configured marker is not tracked (at least 1).
     /// A 1280×720 frame has 28 tiles of 256 px: four per frame cover it in 7 frames
@@ -107,7 +107,7 @@ pub struct Tracker {
     sweep: Sweep,
 }
 
-/// The background sweep: the frame cut into overlapping square tiles, visited in turn.
+/// The re-acquire sweep: the frame cut into overlapping square tiles, visited in turn.
 #[derive(Debug, Clone, Default)]
 struct Sweep {
     /// The frame size the tiles were cut for.
