@@ -90,6 +90,22 @@ impl TestServer {
         Ok((r.status().as_u16(), r.json().await.unwrap_or(Value::Null)))
     }
 
+    /// Creates a formation from `body` (`POST /formations`, which must answer 201) and starts
+    /// it (which must answer 200 `running`); returns its id.
+    pub async fn start_formation(&self, body: &Value) -> anyhow::Result<u64> {
+        let (st, f) = self.post("/formations", body).await?;
+        anyhow::ensure!(st == 201, "POST /formations answered {st}: {f}");
+        let fid = f["id"]
+            .as_u64()
+            .ok_or_else(|| anyhow::anyhow!("no formation id in {f}"))?;
+        let (st, started) = self.post_empty(&format!("/formations/{fid}/start")).await?;
+        anyhow::ensure!(
+            (st, started["state"].as_str()) == (200, Some("running")),
+            "start answered {st}: {started}"
+        );
+        Ok(fid)
+    }
+
     /// Waits until every robot has been seen by the camera and its link is online.
     pub async fn wait_ready(&self, timeout: Duration) -> anyhow::Result<()> {
         let deadline = tokio::time::Instant::now() + timeout;

@@ -28,18 +28,10 @@ async fn two_hundred_websocket_clients_and_rest_traffic_keep_the_tick_period() -
         .await?;
     assert_eq!(st, 201, "{route}");
     let members = json!([{"robot_id": 1, "offset_m": 0.0}, {"robot_id": 2, "offset_m": -0.35}]);
-    let (st, f) = s
-        .post(
-            "/formations",
-            &json!({"route_id": route["id"], "members": members, "topology": "unidirectional"}),
-        )
-        .await?;
-    assert_eq!(st, 201, "{f}");
-    let fid = f["id"].as_u64().unwrap_or(0);
-    assert_eq!(
-        s.post_empty(&format!("/formations/{fid}/start")).await?.0,
-        200
-    );
+    s.start_formation(
+        &json!({"route_id": route["id"], "members": members, "topology": "unidirectional"}),
+    )
+    .await?;
 
     // Baseline: the same formation with no client connected, for comparison.
     s.server.fleet().clear_metrics();

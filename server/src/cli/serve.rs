@@ -53,6 +53,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .build()
         .context("cannot start the tokio runtime")?;
     runtime.block_on(async move {
+        // Watch the signals before anything starts: a SIGTERM sent as soon as the URL is
+        // printed must stop the robots, not kill the process with the default action.
+        let stop = StopSignals::watch()?;
         let simulated = config.is_simulated();
         let running = server::start(config).await?;
         let fleet = running.fleet();
@@ -67,19 +70,33 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             fleet.robots().len()
         );
         println!("convoy: serving {} ({mode})", running.url());
-        wait_for_signal().await?;
+        stop.wait().await;
         eprintln!("convoy: stopping robots, shutting down");
         running.shutdown().await;
         Ok(ExitCode::SUCCESS)
     })
 }
 
-async fn wait_for_signal() -> anyhow::Result<()> {
-    use tokio::signal::unix::{SignalKind, signal};
-    let mut term = signal(SignalKind::terminate()).context("cannot watch SIGTERM")?;
-    tokio::select! {
-        r = tokio::signal::ctrl_c() => r.context("cannot watch Ctrl-C")?,
-        _ = term.recv() => {}
+/// SIGTERM and SIGINT (Ctrl-C), registered up front.
+struct StopSignals {
+    term: tokio::signal::unix::Signal,
+    int: tokio::signal::unix::Signal,
+}
+
+impl StopSignals {
+    fn watch() -> anyhow::Result<Self> {
+        use tokio::signal::unix::{SignalKind, signal};
+        Ok(Self {
+            term: signal(SignalKind::terminate()).context("cannot watch SIGTERM")?,
+            int: signal(SignalKind::interrupt()).context("cannot watch Ctrl-C")?,
+        })
     }
-    Ok(())
+
+    /// Returns when either signal arrives.
+    async fn wait(mut self) {
+        tokio::select! {
+            _ = self.term.recv() => {}
+            _ = self.int.recv() => {}
+        }
+    }
 }

@@ -33,16 +33,11 @@ async fn four_robot_formation_drives_env1_to_goal_in_formation() -> anyhow::Resu
     let members: Vec<_> = (1..=4)
         .map(|i| json!({"robot_id": i, "offset_m": offsets[i - 1]}))
         .collect();
-    let (st, f) = s
-        .post(
-            "/formations",
+    let fid = s
+        .start_formation(
             &json!({"route_id": route["id"], "members": members, "topology": "unidirectional"}),
         )
         .await?;
-    assert_eq!(st, 201, "{f}");
-    let fid = f["id"].as_u64().expect("formation id");
-    let (st, started) = s.post_empty(&format!("/formations/{fid}/start")).await?;
-    assert_eq!((st, started["state"].as_str()), (200, Some("running")));
 
     // Follow the WebSocket until the formation completes; every message (snapshot,
     // telemetry, events) must match the AsyncAPI document.

@@ -116,16 +116,11 @@ async fn driving(s: &TestServer, rec: &Recorder) -> anyhow::Result<u64> {
         .await?;
     assert_eq!(st, 201, "{route}");
     let members = json!([{"robot_id": 1, "offset_m": 0.0}, {"robot_id": 2, "offset_m": -0.35}]);
-    let (st, f) = s
-        .post(
-            "/formations",
+    let fid = s
+        .start_formation(
             &json!({"route_id": route["id"], "members": members, "topology": "unidirectional"}),
         )
         .await?;
-    assert_eq!(st, 201, "{f}");
-    let fid = f["id"].as_u64().expect("formation id");
-    let (st, _) = s.post_empty(&format!("/formations/{fid}/start")).await?;
-    assert_eq!(st, 200);
     wait_for("robot 1 to drive", Duration::from_secs(10), || {
         rec.frames_since(0)
             .last()

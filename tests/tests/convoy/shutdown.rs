@@ -53,16 +53,10 @@ async fn shutdown_commands_zero_to_every_robot_before_closing_clients() -> anyho
         .zip(offsets)
         .map(|(id, o)| json!({"robot_id": id, "offset_m": o}))
         .collect();
-    let (st, f) = s
-        .post(
-            "/formations",
-            &json!({"route_id": route["id"], "members": members, "topology": "unidirectional"}),
-        )
-        .await?;
-    assert_eq!(st, 201, "{f}");
-    let fid = f["id"].as_u64().expect("formation id");
-    let (st, started) = s.post_empty(&format!("/formations/{fid}/start")).await?;
-    assert_eq!((st, started["state"].as_str()), (200, Some("running")));
+    s.start_formation(
+        &json!({"route_id": route["id"], "members": members, "topology": "unidirectional"}),
+    )
+    .await?;
 
     // Wait until every robot is driving.
     let deadline = Instant::now() + Duration::from_secs(15);
