@@ -18,6 +18,7 @@ pub mod realtime;
 pub mod recording;
 pub mod safety;
 pub mod sim;
+pub mod stats;
 pub mod store;
 pub mod task;
 pub mod vision;

@@ -26,3 +26,22 @@ pub fn raise_current_thread(priority: i32) -> std::io::Result<()> {
         Err(std::io::Error::from_raw_os_error(rc))
     }
 }
+
+/// Spawns a thread named `name` that first asks for `SCHED_FIFO` at `priority` (if any),
+/// then runs `body`. Returns the thread and whether the priority was granted (known before
+/// this returns, so the caller can warn once).
+pub fn spawn(
+    name: &str,
+    priority: Option<i32>,
+    body: impl FnOnce() + Send + 'static,
+) -> std::io::Result<(std::thread::JoinHandle<()>, bool)> {
+    let (granted_tx, granted_rx) = std::sync::mpsc::channel();
+    let thread = std::thread::Builder::new()
+        .name(name.into())
+        .spawn(move || {
+            let _ = granted_tx.send(priority.is_some_and(|p| raise_current_thread(p).is_ok()));
+            body();
+        })?;
+    let granted = granted_rx.recv().unwrap_or(false);
+    Ok((thread, granted))
+}

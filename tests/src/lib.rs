@@ -90,11 +90,18 @@ impl TestServer {
         Ok((r.status().as_u16(), r.json().await.unwrap_or(Value::Null)))
     }
 
-    /// Creates a formation from `body` (`POST /formations`, which must answer 201) and starts
-    /// it (which must answer 200 `running`); returns its id.
-    pub async fn start_formation(&self, body: &Value) -> anyhow::Result<u64> {
+    /// Creates a formation from `body` (`POST /formations`, which must answer 201); returns
+    /// its view.
+    pub async fn create_formation(&self, body: &Value) -> anyhow::Result<Value> {
         let (st, f) = self.post("/formations", body).await?;
-        anyhow::ensure!(st == 201, "POST /formations answered {st}: {f}");
+        anyhow::ensure!(st == 201, "POST /formations {body} answered {st}: {f}");
+        Ok(f)
+    }
+
+    /// Creates a formation from `body` ([`Self::create_formation`]) and starts it (which must
+    /// answer 200 `running`); returns its id.
+    pub async fn start_formation(&self, body: &Value) -> anyhow::Result<u64> {
+        let f = self.create_formation(body).await?;
         let fid = f["id"]
             .as_u64()
             .ok_or_else(|| anyhow::anyhow!("no formation id in {f}"))?;
@@ -132,6 +139,28 @@ impl TestServer {
     pub async fn telemetry(&self) -> anyhow::Result<Ws> {
         let (ws, _) = tokio_tungstenite::connect_async(self.telemetry_url()).await?;
         Ok(Ws { ws })
+    }
+
+    /// Opens the telemetry WebSocket and reads its first message, which must be the
+    /// `snapshot`; returns both.
+    pub async fn telemetry_snapshot(&self) -> anyhow::Result<(Ws, Value)> {
+        let mut ws = self.telemetry().await?;
+        let snapshot = ws
+            .next_json(Duration::from_secs(5))
+            .await
+            .ok_or_else(|| anyhow::anyhow!("no snapshot within 5 s"))?;
+        anyhow::ensure!(
+            snapshot["type"] == "snapshot",
+            "the first message is not the snapshot: {snapshot}"
+        );
+        Ok((ws, snapshot))
+    }
+
+    /// Contacts between robots so far in the simulated world (panics outside simulated mode).
+    pub fn contact_events(&self) -> u64 {
+        let world = self.server.warehouse().expect("simulated").world();
+        let w = world.lock().expect("world");
+        w.contact_events()
     }
 }
 

@@ -47,12 +47,10 @@ impl ControlLoop {
             .map_err(ControlLoopError::Spawn)?;
         let handle = runtime.handle().clone();
         let (start, started) = oneshot::channel::<Start>();
-        let (prio_tx, prio_rx) = std::sync::mpsc::channel();
-        let thread = std::thread::Builder::new()
-            .name("convoy-control".into())
-            .spawn(move || {
-                let _ = prio_tx
-                    .send(realtime::raise_current_thread(realtime::CONTROL_PRIORITY).is_ok());
+        let (thread, realtime) = realtime::spawn(
+            "convoy-control",
+            Some(realtime::CONTROL_PRIORITY),
+            move || {
                 runtime.block_on(async move {
                     tokio::select! {
                         _ = token.cancelled() => {}
@@ -61,9 +59,9 @@ impl ControlLoop {
                         }
                     }
                 });
-            })
-            .map_err(ControlLoopError::Spawn)?;
-        let realtime = prio_rx.recv().unwrap_or(false);
+            },
+        )
+        .map_err(ControlLoopError::Spawn)?;
         Ok(Self {
             cancel,
             handle,

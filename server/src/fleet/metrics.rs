@@ -47,14 +47,7 @@ impl Samples {
 
     /// The `q` quantile (0..=1, nearest rank), or `None` when empty.
     pub fn quantile(&self, q: f64) -> Option<f64> {
-        if self.values.is_empty() {
-            return None;
-        }
-        let mut sorted: Vec<f64> = self.values.iter().copied().collect();
-        sorted.sort_by(f64::total_cmp);
-        let q = q.clamp(0.0, 1.0);
-        let rank = (q * sorted.len() as f64).ceil() as usize;
-        Some(sorted[rank.saturating_sub(1).min(sorted.len() - 1)])
+        crate::stats::quantile(self.values.iter().copied(), q)
     }
 
     /// Summary statistics.

@@ -116,6 +116,13 @@ fn formation_completes_in_closed_loop_and_reports_every_waypoint() {
     }
 }
 
+/// The `pose_stale` faults received so far.
+fn stale_pose_faults(events: &mut tokio::sync::broadcast::Receiver<Event>) -> Vec<Event> {
+    std::iter::from_fn(|| events.try_recv().ok())
+        .filter(|e| matches!(&e.event, EventKind::Fault { code, .. } if code == "pose_stale"))
+        .collect()
+}
+
 #[test]
 fn stale_pose_stops_the_robot_and_raises_a_fault_once() {
     let (f, world) = fleet();
@@ -131,9 +138,7 @@ fn stale_pose_stops_the_robot_and_raises_a_fault_once() {
         let stopped = f.tick(t0 + Duration::from_millis(ms), Some(&seen), 0.02);
         assert!(stopped.iter().all(|c| (c.left, c.right) == (0.0, 0.0)));
     }
-    let faults: Vec<_> = std::iter::from_fn(|| events.try_recv().ok())
-        .filter(|e| matches!(&e.event, EventKind::Fault { code, .. } if code == "pose_stale"))
-        .collect();
+    let faults = stale_pose_faults(&mut events);
     assert_eq!(faults.len(), 4, "one fault per robot, once: {faults:?}");
     // A fresh frame: the robots drive again and each recovery is reported.
     let fresh = frame(&world, 2, t0 + Duration::from_millis(330));
@@ -157,17 +162,19 @@ fn pose_younger_than_250_ms_still_drives_the_robot() {
             "robot 1 stopped with a {ms} ms old pose: {commands:?}"
         );
     }
-    let stale = |events: &mut tokio::sync::broadcast::Receiver<Event>| {
-        std::iter::from_fn(|| events.try_recv().ok())
-            .filter(|e| matches!(&e.event, EventKind::Fault { code, .. } if code == "pose_stale"))
-            .count()
-    };
-    assert_eq!(stale(&mut events), 0, "no stale-pose fault below 250 ms");
+    assert_eq!(
+        stale_pose_faults(&mut events).len(),
+        0,
+        "no stale-pose fault below 250 ms"
+    );
     assert_eq!(f.formation(id).expect("f").state, FormationState::Running);
     // Just past the limit the same frame stops it: the boundary is 250 ms.
     let stopped = f.tick(t0 + Duration::from_millis(260), Some(&seen), 0.02);
     assert!(stopped.iter().all(|c| (c.left, c.right) == (0.0, 0.0)));
-    assert!(stale(&mut events) > 0, "no stale-pose fault at 260 ms");
+    assert!(
+        !stale_pose_faults(&mut events).is_empty(),
+        "no stale-pose fault at 260 ms"
+    );
 }
 
 #[test]

@@ -109,15 +109,9 @@ fn median(v: &[f64]) -> f64 {
     }
 }
 
-/// The nearest-rank 99th percentile.
+/// The nearest-rank 99th percentile (NaN when empty).
 fn p99(v: &[f64]) -> f64 {
-    let mut v = v.to_vec();
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let rank = (0.99 * v.len() as f64).ceil() as usize;
-    v[rank.clamp(1, v.len()) - 1]
+    crate::stats::quantile(v.iter().copied(), 0.99).unwrap_or(f64::NAN)
 }
 
 /// Runs the benchmark over `frames` rendered frames (rendering is not timed). A robot the

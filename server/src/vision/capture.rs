@@ -165,21 +165,14 @@ pub fn spawn_capture(
     let stop = Arc::new(AtomicBool::new(false));
     let stop_flag = Arc::clone(&stop);
     let priority = options.realtime_priority;
-    let (prio_tx, prio_rx) = std::sync::mpsc::channel();
-    let thread = std::thread::Builder::new()
-        .name("convoy-capture".into())
-        .spawn(move || {
-            let granted =
-                priority.is_some_and(|p| crate::realtime::raise_current_thread(p).is_ok());
-            let _ = prio_tx.send(granted);
-            let outcome = capture_loop(source, tracker, options, &stop_flag, &pose_tx, &jpeg_tx);
-            let _ = status_tx.send(match outcome {
-                Ok(()) => CaptureStatus::Stopped,
-                Err(e) => CaptureStatus::Failed(e.to_string()),
-            });
-        })
-        .map_err(|e| VisionError::Thread(e.to_string()))?;
-    let realtime = prio_rx.recv().unwrap_or(false);
+    let (thread, realtime) = crate::realtime::spawn("convoy-capture", priority, move || {
+        let outcome = capture_loop(source, tracker, options, &stop_flag, &pose_tx, &jpeg_tx);
+        let _ = status_tx.send(match outcome {
+            Ok(()) => CaptureStatus::Stopped,
+            Err(e) => CaptureStatus::Failed(e.to_string()),
+        });
+    })
+    .map_err(|e| VisionError::Thread(e.to_string()))?;
     Ok(CaptureHandle {
         poses,
         jpeg,

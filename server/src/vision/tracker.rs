@@ -227,15 +227,9 @@ impl Tracker {
     pub fn process(&mut self, frame: &Frame) -> Result<TrackResult, VisionError> {
         let mut found: BTreeMap<u32, MarkerCorners> = BTreeMap::new();
         let full_search = self.tracks.is_empty();
-        let mut swept_tiles = 0;
-        if full_search {
-            search(
-                &mut self.detector,
-                &self.robot_of_marker,
-                frame,
-                None,
-                &mut found,
-            )?;
+        let swept_tiles = if full_search {
+            detect_into(&mut self.detector, frame, None, &mut found)?;
+            0
         } else {
             for (marker_id, track) in &self.tracks {
                 if found.contains_key(marker_id) {
@@ -249,23 +243,11 @@ impl Tracker {
                 let side = track.side_px * self.config.window_scale + 2.0 * motion + 8.0;
                 if track.missed == 0 {
                     let window = square(predicted, side);
-                    search(
-                        &mut self.detector,
-                        &self.robot_of_marker,
-                        frame,
-                        Some(window),
-                        &mut found,
-                    )?;
+                    detect_into(&mut self.detector, frame, Some(window), &mut found)?;
                 }
                 if !found.contains_key(marker_id) {
                     let wider = square(track.centre_px, side * LOST_WINDOW_FACTOR);
-                    search(
-                        &mut self.detector,
-                        &self.robot_of_marker,
-                        frame,
-                        Some(wider),
-                        &mut found,
-                    )?;
+                    detect_into(&mut self.detector, frame, Some(wider), &mut found)?;
                 }
             }
             let all_tracked = self.robot_of_marker.keys().all(|m| found.contains_key(m));
@@ -279,17 +261,11 @@ impl Tracker {
                     self.config.sweep_tiles_per_frame,
                 )
             };
-            for tile in tiles {
-                swept_tiles += 1;
-                search(
-                    &mut self.detector,
-                    &self.robot_of_marker,
-                    frame,
-                    Some(tile),
-                    &mut found,
-                )?;
+            for tile in &tiles {
+                detect_into(&mut self.detector, frame, Some(*tile), &mut found)?;
             }
-        }
+            tiles.len() as u32
+        };
         let mut tracks = BTreeMap::new();
         let mut robots = Vec::with_capacity(found.len());
         for (marker_id, m) in found {
@@ -345,19 +321,16 @@ impl Tracker {
     }
 }
 
-/// Detects markers in `window` (or the whole frame) and adds the configured ones to `found`
-/// (the first detection of each id wins).
-fn search(
+/// Detects markers in `window` (or the whole frame) and adds them to `found` (the first
+/// detection of each id wins; markers of no configured robot are dropped with the results).
+fn detect_into(
     detector: &mut MarkerDetector,
-    robot_of_marker: &BTreeMap<u32, u32>,
     frame: &Frame,
     window: Option<PixelRect>,
     found: &mut BTreeMap<u32, MarkerCorners>,
 ) -> Result<(), VisionError> {
     for m in detector.detect(frame, window)? {
-        if robot_of_marker.contains_key(&m.id) {
-            found.entry(m.id).or_insert(m);
-        }
+        found.entry(m.id).or_insert(m);
     }
     Ok(())
 }

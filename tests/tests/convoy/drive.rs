@@ -15,12 +15,7 @@ async fn four_robot_formation_drives_env1_to_goal_in_formation() -> anyhow::Resu
     let validator = ws_message_validator()?;
     let s = TestServer::start(sim_config()).await?;
     s.wait_ready(Duration::from_secs(10)).await?;
-    let mut ws = s.telemetry().await?;
-    let first = ws
-        .next_json(Duration::from_secs(5))
-        .await
-        .expect("snapshot");
-    assert_eq!(first["type"], "snapshot");
+    let (mut ws, first) = s.telemetry_snapshot().await?;
     assert_eq!(first["robots"].as_array().map(Vec::len), Some(4));
 
     // Environment 1's only corridor, from robot 1's cell to the goal station.

@@ -31,25 +31,13 @@ async fn route(s: &TestServer, body: Value) -> anyhow::Result<Value> {
     Ok(r)
 }
 
-/// Creates formation `body`, asserting 201, and returns its view.
-async fn formation(s: &TestServer, body: Value) -> anyhow::Result<Value> {
-    let (st, f) = s.post("/formations", &body).await?;
-    assert_eq!(st, 201, "{body} -> {f}");
-    Ok(f)
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn reverse_formation_drives_the_route_from_goal_to_start() -> anyhow::Result<()> {
     let validator = ws_message_validator()?;
     let s = TestServer::start(sim_config()).await?;
     s.wait_ready(Duration::from_secs(10)).await?;
     let (_, map) = s.get("/map").await?;
-    let mut ws = s.telemetry().await?;
-    let snapshot = ws
-        .next_json(Duration::from_secs(5))
-        .await
-        .expect("snapshot");
-    assert_eq!(snapshot["type"], "snapshot");
+    let (mut ws, _) = s.telemetry_snapshot().await?;
 
     // A short route whose goal is robot 1's cell [0, 3]: driven in reverse, the robots
     // (robot 2 queued behind in [0, 2]) go down, right along row 4 and up column 2 to the
@@ -66,12 +54,10 @@ async fn reverse_formation_drives_the_route_from_goal_to_start() -> anyhow::Resu
         distance_to(&s, 1, goal_centre) < 0.05,
         "robot 1 not at the route's goal"
     );
-    let f = formation(
-        &s,
-        json!({"route_id": r["id"], "direction": "reverse",
-               "members": [{"robot_id": 1}, {"robot_id": 2, "offset_m": -0.25}]}),
-    )
-    .await?;
+    let f = s
+        .create_formation(&json!({"route_id": r["id"], "direction": "reverse",
+               "members": [{"robot_id": 1}, {"robot_id": 2, "offset_m": -0.25}]}))
+        .await?;
     assert_eq!(f["direction"], "reverse", "{f}");
     let fid = f["id"].as_u64().expect("id");
     let (_, got) = s.get(&format!("/formations/{fid}")).await?;
@@ -117,12 +103,7 @@ async fn reverse_formation_drives_the_route_from_goal_to_start() -> anyhow::Resu
     );
     let g = gap(&s, 1, 2);
     assert!((0.13..0.40).contains(&g), "robot 2 is {g} m behind robot 1");
-    let w = s.server.warehouse().expect("simulated").world();
-    assert_eq!(
-        w.lock().expect("world").contact_events(),
-        0,
-        "robots touched"
-    );
+    assert_eq!(s.contact_events(), 0, "robots touched");
     s.server.shutdown().await;
     Ok(())
 }
@@ -142,13 +123,11 @@ async fn explicit_links_are_echoed_and_the_formation_completes() -> anyhow::Resu
     // listens to both robots ahead of it (not one of the chain topologies).
     let r = route(&s, json!({"start": [0, 3], "goal": [2, 2]})).await?;
     let links = json!([[1, 2], [1, 3], [2, 3]]);
-    let f = formation(
-        &s,
-        json!({"route_id": r["id"], "links": links,
+    let f = s
+        .create_formation(&json!({"route_id": r["id"], "links": links,
                "members": [{"robot_id": 1}, {"robot_id": 2, "offset_m": -0.25},
-                           {"robot_id": 3, "offset_m": -0.5}]}),
-    )
-    .await?;
+                           {"robot_id": 3, "offset_m": -0.5}]}))
+        .await?;
     assert_eq!(f["links"], links, "{f}");
     let fid = f["id"].as_u64().expect("id");
     let (st, got) = s.get(&format!("/formations/{fid}")).await?;
@@ -213,12 +192,7 @@ async fn explicit_links_are_echoed_and_the_formation_completes() -> anyhow::Resu
             "robot {id} is {g} m from robot 1, spacing {spacing} m"
         );
     }
-    let w = s.server.warehouse().expect("simulated").world();
-    assert_eq!(
-        w.lock().expect("world").contact_events(),
-        0,
-        "robots touched"
-    );
+    assert_eq!(s.contact_events(), 0, "robots touched");
     s.server.shutdown().await;
     Ok(())
 }
@@ -230,13 +204,11 @@ async fn coupling_tolerances_and_gains_are_echoed() -> anyhow::Result<()> {
     let coupling = json!({"c_x": 0.8, "c_y": 0.002});
     let tolerances = json!({"xy_m": 0.08, "theta_m": 0.12});
     let gains = json!({"k_x": 0.9, "k_y": 6.0, "k_theta": 1.5});
-    let f = formation(
-        &s,
-        json!({"route_id": r["id"], "topology": "bidirectional",
+    let f = s
+        .create_formation(&json!({"route_id": r["id"], "topology": "bidirectional",
                "coupling": coupling, "tolerances": tolerances,
-               "members": [{"robot_id": 1, "gains": gains}, {"robot_id": 2, "offset_m": -0.25}]}),
-    )
-    .await?;
+               "members": [{"robot_id": 1, "gains": gains}, {"robot_id": 2, "offset_m": -0.25}]}))
+        .await?;
     let fid = f["id"].as_u64().expect("id");
     let (st, got) = s.get(&format!("/formations/{fid}")).await?;
     assert_eq!(st, 200, "{got}");
@@ -255,11 +227,9 @@ async fn coupling_tolerances_and_gains_are_echoed() -> anyhow::Result<()> {
     // Without them, the defaults (thesis experiment 1: C = (1.2, 1e-5), 0.10 m / 0.10 m).
     let (st, _) = s.post_empty(&format!("/formations/{fid}/abort")).await?;
     assert_eq!(st, 200);
-    let f = formation(
-        &s,
-        json!({"route_id": r["id"], "members": [{"robot_id": 1}]}),
-    )
-    .await?;
+    let f = s
+        .create_formation(&json!({"route_id": r["id"], "members": [{"robot_id": 1}]}))
+        .await?;
     assert_eq!(f["coupling"], json!({"c_x": 1.2, "c_y": 0.00001}), "{f}");
     assert_eq!(f["tolerances"], json!({"xy_m": 0.1, "theta_m": 0.1}), "{f}");
     assert_eq!(f["links"], json!([]), "{f}");

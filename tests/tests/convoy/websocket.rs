@@ -16,12 +16,7 @@ async fn messages_match_asyncapi_and_arrive_at_the_configured_rate() -> anyhow::
     assert!(!validator.is_valid(&json!({"type": "telemetry", "tick": "x"})));
     let s = TestServer::start(sim_config()).await?;
     s.wait_ready(Duration::from_secs(10)).await?;
-    let mut ws = s.telemetry().await?;
-    let snapshot = ws
-        .next_json(Duration::from_secs(5))
-        .await
-        .expect("snapshot");
-    assert_eq!(snapshot["type"], "snapshot");
+    let (mut ws, snapshot) = s.telemetry_snapshot().await?;
     assert_valid(&validator, &snapshot);
 
     // Events: e-stop, a route, a formation started, paused by the e-stop.
@@ -236,12 +231,7 @@ async fn fault_and_recovered_events_match_asyncapi() -> anyhow::Result<()> {
     let validator = ws_message_validator()?;
     let s = TestServer::start(sim_config()).await?;
     s.wait_ready(Duration::from_secs(10)).await?;
-    let mut ws = s.telemetry().await?;
-    let snapshot = ws
-        .next_json(Duration::from_secs(5))
-        .await
-        .expect("snapshot");
-    assert_eq!(snapshot["type"], "snapshot");
+    let (mut ws, _) = s.telemetry_snapshot().await?;
 
     // Hide robot 3's marker from the camera: its pose goes stale (a `fault` event), then it
     // is seen again (a `recovered` event). Robot 3 is idle, so no formation is named.
