@@ -50,6 +50,8 @@ pub struct Config {
     pub robots: Vec<RobotConfig>,
     /// The control loop.
     pub control: ControlConfig,
+    /// The task runner: what idle robots do, how long a blocked task may recover.
+    pub tasks: TasksConfig,
     /// WebSocket telemetry.
     pub telemetry: TelemetryConfig,
     /// Access control (issue 8): bearer token, read protection, CORS allow-list.
@@ -149,6 +151,41 @@ pub struct ControlConfig {
     /// A formation with a member unseen or offline is held at zero and resumes by itself
     /// when all are back (default `true`); `false` pauses it for an operator to resume.
     pub resume_when_seen: bool,
+    /// A running formation whose leader gains no distance along its route for this long is
+    /// blocked, seconds (default 10).
+    pub stall_timeout_s: f64,
+}
+
+/// What a robot does when its task is over.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IdlePolicy {
+    /// Drive to the nearest free parking station of the map (if it has any), off the
+    /// corridors later tasks use.
+    #[default]
+    Park,
+    /// Stay where the task left it.
+    Stay,
+}
+
+/// The task runner (`[tasks]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TasksConfig {
+    /// What robots do when their task is over (default `park`).
+    pub idle: IdlePolicy,
+    /// A blocked task that has not recovered after this long fails with the reason, seconds
+    /// (default 30).
+    pub recovery_limit_s: f64,
+}
+
+impl Default for TasksConfig {
+    fn default() -> Self {
+        Self {
+            idle: IdlePolicy::Park,
+            recovery_limit_s: 30.0,
+        }
+    }
 }
 
 /// WebSocket telemetry.
@@ -196,6 +233,7 @@ impl Default for Config {
             maps_dir: PathBuf::from("maps"),
             robots: default_robots(),
             control: ControlConfig::default(),
+            tasks: TasksConfig::default(),
             telemetry: TelemetryConfig::default(),
             auth: AuthConfig::default(),
             safety: crate::safety::SafetyConfig::default(),
@@ -245,6 +283,7 @@ impl Default for ControlConfig {
             rate_hz: 50.0,
             pose_timeout_ms: 250,
             resume_when_seen: true,
+            stall_timeout_s: 10.0,
         }
     }
 }
@@ -320,6 +359,18 @@ impl Config {
             return invalid(format!(
                 "control.rate_hz = {} must be > 0",
                 self.control.rate_hz
+            ));
+        }
+        if !(self.control.stall_timeout_s.is_finite() && self.control.stall_timeout_s > 0.0) {
+            return invalid(format!(
+                "control.stall_timeout_s = {} must be > 0",
+                self.control.stall_timeout_s
+            ));
+        }
+        if !(self.tasks.recovery_limit_s.is_finite() && self.tasks.recovery_limit_s >= 0.0) {
+            return invalid(format!(
+                "tasks.recovery_limit_s = {} must be >= 0",
+                self.tasks.recovery_limit_s
             ));
         }
         if !(self.telemetry.rate_hz.is_finite() && self.telemetry.rate_hz > 0.0) {

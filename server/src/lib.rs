@@ -5,6 +5,7 @@
 //! only OpenCV code, `api` the only axum code).
 
 pub mod api;
+pub mod clock;
 pub mod config;
 pub mod control;
 pub mod experiment;
@@ -18,6 +19,7 @@ pub mod realtime;
 pub mod recording;
 pub mod safety;
 pub mod sim;
+pub mod soak;
 pub mod stats;
 pub mod store;
 pub mod task;

@@ -25,6 +25,8 @@ enum Command {
     Camera(cli::camera::Args),
     /// Benchmarks: vision, latency.
     Bench(cli::bench::Args),
+    /// Run the whole fleet on random tasks in lockstep simulated time and report.
+    Soak(cli::soak::Args),
 }
 
 fn main() -> ExitCode {
@@ -35,6 +37,7 @@ fn main() -> ExitCode {
         Command::Experiment(args) => cli::experiment::run(args),
         Command::Camera(args) => cli::camera::run(args),
         Command::Bench(args) => cli::bench::run(args),
+        Command::Soak(args) => cli::soak::run(args),
     };
     match result {
         Ok(code) => code,

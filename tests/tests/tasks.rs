@@ -11,4 +11,5 @@ mod tasks {
     pub mod flow;
     pub mod helpers;
     pub mod input;
+    pub mod readme;
 }

@@ -6,3 +6,4 @@ pub mod camera;
 pub mod experiment;
 pub mod plan;
 pub mod serve;
+pub mod soak;

@@ -28,6 +28,17 @@ pub enum FleetError {
         /// Goal cell `[column, row]`.
         goal: [u32; 2],
     },
+    /// A route exists on the map, but robots outside the formation stand on it (409
+    /// `robot_in_the_way`); `path` is that route, ignoring the robots.
+    #[error("{message}")]
+    RobotsInTheWay {
+        /// The robots in the way and the cell each stands on, `[column, row]`.
+        robots: Vec<(u32, [u32; 2])>,
+        /// The route's cells if the robots were not there.
+        path: Vec<[u32; 2]>,
+        /// The sentence for clients.
+        message: String,
+    },
     /// The request is well-formed JSON but its values are unusable.
     #[error("{message}")]
     Invalid {
@@ -45,6 +56,7 @@ impl FleetError {
             Self::NotFound { .. } => "not_found",
             Self::Conflict { code, .. } | Self::Invalid { code, .. } => code,
             Self::NoPath { .. } => "no_path",
+            Self::RobotsInTheWay { .. } => "robot_in_the_way",
         }
     }
 

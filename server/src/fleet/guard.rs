@@ -16,7 +16,7 @@ use crate::control::wheels::{Saturation, WheelParams};
 use crate::fleet::ports::MemberStep;
 use crate::fleet::telemetry::{EventKind, LinkStateView, WheelsView};
 use crate::pose::Pose;
-use crate::safety::{Guard, GuardTrip, SafetyConfig, SafetyError, SafetyFilter};
+use crate::safety::{Guard, GuardTrip, SafetyConfig, SafetyError, SafetyFilter, Walls};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use utoipa::ToSchema;
@@ -84,6 +84,12 @@ impl SafetyStage {
     /// or command are stopped and left out of the pairwise checks (the filter and guard reject
     /// non-finite input; a bad sample must not disable safety for everyone else).
     pub fn apply(&mut self, inputs: &[SafetyInput]) -> SafetyOutcome {
+        self.apply_with_walls(inputs, &Walls::none())
+    }
+
+    /// As [`SafetyStage::apply`], keeping every robot off the map's walls and inside its
+    /// edge too ([`crate::safety::walls`]).
+    pub fn apply_with_walls(&mut self, inputs: &[SafetyInput], walls: &Walls) -> SafetyOutcome {
         let mut commands: Vec<(f64, f64)> = inputs.iter().map(|i| i.command).collect();
         let valid: Vec<usize> = (0..inputs.len())
             .filter(|&k| {
@@ -103,7 +109,7 @@ impl SafetyStage {
         let mut subset: Vec<(f64, f64)> = valid.iter().map(|&k| commands[k]).collect();
         let mut filtered = Vec::new();
         if subset.iter().any(|&(v, w)| v != 0.0 || w != 0.0) {
-            match self.filter.apply(&poses, &mut subset) {
+            match self.filter.apply_with_walls(&poses, &mut subset, walls) {
                 Ok(report) => filtered = report.intervened_ids(),
                 // Cannot happen with the finite, same-length input built above; if it did,
                 // stopping everyone is the safe answer.

@@ -21,6 +21,7 @@ pub mod runtime;
 pub mod server;
 pub mod tasks;
 pub mod telemetry;
+pub mod watchdog;
 
 #[cfg(test)]
 mod tests;

@@ -31,6 +31,10 @@ pub struct MapView {
     /// Named stations: name → `[column, row]`.
     #[serde(default)]
     pub stations: BTreeMap<String, [u32; 2]>,
+    /// Names of the stations that are parking places: robots whose task is over wait there,
+    /// off the corridors.
+    #[serde(default)]
+    pub parking: Vec<String>,
 }
 
 impl MapView {
@@ -60,6 +64,12 @@ impl MapView {
                 .stations()
                 .iter()
                 .map(|(k, c)| (k.clone(), [c.x, c.y]))
+                .collect(),
+            parking: grid
+                .stations()
+                .keys()
+                .filter(|k| grid.station_kind(k) == crate::map::StationKind::Parking)
+                .cloned()
                 .collect(),
         }
     }
@@ -106,6 +116,12 @@ impl MapView {
         for (name, [x, y]) in &self.stations {
             grid.set_station(name.clone(), Cell::new(*x, *y))
                 .map_err(|e| format!("station {name:?}: {e}"))?;
+        }
+        for name in &self.parking {
+            if !self.stations.contains_key(name) {
+                return Err(format!("parking {name:?} is not a station"));
+            }
+            grid.set_station_kind(name, crate::map::StationKind::Parking);
         }
         Ok(grid)
     }
@@ -309,8 +325,11 @@ pub struct FormationView {
     pub elapsed_s: f64,
     /// Why the formation ended, when aborted.
     pub reason: Option<String>,
-    /// Collision-guard trips and safety-filter interventions of its members (issue 8).
+    /// Collision-guard trips and safety-filter interventions of its members.
     pub safety: crate::fleet::guard::SafetyCounters,
+    /// Why it makes no progress, while the progress watchdog says so (running formations
+    /// whose leader gained no distance along the route for the stall timeout).
+    pub blocked: Option<String>,
 }
 
 /// A robot's state.

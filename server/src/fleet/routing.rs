@@ -77,3 +77,174 @@ pub fn plan_route(
         waypoints,
     })
 }
+
+/// A robot standing on the map, as an obstacle to other formations' routes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StandingRobot {
+    /// Robot id.
+    pub id: u32,
+    /// The cell its centre is in.
+    pub cell: Cell,
+    /// Every cell its body (a disc) overlaps.
+    pub covers: Vec<Cell>,
+}
+
+/// The free cells a disc of `radius` metres centred at `p` overlaps.
+pub fn cells_covered(grid: &Grid, p: Point, radius: f64) -> Vec<Cell> {
+    let s = grid.cell_size_m();
+    let o = grid.origin_m();
+    let mut out = Vec::new();
+    let lo = |v: f64, o: f64| ((v - radius - o) / s).floor().max(0.0) as u32;
+    let hi = |v: f64, o: f64| ((v + radius - o) / s).floor().max(0.0) as u32;
+    for gx in lo(p.x, o.x)..=hi(p.x, o.x) {
+        for gy in lo(p.y, o.y)..=hi(p.y, o.y) {
+            let centre = Point::new(o.x + (f64::from(gx) + 0.5) * s, o.y + (f64::from(gy) + 0.5) * s);
+            let Some(cell) = grid.cell_at_m(centre) else {
+                continue;
+            };
+            let (x0, y0) = (o.x + f64::from(gx) * s, o.y + f64::from(gy) * s);
+            let dx = (x0 - p.x).max(0.0).max(p.x - (x0 + s));
+            let dy = (y0 - p.y).max(0.0).max(p.y - (y0 + s));
+            if dx * dx + dy * dy < radius * radius && grid.is_free(cell) && !out.contains(&cell) {
+                out.push(cell);
+            }
+        }
+    }
+    out
+}
+
+/// As [`plan_route`], with `robots` as obstacles too (but on `start`, where the formation's
+/// leader stands). When only robots are in the way, the error is
+/// [`FleetError::RobotsInTheWay`] naming them and carrying the route they block.
+pub fn plan_route_around(
+    grid: &Grid,
+    reserved: &[Vec<Cell>],
+    robots: &[StandingRobot],
+    start: Cell,
+    goal: Cell,
+    connectivity: ConnectivityParam,
+    heuristic: Option<HeuristicParam>,
+) -> Result<PlannedRoute, FleetError> {
+    let occupied: Vec<Cell> = robots
+        .iter()
+        .flat_map(|r| r.covers.iter().copied())
+        .filter(|c| *c != start)
+        .collect();
+    let mut with_robots = reserved.to_vec();
+    with_robots.push(occupied);
+    let first = plan_route(grid, &with_robots, start, goal, connectivity, heuristic);
+    let refused = match first {
+        Ok(route) => return Ok(route),
+        Err(e @ (FleetError::NoPath { .. } | FleetError::Conflict { .. })) => e,
+        Err(e) => return Err(e),
+    };
+    let Ok(free_path) = plan_route(grid, reserved, start, goal, connectivity, heuristic) else {
+        return Err(refused);
+    };
+    let in_way: Vec<(u32, [u32; 2])> = robots
+        .iter()
+        .filter(|r| {
+            r.covers
+                .iter()
+                .any(|c| *c != start && free_path.cells.contains(c))
+        })
+        .map(|r| (r.id, [r.cell.x, r.cell.y]))
+        .collect();
+    if in_way.is_empty() {
+        return Err(refused);
+    }
+    let names: Vec<String> = in_way
+        .iter()
+        .map(|(id, [x, y])| format!("robot {id} at ({x},{y})"))
+        .collect();
+    let verb = if in_way.len() == 1 { "stands" } else { "stand" };
+    Err(FleetError::RobotsInTheWay {
+        message: format!(
+            "{} {verb} on the route from [{}, {}] to [{}, {}]",
+            names.join(", "),
+            start.x,
+            start.y,
+            goal.x,
+            goal.y
+        ),
+        robots: in_way,
+        path: free_path.cells.iter().map(|c| [c.x, c.y]).collect(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn env1() -> Grid {
+        crate::fleet::maps::embedded_map("env1.map").expect("env1")
+    }
+
+    fn standing(grid: &Grid, id: u32, cell: Cell) -> StandingRobot {
+        StandingRobot {
+            id,
+            cell,
+            covers: cells_covered(grid, grid.cell_center_m(cell), 0.095),
+        }
+    }
+
+    #[test]
+    fn a_robot_centred_in_a_cell_covers_that_cell_only_and_one_on_a_border_covers_two() {
+        let g = env1();
+        let c = g.cell_center_m(Cell::new(0, 2));
+        assert_eq!(cells_covered(&g, c, 0.095), vec![Cell::new(0, 2)]);
+        let border = Point::new(c.x, c.y + g.cell_size_m() / 2.0);
+        let mut two = cells_covered(&g, border, 0.095);
+        two.sort_by_key(|c| c.y);
+        assert_eq!(two, vec![Cell::new(0, 1), Cell::new(0, 2)]);
+    }
+
+    #[test]
+    fn a_robot_on_the_only_corridor_is_named_and_its_route_returned() {
+        let g = env1();
+        let robots = [standing(&g, 1, Cell::new(0, 3)), standing(&g, 4, Cell::new(0, 0))];
+        let err = plan_route_around(
+            &g,
+            &[],
+            &robots,
+            Cell::new(0, 2),
+            Cell::new(10, 5),
+            ConnectivityParam::Four,
+            None,
+        )
+        .expect_err("robot 1 blocks the corridor");
+        match err {
+            FleetError::RobotsInTheWay {
+                robots,
+                path,
+                message,
+            } => {
+                assert_eq!(robots, vec![(1, [0, 3])]);
+                assert_eq!(path.first(), Some(&[0, 2]));
+                assert_eq!(path.last(), Some(&[10, 5]));
+                assert_eq!(
+                    message,
+                    "robot 1 at (0,3) stands on the route from [0, 2] to [10, 5]"
+                );
+            }
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_leader_on_the_start_cell_is_not_an_obstacle() {
+        let g = env1();
+        let robots = [standing(&g, 2, Cell::new(0, 3))];
+        let route = plan_route_around(
+            &g,
+            &[],
+            &robots,
+            Cell::new(0, 3),
+            Cell::new(10, 5),
+            ConnectivityParam::Four,
+            None,
+        )
+        .expect("route from under robot 2");
+        assert_eq!(route.cells.first(), Some(&Cell::new(0, 3)));
+    }
+}

@@ -4,6 +4,7 @@
 //! commands and the control tick each take it once. Discrete events go out on a
 //! `broadcast` channel, the latest telemetry frame on a `watch`.
 
+use crate::clock::{Clock, SystemClock};
 use crate::config::{Config, RobotConfig};
 use crate::fleet::error::FleetError;
 use crate::fleet::guard::{SafetyCounters, SafetyInput, SafetyStage, with_velocity};
@@ -14,7 +15,8 @@ use crate::fleet::model::{
     RouteRequest, RouteView, Snapshot, Tolerances, Topology,
 };
 use crate::fleet::ports::{FormationLaw, MemberStep, ObservedPoses, RobotLink};
-use crate::fleet::routing;
+use crate::fleet::routing::{self, StandingRobot};
+use crate::fleet::watchdog::ProgressWatch;
 use crate::fleet::telemetry::{
     ErrorView, Event, EventKind, FormationProgress, FormationState, LinkStateView, RobotTelemetry,
     TelemetryFrame,
@@ -29,6 +31,8 @@ use tokio::sync::{broadcast, watch};
 
 /// Capacity of the discrete-event channel; slower receivers get `Lagged`.
 pub const EVENT_CAPACITY: usize = 1024;
+/// Added to a robot's radius when computing the cells its body covers, metres.
+pub const BODY_MARGIN_M: f64 = 0.02;
 /// Samples kept per timing window.
 pub const METRIC_WINDOW: usize = 100_000;
 
@@ -81,6 +85,14 @@ struct FormationRecord {
     reached: usize,
     reason: Option<String>,
     safety: SafetyCounters,
+    /// Route cells and trimmed points in driving order (for the progress watchdog).
+    cells: Vec<Cell>,
+    path: Vec<Point>,
+    watch: ProgressWatch,
+    /// Why it makes no progress, while the watchdog says so.
+    blocked: Option<String>,
+    /// Each member's safety-filter interventions when the leader last gained ground.
+    filter_mark: Vec<u64>,
 }
 
 struct State {
@@ -98,6 +110,11 @@ struct State {
     /// The safety filter and collision guard (issue 8), run every tick; `None` (invalid
     /// parameters, which `Config::validate` rejects first) stops every robot.
     safety: Option<SafetyStage>,
+    /// Radius of the disc a robot's body covers on the map, metres (half the diameter plus
+    /// a margin for pose noise).
+    body_radius_m: f64,
+    /// The map's walls and edge, for the safety stage.
+    walls: crate::safety::Walls,
 }
 
 /// The fleet: state, event channel and telemetry watch. Shared as `Arc<Fleet>`.
@@ -111,8 +128,10 @@ pub struct Fleet {
     config: Arc<Config>,
     simulated: bool,
     shipped_maps: Vec<crate::fleet::model::ShippedMap>,
-    /// Where the control tick offers run samples (set by the run recorder, issue 6).
+    /// Where the control tick offers run samples (set by the run recorder).
     run_sink: Mutex<Option<crate::fleet::runs::RunSink>>,
+    /// Where every timestamp comes from (the system clock, or a simulated one).
+    clock: Arc<dyn Clock>,
 }
 
 impl Fleet {
@@ -123,6 +142,18 @@ impl Fleet {
         map: Grid,
         links: BTreeMap<u32, (Arc<dyn RobotLink>, Option<String>)>,
         shipped_maps: Vec<crate::fleet::model::ShippedMap>,
+    ) -> Arc<Self> {
+        Self::with_clock(config, map, links, shipped_maps, Arc::new(SystemClock))
+    }
+
+    /// As [`Fleet::new`], reading every timestamp from `clock` (a lockstep simulation passes a
+    /// [`crate::clock::SimClock`]; the control tick's `now` should come from the same clock).
+    pub fn with_clock(
+        config: Arc<Config>,
+        map: Grid,
+        links: BTreeMap<u32, (Arc<dyn RobotLink>, Option<String>)>,
+        shipped_maps: Vec<crate::fleet::model::ShippedMap>,
+        clock: Arc<dyn Clock>,
     ) -> Arc<Self> {
         let mut links = links;
         let robots = config
@@ -148,8 +179,9 @@ impl Fleet {
                 }
             })
             .collect();
-        let started = Instant::now();
+        let started = clock.now();
         let (events, _) = broadcast::channel(EVENT_CAPACITY);
+        let walls = crate::safety::Walls::of(&map);
         let state = State {
             map,
             routes: BTreeMap::new(),
@@ -161,6 +193,8 @@ impl Fleet {
             tick: 0,
             last_frame_seq: None,
             estop_paused: Vec::new(),
+            body_radius_m: config.safety.robot_diameter_m / 2.0 + BODY_MARGIN_M,
+            walls,
             safety: SafetyStage::new(config.safety)
                 .inspect_err(|e| tracing::error!("invalid safety parameters ({e}): robots held"))
                 .ok(),
@@ -178,6 +212,7 @@ impl Fleet {
             config,
             shipped_maps,
             run_sink: Mutex::new(None),
+            clock,
         })
     }
 
@@ -195,16 +230,23 @@ impl Fleet {
     /// Plans and reserves the routes of one task in one step: leg `i + 1` may reuse the cells
     /// of the legs before it (the same formation drives them one after the other) but avoids
     /// every other reservation. All legs are reserved, or none.
-    pub fn create_route_chain(&self, legs: &[RouteRequest]) -> Result<Vec<RouteView>, FleetError> {
+    /// The robots outside `members` are obstacles (the cells their bodies cover).
+    pub fn create_route_chain(
+        &self,
+        legs: &[RouteRequest],
+        members: &[u32],
+    ) -> Result<Vec<RouteView>, FleetError> {
         let mut s = self.lock();
         let reserved: Vec<Vec<Cell>> = s.routes.values().map(|r| r.cells.clone()).collect();
+        let robots = standing_robots(&s, |r| !members.contains(&r.config.id));
         let mut records = Vec::with_capacity(legs.len());
         for req in legs {
             let start = Cell::new(req.start[0], req.start[1]);
             let goal = Cell::new(req.goal[0], req.goal[1]);
-            let planned = routing::plan_route(
+            let planned = routing::plan_route_around(
                 &s.map,
                 &reserved,
+                &robots,
                 start,
                 goal,
                 req.connectivity.unwrap_or_default(),
@@ -269,18 +311,23 @@ impl Fleet {
         s.next_formation_id = s.next_formation_id.max(id + 1);
         if let Some(f) = s.formations.get_mut(&view.id) {
             if state != FormationState::Created {
-                f.started_at = Some(Instant::now());
+                f.started_at = Some(self.now());
             }
             f.state = state;
         }
         if state.is_terminal() {
             release_members(&mut s, view.id);
         }
-        let now = Instant::now();
+        let now = self.now();
         Ok(s.formations
             .get(&view.id)
             .map(|f| self.formation_view(f, now))
             .unwrap_or(view))
+    }
+
+    /// The current instant on the fleet's clock.
+    pub fn now(&self) -> Instant {
+        self.clock.now()
     }
 
     fn lock(&self) -> MutexGuard<'_, State> {
@@ -324,7 +371,7 @@ impl Fleet {
         let seq = self.event_seq.fetch_add(1, Ordering::Relaxed) + 1;
         let event = Event {
             seq,
-            t_s: self.started.elapsed().as_secs_f64(),
+            t_s: self.now().saturating_duration_since(self.started).as_secs_f64(),
             event: kind,
         };
         // No receiver is fine: events are for whoever listens now.
@@ -338,7 +385,7 @@ impl Fleet {
             status: "ok".into(),
             version: env!("CARGO_PKG_VERSION").into(),
             simulated: self.simulated,
-            uptime_s: self.started.elapsed().as_secs_f64(),
+            uptime_s: self.now().saturating_duration_since(self.started).as_secs_f64(),
             ticks: s.tick,
             estop: s.estop,
         }
@@ -376,6 +423,7 @@ impl Fleet {
             ));
         }
         s.routes.clear();
+        s.walls = crate::safety::Walls::of(&grid);
         s.map = grid;
         Ok(MapView::from_grid(&s.map))
     }
@@ -397,14 +445,18 @@ impl Fleet {
     }
 
     /// Plans and reserves a route (thesis Algorithm 2: reserved cells count as obstacles).
+    /// Robots in no formation are obstacles too, except on the start cell (where the
+    /// formation's leader will stand): a route through one is refused, naming it.
     pub fn create_route(&self, req: &RouteRequest) -> Result<RouteView, FleetError> {
         let mut s = self.lock();
         let start = Cell::new(req.start[0], req.start[1]);
         let goal = Cell::new(req.goal[0], req.goal[1]);
         let reserved: Vec<Vec<Cell>> = s.routes.values().map(|r| r.cells.clone()).collect();
-        let planned = routing::plan_route(
+        let robots = standing_robots(&s, |r| r.formation.is_none());
+        let planned = routing::plan_route_around(
             &s.map,
             &reserved,
+            &robots,
             start,
             goal,
             req.connectivity.unwrap_or_default(),
@@ -488,16 +540,62 @@ impl Fleet {
         }
     }
 
+    /// The cell a robot's centre stands in (`None`: unknown robot, never seen, or off the
+    /// map).
+    pub fn robot_cell(&self, id: u32) -> Option<Cell> {
+        let s = self.lock();
+        let p = s.robots.iter().find(|r| r.config.id == id)?.pose?;
+        s.map.cell_at_m(Point::new(p.x, p.y))
+    }
+
+    /// Where robot `id` should go to leave a route: the nearest cell it can reach through
+    /// free, unreserved cells no other robot covers, that is not in `avoid` (the route and
+    /// the cells of its formation).
+    pub fn yield_target(&self, id: u32, avoid: &[Cell]) -> Option<Cell> {
+        let s = self.lock();
+        let from = {
+            let p = s.robots.iter().find(|r| r.config.id == id)?.pose?;
+            s.map.cell_at_m(Point::new(p.x, p.y))?
+        };
+        let blocked = obstacle_cells(&s, id);
+        crate::plan::nearest_where(
+            &s.map,
+            from,
+            |c| !blocked.contains(&c),
+            |c| !blocked.contains(&c) && !avoid.contains(&c),
+        )
+        .map(|(c, _)| c)
+    }
+
+    /// The nearest free parking station robot `id` can reach through free, unreserved cells
+    /// no other robot covers, leaving out the cells in `taken` (targets of other moves).
+    pub fn parking_target(&self, id: u32, taken: &[Cell]) -> Option<Cell> {
+        let s = self.lock();
+        let parking = s.map.parking_cells();
+        let from = {
+            let p = s.robots.iter().find(|r| r.config.id == id)?.pose?;
+            s.map.cell_at_m(Point::new(p.x, p.y))?
+        };
+        let blocked = obstacle_cells(&s, id);
+        crate::plan::nearest_where(
+            &s.map,
+            from,
+            |c| !blocked.contains(&c),
+            |c| parking.contains(&c) && !blocked.contains(&c) && !taken.contains(&c),
+        )
+        .map(|(c, _)| c)
+    }
+
     /// Every robot.
     pub fn robots(&self) -> Vec<RobotView> {
-        let now = Instant::now();
+        let now = self.now();
         let s = self.lock();
         s.robots.iter().map(|r| self.robot_view(r, now)).collect()
     }
 
     /// One robot.
     pub fn robot(&self, id: u32) -> Result<RobotView, FleetError> {
-        let now = Instant::now();
+        let now = self.now();
         let s = self.lock();
         s.robots
             .iter()
@@ -523,6 +621,7 @@ impl Fleet {
             elapsed_s: elapsed_s(f, now),
             reason: f.reason.clone(),
             safety: f.safety,
+            blocked: f.blocked.clone(),
         }
     }
 
@@ -596,9 +695,13 @@ impl Fleet {
         };
         let direction = req.direction.unwrap_or_default();
         let mut waypoints = route.waypoints.clone();
+        let mut cells = route.cells.clone();
         if direction == Direction::Reverse {
             waypoints.reverse();
+            cells.reverse();
         }
+        let path = waypoints.clone();
+        check_member_order(&s, &ids, &path, req.route_id)?;
         let coupling = req.coupling.unwrap_or(law::DEFAULT_COUPLING);
         let tolerances = req.tolerances.unwrap_or(law::DEFAULT_TOLERANCES);
         let members: Vec<MemberView> = req
@@ -653,15 +756,20 @@ impl Fleet {
             reached: 0,
             reason: None,
             safety: SafetyCounters::default(),
+            filter_mark: vec![0; ids.len()],
+            cells,
+            path,
+            watch: ProgressWatch::new(self.now()),
+            blocked: None,
         };
-        let view = self.formation_view(&record, Instant::now());
+        let view = self.formation_view(&record, self.now());
         s.formations.insert(id, record);
         Ok(view)
     }
 
     /// Every formation.
     pub fn formations(&self) -> Vec<FormationView> {
-        let now = Instant::now();
+        let now = self.now();
         let s = self.lock();
         s.formations
             .values()
@@ -671,7 +779,7 @@ impl Fleet {
 
     /// One formation.
     pub fn formation(&self, id: u64) -> Result<FormationView, FleetError> {
-        let now = Instant::now();
+        let now = self.now();
         let s = self.lock();
         s.formations
             .get(&id)
@@ -686,7 +794,7 @@ impl Fleet {
         allowed: &[FormationState],
         to: FormationState,
     ) -> Result<FormationView, FleetError> {
-        let now = Instant::now();
+        let now = self.now();
         let mut s = self.lock();
         let estop = s.estop;
         let f = s
@@ -706,6 +814,10 @@ impl Fleet {
             ));
         }
         f.state = to;
+        if to == FormationState::Running {
+            f.watch.restart(now);
+            f.blocked = None;
+        }
         let event = match to {
             FormationState::Running if f.started_at.is_none() => {
                 f.started_at = Some(now);
@@ -794,7 +906,7 @@ impl Fleet {
         }
         let links: Vec<_> = s.robots.iter().filter_map(|r| r.link.clone()).collect();
         drop(s);
-        let now = Instant::now();
+        let now = self.now();
         for l in links {
             l.send(0.0, 0.0, now);
         }
@@ -841,7 +953,7 @@ impl Fleet {
             }
             s.robots.iter().filter_map(|r| r.link.clone()).collect()
         };
-        let now = Instant::now();
+        let now = self.now();
         for l in links {
             l.send(0.0, 0.0, now);
         }
@@ -1008,6 +1120,7 @@ impl Fleet {
         }
         if !estop {
             apply_safety(&mut s, &mut events);
+            watch_progress(&mut s, now, &self.config, &mut events);
         }
         let commands = s
             .robots
@@ -1100,10 +1213,10 @@ fn apply_safety(s: &mut State, events: &mut Vec<EventKind>) {
             .for_each(|r| r.command = MemberStep::default());
         return;
     };
-    if inputs.len() < 2 {
+    if inputs.is_empty() {
         return;
     }
-    let out = stage.apply(&inputs);
+    let out = stage.apply_with_walls(&inputs, &s.walls);
     let guard_m = stage.config().guard_distance_m();
     for (&k, (input, &cmd)) in members.iter().zip(inputs.iter().zip(&out.commands)) {
         if cmd != input.command {
@@ -1159,6 +1272,221 @@ fn apply_safety(s: &mut State, events: &mut Vec<EventKind>) {
         for id in paused {
             events.push(EventKind::Paused { formation_id: id });
         }
+    }
+}
+
+/// The robots with a known pose for which `include` holds, with the cells their bodies
+/// cover.
+fn standing_robots(s: &State, include: impl Fn(&RobotRecord) -> bool) -> Vec<StandingRobot> {
+    s.robots
+        .iter()
+        .filter(|r| include(r))
+        .filter_map(|r| {
+            let p = r.pose?;
+            let centre = Point::new(p.x, p.y);
+            let cell = s.map.cell_at_m(centre)?;
+            Some(StandingRobot {
+                id: r.config.id,
+                cell,
+                covers: routing::cells_covered(&s.map, centre, s.body_radius_m),
+            })
+        })
+        .collect()
+}
+
+/// Refuses members listed in an order that cannot drive `path` (the route's points in
+/// driving order): a follower standing on the route ahead of the leader would have the
+/// leader drive through it. Members without a pose are not checked.
+fn check_member_order(
+    s: &State,
+    ids: &[u32],
+    path: &[Point],
+    route_id: u64,
+) -> Result<(), FleetError> {
+    let cell_size = s.map.cell_size_m();
+    let place = |id: u32| -> Option<(Point, f64, f64)> {
+        let p = s.robots.iter().find(|r| r.config.id == id)?.pose?;
+        let at = Point::new(p.x, p.y);
+        let (arc, off) = crate::task::arc_position(path, at)?;
+        Some((at, arc, off))
+    };
+    let Some(&leader) = ids.first() else {
+        return Ok(());
+    };
+    let Some((leader_at, leader_arc, _)) = place(leader) else {
+        return Ok(());
+    };
+    let cell_of = |p: Point| {
+        s.map
+            .cell_at_m(p)
+            .map_or_else(|| "off the map".to_string(), |c| format!("({},{})", c.x, c.y))
+    };
+    for &id in &ids[1..] {
+        let Some((at, arc, off)) = place(id) else {
+            continue;
+        };
+        if off < cell_size / 2.0 && arc > leader_arc + cell_size / 2.0 {
+            return Err(FleetError::invalid(
+                "member_order",
+                format!(
+                    "robot {id} at {} stands on route {route_id} ahead of the leader, robot \
+                     {leader} at {}: list the members front to back (the leader is the robot \
+                     furthest along the route)",
+                    cell_of(at),
+                    cell_of(leader_at)
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The cells reserved by routes or covered by robots other than `except`.
+fn obstacle_cells(s: &State, except: u32) -> std::collections::BTreeSet<Cell> {
+    let mut cells: std::collections::BTreeSet<Cell> =
+        s.routes.values().flat_map(|r| r.cells.iter().copied()).collect();
+    for r in standing_robots(s, |r| r.config.id != except) {
+        cells.extend(r.covers);
+    }
+    cells
+}
+
+/// The progress watchdog stage: a running formation whose leader has gained no distance
+/// along its route for `control.stall_timeout_s` is marked blocked, with the cause (a
+/// `formation_blocked` fault); it is unmarked (`recovered`) when the leader gains ground.
+fn watch_progress(s: &mut State, now: Instant, config: &Config, events: &mut Vec<EventKind>) {
+    let timeout = Duration::from_secs_f64(config.control.stall_timeout_s);
+    let pose_timeout = Duration::from_millis(config.control.pose_timeout_ms);
+    let State {
+        robots,
+        formations,
+        map,
+        body_radius_m,
+        ..
+    } = s;
+    for f in formations.values_mut() {
+        if f.state != FormationState::Running {
+            continue;
+        }
+        let Some(leader) = f
+            .members
+            .first()
+            .and_then(|m| robots.iter().find(|r| r.config.id == m.robot_id))
+        else {
+            continue;
+        };
+        let leader_id = leader.config.id;
+        let arc = leader
+            .pose
+            .filter(|_| !leader.stale)
+            .and_then(|p| crate::task::arc_position(&f.path, Point::new(p.x, p.y)))
+            .map(|(arc, _)| arc);
+        let stalled = f.watch.observe(arc, now, timeout);
+        if f.watch.stalled_for(now).is_zero() {
+            f.filter_mark = f
+                .members
+                .iter()
+                .map(|m| {
+                    robots
+                        .iter()
+                        .find(|r| r.config.id == m.robot_id)
+                        .map_or(0, |r| r.safety.filter_interventions)
+                })
+                .collect();
+            if f.blocked.take().is_some() {
+                events.push(EventKind::Recovered {
+                    code: "formation_blocked".into(),
+                    robot_id: leader_id,
+                });
+            }
+        }
+        if stalled && f.blocked.is_none() {
+            let reason = stall_reason(robots, f, map, *body_radius_m, now, pose_timeout, timeout);
+            events.push(EventKind::Fault {
+                code: "formation_blocked".into(),
+                message: format!("formation {} is blocked: {reason}", f.id),
+                robot_id: Some(leader_id),
+                formation_id: Some(f.id),
+            });
+            f.blocked = Some(reason);
+        }
+    }
+}
+
+/// Why a formation makes no progress, in the operator's words: a member's stale pose or
+/// offline link first, then a robot standing on the rest of its route, then the safety
+/// filter holding members.
+fn stall_reason(
+    robots: &[RobotRecord],
+    f: &FormationRecord,
+    map: &Grid,
+    body_radius_m: f64,
+    now: Instant,
+    pose_timeout: Duration,
+    timeout: Duration,
+) -> String {
+    let members: Vec<&RobotRecord> = f
+        .members
+        .iter()
+        .filter_map(|m| robots.iter().find(|r| r.config.id == m.robot_id))
+        .collect();
+    for r in &members {
+        match r.seen_at {
+            None => return format!("robot {} has not been seen by the camera", r.config.id),
+            Some(t) if now.saturating_duration_since(t) > pose_timeout => {
+                return format!(
+                    "pose of robot {} is {:.1} s old",
+                    r.config.id,
+                    now.saturating_duration_since(t).as_secs_f64()
+                );
+            }
+            Some(_) => {}
+        }
+        if r.link.is_some() && r.link_state != LinkStateView::Online {
+            return format!("link to robot {} is offline", r.config.id);
+        }
+    }
+    let from = members
+        .first()
+        .and_then(|r| r.pose)
+        .and_then(|p| map.cell_at_m(Point::new(p.x, p.y)))
+        .and_then(|c| f.cells.iter().position(|x| *x == c))
+        .unwrap_or(0);
+    let ahead = &f.cells[from.min(f.cells.len())..];
+    for r in robots {
+        if f.members.iter().any(|m| m.robot_id == r.config.id) {
+            continue;
+        }
+        let Some(p) = r.pose else { continue };
+        let centre = Point::new(p.x, p.y);
+        if routing::cells_covered(map, centre, body_radius_m)
+            .iter()
+            .any(|c| ahead.contains(c))
+            && let Some(c) = map.cell_at_m(centre)
+        {
+            return format!(
+                "robot {} at ({},{}) stands on the route",
+                r.config.id, c.x, c.y
+            );
+        }
+    }
+    let held: Vec<String> = members
+        .iter()
+        .zip(&f.filter_mark)
+        .filter(|(r, mark)| r.safety.filter_interventions > **mark)
+        .map(|(r, _)| r.config.id.to_string())
+        .collect();
+    match held.len() {
+        0 => format!(
+            "no distance gained along the route for {:.0} s",
+            timeout.as_secs_f64()
+        ),
+        1 => format!("safety filter holding robot {}", held[0]),
+        _ => format!(
+            "safety filter holding robots {} and {}",
+            held[..held.len() - 1].join(", "),
+            held[held.len() - 1]
+        ),
     }
 }
 

@@ -191,7 +191,8 @@ pub fn camera_model(config: &Config) -> CameraModel {
     })
 }
 
-fn tracker(config: &Config) -> Result<Tracker, VisionError> {
+/// The ArUco tracker the configuration describes (dictionary, robot markers, camera model).
+pub fn tracker(config: &Config) -> Result<Tracker, VisionError> {
     let tc = TrackerConfig {
         dictionary: config.camera.dictionary,
         markers: config

@@ -2,18 +2,28 @@
 //!
 //! One async worker runs a pass every [`PASS_PERIOD`] (and at once when a task is submitted,
 //! cancelled or resumed). A pass
-//! 1. follows every running task's formation: progress, phase ends (the next leg starts:
-//!    to the pickup, to the drop-off, back along the same reserved route), pauses and
-//!    resumes done on the formation (e-stop, operator), aborts (the task fails);
-//! 2. runs the queue policy ([`plan_starts`]) over the queued tasks and starts those that may
-//!    start: robots ordered along the way (the robot nearest the leg's target leads), the
-//!    legs planned and reserved in one step ([`Fleet::create_route_chain`]), the formation
-//!    built and started. A task whose route is blocked goes back to the queue with the reason.
+//! 1. follows every running task's formation: progress, phase ends, pauses and resumes done
+//!    on the formation (e-stop, operator), aborts (the task fails), and the progress
+//!    watchdog: a formation that gains no ground is aborted and its task `blocked`;
+//! 2. retries every blocked task (at most once a second): it is planned again from where its
+//!    robots stand, idle robots standing on its route are moved out of the way (a *yield*
+//!    move to the nearest free cell off the route), and after `tasks.recovery_limit_s`
+//!    without recovering it fails with the reason;
+//! 3. runs the queue policy ([`plan_starts`]) over the queued tasks and starts those that may
+//!    start;
+//! 4. sends robots whose task is over to the nearest free parking station (`tasks.idle`).
+//!
+//! Every leg (to the pickup, to the drop-off, back) is planned when it starts, from where the
+//! robots stand then: the robot nearest the leg's target along the map's corridors leads,
+//! the others follow in that order, and every robot outside the formation is an obstacle
+//! ([`Fleet::create_route_chain`]). A task that cannot reach its places on the map at all
+//! fails (`unroutable`) instead of waiting for ever.
 //!
 //! Every change is committed to the store (through [`Persist`]) before an API command
 //! answers; state changes go out as `task_changed` events. A task the store paused at a
 //! restart (robots may have moved) is replanned from where its robots stand when resumed.
 
+use crate::config::IdlePolicy;
 use crate::fleet::error::FleetError;
 use crate::fleet::model::{
     Direction, FormationRequest, FormationView, MemberRequest, RobotView, RouteRequest,
@@ -27,12 +37,12 @@ use crate::pose::Point;
 use crate::store::{StoreError, now_ms};
 use crate::task::{
     Decision, FleetView, PauseCause, Phase, QueueEntry, RobotStatus, Task, TaskError, TaskEvent,
-    TaskId, TaskSpec, TaskState, TaskTimes, WaitReason, euclidean_on, plan_starts,
+    TaskId, TaskSpec, TaskState, TaskTimes, WaitReason, corridor_distance_on, plan_starts,
 };
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use tokio::sync::{Mutex, Notify};
 use tokio_util::sync::CancellationToken;
 use utoipa::ToSchema;
@@ -41,6 +51,10 @@ use utoipa::ToSchema;
 pub const PASS_PERIOD: Duration = Duration::from_millis(100);
 /// A pose older than this makes a robot unavailable for new tasks, ms.
 pub const FRESH_POSE_MS: f64 = 1000.0;
+/// A blocked task is planned again at most this often.
+pub const BLOCKED_RETRY: Duration = Duration::from_secs(1);
+/// Attempts to send an idle robot to parking before it is left where it stands.
+pub const PARK_ATTEMPTS: u32 = 3;
 
 /// A task as the API returns it (`GET /api/v1/tasks/{id}`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -95,6 +109,63 @@ impl From<StoreError> for TaskCommandError {
 struct Entry {
     task: Task,
     formation: Option<u64>,
+    /// When the task was first blocked since it last made progress (fleet clock).
+    blocked_since: Option<Instant>,
+    /// When a blocked task is planned again next.
+    retry_at: Option<Instant>,
+}
+
+impl Entry {
+    fn new(task: Task, formation: Option<u64>) -> Self {
+        Self {
+            task,
+            formation,
+            blocked_since: None,
+            retry_at: None,
+        }
+    }
+}
+
+/// Why a robot drives on its own, outside any task.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum MoveKind {
+    /// Out of a task's way.
+    Yield,
+    /// To a parking station, its task over.
+    Park,
+}
+
+/// A single-robot formation the runner drives on its own account.
+#[derive(Debug, Clone, Copy)]
+struct Move {
+    kind: MoveKind,
+    formation: u64,
+    route: u64,
+    target: Cell,
+}
+
+/// Yield and park moves, and the robots waiting to park (with the attempts made).
+#[derive(Debug, Default)]
+struct Moves {
+    active: BTreeMap<u32, Move>,
+    to_park: BTreeMap<u32, u32>,
+    /// Robots that started tasks keep (see [`held_robots`]), as of the last pass.
+    held: BTreeMap<u32, TaskId>,
+}
+
+/// The robots of tasks that have started and not ended (planning, running, paused,
+/// blocked): not free for other tasks, and never moved aside for them.
+fn held_robots(tasks: &BTreeMap<TaskId, Entry>) -> BTreeMap<u32, TaskId> {
+    tasks
+        .values()
+        .filter(|e| {
+            matches!(
+                e.task.state,
+                TaskState::Planning | TaskState::Running | TaskState::Paused | TaskState::Blocked
+            )
+        })
+        .flat_map(|e| e.task.robots.iter().map(move |r| (*r, e.task.id)))
+        .collect()
 }
 
 impl Entry {
@@ -122,6 +193,7 @@ struct Inner {
     persist: Persist,
     registry: RunRegistry,
     tasks: Mutex<BTreeMap<TaskId, Entry>>,
+    moves: std::sync::Mutex<Moves>,
     wake: Notify,
 }
 
@@ -131,71 +203,48 @@ pub struct TaskRunner {
     inner: Arc<Inner>,
 }
 
-/// The route and direction a phase drives, given the task's routes (see [`plan_legs`]):
-/// with two routes the first goes to the pickup; the last goes to the drop-off and, driven
-/// in reverse, back.
-pub fn leg_of(phase: Phase, route_ids: &[u64]) -> Option<(u64, Direction)> {
-    match phase {
-        Phase::ToPickup if route_ids.len() >= 2 => {
-            route_ids.first().map(|r| (*r, Direction::Forward))
-        }
-        Phase::ToPickup => None,
-        Phase::ToDropoff => route_ids.last().map(|r| (*r, Direction::Forward)),
-        Phase::Return => route_ids.last().map(|r| (*r, Direction::Reverse)),
-    }
-}
-
-/// The legs to plan for a task about to drive `phase`, with its robots' cells:
-/// returns the robots in task order (the leader of forward legs first; for the return leg
-/// the robot nearest the pickup last, since that leg is driven with the order reversed),
-/// the route requests, and whether the to-pickup phase is skipped (the leader stands on the
-/// pickup). Robots without a cell on the map are refused.
-pub fn plan_legs(
+/// The leg a task drives in `phase`, with its robots' cells: the robots ordered by their
+/// distance along the map's corridors to the phase's target (the nearest leads; ties by
+/// straight-line distance, then id), and the route request from the leader's cell to the
+/// target — `None` when the leader already stands on it (the phase is done). Robots without
+/// a cell are refused.
+pub fn plan_leg(
     phase: Phase,
     from: Cell,
     to: Cell,
     robots: &[(u32, Cell)],
     grid: &Grid,
-) -> Result<(Vec<u32>, Vec<RouteRequest>, bool), String> {
+) -> Result<(Vec<u32>, Option<RouteRequest>), String> {
     let target = match phase {
         Phase::ToPickup | Phase::Return => from,
         Phase::ToDropoff => to,
     };
+    let steps = crate::plan::distances_to(grid, target);
     let goal_m = grid.cell_center_m(target);
     let mut ordered: Vec<(u32, Cell)> = robots.to_vec();
     ordered.sort_by(|a, b| {
+        let sa = steps.get(grid.index(a.1)).copied().flatten().unwrap_or(u32::MAX);
+        let sb = steps.get(grid.index(b.1)).copied().flatten().unwrap_or(u32::MAX);
         let da = grid.cell_center_m(a.1).distance(goal_m);
         let db = grid.cell_center_m(b.1).distance(goal_m);
-        da.total_cmp(&db).then(a.0.cmp(&b.0))
+        sa.cmp(&sb).then(da.total_cmp(&db)).then(a.0.cmp(&b.0))
     });
     let Some(&(_, lead)) = ordered.first() else {
         return Err("the task has no robots".into());
     };
-    let req = |a: Cell, b: Cell| RouteRequest {
-        start: [a.x, a.y],
-        goal: [b.x, b.y],
+    let leg = (lead != target).then_some(RouteRequest {
+        start: [lead.x, lead.y],
+        goal: [target.x, target.y],
         connectivity: None,
         heuristic: None,
-    };
-    let (legs, skip) = match phase {
-        Phase::ToPickup if lead == from => (vec![req(from, to)], true),
-        Phase::ToPickup => (vec![req(lead, from), req(from, to)], false),
-        Phase::ToDropoff => (vec![req(lead, to)], false),
-        Phase::Return => {
-            ordered.reverse();
-            (vec![req(from, lead)], false)
-        }
-    };
-    Ok((ordered.into_iter().map(|(id, _)| id).collect(), legs, skip))
+    });
+    Ok((ordered.into_iter().map(|(id, _)| id).collect(), leg))
 }
 
-/// The formation request of one leg: members leader first, each `offset_m` behind the one
-/// ahead (Δ = 0, −d, −2d, … along the route); the return leg reverses the order.
-pub fn leg_request(task: &Task, route_id: u64, direction: Direction) -> FormationRequest {
-    let mut robots = task.robots.clone();
-    if direction == Direction::Reverse {
-        robots.reverse();
-    }
+/// The formation request of one leg: members in the task's order (leader first), each
+/// `offset_m` behind the one ahead (Δ = 0, −d, −2d, … along the route).
+pub fn leg_request(task: &Task, route_id: u64) -> FormationRequest {
+    let robots = &task.robots;
     FormationRequest {
         route_id,
         members: robots
@@ -211,7 +260,24 @@ pub fn leg_request(task: &Task, route_id: u64, direction: Direction) -> Formatio
         links: None,
         coupling: None,
         tolerances: None,
-        direction: Some(direction),
+        direction: Some(Direction::Forward),
+    }
+}
+
+/// The request of a single robot's own move along `route_id`.
+fn move_request(robot: u32, route_id: u64) -> FormationRequest {
+    FormationRequest {
+        route_id,
+        members: vec![MemberRequest {
+            robot_id: robot,
+            offset_m: 0.0,
+            gains: None,
+        }],
+        topology: None,
+        links: None,
+        coupling: None,
+        tolerances: None,
+        direction: Some(Direction::Forward),
     }
 }
 
@@ -238,6 +304,7 @@ impl TaskRunner {
                 persist,
                 registry,
                 tasks: Mutex::new(BTreeMap::new()),
+                moves: std::sync::Mutex::new(Moves::default()),
                 wake: Notify::new(),
             }),
         }
@@ -260,7 +327,7 @@ impl TaskRunner {
             if let Some(f) = formation {
                 self.inner.registry.register(f, task.id);
             }
-            map.insert(task.id, Entry { task, formation });
+            map.insert(task.id, Entry::new(task, formation));
         }
     }
 
@@ -311,10 +378,7 @@ impl TaskRunner {
             .persist
             .call(move |s| s.insert_task(&spec, now_ms()))
             .await?;
-        let entry = Entry {
-            task,
-            formation: None,
-        };
+        let entry = Entry::new(task, None);
         let view = entry.view();
         tasks.insert(view.id, entry);
         drop(tasks);
@@ -337,6 +401,7 @@ impl TaskRunner {
         let released = self.release_routes(&task.route_ids);
         self.store_teardown(released, formation, task.clone())
             .await?;
+        self.park_later(&task.robots);
         entry.task = task;
         entry.formation = None;
         let view = entry.view();
@@ -487,12 +552,16 @@ impl TaskRunner {
             .values()
             .filter_map(|e| e.formation.map(|f| (f, e.task.id)))
             .collect();
+        let held = held_robots(tasks);
         let robots = self
             .inner
             .fleet
             .robots()
             .iter()
-            .map(|r| (r.id, robot_status(r, &task_of)))
+            .map(|r| match held.get(&r.id) {
+                Some(task) => (r.id, RobotStatus::Busy { task: Some(*task) }),
+                None => (r.id, robot_status(r, &task_of)),
+            })
             .collect();
         let reserved = self
             .inner
@@ -554,7 +623,204 @@ impl TaskRunner {
         let _ = self
             .store_teardown(released, formation, entry.task.clone())
             .await;
+        self.park_later(&entry.task.robots);
         self.changed(&entry.view());
+    }
+
+    /// Moves a started task to `blocked` (keeping its robots, in `robots` order) with the
+    /// reason; the pass retries it until it recovers or the recovery limit passes.
+    async fn block(&self, entry: &mut Entry, reason: String, robots: Vec<u32>) {
+        let now = self.inner.fleet.now();
+        let same = entry.task.wait_reason.as_ref()
+            == Some(&WaitReason::Blocked {
+                reason: reason.clone(),
+            });
+        entry.task.robots = robots;
+        if entry
+            .task
+            .apply(&TaskEvent::Block { reason }, now_ms())
+            .is_err()
+        {
+            return;
+        }
+        entry.blocked_since.get_or_insert(now);
+        entry.retry_at = Some(now + BLOCKED_RETRY);
+        if !same {
+            self.store_task(&entry.task).await;
+            self.changed(&entry.view());
+        }
+    }
+
+    /// Queues the robots of a task that is over for parking (`tasks.idle = "park"`).
+    fn park_later(&self, robots: &[u32]) {
+        if self.inner.fleet.config().tasks.idle != IdlePolicy::Park {
+            return;
+        }
+        let mut moves = self.lock_moves();
+        for r in robots {
+            moves.to_park.entry(*r).or_insert(0);
+        }
+    }
+
+    fn lock_moves(&self) -> std::sync::MutexGuard<'_, Moves> {
+        self.inner.moves.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Starts a single-robot move of `robot` from where it stands to `target`, planned
+    /// around every other robot and reservation.
+    fn start_move(&self, robot: u32, target: Cell, kind: MoveKind) -> Result<(), FleetError> {
+        let fleet = &self.inner.fleet;
+        let from = fleet
+            .robot_cell(robot)
+            .ok_or_else(|| FleetError::invalid("not_on_map", format!("robot {robot} is not on the map")))?;
+        let leg = RouteRequest {
+            start: [from.x, from.y],
+            goal: [target.x, target.y],
+            connectivity: None,
+            heuristic: None,
+        };
+        let route = fleet
+            .create_route_chain(&[leg], &[robot])?
+            .pop()
+            .ok_or_else(|| FleetError::invalid("no_route", "no route planned"))?;
+        let started = fleet
+            .create_formation(&move_request(robot, route.id))
+            .and_then(|f| match fleet.start_formation(f.id) {
+                Ok(v) => Ok(v),
+                Err(e) => {
+                    let _ = fleet.abort_formation(f.id);
+                    Err(e)
+                }
+            });
+        match started {
+            Ok(f) => {
+                self.lock_moves().active.insert(
+                    robot,
+                    Move {
+                        kind,
+                        formation: f.id,
+                        route: route.id,
+                        target,
+                    },
+                );
+                Ok(())
+            }
+            Err(e) => {
+                let _ = fleet.delete_route(route.id);
+                Err(e)
+            }
+        }
+    }
+
+    /// Moves the idle robots among `blockers` out of the way of a task whose route (ignoring
+    /// robots) is `path` and whose members are `members`: each to the nearest free cell off
+    /// that route it can reach. Returns the robots now moving away (started now or before).
+    fn request_yields(
+        &self,
+        blockers: &[(u32, [u32; 2])],
+        path: &[[u32; 2]],
+        members: &[u32],
+    ) -> Vec<u32> {
+        let fleet = &self.inner.fleet;
+        let held = self.lock_moves().held.clone();
+        let mut avoid: Vec<Cell> = path.iter().map(|c| Cell::new(c[0], c[1])).collect();
+        avoid.extend(members.iter().filter_map(|m| fleet.robot_cell(*m)));
+        let mut moving = Vec::new();
+        for &(robot, _) in blockers {
+            if self.lock_moves().active.contains_key(&robot) {
+                moving.push(robot);
+                continue;
+            }
+            let idle = !held.contains_key(&robot)
+                && fleet.robot(robot).is_ok_and(|r| r.formation_id.is_none());
+            if !idle {
+                continue;
+            }
+            let taken: Vec<Cell> = self.lock_moves().active.values().map(|m| m.target).collect();
+            avoid.extend(taken);
+            let Some(target) = fleet.yield_target(robot, &avoid) else {
+                continue;
+            };
+            if self.start_move(robot, target, MoveKind::Yield).is_ok() {
+                self.lock_moves().to_park.remove(&robot);
+                avoid.push(target);
+                moving.push(robot);
+            }
+        }
+        moving
+    }
+
+    /// Follows the runner's own moves: ended ones release their route; one the progress
+    /// watchdog blocked is aborted (its robot stays where it is).
+    fn follow_moves(&self) {
+        let fleet = &self.inner.fleet;
+        let active: Vec<(u32, Move)> = self
+            .lock_moves()
+            .active
+            .iter()
+            .map(|(r, m)| (*r, *m))
+            .collect();
+        for (robot, m) in active {
+            let done = match fleet.formation(m.formation) {
+                Ok(f) if f.state.is_terminal() => true,
+                Ok(f) if f.blocked.is_some() => {
+                    let _ = fleet.abort_formation(m.formation);
+                    true
+                }
+                Ok(_) => false,
+                Err(_) => true,
+            };
+            if done {
+                let _ = fleet.delete_route(m.route);
+                let mut moves = self.lock_moves();
+                moves.active.remove(&robot);
+                if m.kind == MoveKind::Park
+                    && let Some(n) = moves.to_park.get_mut(&robot)
+                {
+                    *n += 1;
+                }
+            }
+        }
+    }
+
+    /// Sends each robot waiting to park, once idle, to the nearest free parking station; a
+    /// robot already on one, or after [`PARK_ATTEMPTS`] failed moves, stays.
+    fn park_idle(&self) {
+        let fleet = &self.inner.fleet;
+        let held = self.lock_moves().held.clone();
+        let parking = fleet.grid().parking_cells();
+        let waiting: Vec<(u32, u32)> = self
+            .lock_moves()
+            .to_park
+            .iter()
+            .map(|(r, n)| (*r, *n))
+            .collect();
+        for (robot, attempts) in waiting {
+            if held.contains_key(&robot) || self.lock_moves().active.contains_key(&robot) {
+                continue;
+            }
+            let here = fleet.robot_cell(robot);
+            if attempts >= PARK_ATTEMPTS || parking.is_empty() || here.is_some_and(|c| parking.contains(&c)) {
+                self.lock_moves().to_park.remove(&robot);
+                continue;
+            }
+            if fleet.robot(robot).is_ok_and(|r| r.formation_id.is_some()) {
+                continue;
+            }
+            let taken: Vec<Cell> = self.lock_moves().active.values().map(|m| m.target).collect();
+            match fleet.parking_target(robot, &taken) {
+                Some(target) => {
+                    if self.start_move(robot, target, MoveKind::Park).is_err()
+                        && let Some(n) = self.lock_moves().to_park.get_mut(&robot)
+                    {
+                        *n += 1;
+                    }
+                }
+                None => {
+                    self.lock_moves().to_park.remove(&robot);
+                }
+            }
+        }
     }
 
     async fn wait(&self, entry: &mut Entry, reason: WaitReason) {
@@ -570,7 +836,11 @@ impl TaskRunner {
         }
     }
 
-    /// Starts a task in `planning` with these robots at its current phase.
+    /// Starts a task in `planning` with these robots at its current phase: plans the phase's
+    /// leg from where the robots stand (phases whose target the leader already stands on are
+    /// done), reserves it and starts the formation. Robots in the way are moved aside and the
+    /// task is blocked meanwhile; a route taken by other reservations sends a task that has
+    /// not started back to the queue (a started one is blocked: it keeps its robots).
     async fn start(&self, entry: &mut Entry, robots: Vec<u32>) {
         let fleet = self.inner.fleet.clone();
         let grid = fleet.grid();
@@ -582,15 +852,9 @@ impl TaskRunner {
             Ok(r) => r,
             Err(e) => return self.fail(entry, e.to_string()).await,
         };
-        let views = fleet.robots();
         let mut cells = Vec::with_capacity(robots.len());
         for id in &robots {
-            let cell = views
-                .iter()
-                .find(|r| r.id == *id)
-                .and_then(|r| r.pose)
-                .and_then(|p| grid.cell_at_m(Point::new(p.x, p.y)));
-            match cell {
+            match fleet.robot_cell(*id) {
                 Some(c) => cells.push((*id, c)),
                 None => {
                     return self
@@ -599,27 +863,69 @@ impl TaskRunner {
                 }
             }
         }
-        let Some(phase) = entry.task.progress.phase() else {
-            return self.fail(entry, "the task has no phase left".into()).await;
-        };
-        let (ordered, legs, skip) =
-            match plan_legs(phase, resolved.from, resolved.to, &cells, &grid) {
-                Ok(x) => x,
-                Err(m) => return self.fail(entry, m).await,
+        let mut task = entry.task.clone();
+        let (ordered, leg) = loop {
+            let Some(phase) = task.progress.phase() else {
+                // Every phase's target was where the leader stood.
+                entry.task = task;
+                return self.complete(entry, None).await;
             };
-        let routes = match fleet.create_route_chain(&legs) {
+            match plan_leg(phase, resolved.from, resolved.to, &cells, &grid) {
+                Ok((ordered, Some(leg))) => break (ordered, leg),
+                Ok((_, None)) => {
+                    if let Err(e) = task.progress.finish_phase() {
+                        return self.fail(entry, e.to_string()).await;
+                    }
+                }
+                Err(m) => return self.fail(entry, m).await,
+            }
+        };
+        let lead = Cell::new(leg.start[0], leg.start[1]);
+        let target = Cell::new(leg.goal[0], leg.goal[1]);
+        let routes = match fleet.create_route_chain(std::slice::from_ref(&leg), &ordered) {
             Ok(r) => r,
+            Err(FleetError::RobotsInTheWay {
+                robots: blockers,
+                path,
+                message,
+            }) => {
+                let moving = self.request_yields(&blockers, &path, &ordered);
+                let reason = if moving.is_empty() {
+                    message
+                } else {
+                    let list: Vec<String> = moving.iter().map(|r| r.to_string()).collect();
+                    format!("{message}: moving robot {} out of the way", list.join(", "))
+                };
+                entry.task.progress = task.progress;
+                return self.block(entry, reason, ordered).await;
+            }
             Err(FleetError::NoPath { .. }) | Err(FleetError::Conflict { .. }) => {
-                return self.wait(entry, WaitReason::NoFreeRoute).await;
+                let steps = crate::plan::distances_to(&grid, target);
+                if steps.get(grid.index(lead)).copied().flatten().is_none() {
+                    return self
+                        .fail(
+                            entry,
+                            format!(
+                                "unroutable: no path on the map from ({},{}) to ({},{})",
+                                lead.x, lead.y, target.x, target.y
+                            ),
+                        )
+                        .await;
+                }
+                if entry.task.times.started_ms.is_none() {
+                    return self.wait(entry, WaitReason::NoFreeRoute).await;
+                }
+                entry.task.progress = task.progress;
+                let reason = format!(
+                    "the way from ({},{}) to ({},{}) is reserved by other formations",
+                    lead.x, lead.y, target.x, target.y
+                );
+                return self.block(entry, reason, ordered).await;
             }
             Err(e) => return self.fail(entry, e.to_string()).await,
         };
-        let mut task = entry.task.clone();
         task.robots = ordered;
         task.route_ids = routes.iter().map(|r| r.id).collect();
-        if skip {
-            let _ = task.progress.finish_phase();
-        }
         let formation = match self.start_leg(&task) {
             Ok(f) => f,
             Err(e) => {
@@ -655,20 +961,18 @@ impl TaskRunner {
         }
         entry.task = task;
         entry.formation = Some(formation.id);
+        entry.retry_at = None;
         self.changed(&entry.view());
     }
 
-    /// Creates and starts the formation of the task's current phase.
+    /// Creates and starts the formation of the task's current leg (its last route).
     fn start_leg(&self, task: &Task) -> Result<FormationView, FleetError> {
-        let phase = task
-            .progress
-            .phase()
-            .ok_or_else(|| FleetError::invalid("task_done", "every phase is done"))?;
-        let (route, direction) = leg_of(phase, &task.route_ids).ok_or_else(|| {
-            FleetError::invalid("no_route", format!("no route for phase {phase:?}"))
-        })?;
+        let route = *task
+            .route_ids
+            .last()
+            .ok_or_else(|| FleetError::invalid("no_route", "the task has no route"))?;
         let fleet = &self.inner.fleet;
-        let created = fleet.create_formation(&leg_request(task, route, direction))?;
+        let created = fleet.create_formation(&leg_request(task, route))?;
         self.inner.registry.register(created.id, task.id);
         match fleet.start_formation(created.id) {
             Ok(v) => Ok(v),
@@ -679,17 +983,29 @@ impl TaskRunner {
         }
     }
 
-    /// One pass: follow running tasks, then start what the queue allows.
+    /// One pass: follow running tasks and the runner's own moves, retry blocked tasks, start
+    /// what the queue allows, send idle robots to parking.
     pub async fn pass(&self) {
         let mut tasks = self.inner.tasks.lock().await;
         let fleet = self.inner.fleet.clone();
         let estop = fleet.health().estop;
+        self.lock_moves().held = held_robots(&tasks);
+        self.follow_moves();
         let ids: Vec<TaskId> = tasks.keys().copied().collect();
         for id in ids {
             let Some(entry) = tasks.get_mut(&id) else {
                 continue;
             };
-            if !matches!(entry.task.state, TaskState::Running | TaskState::Paused) {
+            if entry.task.state == TaskState::Blocked && entry.formation.is_none() {
+                if !estop {
+                    self.retry_blocked(entry).await;
+                }
+                continue;
+            }
+            if !matches!(
+                entry.task.state,
+                TaskState::Running | TaskState::Paused | TaskState::Blocked
+            ) {
                 continue;
             }
             let Some(fid) = entry.formation else {
@@ -712,6 +1028,52 @@ impl TaskRunner {
         if estop {
             return;
         }
+        self.lock_moves().held = held_robots(&tasks);
+        self.start_queued(&mut tasks).await;
+        self.lock_moves().held = held_robots(&tasks);
+        self.park_idle();
+    }
+
+    /// A blocked task without a formation: fails once the recovery limit has passed since
+    /// it was first blocked, else (at most every [`BLOCKED_RETRY`]) is planned again.
+    async fn retry_blocked(&self, entry: &mut Entry) {
+        let now = self.inner.fleet.now();
+        let limit = Duration::from_secs_f64(self.inner.fleet.config().tasks.recovery_limit_s);
+        let since = *entry.blocked_since.get_or_insert(now);
+        if now.saturating_duration_since(since) >= limit {
+            let reason = match &entry.task.wait_reason {
+                Some(WaitReason::Blocked { reason }) => reason.clone(),
+                _ => "blocked".into(),
+            };
+            return self
+                .fail(
+                    entry,
+                    format!(
+                        "blocked for {:.0} s: {reason}",
+                        now.saturating_duration_since(since).as_secs_f64()
+                    ),
+                )
+                .await;
+        }
+        if entry.retry_at.is_some_and(|t| now < t) {
+            return;
+        }
+        let robots = entry.task.robots.clone();
+        let reason = entry_block_reason(entry);
+        if entry.task.apply(&TaskEvent::Plan, now_ms()).is_err() {
+            return;
+        }
+        // Planning again keeps the blocked reason until a new one replaces it, so that an
+        // unchanged reason is not stored and announced again.
+        if let Some(reason) = reason {
+            entry.task.wait_reason = Some(WaitReason::Blocked { reason });
+        }
+        self.start(entry, robots).await;
+    }
+
+    /// Runs the queue policy over the queued tasks and starts those that may start.
+    async fn start_queued(&self, tasks: &mut BTreeMap<TaskId, Entry>) {
+        let fleet = self.inner.fleet.clone();
         let grid = fleet.grid();
         let fleet_ids: BTreeSet<u32> = fleet.robots().iter().map(|r| r.id).collect();
         let mut entries = Vec::new();
@@ -732,8 +1094,8 @@ impl TaskRunner {
         if entries.is_empty() {
             return;
         }
-        let view = self.fleet_view(&tasks);
-        for decision in plan_starts(&entries, &view, euclidean_on(&grid)) {
+        let view = self.fleet_view(tasks);
+        for decision in plan_starts(&entries, &view, corridor_distance_on(&grid)) {
             match decision {
                 Decision::Start { task, robots } => {
                     let Some(entry) = tasks.get_mut(&task) else {
@@ -756,10 +1118,33 @@ impl TaskRunner {
         }
     }
 
-    /// Follows one running or paused task's formation.
+    /// Follows one running, paused or blocked task's formation.
     async fn follow(&self, entry: &mut Entry, f: &FormationView, estop: bool) {
         let now = now_ms();
         match (entry.task.state, f.state) {
+            (TaskState::Running, FormationState::Running) if f.blocked.is_some() => {
+                // The progress watchdog fired: stop this formation and recover from where
+                // the robots stand (the pass retries the task).
+                let reason = f.blocked.clone().unwrap_or_default();
+                let formation = self.stop_formation(entry.formation, entry.task.id);
+                let released = self.release_routes(&entry.task.route_ids);
+                let robots = entry.task.robots.clone();
+                let mut task = entry.task.clone();
+                task.route_ids.clear();
+                if task.apply(&TaskEvent::Block { reason }, now).is_err() {
+                    return;
+                }
+                if let Err(e) = self.store_teardown(released, formation, task.clone()).await {
+                    tracing::warn!(task = task.id, error = %e, "blocked task could not be stored");
+                }
+                entry.task = task;
+                entry.task.robots = robots;
+                entry.formation = None;
+                let at = self.inner.fleet.now();
+                entry.blocked_since.get_or_insert(at);
+                entry.retry_at = Some(at + BLOCKED_RETRY);
+                self.changed(&entry.view());
+            }
             (TaskState::Running, FormationState::Running) => {
                 let count = f.waypoint_count;
                 let reached = ((f.progress * count as f64).round() as usize).min(count);
@@ -767,6 +1152,7 @@ impl TaskRunner {
                     && entry.task.progress.set_waypoints(reached, count).is_ok()
                 {
                     entry.task.times.updated_ms = now;
+                    entry.blocked_since = None;
                     self.store_task(&entry.task).await;
                 }
             }
@@ -812,55 +1198,63 @@ impl TaskRunner {
         }
     }
 
-    /// A leg ended: start the next one, or complete the task and release its reservation.
+    /// A leg ended: plan the next one from where the robots stand, or complete the task.
     async fn advance(&self, entry: &mut Entry, done: &FormationView) {
-        let now = now_ms();
         let mut task = entry.task.clone();
         let done_record = formation_record(done, Some(task.id));
         let next = match task.progress.finish_phase() {
             Ok(n) => n,
             Err(e) => return self.fail(entry, e.to_string()).await,
         };
-        task.times.updated_ms = now;
-        match next {
-            Some(_) => match self.start_leg(&task) {
-                Ok(formation) => {
-                    let rec = formation_record(&formation, Some(task.id));
-                    let stored = task.clone();
-                    let _ = self
-                        .inner
-                        .persist
-                        .call(move |s| {
-                            s.write(|w| {
-                                w.put_formation(&done_record)?;
-                                w.put_formation(&rec)?;
-                                w.put_task(&stored)
-                            })
-                        })
-                        .await;
-                    entry.task = task;
-                    entry.formation = Some(formation.id);
-                    self.changed(&entry.view());
-                }
-                Err(e) => {
-                    entry.task = task;
-                    self.fail(entry, format!("next leg could not start: {e}"))
-                        .await;
-                }
-            },
-            None => {
-                let released = self.release_routes(&task.route_ids);
-                if task.apply(&TaskEvent::Complete, now).is_err() {
-                    return;
-                }
-                let _ = self
-                    .store_teardown(released, Some(done_record), task.clone())
-                    .await;
-                entry.task = task;
-                entry.formation = None;
-                self.changed(&entry.view());
+        entry.blocked_since = None;
+        if next.is_none() {
+            entry.task = task;
+            return self.complete(entry, Some(done_record)).await;
+        }
+        let released = self.release_routes(&task.route_ids);
+        task.route_ids.clear();
+        if task.apply(&TaskEvent::Plan, now_ms()).is_err() {
+            return;
+        }
+        if let Err(e) = self
+            .store_teardown(released, Some(done_record), task.clone())
+            .await
+        {
+            tracing::warn!(task = task.id, error = %e, "finished leg could not be stored");
+        }
+        let robots = task.robots.clone();
+        entry.task = task;
+        entry.formation = None;
+        self.start(entry, robots).await;
+    }
+
+    /// Completes a task whose phases are all done: releases its routes, stores it, sends its
+    /// robots to parking.
+    async fn complete(&self, entry: &mut Entry, done: Option<crate::store::FormationRecord>) {
+        let mut task = entry.task.clone();
+        let released = self.release_routes(&task.route_ids);
+        if task.apply(&TaskEvent::Complete, now_ms()).is_err() {
+            // Completion is only legal from running: a task whose every phase was already
+            // done when it was planned starts and completes at once.
+            if task.apply(&TaskEvent::Start, now_ms()).is_err()
+                || task.apply(&TaskEvent::Complete, now_ms()).is_err()
+            {
+                return;
             }
         }
+        let _ = self.store_teardown(released, done, task.clone()).await;
+        self.park_later(&task.robots);
+        entry.task = task;
+        entry.formation = None;
+        self.changed(&entry.view());
+    }
+}
+
+/// The reason a blocked task gave, if it is blocked.
+fn entry_block_reason(entry: &Entry) -> Option<String> {
+    match &entry.task.wait_reason {
+        Some(WaitReason::Blocked { reason }) => Some(reason.clone()),
+        _ => None,
     }
 }
 
@@ -874,59 +1268,77 @@ mod tests {
     }
 
     #[test]
-    fn first_leg_goes_from_the_nearest_robot_to_the_pickup_then_on() {
+    fn the_robot_nearest_the_pickup_along_the_corridor_leads_to_it() {
         let grid = env1();
         let robots = [
             (2, Cell::new(0, 2)),
             (1, Cell::new(0, 3)),
             (3, Cell::new(0, 1)),
         ];
-        let (order, legs, skip) = plan_legs(
+        let (order, leg) = plan_leg(
             Phase::ToPickup,
             Cell::new(0, 4),
             Cell::new(2, 2),
             &robots,
             &grid,
         )
-        .expect("legs");
+        .expect("leg");
         assert_eq!(order, vec![1, 2, 3], "nearest the pickup leads");
-        assert!(!skip);
-        assert_eq!(legs.len(), 2);
-        assert_eq!((legs[0].start, legs[0].goal), ([0, 3], [0, 4]));
-        assert_eq!((legs[1].start, legs[1].goal), ([0, 4], [2, 2]));
+        let leg = leg.expect("a leg to drive");
+        assert_eq!((leg.start, leg.goal), ([0, 3], [0, 4]));
     }
 
     #[test]
-    fn a_leader_on_the_pickup_skips_the_first_leg() {
+    fn corridor_distance_not_straight_line_distance_orders_the_members() {
+        // (2,2) is 2 cells from (0,2) in a straight line but 6 along the corridor
+        // (0,2)→(0,4)→(2,4)→(2,2); (2,0) is 2 cells away along column 2.
+        let grid = env1();
+        let robots = [(1, Cell::new(0, 2)), (2, Cell::new(2, 0))];
+        let (order, _) = plan_leg(
+            Phase::ToDropoff,
+            Cell::new(0, 4),
+            Cell::new(2, 2),
+            &robots,
+            &grid,
+        )
+        .expect("leg");
+        assert_eq!(order, vec![2, 1]);
+    }
+
+    #[test]
+    fn a_leader_on_the_target_has_no_leg_to_drive() {
         let grid = env1();
         let robots = [(1, Cell::new(0, 4))];
-        let (_, legs, skip) = plan_legs(
+        let (_, leg) = plan_leg(
             Phase::ToPickup,
             Cell::new(0, 4),
             Cell::new(2, 2),
             &robots,
             &grid,
         )
-        .expect("legs");
-        assert!(skip);
-        assert_eq!(legs.len(), 1);
-        assert_eq!(leg_of(Phase::ToPickup, &[7]), None);
-        assert_eq!(
-            leg_of(Phase::ToDropoff, &[7]),
-            Some((7, Direction::Forward))
-        );
+        .expect("leg");
+        assert_eq!(leg, None);
     }
 
     #[test]
-    fn return_leg_drives_the_last_route_backwards_with_the_order_reversed() {
-        assert_eq!(
-            leg_of(Phase::ToPickup, &[4, 5]),
-            Some((4, Direction::Forward))
-        );
-        assert_eq!(
-            leg_of(Phase::Return, &[4, 5]),
-            Some((5, Direction::Reverse))
-        );
+    fn the_return_leg_is_led_by_the_robot_nearest_the_pickup() {
+        let grid = env1();
+        let robots = [(1, Cell::new(2, 0)), (2, Cell::new(2, 1))];
+        let (order, leg) = plan_leg(
+            Phase::Return,
+            Cell::new(0, 4),
+            Cell::new(2, 0),
+            &robots,
+            &grid,
+        )
+        .expect("leg");
+        assert_eq!(order, vec![2, 1], "robot 2 is nearer the pickup: it leads back");
+        let leg = leg.expect("a leg to drive");
+        assert_eq!((leg.start, leg.goal), ([2, 1], [0, 4]));
+    }
+
+    #[test]
+    fn a_leg_request_puts_each_member_an_offset_behind_the_one_ahead() {
         let spec = TaskSpec {
             from: Place::Cell([0, 4]),
             to: Place::Cell([2, 2]),
@@ -937,38 +1349,19 @@ mod tests {
             priority: 0,
         };
         let mut task = Task::new(1, spec, 0);
-        task.robots = vec![1, 2, 3];
-        let fwd = leg_request(&task, 5, Direction::Forward);
-        let ids: Vec<u32> = fwd.members.iter().map(|m| m.robot_id).collect();
-        let offsets: Vec<f64> = fwd.members.iter().map(|m| m.offset_m).collect();
-        assert_eq!(ids, vec![1, 2, 3]);
+        task.robots = vec![3, 1, 2];
+        let req = leg_request(&task, 5);
+        let ids: Vec<u32> = req.members.iter().map(|m| m.robot_id).collect();
+        let offsets: Vec<f64> = req.members.iter().map(|m| m.offset_m).collect();
+        assert_eq!(ids, vec![3, 1, 2]);
         assert_eq!(offsets, vec![0.0, -0.3, -0.6]);
-        assert_eq!(fwd.topology, Some(crate::task::Topology::Bidirectional));
-        let back = leg_request(&task, 5, Direction::Reverse);
-        let ids: Vec<u32> = back.members.iter().map(|m| m.robot_id).collect();
-        assert_eq!(ids, vec![3, 2, 1], "the rear robot leads the way back");
-        assert_eq!(back.direction, Some(Direction::Reverse));
-    }
-
-    #[test]
-    fn replanned_return_puts_the_robot_nearest_the_pickup_last() {
-        let grid = env1();
-        let robots = [(1, Cell::new(2, 0)), (2, Cell::new(2, 1))];
-        let (order, legs, _) = plan_legs(
-            Phase::Return,
-            Cell::new(0, 4),
-            Cell::new(2, 0),
-            &robots,
-            &grid,
-        )
-        .expect("legs");
-        assert_eq!(order, vec![1, 2], "reversed for the return: robot 2 leads");
-        assert_eq!((legs[0].start, legs[0].goal), ([0, 4], [2, 1]));
+        assert_eq!(req.topology, Some(crate::task::Topology::Bidirectional));
+        assert_eq!(req.direction, Some(Direction::Forward));
     }
 
     #[test]
     fn a_task_without_robots_is_refused() {
-        let err = plan_legs(
+        let err = plan_leg(
             Phase::ToDropoff,
             Cell::new(0, 4),
             Cell::new(2, 2),

@@ -67,6 +67,24 @@ pub struct Grid {
     cell_size_m: f64,
     origin_m: Point,
     stations: BTreeMap<String, Cell>,
+    /// Kinds of the stations that have one (absent = [`StationKind::Other`]).
+    #[serde(default)]
+    station_kinds: BTreeMap<String, StationKind>,
+}
+
+/// What a station is for; the sidecar's `kind` key.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StationKind {
+    /// Where idle robots wait, off the corridors.
+    Parking,
+    /// Where loads are picked up.
+    Pickup,
+    /// Where loads are dropped off.
+    Dropoff,
+    /// Anything else (the default).
+    #[default]
+    Other,
 }
 
 impl Grid {
@@ -83,6 +101,7 @@ impl Grid {
             cell_size_m: DEFAULT_CELL_SIZE_M,
             origin_m: Point::default(),
             stations: BTreeMap::new(),
+            station_kinds: BTreeMap::new(),
         })
     }
 
@@ -145,6 +164,33 @@ impl Grid {
     /// The cell of a named station.
     pub fn station(&self, name: &str) -> Option<Cell> {
         self.stations.get(name).copied()
+    }
+
+    /// Sets the kind of an existing station (unknown names are ignored).
+    pub fn set_station_kind(&mut self, name: &str, kind: StationKind) {
+        if self.stations.contains_key(name) {
+            if kind == StationKind::Other {
+                self.station_kinds.remove(name);
+            } else {
+                self.station_kinds.insert(name.to_string(), kind);
+            }
+        }
+    }
+
+    /// The kind of a named station ([`StationKind::Other`] when it has none or is unknown).
+    pub fn station_kind(&self, name: &str) -> StationKind {
+        self.station_kinds.get(name).copied().unwrap_or_default()
+    }
+
+    /// The cells of the parking stations that are free, in name order.
+    pub fn parking_cells(&self) -> Vec<Cell> {
+        self.stations
+            .iter()
+            .filter(|(name, cell)| {
+                self.station_kind(name) == StationKind::Parking && self.is_free(**cell)
+            })
+            .map(|(_, cell)| *cell)
+            .collect()
     }
 
     /// Number of cells.

@@ -8,5 +8,5 @@ pub mod movingai;
 pub mod sidecar;
 
 pub use error::MapError;
-pub use grid::{Cell, Grid, GridError};
+pub use grid::{Cell, Grid, GridError, StationKind};
 pub use sidecar::{MapMetadata, load, save};

@@ -11,11 +11,12 @@
 //!
 //! [stations]
 //! pickup = { x = 0, y = 4 }
-//! dropoff = { x = 4, y = 4 }
+//! dropoff = { x = 4, y = 4, kind = "dropoff" }
+//! park-1 = { x = 0, y = 0, kind = "parking" }   # idle robots wait here
 //! ```
 
 use crate::map::error::MapError;
-use crate::map::grid::{Cell, DEFAULT_CELL_SIZE_M, Grid};
+use crate::map::grid::{Cell, DEFAULT_CELL_SIZE_M, Grid, StationKind};
 use crate::map::movingai::{parse_map, write_map};
 use crate::pose::Point;
 use serde::{Deserialize, Serialize};
@@ -38,7 +39,24 @@ pub struct MapMetadata {
     pub origin_m: Point,
     /// Named stations.
     #[serde(default)]
-    pub stations: BTreeMap<String, Cell>,
+    pub stations: BTreeMap<String, Station>,
+}
+
+/// One station of the sidecar: its cell (`x` = column, `y` = row) and what it is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Station {
+    /// Column.
+    pub x: u32,
+    /// Row (MovingAI order: row 0 at the top).
+    pub y: u32,
+    /// What the station is for (default `other`).
+    #[serde(default, skip_serializing_if = "is_other")]
+    pub kind: StationKind,
+}
+
+fn is_other(kind: &StationKind) -> bool {
+    *kind == StationKind::Other
 }
 
 impl Default for MapMetadata {
@@ -57,7 +75,18 @@ impl MapMetadata {
         Self {
             cell_size_m: grid.cell_size_m(),
             origin_m: grid.origin_m(),
-            stations: grid.stations().clone(),
+            stations: grid
+                .stations()
+                .iter()
+                .map(|(name, c)| {
+                    let station = Station {
+                        x: c.x,
+                        y: c.y,
+                        kind: grid.station_kind(name),
+                    };
+                    (name.clone(), station)
+                })
+                .collect(),
         }
     }
 
@@ -76,9 +105,10 @@ impl MapMetadata {
     pub fn apply(&self, grid: &mut Grid) -> Result<(), MapError> {
         grid.set_cell_size_m(self.cell_size_m)?;
         grid.set_origin_m(self.origin_m);
-        for (name, &cell) in &self.stations {
-            grid.set_station(name.clone(), cell)
+        for (name, station) in &self.stations {
+            grid.set_station(name.clone(), Cell::new(station.x, station.y))
                 .map_err(|e| MapError::Metadata(format!("station `{name}`: {e}")))?;
+            grid.set_station_kind(name, station.kind);
         }
         Ok(())
     }

@@ -6,11 +6,13 @@
 
 pub mod astar;
 pub mod cellset;
+pub mod flood;
 pub mod reservations;
 pub mod trim;
 
 pub use astar::{Connectivity, Heuristic, Path, PlanError, PlanOptions, Planner, astar};
 pub use cellset::CellSet;
+pub use flood::{distances_to, nearest_where};
 pub use reservations::{Direction, Reservations, ReservedRoute, Route, RouteId};
 pub use trim::{DEFAULT_TRIM_M, trim_corners, waypoints_m};
 

@@ -30,6 +30,7 @@ use super::config::{SafetyConfig, SafetyError};
 use super::guard::finite_points;
 use super::hildreth::{self, PairRow};
 use super::neighbours::pairs_within;
+use super::walls::{WALL_MARGIN_M, Walls};
 use super::projection::{
     point_velocity_from_unicycle, projected_point, unicycle_from_point_velocity,
 };
@@ -120,6 +121,18 @@ impl SafetyFilter {
         poses: &[(u32, Pose)],
         commands: &mut [(f64, f64)],
     ) -> Result<FilterReport, SafetyError> {
+        self.apply_with_walls(poses, commands, &Walls::none())
+    }
+
+    /// As [`SafetyFilter::apply`], with the map's walls and edge as static obstacles too
+    /// ([`super::walls`]): one braking row per robot and nearby wall square keeps the robot's
+    /// centre at least its radius plus [`super::walls::WALL_MARGIN_M`] from it.
+    pub fn apply_with_walls(
+        &self,
+        poses: &[(u32, Pose)],
+        commands: &mut [(f64, f64)],
+        walls: &Walls,
+    ) -> Result<FilterReport, SafetyError> {
         if poses.len() != commands.len() {
             return Err(SafetyError::LengthMismatch {
                 poses: poses.len(),
@@ -140,7 +153,13 @@ impl SafetyFilter {
             converged: true,
             ..FilterReport::default()
         };
-        if pairs.is_empty() {
+        let wall_radius = cfg.robot_diameter_m / 2.0 + WALL_MARGIN_M;
+        let wall_reach = wall_radius + cfg.safety_distance_m;
+        let near_walls: Vec<Vec<crate::pose::Point>> = centres
+            .iter()
+            .map(|c| walls.nearest_points(*c, wall_reach))
+            .collect();
+        if pairs.is_empty() && near_walls.iter().all(Vec::is_empty) {
             return Ok(report);
         }
 
@@ -174,7 +193,10 @@ impl SafetyFilter {
         let held: Vec<bool> = commands.iter().map(|c| *c == (0.0, 0.0)).collect();
         let free = |k: usize, a: [f64; 2]| if held[k] { [0.0, 0.0] } else { a };
         let mut rows = Vec::with_capacity(2 * pairs.len());
-        let mut stop = vec![false; poses.len()];
+        // One slot past the robots: the fixed, zero "velocity" of the walls, so that a wall
+        // row is a pair row whose second coefficient vector is zero.
+        let wall = poses.len();
+        let mut stop = vec![false; poses.len() + 1];
         for pair in &pairs {
             let (i, j) = (pair.i, pair.j);
             if pair.distance_m < COINCIDENT_M {
@@ -207,7 +229,26 @@ impl SafetyFilter {
             });
         }
 
+        // Walls: only the centre's motion along its heading matters (braking rows), as for
+        // the centre rows of pairs, with the wall point standing still.
+        for (i, points) in near_walls.iter().enumerate() {
+            let c = centres[i];
+            let u = heading[i];
+            for o in points {
+                let e = [c.x - o.x, c.y - o.y];
+                let g = e[0] * e[0] + e[1] * e[1] - wall_radius * wall_radius;
+                let along = e[0] * u[0] + e[1] * u[1];
+                rows.push(PairRow {
+                    i,
+                    j: wall,
+                    a_i: free(i, [-2.0 * along * u[0], -2.0 * along * u[1]]),
+                    a_j: [0.0, 0.0],
+                    b: barrier(g),
+                });
+            }
+        }
         let mut velocity = desired;
+        velocity.push([0.0, 0.0]);
         let solution = hildreth::solve(&mut velocity, &rows, cfg.max_sweeps, cfg.tolerance);
         report.sweeps = solution.sweeps;
         report.converged = solution.converged;

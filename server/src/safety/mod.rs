@@ -22,6 +22,7 @@ pub mod guard;
 pub mod hildreth;
 pub mod neighbours;
 pub mod projection;
+pub mod walls;
 
 #[cfg(test)]
 mod tests;
@@ -29,3 +30,4 @@ mod tests;
 pub use config::{BarrierRate, SafetyConfig, SafetyError};
 pub use filter::{FilterReport, Intervention, SafetyFilter};
 pub use guard::{Guard, GuardTrip};
+pub use walls::Walls;

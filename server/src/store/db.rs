@@ -627,8 +627,8 @@ impl Store {
         self.write(|w| {
             let mut paused_tasks = Vec::new();
             let mut requeued_tasks = Vec::new();
-            for mut task in read_tasks(&w.tx, "WHERE state IN ('running', 'planning')", &[])? {
-                if task.state == TaskState::Running {
+            for mut task in read_tasks(&w.tx, "WHERE state IN ('running', 'blocked', 'planning')", &[])? {
+                if matches!(task.state, TaskState::Running | TaskState::Blocked) {
                     task.apply(
                         &TaskEvent::Pause {
                             cause: PauseCause::Restart,

@@ -116,6 +116,11 @@ pub enum WaitReason {
     },
     /// Planning found no route that avoids the reserved cells (set by the runtime).
     NoFreeRoute,
+    /// A started task makes no progress (state `blocked`): what holds it.
+    Blocked {
+        /// The cause in the operator's words (`robot 1 at (0,3) stands on the route`).
+        reason: String,
+    },
 }
 
 fn list<T: fmt::Display>(items: &[T]) -> String {
@@ -170,6 +175,7 @@ impl fmt::Display for WaitReason {
                 write!(f, "cells {} used by task {task}, starting now", cells(c))
             }
             WaitReason::NoFreeRoute => f.write_str("no route avoids the reserved cells"),
+            WaitReason::Blocked { reason } => f.write_str(reason),
         }
     }
 }
@@ -194,18 +200,39 @@ pub enum Decision {
     },
 }
 
-/// A distance for [`plan_starts`]: Euclidean from the robot to the centre of `target` on `grid`.
-pub fn euclidean_on(grid: &Grid) -> impl FnMut(Point, Cell) -> Option<f64> + '_ {
-    move |p, target| Some(p.distance(grid.cell_center_m(target)))
+/// A distance for [`plan_starts`]: Euclidean from the robot to the centre of the task's
+/// pickup on `grid`.
+pub fn euclidean_on(grid: &Grid) -> impl FnMut(Point, &ResolvedSpec) -> Option<f64> + '_ {
+    move |p, spec| Some(p.distance(grid.cell_center_m(spec.from)))
+}
+
+/// A distance for [`plan_starts`]: steps along the map's corridors from the robot's cell to
+/// the task's pickup (`None` when it cannot get there), ties going to the robot nearer the
+/// drop-off — in a corridor, the robot on the drop-off side of the pickup is the one that
+/// would otherwise stand in the formation's way.
+pub fn corridor_distance_on(grid: &Grid) -> impl FnMut(Point, &ResolvedSpec) -> Option<f64> + '_ {
+    let mut floods: BTreeMap<Cell, Vec<Option<u32>>> = BTreeMap::new();
+    move |p, spec| {
+        let cell = grid.cell_at_m(p)?;
+        let mut steps = |target: Cell| -> Option<u32> {
+            let flood = floods
+                .entry(target)
+                .or_insert_with(|| crate::plan::distances_to(grid, target));
+            flood.get(grid.index(cell)).copied().flatten()
+        };
+        let to_pickup = steps(spec.from)?;
+        let to_dropoff = steps(spec.to).unwrap_or(u32::MAX / 2);
+        Some((f64::from(to_pickup) + f64::from(to_dropoff) * 1e-4) * grid.cell_size_m())
+    }
 }
 
 /// One queue pass (see the module doc): a decision for every entry, in pass order.
-/// `distance(robot_position, pickup)` ranks free robots for count tasks (`None` = cannot
-/// reach); [`euclidean_on`] is the default.
+/// `distance(robot_position, task)` ranks free robots for count tasks (`None` = cannot
+/// reach): [`euclidean_on`] or [`corridor_distance_on`].
 pub fn plan_starts(
     entries: &[QueueEntry],
     fleet: &FleetView,
-    mut distance: impl FnMut(Point, Cell) -> Option<f64>,
+    mut distance: impl FnMut(Point, &ResolvedSpec) -> Option<f64>,
 ) -> Vec<Decision> {
     let mut order: Vec<&QueueEntry> = entries.iter().collect();
     order.sort_by(|a, b| {
@@ -281,7 +308,7 @@ pub fn plan_starts(
                     .filter_map(|&id| free_here(id, &claimed).map(|p| (id, p)))
                     .collect();
                 let chosen =
-                    select_nearest_by(&candidates, *n, |_, p| distance(p, entry.spec.from));
+                    select_nearest_by(&candidates, *n, |_, p| distance(p, &entry.spec));
                 let block = (chosen.len() < *n).then_some(WaitReason::NotEnoughFreeRobots {
                     needed: *n,
                     free: chosen.len(),

@@ -86,6 +86,11 @@ impl Task {
             }
             TaskEvent::Pause { cause } => self.pause_cause = Some(*cause),
             TaskEvent::Fail { reason } => self.failure = Some(reason.clone()),
+            TaskEvent::Block { reason } => {
+                self.wait_reason = Some(crate::task::WaitReason::Blocked {
+                    reason: reason.clone(),
+                });
+            }
             TaskEvent::Wait | TaskEvent::Resume | TaskEvent::Complete | TaskEvent::Cancel => {}
         }
         if next != TaskState::Paused {

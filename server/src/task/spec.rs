@@ -157,6 +157,13 @@ impl TaskSpec {
                 cell: [from.x, from.y],
             });
         }
+        let steps = crate::plan::distances_to(grid, to);
+        if steps.get(grid.index(from)).copied().flatten().is_none() {
+            return Err(TaskError::Unroutable {
+                from: [from.x, from.y],
+                to: [to.x, to.y],
+            });
+        }
         match &self.robots {
             RobotChoice::Ids(ids) => {
                 if ids.is_empty() {
@@ -227,6 +234,14 @@ pub enum TaskError {
         /// The shared cell.
         cell: [u32; 2],
     },
+    /// No path on the map joins the pickup and the drop-off.
+    #[error("unroutable: no path on the map from {from:?} to {to:?}")]
+    Unroutable {
+        /// Pickup cell.
+        from: [u32; 2],
+        /// Drop-off cell.
+        to: [u32; 2],
+    },
     /// No robots: an empty id list or a count of zero.
     #[error("a task needs at least one robot")]
     NoRobots,
@@ -266,6 +281,7 @@ impl TaskError {
             TaskError::CellOutside { .. } => "cell_outside_map",
             TaskError::CellBlocked { .. } => "cell_blocked",
             TaskError::SamePlace { .. } => "same_place",
+            TaskError::Unroutable { .. } => "unroutable",
             TaskError::NoRobots => "no_robots",
             TaskError::DuplicateRobot { .. } => "duplicate_robot",
             TaskError::UnknownRobot { .. } => "unknown_robot",

@@ -4,11 +4,17 @@
 //! ```text
 //!            plan            start
 //!  queued ────────► planning ──────► running ──complete──► completed
-//!    ▲  ◄───wait────┘   ▲              │  ▲
-//!    │                  │            pause resume
-//!    │                  └──plan─── paused ◄┘
+//!    ▲  ◄───wait────┘ ▲ ▲ ▲  ◄─plan──┘ │ │ ▲   (plan: a leg ended, plan the next one)
+//!    │                │ │ │     block  │ │ │
+//!    │                │ │ └─plan── blocked ◄┘ │ resume
+//!    │                │ │   ▲───block─┘     pause
+//!    │                │ └──plan─── paused ◄──┘
 //!  cancel from any non-terminal state ──► aborted;  fail from any non-terminal state ──► failed
 //! ```
+//!
+//! `blocked` is a task that makes no progress (the progress watchdog fired, or its next leg
+//! has no route yet): it keeps its robots while the runner recovers (replans, moves robots
+//! out of the way), and fails with the reason after the recovery limit.
 
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -26,6 +32,8 @@ pub enum TaskState {
     Running,
     /// Stopped, resumable (by an operator, an e-stop, or a server restart).
     Paused,
+    /// No progress; the runner is recovering (the reason is on the task).
+    Blocked,
     /// Every phase done; the reservation released.
     Completed,
     /// Stopped for good by a fault (the reason is on the task).
@@ -36,11 +44,12 @@ pub enum TaskState {
 
 impl TaskState {
     /// Every state, in life-cycle order.
-    pub const ALL: [TaskState; 7] = [
+    pub const ALL: [TaskState; 8] = [
         TaskState::Queued,
         TaskState::Planning,
         TaskState::Running,
         TaskState::Paused,
+        TaskState::Blocked,
         TaskState::Completed,
         TaskState::Failed,
         TaskState::Aborted,
@@ -61,6 +70,7 @@ impl TaskState {
             TaskState::Planning => "planning",
             TaskState::Running => "running",
             TaskState::Paused => "paused",
+            TaskState::Blocked => "blocked",
             TaskState::Completed => "completed",
             TaskState::Failed => "failed",
             TaskState::Aborted => "aborted",
@@ -77,11 +87,12 @@ impl TaskState {
     pub fn next(self, event: &TaskEvent) -> Result<TaskState, TransitionError> {
         use TaskState::*;
         let to = match (self, event) {
-            (Queued | Paused, TaskEvent::Plan) => Some(Planning),
+            (Queued | Paused | Running | Blocked, TaskEvent::Plan) => Some(Planning),
             (Planning, TaskEvent::Wait) => Some(Queued),
             (Planning, TaskEvent::Start) => Some(Running),
-            (Running, TaskEvent::Pause { .. }) => Some(Paused),
-            (Paused, TaskEvent::Resume) => Some(Running),
+            (Running | Planning, TaskEvent::Block { .. }) => Some(Blocked),
+            (Running | Blocked, TaskEvent::Pause { .. }) => Some(Paused),
+            (Paused | Blocked, TaskEvent::Resume) => Some(Running),
             (Running, TaskEvent::Complete) => Some(Completed),
             (s, TaskEvent::Fail { .. }) if !s.is_terminal() => Some(Failed),
             (s, TaskEvent::Cancel) if !s.is_terminal() => Some(Aborted),
@@ -124,6 +135,11 @@ pub enum TaskEvent {
     Wait,
     /// Routes reserved and formation built (planning → running).
     Start,
+    /// No progress: keep the robots and recover (running or planning → blocked).
+    Block {
+        /// What holds the task, in the operator's words.
+        reason: String,
+    },
     /// Stop driving, keep everything (running → paused).
     Pause {
         /// Who or what paused it.
@@ -149,6 +165,7 @@ impl TaskEvent {
             TaskEvent::Plan => "plan",
             TaskEvent::Wait => "wait",
             TaskEvent::Start => "start",
+            TaskEvent::Block { .. } => "block",
             TaskEvent::Pause { .. } => "pause",
             TaskEvent::Resume => "resume",
             TaskEvent::Complete => "complete",
@@ -178,6 +195,7 @@ mod tests {
             TaskEvent::Plan,
             TaskEvent::Wait,
             TaskEvent::Start,
+            TaskEvent::Block { reason: "x".into() },
             TaskEvent::Pause {
                 cause: PauseCause::Operator,
             },
@@ -193,10 +211,16 @@ mod tests {
         let legal: &[(TaskState, &str, TaskState)] = &[
             (Queued, "plan", Planning),
             (Paused, "plan", Planning),
+            (Running, "plan", Planning),
+            (Blocked, "plan", Planning),
             (Planning, "wait", Queued),
             (Planning, "start", Running),
+            (Running, "block", Blocked),
+            (Planning, "block", Blocked),
             (Running, "pause", Paused),
+            (Blocked, "pause", Paused),
             (Paused, "resume", Running),
+            (Blocked, "resume", Running),
             (Running, "complete", Completed),
         ];
         for from in TaskState::ALL {

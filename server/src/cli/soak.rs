@@ -1,0 +1,107 @@
+//! `convoy soak`: the whole fleet on random tasks in lockstep simulated time
+//! ([`convoy::soak`]), reported as text or JSON.
+
+use anyhow::Context;
+use convoy::soak::{PoseSource, SoakConfig, SoakReport};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Arguments of `convoy soak`.
+#[derive(clap::Args)]
+pub struct Args {
+    /// The map (`.map`, with its `.toml` sidecar); default: environment 1.
+    #[arg(long)]
+    map: Option<PathBuf>,
+    /// Number of robots.
+    #[arg(long, default_value_t = 4)]
+    robots: usize,
+    /// Number of random tasks.
+    #[arg(long, default_value_t = 40)]
+    tasks: usize,
+    /// Seed of every random choice.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Pose source: the simulator's poses, or rendered frames read by the real tracker.
+    #[arg(long, value_enum, default_value_t = Poses::Truth)]
+    poses: Poses,
+    /// Simulated-time limit, seconds (default: 120 s per task).
+    #[arg(long)]
+    time_limit_s: Option<f64>,
+    /// Standard deviation of the observed position noise with truth poses, metres.
+    #[arg(long, default_value_t = 0.002)]
+    noise_m: f64,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Poses {
+    Truth,
+    Camera,
+}
+
+/// Runs `convoy soak`: exit 0 when it ran (whatever the figures), 2 on bad input.
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let map = match &args.map {
+        Some(path) => convoy::map::load(path)
+            .with_context(|| format!("cannot load the map {}", path.display()))?,
+        None => convoy::fleet::maps::embedded_map("env1.map").context("the embedded map")?,
+    };
+    anyhow::ensure!(
+        args.noise_m.is_finite() && args.noise_m >= 0.0,
+        "--noise-m must be a non-negative number"
+    );
+    let cfg = SoakConfig {
+        map,
+        robots: args.robots,
+        tasks: args.tasks,
+        seed: args.seed,
+        poses: match args.poses {
+            Poses::Truth => PoseSource::Truth,
+            Poses::Camera => PoseSource::Camera,
+        },
+        time_limit_s: args
+            .time_limit_s
+            .unwrap_or(120.0 * args.tasks.max(1) as f64),
+        pose_noise_m: args.noise_m,
+    };
+    let report = convoy::soak::run(&cfg)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_text(&report);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print_text(r: &SoakReport) {
+    println!(
+        "soak: {} robots on {}, seed {}, {:?} poses",
+        r.robots, r.map, r.seed, r.poses
+    );
+    println!(
+        "tasks: {} submitted ({} refused), {} completed, {} failed, {} stuck",
+        r.tasks_submitted, r.rejected, r.completed, r.failed, r.stuck
+    );
+    for (reason, n) in &r.failure_reasons {
+        println!("  failed ×{n}: {reason}");
+    }
+    for t in &r.stuck_tasks {
+        println!(
+            "  stuck: task {} {:?} at {:.0} %: {}",
+            t.id,
+            t.state,
+            t.progress * 100.0,
+            t.message.as_deref().unwrap_or("-")
+        );
+    }
+    println!(
+        "safety: {} collisions, min pair distance {:.3} m, {} robots outside free cells, {} wall overlaps",
+        r.collisions, r.min_pair_distance_m, r.robots_outside_free_cells, r.wall_overlaps
+    );
+    println!(
+        "time: {:.0} s simulated in {:.1} s ({:.0}× real time), {:.1} tasks per hour",
+        r.sim_seconds, r.wall_seconds, r.speedup, r.tasks_per_hour
+    );
+}

@@ -1,0 +1,75 @@
+//! The progress watchdog: a running formation whose leader gains no distance along its route
+//! for the stall timeout is blocked. Pure: fed the leader's arc position and the time.
+
+use std::time::{Duration, Instant};
+
+/// Less gain than this along the route (metres) is not progress: pose noise and a robot
+/// turning on the spot move the projection by millimetres.
+pub const MIN_GAIN_M: f64 = 0.05;
+
+/// One formation's watch: the furthest arc position reached and when it was last beaten.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProgressWatch {
+    best_m: Option<f64>,
+    since: Instant,
+}
+
+impl ProgressWatch {
+    /// A watch that starts counting at `now`.
+    pub fn new(now: Instant) -> Self {
+        Self {
+            best_m: None,
+            since: now,
+        }
+    }
+
+    /// Starts counting again from `now` (the formation was started or resumed: the time it
+    /// stood still on purpose is not a stall). The best arc position so far is kept.
+    pub fn restart(&mut self, now: Instant) {
+        self.since = now;
+    }
+
+    /// Takes the leader's arc position along the route (`None`: not known this tick) and
+    /// says whether the formation has now gone `timeout` without gaining [`MIN_GAIN_M`].
+    pub fn observe(&mut self, arc_m: Option<f64>, now: Instant, timeout: Duration) -> bool {
+        if let Some(arc) = arc_m {
+            match self.best_m {
+                Some(best) if arc < best + MIN_GAIN_M => {}
+                _ => {
+                    self.best_m = Some(self.best_m.map_or(arc, |b| b.max(arc)));
+                    self.since = now;
+                }
+            }
+        }
+        now.saturating_duration_since(self.since) >= timeout
+    }
+
+    /// How long the formation has gone without progress.
+    pub fn stalled_for(&self, now: Instant) -> Duration {
+        now.saturating_duration_since(self.since)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_leader_that_gains_ground_is_never_stalled_and_one_that_stands_is_after_the_timeout() {
+        let t0 = Instant::now();
+        let timeout = Duration::from_secs(10);
+        let mut w = ProgressWatch::new(t0);
+        for k in 0..100u64 {
+            let now = t0 + Duration::from_millis(200 * k);
+            assert!(!w.observe(Some(0.01 * k as f64), now, timeout), "moving at 5 cm/s");
+        }
+        let stop = t0 + Duration::from_millis(200 * 99);
+        // Jitter below the minimum gain is no progress.
+        assert!(!w.observe(Some(0.99), stop + Duration::from_secs(9), timeout));
+        assert!(w.observe(Some(1.0), stop + Duration::from_secs(10), timeout));
+        assert_eq!(w.stalled_for(stop + Duration::from_secs(10)), timeout);
+        w.restart(stop + Duration::from_secs(11));
+        assert!(!w.observe(None, stop + Duration::from_secs(20), timeout));
+        assert!(w.observe(None, stop + Duration::from_secs(21), timeout));
+    }
+}

@@ -1,0 +1,661 @@
+//! Lockstep fleet simulation: the whole fleet — runtime, task runner, planner,
+//! reservations, safety stage and watchdogs — against [`World`] on a simulated clock, as fast
+//! as the CPU allows (`convoy soak`).
+//!
+//! One loop does, every control step `dt` (the configured control rate):
+//! 1. the world integrates the wheel commands of the last step and the clock advances `dt`;
+//! 2. poses are observed — the simulator's poses with its noise (`truth`), or a frame
+//!    rendered by the simulated camera and read by the real tracker (`camera`, at the camera's
+//!    frame rate);
+//! 3. [`Fleet::tick`] steps every formation and returns the wheel commands;
+//! 4. every [`TaskRunner`] pass period, one runner pass runs (awaited in place, so the
+//!    runner sees the fleet exactly when the real server's would).
+//!
+//! Random tasks arrive in waves (one wave = as many tasks as there are robots; the next wave
+//! comes when the last has ended). A task that is still not ended when the simulated-time
+//! limit passes, that runs for [`STALL_S`] simulated seconds without its state or progress
+//! changing, or that waits in the queue for [`QUEUE_STALL_S`], is counted `stuck` (and
+//! cancelled, so the soak can go on). Everything random
+//! comes from the seed: the same seed gives the same report, but for `wall_seconds`.
+
+use crate::clock::{Clock, SimClock};
+use crate::config::{Config, RobotConfig};
+use crate::control::wheels::WheelSpeeds;
+use crate::fleet::persist::{Persist, PersistError};
+use crate::fleet::ports::{ObservedPoses, RobotLink, SeenRobot};
+use crate::fleet::runs::RunRegistry;
+use crate::fleet::tasks::{PASS_PERIOD, TaskRunner, TaskView};
+use crate::fleet::telemetry::LinkStateView;
+use crate::fleet::{Fleet, WheelCommand};
+use crate::map::{Cell, Grid};
+use crate::pose::{Point, Pose};
+use crate::sim::camera::{SimCamera, SimCameraConfig, TruthSource};
+use crate::sim::warehouse::wheel_params;
+use crate::sim::world::{World, WorldConfig, WorldError};
+use crate::store::{Durability, StoreOptions};
+use crate::task::{Place, RobotChoice, TaskId, TaskSpec, TaskState, Topology};
+use crate::vision::{Tracker, VisionError};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// A task whose state and progress have not changed for this long (simulated seconds) while
+/// it is not queued counts as stuck.
+pub const STALL_S: f64 = 60.0;
+/// A queued task that has waited this long (simulated seconds) without starting counts as
+/// stuck: the queue is deadlocked.
+pub const QUEUE_STALL_S: f64 = 300.0;
+
+/// Where the control loop's poses come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PoseSource {
+    /// The simulator's poses, with its configured noise.
+    #[default]
+    Truth,
+    /// Frames rendered by the simulated camera, read by the real ArUco tracker.
+    Camera,
+}
+
+/// What to simulate.
+#[derive(Debug, Clone)]
+pub struct SoakConfig {
+    /// The map (with its stations).
+    pub map: Grid,
+    /// Number of robots (ids 1..=N, markers 1..=N).
+    pub robots: usize,
+    /// Number of random tasks to submit.
+    pub tasks: usize,
+    /// Seed of every random choice (placement, tasks, noise).
+    pub seed: u64,
+    /// Pose source.
+    pub poses: PoseSource,
+    /// Simulated-time limit, seconds.
+    pub time_limit_s: f64,
+    /// Standard deviation of the observed position noise (truth poses), metres.
+    pub pose_noise_m: f64,
+}
+
+/// How one soak went.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SoakReport {
+    /// Map name.
+    pub map: String,
+    /// Robots simulated.
+    pub robots: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Pose source.
+    pub poses: PoseSource,
+    /// Tasks submitted (accepted by the server).
+    pub tasks_submitted: usize,
+    /// Tasks the server refused at submission (invalid for the map or fleet).
+    pub rejected: usize,
+    /// Tasks that ended `completed`.
+    pub completed: usize,
+    /// Tasks that ended `failed`.
+    pub failed: usize,
+    /// Failure reasons (digits replaced by `#`) and how often each occurred.
+    pub failure_reasons: BTreeMap<String, usize>,
+    /// Tasks still not ended at the time limit, or running without progress for
+    /// [`STALL_S`] simulated seconds.
+    pub stuck: usize,
+    /// State of each stuck task when it was found stuck, with its last message.
+    pub stuck_tasks: Vec<StuckTask>,
+    /// Contact events between robots (centres closer than one diameter).
+    pub collisions: u64,
+    /// Smallest centre-to-centre distance seen, metres.
+    pub min_pair_distance_m: f64,
+    /// Episodes of a robot's centre leaving the free cells (a blocked cell or off the map).
+    pub robots_outside_free_cells: u64,
+    /// Episodes of a robot's body (a disc) overlapping a blocked cell or the map's edge.
+    pub wall_overlaps: u64,
+    /// Simulated seconds.
+    pub sim_seconds: f64,
+    /// Wall-clock seconds the soak took.
+    pub wall_seconds: f64,
+    /// `sim_seconds / wall_seconds`.
+    pub speedup: f64,
+    /// Completed tasks per simulated hour.
+    pub tasks_per_hour: f64,
+}
+
+/// A task counted as stuck.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StuckTask {
+    /// Task id.
+    pub id: TaskId,
+    /// Its state then.
+    pub state: TaskState,
+    /// Its wait, pause or failure message, if any.
+    pub message: Option<String>,
+    /// Its progress fraction then.
+    pub progress: f64,
+}
+
+/// Why a soak could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum SoakError {
+    /// A setting is out of range.
+    #[error("invalid soak setting: {0}")]
+    Invalid(String),
+    /// The simulator refused a robot or a step.
+    #[error(transparent)]
+    World(#[from] WorldError),
+    /// The database could not be opened.
+    #[error(transparent)]
+    Store(#[from] PersistError),
+    /// The simulated camera or the tracker failed.
+    #[error(transparent)]
+    Vision(#[from] VisionError),
+    /// The async runtime could not be built.
+    #[error("cannot build the runtime: {0}")]
+    Runtime(std::io::Error),
+}
+
+/// A link that is always online; the soak applies the tick's commands to the world itself.
+struct LockstepLink;
+
+impl RobotLink for LockstepLink {
+    fn send(&self, _left: f64, _right: f64, _tick: Instant) {}
+    fn state(&self) -> LinkStateView {
+        LinkStateView::Online
+    }
+    fn last_write(&self) -> Option<Instant> {
+        None
+    }
+}
+
+/// The robots' configs: ids and markers 1..=n, placed on distinct free cells — parking
+/// stations first, then random free cells — with a random right-angle heading.
+fn place_robots(map: &Grid, n: usize, rng: &mut ChaCha8Rng) -> Result<Vec<RobotConfig>, SoakError> {
+    let mut cells: Vec<Cell> = map.parking_cells();
+    cells.shuffle(rng);
+    let mut others: Vec<Cell> = free_cells(map)
+        .into_iter()
+        .filter(|c| !cells.contains(c))
+        .collect();
+    others.shuffle(rng);
+    cells.extend(others);
+    if cells.len() < n {
+        return Err(SoakError::Invalid(format!(
+            "{n} robots do not fit on the {} free cells of {}",
+            cells.len(),
+            map.name()
+        )));
+    }
+    Ok(cells[..n]
+        .iter()
+        .enumerate()
+        .map(|(k, &cell)| {
+            let c = map.cell_center_m(cell);
+            let heading = f64::from(rng.random_range(0..4u8)) * std::f64::consts::FRAC_PI_2
+                - std::f64::consts::PI;
+            RobotConfig {
+                id: k as u32 + 1,
+                marker_id: k as u32 + 1,
+                sim_start: Pose::new(c.x, c.y, heading),
+                ..RobotConfig::default()
+            }
+        })
+        .collect())
+}
+
+fn free_cells(map: &Grid) -> Vec<Cell> {
+    (0..map.width() * map.height())
+        .map(|i| map.cell_of_index(i as usize))
+        .filter(|c| map.is_free(*c))
+        .collect()
+}
+
+/// One random task: pickup and drop-off distinct free cells or stations, 1–3 robots (at most
+/// the fleet), either topology, with or without a return trip.
+fn random_task(map: &Grid, free: &[Cell], robots: usize, rng: &mut ChaCha8Rng) -> TaskSpec {
+    let stations: Vec<&String> = map
+        .stations()
+        .keys()
+        .filter(|k| map.station_kind(k) != crate::map::StationKind::Parking)
+        .collect();
+    let place = |rng: &mut ChaCha8Rng| -> (Place, Cell) {
+        if !stations.is_empty() && rng.random_bool(0.3) {
+            let name = stations[rng.random_range(0..stations.len())];
+            let cell = map.station(name).unwrap_or(free[0]);
+            (Place::Station(name.clone()), cell)
+        } else {
+            let c = free[rng.random_range(0..free.len())];
+            (Place::Cell([c.x, c.y]), c)
+        }
+    };
+    let (from, from_cell) = place(rng);
+    let (mut to, mut to_cell) = place(rng);
+    while to_cell == from_cell && free.len() > 1 {
+        (to, to_cell) = place(rng);
+    }
+    TaskSpec {
+        from,
+        to,
+        robots: RobotChoice::Count(rng.random_range(1..=robots.clamp(1, 3))),
+        topology: if rng.random_bool(0.5) {
+            Topology::Unidirectional
+        } else {
+            Topology::Bidirectional
+        },
+        offset_m: crate::task::DEFAULT_OFFSET_M,
+        return_trip: rng.random_bool(0.5),
+        priority: 0,
+    }
+}
+
+/// Counts episodes of a condition per robot (a robot that stays outside counts once).
+#[derive(Default)]
+struct Episodes {
+    inside: BTreeMap<u32, bool>,
+    count: u64,
+}
+
+impl Episodes {
+    fn observe(&mut self, robot: u32, outside: bool) {
+        let was_outside = self.inside.insert(robot, outside).unwrap_or(false);
+        if outside && !was_outside {
+            self.count += 1;
+        }
+    }
+}
+
+/// Whether a body disc of `radius` at `p` overlaps a blocked cell or leaves the map.
+fn body_overlaps_walls(map: &Grid, p: Point, radius: f64) -> bool {
+    let (w, h) = map.size_m();
+    let o = map.origin_m();
+    if p.x - radius < o.x || p.y - radius < o.y || p.x + radius > o.x + w || p.y + radius > o.y + h
+    {
+        return true;
+    }
+    let s = map.cell_size_m();
+    let lo = |v: f64, o: f64| ((v - radius - o) / s).floor() as i64;
+    let hi = |v: f64, o: f64| ((v + radius - o) / s).floor() as i64;
+    for gx in lo(p.x, o.x)..=hi(p.x, o.x) {
+        for gy in lo(p.y, o.y)..=hi(p.y, o.y) {
+            let probe = Point::new(o.x + (gx as f64 + 0.5) * s, o.y + (gy as f64 + 0.5) * s);
+            let blocked = match map.cell_at_m(probe) {
+                Some(c) => map.is_blocked(c),
+                None => true,
+            };
+            if !blocked {
+                continue;
+            }
+            // Distance from the centre to the cell's square.
+            let (x0, y0) = (o.x + gx as f64 * s, o.y + gy as f64 * s);
+            let dx = (x0 - p.x).max(0.0).max(p.x - (x0 + s));
+            let dy = (y0 - p.y).max(0.0).max(p.y - (y0 + s));
+            if dx * dx + dy * dy < radius * radius {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+/// The truth a simulated camera renders in camera mode: set before every frame.
+struct FrameTruth(std::sync::Mutex<Vec<(u32, Pose)>>);
+
+impl TruthSource for FrameTruth {
+    fn marker_poses(&self) -> Vec<(u32, Pose)> {
+        self.0.lock().map(|v| v.clone()).unwrap_or_default()
+    }
+}
+
+/// Where the soak reads poses from.
+enum Observer {
+    Truth,
+    Camera {
+        camera: Box<SimCamera>,
+        tracker: Box<Tracker>,
+        period_s: f64,
+        next_s: f64,
+        last: Option<ObservedPoses>,
+    },
+}
+
+/// Runs one soak to its end and reports.
+pub fn run(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
+    if cfg.robots == 0 {
+        return Err(SoakError::Invalid("at least one robot".into()));
+    }
+    if !(cfg.time_limit_s.is_finite() && cfg.time_limit_s > 0.0) {
+        return Err(SoakError::Invalid("the time limit must be positive".into()));
+    }
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(SoakError::Runtime)?;
+    runtime.block_on(soak(cfg))
+}
+
+async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
+    let wall = Instant::now();
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let robots = place_robots(&cfg.map, cfg.robots, &mut rng)?;
+    let config = Arc::new(Config {
+        robots: robots.clone(),
+        ..Config::default()
+    });
+    let dt = 1.0 / config.control.rate_hz;
+    let mut world = World::new(WorldConfig {
+        seed: cfg.seed,
+        pose_noise_m: cfg.pose_noise_m,
+        ..WorldConfig::default()
+    })?;
+    for r in &robots {
+        world.add_robot(r.id, r.sim_start, wheel_params(r))?;
+    }
+    let radius = world.config().robot_diameter_m / 2.0;
+    let clock = Arc::new(SimClock::new());
+    let links = robots
+        .iter()
+        .map(|r| (r.id, (Arc::new(LockstepLink) as Arc<dyn RobotLink>, None)))
+        .collect();
+    let fleet = Fleet::with_clock(
+        config.clone(),
+        cfg.map.clone(),
+        links,
+        Vec::new(),
+        clock.clone(),
+    );
+    let db = tempfile_path(cfg.seed);
+    let persist = Persist::open(&StoreOptions {
+        path: db.clone(),
+        durability: Durability::Normal,
+    })?;
+    let runner = TaskRunner::new(fleet.clone(), persist.clone(), RunRegistry::default());
+    let mut observer = match cfg.poses {
+        PoseSource::Truth => Observer::Truth,
+        PoseSource::Camera => {
+            let truth = Arc::new(FrameTruth(std::sync::Mutex::new(Vec::new())));
+            let camera = SimCamera::new(
+                SimCameraConfig {
+                    width: config.camera.width_px,
+                    height: config.camera.height_px,
+                    fps: config.camera.fps,
+                    paced: false,
+                    model: crate::fleet::server::camera_model(&config),
+                    dictionary: config.camera.dictionary,
+                    marker_side_m: config.camera.marker_side_m,
+                    seed: cfg.seed,
+                    ..SimCameraConfig::default()
+                },
+                truth,
+            )?;
+            Observer::Camera {
+                camera: Box::new(camera),
+                tracker: Box::new(crate::fleet::server::tracker(&config)?),
+                period_s: 1.0 / config.camera.fps,
+                next_s: 0.0,
+                last: None,
+            }
+        }
+    };
+
+    let free = free_cells(&cfg.map);
+    let pass_every = (PASS_PERIOD.as_secs_f64() / dt).round().max(1.0) as u64;
+    let mut report = SoakReport {
+        map: cfg.map.name().to_string(),
+        robots: cfg.robots,
+        seed: cfg.seed,
+        poses: cfg.poses,
+        tasks_submitted: 0,
+        rejected: 0,
+        completed: 0,
+        failed: 0,
+        failure_reasons: BTreeMap::new(),
+        stuck: 0,
+        stuck_tasks: Vec::new(),
+        collisions: 0,
+        min_pair_distance_m: f64::INFINITY,
+        robots_outside_free_cells: 0,
+        wall_overlaps: 0,
+        sim_seconds: 0.0,
+        wall_seconds: 0.0,
+        speedup: 0.0,
+        tasks_per_hour: 0.0,
+    };
+    let mut offered = 0usize;
+    let mut wave: Vec<TaskId> = Vec::new();
+    let mut watch: BTreeMap<TaskId, (String, f64)> = BTreeMap::new();
+    let mut ended: BTreeMap<TaskId, TaskState> = BTreeMap::new();
+    let mut outside = Episodes::default();
+    let mut overlaps = Episodes::default();
+    let mut commands: Vec<WheelCommand> = Vec::new();
+    let mut seq = 0u64;
+    let mut step = 0u64;
+    loop {
+        let t = clock.elapsed().as_secs_f64();
+        // A new wave once the last one has ended.
+        if wave.iter().all(|id| ended.contains_key(id)) && offered < cfg.tasks {
+            wave.clear();
+            let n = cfg.robots.min(cfg.tasks - offered);
+            for _ in 0..n {
+                offered += 1;
+                let spec = random_task(&cfg.map, &free, cfg.robots, &mut rng);
+                match runner.submit(spec).await {
+                    Ok(v) => {
+                        report.tasks_submitted += 1;
+                        wave.push(v.id);
+                        watch.insert(v.id, (fingerprint(&v), t));
+                    }
+                    Err(_) => report.rejected += 1,
+                }
+            }
+        }
+        if offered >= cfg.tasks && wave.iter().all(|id| ended.contains_key(id)) {
+            break;
+        }
+        if t >= cfg.time_limit_s {
+            for v in runner.list().await {
+                if !v.state.is_terminal() {
+                    mark_stuck(&mut report, &v);
+                    ended.insert(v.id, v.state);
+                }
+            }
+            break;
+        }
+
+        for c in &commands {
+            world.set_wheel_command(
+                c.robot_id,
+                WheelSpeeds {
+                    left: c.left,
+                    right: c.right,
+                },
+            )?;
+        }
+        world.step(dt)?;
+        clock.advance(Duration::from_secs_f64(dt));
+        let t = clock.elapsed().as_secs_f64();
+        let now = clock.now();
+        for (id, pose) in world.poses() {
+            let p = Point::new(pose.x, pose.y);
+            let centre_out = cfg.map.cell_at_m(p).is_none_or(|c| cfg.map.is_blocked(c));
+            outside.observe(id, centre_out);
+            overlaps.observe(id, body_overlaps_walls(&cfg.map, p, radius));
+        }
+        let frame = match &mut observer {
+            Observer::Truth => {
+                seq += 1;
+                Some(ObservedPoses {
+                    seq,
+                    captured_at: now,
+                    robots: world
+                        .observe()
+                        .into_iter()
+                        .map(|(robot_id, pose)| SeenRobot { robot_id, pose })
+                        .collect(),
+                })
+            }
+            Observer::Camera {
+                camera,
+                tracker,
+                period_s,
+                next_s,
+                last,
+            } => {
+                if t + 1e-9 >= *next_s {
+                    *next_s += *period_s;
+                    seq += 1;
+                    let markers: Vec<(u32, Pose)> = world
+                        .poses()
+                        .into_iter()
+                        .filter_map(|(id, p)| {
+                            robots.iter().find(|r| r.id == id).map(|r| (r.marker_id, p))
+                        })
+                        .collect();
+                    let image = camera.render(&markers)?;
+                    let seen = tracker.process(&image)?;
+                    *last = Some(ObservedPoses {
+                        seq,
+                        captured_at: now,
+                        robots: seen
+                            .robots
+                            .iter()
+                            .map(|o| SeenRobot {
+                                robot_id: o.robot_id,
+                                pose: o.pose,
+                            })
+                            .collect(),
+                    });
+                }
+                last.clone()
+            }
+        };
+        commands = fleet.tick(now, frame.as_ref(), dt);
+        step += 1;
+        if step % pass_every == 0 {
+            runner.pass().await;
+            for v in runner.list().await {
+                if ended.contains_key(&v.id) {
+                    continue;
+                }
+                if v.state.is_terminal() {
+                    ended.insert(v.id, v.state);
+                    match v.state {
+                        TaskState::Completed => report.completed += 1,
+                        TaskState::Failed => {
+                            report.failed += 1;
+                            let reason = v.failure.clone().unwrap_or_default();
+                            *report.failure_reasons.entry(generalise(&reason)).or_default() +=
+                                1;
+                        }
+                        _ => {}
+                    }
+                    continue;
+                }
+                let print = fingerprint(&v);
+                let entry = watch.entry(v.id).or_insert((print.clone(), t));
+                if entry.0 != print {
+                    *entry = (print, t);
+                } else if t - entry.1
+                    > if v.state == TaskState::Queued {
+                        QUEUE_STALL_S
+                    } else {
+                        STALL_S
+                    }
+                {
+                    mark_stuck(&mut report, &v);
+                    ended.insert(v.id, v.state);
+                    // Cancelled so that its robots and reservations free the way for the rest.
+                    let _ = runner.cancel(v.id).await;
+                }
+            }
+        }
+    }
+    drop(runner);
+    drop(persist);
+    let _ = std::fs::remove_file(&db);
+    report.collisions = world.contact_events();
+    report.min_pair_distance_m = world.min_distance_m();
+    report.robots_outside_free_cells = outside.count;
+    report.wall_overlaps = overlaps.count;
+    report.sim_seconds = clock.elapsed().as_secs_f64();
+    report.wall_seconds = wall.elapsed().as_secs_f64();
+    report.speedup = report.sim_seconds / report.wall_seconds.max(1e-9);
+    report.tasks_per_hour = report.completed as f64 * 3600.0 / report.sim_seconds.max(1e-9);
+    Ok(report)
+}
+
+fn mark_stuck(report: &mut SoakReport, v: &TaskView) {
+    report.stuck += 1;
+    report.stuck_tasks.push(StuckTask {
+        id: v.id,
+        state: v.state,
+        message: v
+            .failure
+            .clone()
+            .or_else(|| v.wait_message.clone())
+            .or_else(|| v.pause_cause.map(|c| format!("{c:?}"))),
+        progress: v.progress.fraction(),
+    });
+}
+
+/// What changes when a task moves on: its state, phase and route points reached.
+fn fingerprint(v: &TaskView) -> String {
+    format!(
+        "{:?} {:?} {:?} {:?}",
+        v.state,
+        v.progress.phase(),
+        v.progress.waypoints(),
+        v.formation_id
+    )
+}
+
+/// A failure message with its numbers replaced by `#`, so that reasons can be counted.
+fn generalise(reason: &str) -> String {
+    let mut out = String::with_capacity(reason.len());
+    let mut in_number = false;
+    for ch in reason.chars() {
+        if ch.is_ascii_digit() || (in_number && ch == '.') {
+            if !in_number {
+                out.push('#');
+            }
+            in_number = true;
+        } else {
+            in_number = false;
+            out.push(ch);
+        }
+    }
+    out
+}
+
+fn tempfile_path(seed: u64) -> std::path::PathBuf {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    std::env::temp_dir().join(format!(
+        "convoy-soak-{}-{seed}-{nanos}.db",
+        std::process::id()
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn failure_reasons_are_counted_without_their_numbers() {
+        assert_eq!(
+            generalise("robot 12 at (0,3) stands on the route after 1.5 s"),
+            "robot # at (#,#) stands on the route after # s"
+        );
+    }
+
+    #[test]
+    fn a_disc_in_a_free_corridor_does_not_touch_the_walls_but_one_at_the_edge_does() {
+        let map = crate::fleet::maps::embedded_map("env1.map").expect("env1");
+        let c = map.cell_center_m(Cell::new(0, 2));
+        assert!(!body_overlaps_walls(&map, c, 0.075));
+        assert!(body_overlaps_walls(&map, Point::new(c.x, c.y), 0.2));
+        assert!(body_overlaps_walls(&map, Point::new(0.05, c.y), 0.075));
+    }
+}

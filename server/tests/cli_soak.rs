@@ -1,0 +1,70 @@
+//! `convoy soak` end to end: the real binary runs the whole fleet — task runner, planner,
+//! reservations, safety stage, watchdogs — on random tasks in lockstep simulated time.
+//! Random places and robot counts from the seed, robots left where each task put them.
+
+use std::process::{Command, Output};
+
+fn convoy(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_convoy"))
+        .arg("soak")
+        .args(args)
+        .output()
+        .expect("run convoy")
+}
+
+fn soak(args: &[&str]) -> serde_json::Value {
+    let out = convoy(args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON report")
+}
+
+#[test]
+fn forty_random_tasks_on_environment_1_all_end_without_contact_or_leaving_the_floor() {
+    let r = soak(&["--tasks", "40", "--seed", "7", "--json"]);
+    let n = |k: &str| r[k].as_u64().unwrap_or_else(|| panic!("{k} missing: {r}"));
+    assert_eq!(n("tasks_submitted") + n("rejected"), 40, "{r}");
+    assert_eq!(n("stuck"), 0, "every task ends: {r}");
+    assert_eq!(
+        n("completed") + n("failed"),
+        n("tasks_submitted"),
+        "ended tasks are completed or failed: {r}"
+    );
+    assert_eq!(n("collisions"), 0, "{r}");
+    assert_eq!(n("robots_outside_free_cells"), 0, "{r}");
+    for (reason, count) in r["failure_reasons"].as_object().expect("reasons") {
+        assert!(!reason.is_empty() && count.as_u64() > Some(0), "{r}");
+    }
+    assert!(r["min_pair_distance_m"].as_f64() > Some(0.15), "{r}");
+    assert!(r["speedup"].as_f64() > Some(1.0), "{r}");
+}
+
+#[test]
+fn the_same_seed_gives_the_same_soak() {
+    let strip = |mut v: serde_json::Value| {
+        for k in ["wall_seconds", "speedup"] {
+            v.as_object_mut().expect("object").remove(k);
+        }
+        v
+    };
+    let a = strip(soak(&["--tasks", "6", "--seed", "3", "--json"]));
+    let b = strip(soak(&["--tasks", "6", "--seed", "3", "--json"]));
+    assert_eq!(a, b);
+}
+
+#[test]
+fn bad_input_is_refused_with_a_message() {
+    let out = convoy(&["--robots", "0"]);
+    assert!(!out.status.success());
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("at least one robot"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = convoy(&["--map", "/nonexistent.map"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot load the map"));
+}
