@@ -33,6 +33,9 @@ pub struct Args {
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
+    /// Print every fleet event (simulated seconds, JSON) on standard error.
+    #[arg(long)]
+    trace: bool,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -65,6 +68,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .time_limit_s
             .unwrap_or(120.0 * args.tasks.max(1) as f64),
         pose_noise_m: args.noise_m,
+        trace: args.trace,
     };
     let report = convoy::soak::run(&cfg)?;
     if args.json {

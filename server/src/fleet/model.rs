@@ -327,8 +327,8 @@ pub struct FormationView {
     pub reason: Option<String>,
     /// Collision-guard trips and safety-filter interventions of its members.
     pub safety: crate::fleet::guard::SafetyCounters,
-    /// Why it makes no progress, while the progress watchdog says so (running formations
-    /// whose leader gained no distance along the route for the stall timeout).
+    /// Why it makes no progress: the progress watchdog fired (its leader gained no distance
+    /// along the route for the stall timeout), or the collision guard paused it.
     pub blocked: Option<String>,
 }
 

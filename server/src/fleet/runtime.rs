@@ -702,6 +702,7 @@ impl Fleet {
         }
         let path = waypoints.clone();
         check_member_order(&s, &ids, &path, req.route_id)?;
+        let waypoints = ahead_of_leader(&s, ids[0], waypoints);
         let coupling = req.coupling.unwrap_or(law::DEFAULT_COUPLING);
         let tolerances = req.tolerances.unwrap_or(law::DEFAULT_TOLERANCES);
         let members: Vec<MemberView> = req
@@ -1241,6 +1242,10 @@ fn apply_safety(s: &mut State, events: &mut Vec<EventKind>) {
                     f.safety.guard_trips += 1;
                     if f.state == FormationState::Running {
                         f.state = FormationState::Paused;
+                        f.blocked = Some(format!(
+                            "collision guard stopped robots {} and {} ({:.3} m apart)",
+                            trip.a, trip.b, trip.distance_m
+                        ));
                         paused.push(f.id);
                     }
                 }
@@ -1339,6 +1344,31 @@ fn check_member_order(
         }
     }
     Ok(())
+}
+
+/// The route points from the first one ahead of where `leader` stands: a leader standing
+/// past the route's start (a cell ahead, or off the centre of its start cell) drives on
+/// from there instead of turning back to points behind it, towards its followers. The last
+/// point is always kept.
+fn ahead_of_leader(s: &State, leader: u32, waypoints: Vec<Point>) -> Vec<Point> {
+    let Some(p) = s.robots.iter().find(|r| r.config.id == leader).and_then(|r| r.pose) else {
+        return waypoints;
+    };
+    let Some((arc, _)) = crate::task::arc_position(&waypoints, Point::new(p.x, p.y)) else {
+        return waypoints;
+    };
+    let mut along = 0.0;
+    let mut first = waypoints.len().saturating_sub(1);
+    for (k, w) in waypoints.iter().enumerate() {
+        if k > 0 {
+            along += waypoints[k - 1].distance(*w);
+        }
+        if along > arc + 1e-6 {
+            first = k;
+            break;
+        }
+    }
+    waypoints[first..].to_vec()
 }
 
 /// The cells reserved by routes or covered by robots other than `except`.

@@ -924,7 +924,24 @@ impl TaskRunner {
             }
             Err(e) => return self.fail(entry, e.to_string()).await,
         };
-        task.robots = ordered;
+        // Members ordered along the route actually planned (it may go round obstacles): the
+        // robot furthest along it leads.
+        let placed: Vec<(u32, Point)> = ordered
+            .iter()
+            .filter_map(|id| {
+                let p = fleet.robot(*id).ok()?.pose?;
+                Some((*id, Point::new(p.x, p.y)))
+            })
+            .collect();
+        let way: Vec<Point> = routes
+            .first()
+            .map(|r| r.waypoints_m.iter().map(|w| Point::new(w[0], w[1])).collect())
+            .unwrap_or_default();
+        task.robots = if placed.len() == ordered.len() && !way.is_empty() {
+            crate::task::order_along_route(&placed, &way)
+        } else {
+            ordered
+        };
         task.route_ids = routes.iter().map(|r| r.id).collect();
         let formation = match self.start_leg(&task) {
             Ok(f) => f,
@@ -965,11 +982,11 @@ impl TaskRunner {
         self.changed(&entry.view());
     }
 
-    /// Creates and starts the formation of the task's current leg (its last route).
+    /// Creates and starts the formation of the task's current leg (its route).
     fn start_leg(&self, task: &Task) -> Result<FormationView, FleetError> {
         let route = *task
             .route_ids
-            .last()
+            .first()
             .ok_or_else(|| FleetError::invalid("no_route", "the task has no route"))?;
         let fleet = &self.inner.fleet;
         let created = fleet.create_formation(&leg_request(task, route))?;
@@ -1122,7 +1139,9 @@ impl TaskRunner {
     async fn follow(&self, entry: &mut Entry, f: &FormationView, estop: bool) {
         let now = now_ms();
         match (entry.task.state, f.state) {
-            (TaskState::Running, FormationState::Running) if f.blocked.is_some() => {
+            (TaskState::Running, FormationState::Running | FormationState::Paused)
+                if f.blocked.is_some() =>
+            {
                 // The progress watchdog fired: stop this formation and recover from where
                 // the robots stand (the pass retries the task).
                 let reason = f.blocked.clone().unwrap_or_default();

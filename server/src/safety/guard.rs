@@ -58,8 +58,10 @@ impl Guard {
             .collect())
     }
 
-    /// [`Guard::check`], then sets the command `(v, ω)` of both robots of every trip to
-    /// zero. `commands[k]` belongs to `poses[k]`.
+    /// [`Guard::check`], then stops both robots of every trip: each gets `(0, 0)` unless
+    /// its command drives its centre away from the other robot's (then it keeps it, so a
+    /// pair that came too close can separate instead of standing locked for ever).
+    /// `commands[k]` belongs to `poses[k]`.
     pub fn enforce(
         &self,
         poses: &[(u32, Pose)],
@@ -73,9 +75,18 @@ impl Guard {
         }
         let points = finite_points(poses)?;
         let pairs = pairs_within(&points, self.trip_distance_m);
+        let mut stop = vec![false; poses.len()];
         for p in &pairs {
-            commands[p.i] = (0.0, 0.0);
-            commands[p.j] = (0.0, 0.0);
+            for (me, other) in [(p.i, p.j), (p.j, p.i)] {
+                let (s, c) = poses[me].1.theta.sin_cos();
+                let away = (points[me].x - points[other].x) * c + (points[me].y - points[other].y) * s;
+                if commands[me].0 * away <= 0.0 {
+                    stop[me] = true;
+                }
+            }
+        }
+        for (command, _) in commands.iter_mut().zip(&stop).filter(|(_, s)| **s) {
+            *command = (0.0, 0.0);
         }
         Ok(pairs
             .into_iter()

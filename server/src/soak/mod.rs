@@ -78,6 +78,8 @@ pub struct SoakConfig {
     pub time_limit_s: f64,
     /// Standard deviation of the observed position noise (truth poses), metres.
     pub pose_noise_m: f64,
+    /// Print every fleet event (simulated time, JSON) on standard error.
+    pub trace: bool,
 }
 
 /// How one soak went.
@@ -371,6 +373,7 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
         durability: Durability::Normal,
     })?;
     let runner = TaskRunner::new(fleet.clone(), persist.clone(), RunRegistry::default());
+    let mut events = fleet.subscribe_events();
     let mut observer = match cfg.poses {
         PoseSource::Truth => Observer::Truth,
         PoseSource::Camera => {
@@ -532,6 +535,11 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
         };
         commands = fleet.tick(now, frame.as_ref(), dt);
         step += 1;
+        while let Ok(e) = events.try_recv() {
+            if cfg.trace {
+                eprintln!("{t:9.2} {}", serde_json::to_string(&e.event).unwrap_or_default());
+            }
+        }
         if step % pass_every == 0 {
             runner.pass().await;
             for v in runner.list().await {
