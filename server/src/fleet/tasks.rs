@@ -924,24 +924,7 @@ impl TaskRunner {
             }
             Err(e) => return self.fail(entry, e.to_string()).await,
         };
-        // Members ordered along the route actually planned (it may go round obstacles): the
-        // robot furthest along it leads.
-        let placed: Vec<(u32, Point)> = ordered
-            .iter()
-            .filter_map(|id| {
-                let p = fleet.robot(*id).ok()?.pose?;
-                Some((*id, Point::new(p.x, p.y)))
-            })
-            .collect();
-        let way: Vec<Point> = routes
-            .first()
-            .map(|r| r.waypoints_m.iter().map(|w| Point::new(w[0], w[1])).collect())
-            .unwrap_or_default();
-        task.robots = if placed.len() == ordered.len() && !way.is_empty() {
-            crate::task::order_along_route(&placed, &way)
-        } else {
-            ordered
-        };
+        task.robots = ordered;
         task.route_ids = routes.iter().map(|r| r.id).collect();
         let formation = match self.start_leg(&task) {
             Ok(f) => f,
@@ -951,6 +934,7 @@ impl TaskRunner {
                 return self.fail(entry, e.to_string()).await;
             }
         };
+        task.robots = formation.members.iter().map(|m| m.robot_id).collect();
         if task.apply(&TaskEvent::Start, now_ms()).is_err() {
             return;
         }
@@ -989,7 +973,33 @@ impl TaskRunner {
             .first()
             .ok_or_else(|| FleetError::invalid("no_route", "the task has no route"))?;
         let fleet = &self.inner.fleet;
-        let created = fleet.create_formation(&leg_request(task, route))?;
+        let created = match fleet.create_formation(&leg_request(task, route)) {
+            // The route goes round an obstacle past a follower: order the members along the
+            // route actually planned instead (the robot furthest along it leads).
+            Err(FleetError::Invalid {
+                code: "member_order",
+                ..
+            }) => {
+                let way: Vec<Point> = fleet
+                    .route(route)?
+                    .waypoints_m
+                    .iter()
+                    .map(|w| Point::new(w[0], w[1]))
+                    .collect();
+                let placed: Vec<(u32, Point)> = task
+                    .robots
+                    .iter()
+                    .filter_map(|id| {
+                        let p = fleet.robot(*id).ok()?.pose?;
+                        Some((*id, Point::new(p.x, p.y)))
+                    })
+                    .collect();
+                let mut reordered = task.clone();
+                reordered.robots = crate::task::order_along_route(&placed, &way);
+                fleet.create_formation(&leg_request(&reordered, route))?
+            }
+            other => other?,
+        };
         self.inner.registry.register(created.id, task.id);
         match fleet.start_formation(created.id) {
             Ok(v) => Ok(v),
