@@ -2,7 +2,7 @@
 //! byte written latency through the real link task to a simulated robot on a pseudo-terminal.
 //!
 //! Run: `cargo bench -p convoy --bench link`. The latency bench also prints p50/p99 over every
-//! command it timed (issue 5 target: tick-to-write p99 ≤ 1 ms).
+//! command it timed (target: tick-to-write p99 ≤ 1 ms).
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 use convoy::link::protocol::{self, Decoder, Frame, Message, WireWheelSpeeds};
 use convoy::link::{LinkConfig, LinkState, spawn_link};
 use convoy::sim::robot::SimRobot;
+use convoy::stats::quantile;
 use criterion::{Criterion, criterion_group, criterion_main};
 use tokio_util::sync::CancellationToken;
 
@@ -35,11 +36,6 @@ fn protocol_benches(c: &mut Criterion) {
             black_box(n)
         })
     });
-}
-
-fn percentile(sorted: &[Duration], p: f64) -> Duration {
-    let index = ((sorted.len() as f64 - 1.0) * p).round() as usize;
-    sorted[index.min(sorted.len() - 1)]
 }
 
 fn tick_to_write(c: &mut Criterion) {
@@ -77,14 +73,15 @@ fn tick_to_write(c: &mut Criterion) {
             })
         })
     });
-    all.sort();
-    if !all.is_empty() {
+    let ms: Vec<f64> = all.iter().map(|d| d.as_secs_f64() * 1000.0).collect();
+    if let (Some(p50), Some(p99), Some(max)) = (
+        quantile(ms.iter().copied(), 0.5),
+        quantile(ms.iter().copied(), 0.99),
+        quantile(ms.iter().copied(), 1.0),
+    ) {
         println!(
-            "link_tick_to_last_byte_written: n={} p50={:?} p99={:?} max={:?}",
-            all.len(),
-            percentile(&all, 0.5),
-            percentile(&all, 0.99),
-            all[all.len() - 1]
+            "link_tick_to_last_byte_written: n={} p50={p50:.3} ms p99={p99:.3} ms max={max:.3} ms",
+            ms.len()
         );
     }
     cancel.cancel();

@@ -10,6 +10,9 @@
 //! the body, so `0x00` only ever delimits frames: a receiver resynchronises on the next zero
 //! after any garbage, and the leading delimiter guarantees that a valid frame following garbage
 //! is recovered.
+//!
+//! The CRC and the COBS transform come from the `crc` and `cobs` crates; this module adds the
+//! frame layout, the message codecs and the bounded incremental receiver.
 
 use std::time::Duration;
 
@@ -173,64 +176,36 @@ pub enum FrameError {
     },
 }
 
+/// The CRC of every frame: CRC-16/CCITT-FALSE, catalogued as CRC-16/IBM-3740 (poly 0x1021,
+/// init 0xFFFF, no reflection, no final XOR), table-driven with the table built at compile time.
+const CRC16: crc::Crc<u16> = crc::Crc::<u16>::new(&crc::CRC_16_IBM_3740);
+
 /// CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final XOR); the check value
 /// of `b"123456789"` is `0x29B1`.
 pub fn crc16_ccitt(bytes: &[u8]) -> u16 {
-    let mut crc: u16 = 0xFFFF;
-    for &byte in bytes {
-        crc ^= u16::from(byte) << 8;
-        for _ in 0..8 {
-            crc = if crc & 0x8000 != 0 {
-                (crc << 1) ^ 0x1021
-            } else {
-                crc << 1
-            };
-        }
-    }
-    crc
+    CRC16.checksum(bytes)
 }
 
-/// Appends the COBS encoding of `data` to `out` (no delimiter).
+// The longest body must fit the encoded-length bound the decoder enforces.
+const _: () = assert!(cobs::max_encoding_length(MAX_BODY_LEN) <= MAX_ENCODED_LEN);
+
+/// Appends the COBS encoding of `data` to `out` (no delimiter). Does not allocate when `out`
+/// already has room for the encoding.
 fn cobs_encode(data: &[u8], out: &mut Vec<u8>) {
-    let mut code_index = out.len();
-    out.push(0);
-    let mut code: u8 = 1;
-    for &byte in data {
-        if byte == 0 {
-            out[code_index] = code;
-            code_index = out.len();
-            out.push(0);
-            code = 1;
-        } else {
-            out.push(byte);
-            code += 1;
-            if code == 0xFF {
-                out[code_index] = code;
-                code_index = out.len();
-                out.push(0);
-                code = 1;
-            }
-        }
-    }
-    out[code_index] = code;
+    let start = out.len();
+    out.resize(start + cobs::max_encoding_length(data.len()), 0);
+    // The slice is sized by `max_encoding_length`, so `encode` cannot run out of room.
+    let written = cobs::encode(data, &mut out[start..]);
+    out.truncate(start + written);
 }
 
-/// Decodes one COBS block (no delimiters) into `out`.
-fn cobs_decode(data: &[u8], out: &mut Vec<u8>) -> Result<(), FrameError> {
-    out.clear();
-    let mut i = 0;
-    while i < data.len() {
-        let code = usize::from(data[i]);
-        if code == 0 || i + code > data.len() {
-            return Err(FrameError::BadCobs);
-        }
-        out.extend_from_slice(&data[i + 1..i + code]);
-        i += code;
-        if code < 0xFF && i < data.len() {
-            out.push(0);
-        }
-    }
-    Ok(())
+/// Decodes one COBS block (no delimiters) into `out`, returning the decoded length. A block
+/// whose code bytes point past its end, or that decodes to more than `out` holds (longer than
+/// any body), is [`FrameError::BadCobs`].
+fn cobs_decode(data: &[u8], out: &mut [u8]) -> Result<usize, FrameError> {
+    cobs::decode(data, out)
+        .map(|report| report.frame_size())
+        .map_err(|_| FrameError::BadCobs)
 }
 
 /// Encodes a frame, delimiters included, appending to `out`.
@@ -352,7 +327,8 @@ pub struct DecoderCounters {
 
 /// Incremental frame decoder: feed it bytes as they arrive, in any chunking; it yields every
 /// valid frame, drops and counts everything else, and resynchronises on the next delimiter.
-/// Memory is bounded by [`MAX_ENCODED_LEN`] whatever the input.
+/// Memory is bounded by [`MAX_ENCODED_LEN`] whatever the input, and a decoder made by
+/// [`Decoder::new`] never allocates while decoding.
 #[derive(Debug, Default)]
 pub struct Decoder {
     /// Bytes of the current run (since the last delimiter).
@@ -361,8 +337,9 @@ pub struct Decoder {
     overflowed: bool,
     /// Length of the overflowed run so far.
     overflow_len: u64,
-    /// Scratch buffer for the COBS-decoded body.
-    body: Vec<u8>,
+    /// Scratch buffer for the COBS-decoded body (a run of at most [`MAX_ENCODED_LEN`] bytes
+    /// decodes to at most [`MAX_BODY_LEN`]).
+    body: [u8; MAX_BODY_LEN],
     /// Counters.
     counters: DecoderCounters,
 }
@@ -375,7 +352,6 @@ impl Decoder {
     pub fn new() -> Self {
         Self {
             pending: Vec::with_capacity(MAX_ENCODED_LEN),
-            body: Vec::with_capacity(MAX_BODY_LEN),
             ..Self::default()
         }
     }
@@ -412,8 +388,8 @@ impl Decoder {
                 // Back-to-back delimiters (inter-frame fill) carry nothing.
                 continue;
             }
-            let result =
-                cobs_decode(&self.pending, &mut self.body).and_then(|()| parse_body(&self.body));
+            let result = cobs_decode(&self.pending, &mut self.body)
+                .and_then(|len| parse_body(&self.body[..len]));
             match result {
                 Ok(_) => self.counters.frames += 1,
                 Err(_) => {
@@ -590,6 +566,42 @@ mod tests {
         }
     }
 
+    /// The bitwise CRC-16/CCITT-FALSE definition (the oracle for the table-driven crate).
+    fn reference_crc(bytes: &[u8]) -> u16 {
+        let mut crc: u16 = 0xFFFF;
+        for &byte in bytes {
+            crc ^= u16::from(byte) << 8;
+            for _ in 0..8 {
+                crc = if crc & 0x8000 != 0 {
+                    (crc << 1) ^ 0x1021
+                } else {
+                    crc << 1
+                };
+            }
+        }
+        crc
+    }
+
+    /// The COBS decoding rule of the spec, step by step (the oracle for the crate): each code
+    /// byte `c` is followed by `c - 1` data bytes and, unless `c` is `0xFF` or the block ends,
+    /// stands for one zero; a code pointing past the end is an error.
+    fn reference_cobs_decode(data: &[u8]) -> Option<Vec<u8>> {
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i < data.len() {
+            let code = usize::from(data[i]);
+            if code == 0 || i + code > data.len() {
+                return None;
+            }
+            out.extend_from_slice(&data[i + 1..i + code]);
+            i += code;
+            if code < 0xFF && i < data.len() {
+                out.push(0);
+            }
+        }
+        Some(out)
+    }
+
     fn arb_speeds() -> impl Strategy<Value = WireWheelSpeeds> {
         (any::<i16>(), any::<i16>()).prop_map(|(l, r)| WireWheelSpeeds {
             left_mrad_s: l,
@@ -665,6 +677,31 @@ mod tests {
             let garbage_runs = garbage.split(|&b| b == 0).filter(|run| !run.is_empty()).count();
             prop_assert!(decoder.counters().malformed as usize <= garbage_runs);
             prop_assert!(decoder.pending.len() <= MAX_ENCODED_LEN);
+        }
+
+        #[test]
+        fn crc_matches_the_bitwise_definition(bytes in proptest::collection::vec(any::<u8>(), 0..64)) {
+            prop_assert_eq!(crc16_ccitt(&bytes), reference_crc(&bytes));
+        }
+
+        #[test]
+        fn cobs_round_trips_and_never_emits_a_delimiter(
+            data in proptest::collection::vec(any::<u8>(), 0..600),
+        ) {
+            let mut encoded = Vec::new();
+            cobs_encode(&data, &mut encoded);
+            prop_assert!(!encoded.contains(&DELIMITER));
+            prop_assert!(encoded.len() <= cobs::max_encoding_length(data.len()));
+            prop_assert_eq!(reference_cobs_decode(&encoded), Some(data.clone()));
+        }
+
+        #[test]
+        fn cobs_decoding_of_any_run_matches_the_reference(
+            run in proptest::collection::vec(1u8..=255, 1..=MAX_ENCODED_LEN),
+        ) {
+            let mut body = [0u8; MAX_BODY_LEN];
+            let decoded = cobs_decode(&run, &mut body).ok().map(|len| body[..len].to_vec());
+            prop_assert_eq!(decoded, reference_cobs_decode(&run));
         }
 
         #[test]
