@@ -17,7 +17,7 @@ use crate::fleet::telemetry::{EventKind, FormationState};
 use crate::map::Grid;
 use crate::plot::{self, PlotError};
 use crate::pose::{Point, Pose};
-use crate::recording::{Recording, RecordingError, RobotSample, SIGNALS};
+use crate::recording::{Recording, RecordingError, RobotSample};
 use crate::store::{RunRecord, StoreError, now_ms};
 use crate::task::TaskId;
 use serde::{Deserialize, Serialize};
@@ -265,20 +265,11 @@ impl ActiveRun {
         if self.flushed >= self.recording.len() {
             return None;
         }
-        let mut part = Recording::new(self.recording.labels().to_vec());
-        for k in self.flushed..self.recording.len() {
-            let t = self.recording.times().get(k).copied()?;
-            let row = self.recording.row(k)?.to_vec();
-            part.push(t, &row).ok()?;
-        }
         let mut buf = Vec::new();
-        part.write_csv(&mut buf).ok()?;
+        self.recording
+            .write_csv_from(self.flushed, self.flushed == 0, &mut buf)
+            .ok()?;
         let text = String::from_utf8(buf).ok()?;
-        let text = if self.flushed == 0 {
-            text
-        } else {
-            text.split_once('\n').map(|(_, rest)| rest.to_string())?
-        };
         self.flushed = self.recording.len();
         Some(text)
     }
@@ -555,61 +546,18 @@ pub enum RunError {
 
 /// Parses a recording's CSV (as [`Recording::write_csv`] writes it) back into a table.
 pub fn parse_csv(text: &str) -> Result<Recording, RunError> {
-    let mut lines = text.lines();
-    let header = lines.next().ok_or(RunError::Empty)?;
-    let cols: Vec<&str> = header.split(',').collect();
-    let n = SIGNALS.len();
-    if cols.first() != Some(&"t") || !(cols.len() - 1).is_multiple_of(n) {
-        return Err(RunError::BadCsv {
-            line: 1,
-            message: "header is not t then 10 columns per robot".into(),
-        });
-    }
-    let labels = cols[1..]
-        .chunks(n)
-        .map(|c| c[0].trim_end_matches("_x").to_string())
-        .collect();
-    let mut rec = Recording::new(labels);
-    for (k, line) in lines.enumerate() {
-        if line.is_empty() {
-            continue;
-        }
-        let bad = |message: String| RunError::BadCsv {
-            line: k + 2,
-            message,
-        };
-        let values: Vec<f64> = line
-            .split(',')
-            .map(|v| v.parse::<f64>().map_err(|e| bad(e.to_string())))
-            .collect::<Result<_, _>>()?;
-        if values.len() != cols.len() {
-            return Err(bad(format!(
-                "{} values, header has {}",
-                values.len(),
-                cols.len()
-            )));
-        }
-        let row: Vec<RobotSample> = values[1..]
-            .chunks(n)
-            .map(|v| RobotSample {
-                x: v[0],
-                y: v[1],
-                theta: v[2],
-                v: v[3],
-                omega: v[4],
-                e_x: v[5],
-                e_y: v[6],
-                e_theta: v[7],
-                wheel_left: v[8],
-                wheel_right: v[9],
-            })
-            .collect();
-        rec.push(values[0], &row).map_err(|e| bad(e.to_string()))?;
-    }
-    if rec.is_empty() {
+    let recording = Recording::read_csv(text).map_err(|e| match e {
+        RecordingError::NoHeader => RunError::Empty,
+        RecordingError::BadCsv { line, message } => RunError::BadCsv { line, message },
+        other => RunError::BadCsv {
+            line: 0,
+            message: other.to_string(),
+        },
+    })?;
+    if recording.is_empty() {
         return Err(RunError::Empty);
     }
-    Ok(rec)
+    Ok(recording)
 }
 
 static PLOT_COUNTER: AtomicU64 = AtomicU64::new(0);
