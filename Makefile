@@ -12,7 +12,11 @@ BIN := target/release/convoy
 
 .PHONY: run test deps build web lint bench clean
 
-WEB_SRC := $(shell find web/src web/index.html web/vite.config.ts web/tsconfig.json web/package.json -type f 2>/dev/null)
+# The dashboard's API types are generated from the OpenAPI spec during its build (not
+# committed), so the spec is a source of the dashboard too.
+WEB_SRC := $(shell find web/src web/index.html web/vite.config.ts web/tsconfig.json web/package.json \
+             web/tools/openapi-types/package.json -type f -not -path 'web/src/generated/*' 2>/dev/null) \
+           api-spec/openapi.yaml
 
 ## Install what is missing (apt packages only when absent).
 deps:
