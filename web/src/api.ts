@@ -1,4 +1,9 @@
-// REST client for the server's /api/v1. Errors carry the server's `{error, message}` body.
+// REST client for the server's /api/v1, typed by `src/generated/api.d.ts` (generated from
+// api-spec/openapi.yaml): a path, its path parameters, its request body and its reply all
+// come from the spec, so a renamed path or field fails `tsc`. Errors carry the server's
+// `{error, message}` body.
+
+import type { components, paths } from './generated/api';
 
 /** Base of every REST and WebSocket path. */
 export const API = '/api/v1';
@@ -14,11 +19,46 @@ export class ApiError extends Error {
   }
 }
 
-async function request(method: string, path: string, body?: unknown): Promise<unknown> {
+type Method = 'get' | 'post' | 'put' | 'delete';
+/** The operation behind `method path` in the spec. */
+type Op<P extends keyof paths, M extends Method> = NonNullable<paths[P][M]>;
+/** The spec's paths that have `method`, without the `/api/v1` prefix. */
+type PathOf<M extends Method> = {
+  [P in keyof paths]: [Op<P, M>] extends [never] ? never : P extends `${typeof API}${infer Rest}` ? Rest : never;
+}[keyof paths];
+/** The full spec path of a path under /api/v1. */
+type Full<P extends string> = `${typeof API}${P}` & keyof paths;
+type Json<R, S extends number> = R extends { [K in S]: { content: { 'application/json': infer T } } } ? T : never;
+/** The JSON body of an operation's success reply (`null` for 204 No Content). */
+export type Reply<O> = O extends { responses: infer R }
+  ? R extends { 204: unknown }
+    ? null
+    : Json<R, 200> | Json<R, 201>
+  : never;
+/** Path parameters and request body of an operation, as one argument (omitted when empty). */
+type Args<O> = (O extends { parameters: { path: infer Q } } ? { params: Q } : { params?: never }) &
+  (O extends { requestBody: { content: { 'application/json': infer B } } } ? { body: B } : { body?: never });
+type ArgList<O> = object extends Args<O> ? [args?: Args<O>] : [args: Args<O>];
+
+/** `/tasks/{id}/cancel` with `{id: 3}` → `/tasks/3/cancel`. */
+function fill(path: string, params: Record<string, string | number> | undefined): string {
+  return path.replace(/\{(\w+)\}/g, (_, k: string) => {
+    const v = params?.[k];
+    if (v === undefined) throw new Error(`missing path parameter ${k} of ${path}`);
+    return encodeURIComponent(String(v));
+  });
+}
+
+/** The server's error body, when the reply has one. */
+type ErrorBody = components['schemas']['ErrorBody'];
+
+async function request(method: Method, path: string, args: { params?: unknown; body?: unknown } | undefined): Promise<unknown> {
+  const url = API + fill(path, args?.params as Record<string, string | number> | undefined);
+  const body = args?.body;
   let res: Response;
   try {
-    res = await fetch(API + path, {
-      method,
+    res = await fetch(url, {
+      method: method.toUpperCase(),
       headers: body === undefined ? {} : { 'content-type': 'application/json' },
       body: body === undefined ? undefined : JSON.stringify(body),
     });
@@ -35,33 +75,32 @@ async function request(method: string, path: string, body?: unknown): Promise<un
     }
   }
   if (!res.ok) {
-    const o = json && typeof json === 'object' ? (json as Record<string, unknown>) : {};
-    const code = typeof o.error === 'string' ? o.error : `http_${res.status}`;
-    const message = typeof o.message === 'string' ? o.message : text || res.statusText;
+    // Every error the server sends is an `ErrorBody`; a proxy or a crash may send anything.
+    const e = json as Partial<ErrorBody> | null;
+    const code = typeof e?.error === 'string' ? e.error : `http_${res.status}`;
+    const message = typeof e?.message === 'string' ? e.message : text || res.statusText;
     throw new ApiError(res.status, code, message);
   }
   return json;
 }
 
 /** GET `path` under /api/v1. */
-export const get = (path: string): Promise<unknown> => request('GET', path);
-/** POST `body` to `path` under /api/v1. */
-export const post = (path: string, body: unknown = {}): Promise<unknown> => request('POST', path, body);
-/** DELETE `path` under /api/v1. */
-export const del = (path: string): Promise<unknown> => request('DELETE', path);
+export function get<P extends PathOf<'get'>>(path: P, ...args: ArgList<Op<Full<P>, 'get'>>): Promise<Reply<Op<Full<P>, 'get'>>> {
+  return request('get', path, args[0]) as Promise<Reply<Op<Full<P>, 'get'>>>;
+}
 
-/** GET that answers null on 404 (an API not in this server build). */
-export async function getOptional(path: string): Promise<unknown | null> {
-  try {
-    return await get(path);
-  } catch (e) {
-    if (e instanceof ApiError && (e.status === 404 || e.status === 405)) return null;
-    throw e;
-  }
+/** POST to `path` under /api/v1. */
+export function post<P extends PathOf<'post'>>(path: P, ...args: ArgList<Op<Full<P>, 'post'>>): Promise<Reply<Op<Full<P>, 'post'>>> {
+  return request('post', path, args[0]) as Promise<Reply<Op<Full<P>, 'post'>>>;
+}
+
+/** DELETE `path` under /api/v1. */
+export function del<P extends PathOf<'delete'>>(path: P, ...args: ArgList<Op<Full<P>, 'delete'>>): Promise<Reply<Op<Full<P>, 'delete'>>> {
+  return request('delete', path, args[0]) as Promise<Reply<Op<Full<P>, 'delete'>>>;
 }
 
 /** The WebSocket URL of `path` under /api/v1, on the page's own host. */
-export function wsUrl(path: string): string {
+export function wsUrl(path: PathOf<'get'>): string {
   const proto = location.protocol === 'https:' ? 'wss:' : 'ws:';
   return `${proto}//${location.host}${API}${path}`;
 }

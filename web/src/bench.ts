@@ -27,7 +27,7 @@ export function startBench(store: Store, renderer: MapRenderer, n: number): void
   store.setFormations(
     Array.from({ length: routes }, (_, k) => {
       const members = Array.from({ length: 4 }, (_, i) => String(k * 4 + i)).filter((id) => Number(id) < n);
-      return { id: `f${k}`, routeId: `r${k}`, members, links: members.slice(1).map((m, i) => [members[i] as string, m] as [string, string]), state: 'running', progress: 0.5, goal: null };
+      return { id: `f${k}`, routeId: `r${k}`, members, links: members.slice(1).map((m, i) => [members[i] as string, m] as [string, string]), state: 'running', progress: 0.5 };
     }),
   );
   const tick = (): void => {
@@ -42,18 +42,16 @@ export function startBench(store: Store, renderer: MapRenderer, n: number): void
       const a = t * 0.3 + phase;
       const robot: RobotView = {
         id: String(i),
-        rawId: i,
         markerId: i,
         pose: { x: cx + r * Math.cos(a), y: cy + r * Math.sin(a), theta: a + Math.PI / 2 },
         poseAgeMs: 20,
-        link: 'connected',
+        link: 'online',
         online: true,
         v: 0.3 * r,
         omega: 0.3,
         error: { x: 0.01 * Math.sin(t), y: 0.005, theta: 0.02 },
         wheels: { left: 3, right: 3.2 },
         formationId: `f${k}`,
-        taskId: null,
       };
       store.updateRobot(robot, now);
     }

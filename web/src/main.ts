@@ -13,7 +13,8 @@ import { ReconnectingSocket, type SocketState } from './socket';
 import { store } from './store';
 import { TaskPanel } from './tasks';
 import { handleTelemetry } from './telemetry';
-import { list, mapView, robotView } from './wire';
+import { mapView, robotView } from './wire';
+import type { EventView } from './model';
 
 const $ = <T extends HTMLElement>(id: string): T => {
   const el = document.getElementById(id);
@@ -93,10 +94,8 @@ function onSocketState(s: SocketState): void {
 async function loadStatic(): Promise<void> {
   try {
     const m = mapView(await get('/map'));
-    if (m) {
-      store.setMap(m);
-      $('map-name').textContent = `${m.name} · ${m.width}×${m.height} cells · ${(m.cellSizeM * 100).toFixed(1)} cm`;
-    }
+    store.setMap(m);
+    $('map-name').textContent = `${m.name} · ${m.width}×${m.height} cells · ${(m.cellSizeM * 100).toFixed(1)} cm`;
   } catch (e) {
     toast(`Map not loaded: ${e instanceof ApiError ? e.message : String(e)}`, 'error');
   }
@@ -112,11 +111,7 @@ async function pollRobots(): Promise<void> {
   }
   try {
     const now = performance.now();
-    for (const r of list(await get('/robots'), 'robots')) {
-      const v = robotView(r);
-      // REST carries link state and marker ids; poses come from telemetry when it flows.
-      if (v) store.updateRobot(v, now);
-    }
+    for (const r of await get('/robots')) store.updateRobot(robotView(r), now);
     tasks.renderRobots();
   } catch {
     // Reported by the connection banner.
@@ -135,10 +130,10 @@ $('estop').onclick = async () => {
   store.setEstop(true); // shown at once; the server's reply confirms
   store.estopHoldUntil = Infinity; // until the reply, older frames must not un-show it
   try {
-    const reply = (await post('/estop')) as { engaged?: unknown } | null;
+    const reply = await post('/estop');
     // Frames serialized before the server acted may still arrive for a moment.
     store.estopHoldUntil = performance.now() + 500;
-    if (reply && typeof reply.engaged === 'boolean') store.setEstop(reply.engaged);
+    store.setEstop(reply.engaged);
     toast('E-stop sent: all robots stopping', 'ok');
   } catch (e) {
     store.estopHoldUntil = 0;
@@ -147,8 +142,8 @@ $('estop').onclick = async () => {
 };
 $('estop-clear').onclick = async () => {
   try {
-    await post('/estop/clear');
-    store.setEstop(false);
+    const reply = await post('/estop/clear');
+    store.setEstop(reply.engaged);
     toast('E-stop cleared', 'ok');
   } catch (e) {
     toast(`Could not clear e-stop: ${e instanceof Error ? e.message : String(e)}`, 'error');
@@ -171,6 +166,9 @@ store.on('events', () => {
 
 // ---- events list -----------------------------------------------------------------------
 
+/** Events shown in red. */
+const BAD_EVENTS = new Set<EventView['kind']>(['fault', 'aborted', 'estop_engaged']);
+
 store.on('events', () => {
   $('events').replaceChildren(
     ...store.events.slice(0, 30).map((e) => {
@@ -180,7 +178,7 @@ store.on('events', () => {
       (li.children[0] as HTMLElement).textContent = time;
       (li.children[1] as HTMLElement).textContent = e.kind;
       (li.children[2] as HTMLElement).textContent = e.text;
-      li.className = /fault|fail|error|estop/i.test(e.kind) ? 'bad' : /complete/i.test(e.kind) ? 'ok' : '';
+      li.className = BAD_EVENTS.has(e.kind) ? 'bad' : e.kind === 'completed' ? 'ok' : '';
       return li;
     }),
   );

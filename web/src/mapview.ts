@@ -4,7 +4,7 @@
 // formation links, goals and the task form's picks are drawn every frame from poses
 // interpolated between telemetry samples.
 
-import type { Cell, MapView, Pose, RouteView } from './model';
+import { formationEnded, type Cell, type MapView, type Pose, type RouteView } from './model';
 import type { PoseSample, Store } from './store';
 
 /** Colour of route `i` (and of its formation's robots). */
@@ -444,7 +444,7 @@ export class MapRenderer {
     }
 
     // Formations still under way (ended ones draw no links, goals or colours).
-    const live = [...this.store.formations.values()].filter((f) => !/completed|aborted|failed|cancel/i.test(f.state));
+    const live = [...this.store.formations.values()].filter((f) => !formationEnded(f.state));
     // Robot colour: its formation's route colour, else neutral.
     const colourOf = new Map<string, string>();
     for (const f of live) {
@@ -454,8 +454,8 @@ export class MapRenderer {
 
     // Goals: the last waypoint of each formation's route.
     for (const f of live) {
-      const r = f.routeId ? this.store.routes.get(f.routeId) : undefined;
-      const goal = f.goal ?? r?.waypoints[r.waypoints.length - 1] ?? null;
+      const r = this.store.routes.get(f.routeId);
+      const goal = r?.waypoints[r.waypoints.length - 1] ?? null;
       if (!goal) continue;
       const p = vp.canvasFromWorld(goal.x, goal.y);
       this.drawFlag(g, p.x, p.y, Math.max(10, side * 0.6), colourOf.get(f.members[0] ?? '') ?? '#111827');
@@ -554,7 +554,7 @@ export class MapRenderer {
       g.moveTo(c.x, c.y);
       g.lineTo(c.x + hx * rad * 1.45, c.y + hy * rad * 1.45);
       g.stroke();
-      const label = r?.markerId !== null && r?.markerId !== undefined ? String(r.markerId) : id;
+      const label = r ? String(r.markerId) : id;
       g.fillStyle = '#111827';
       g.fillText(label, c.x, c.y - rad - 8);
     }

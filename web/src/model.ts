@@ -1,6 +1,11 @@
 // The dashboard's view model: the shapes the UI draws. Wire messages (REST bodies and
 // WebSocket frames) are turned into these by `wire.ts`, the only file that knows the server's
-// field names.
+// field names. The enums (link, formation and task states) are the spec's own types, so a
+// state the server adds or renames fails `tsc` wherever the UI switches on it.
+
+import type { components } from './generated/api';
+
+type Schemas = components['schemas'];
 
 /** A pose in the world frame: metres, origin at the map's lower-left corner, y up. */
 export interface Pose {
@@ -38,21 +43,30 @@ export interface RouteView {
   id: string;
   cells: Cell[];
   waypoints: { x: number; y: number }[];
-  cost: number | null;
+  cost: number;
 }
 
 /** Link health of a robot's serial connection. */
-export type LinkState = string;
+export type LinkState = Schemas['LinkStateView'];
+/** Life cycle of a formation. */
+export type FormationState = Schemas['FormationState'];
+/** Life cycle of a task. */
+export type TaskState = Schemas['TaskState'];
+
+/** Whether a formation in state `s` has ended (its robots are free again). */
+export const formationEnded = (s: FormationState): boolean => s === 'completed' || s === 'aborted';
+
+/** Whether a task in state `s` has ended. */
+export const taskEnded = (s: TaskState): boolean => s === 'completed' || s === 'failed' || s === 'aborted';
 
 /** One robot's latest state, as shown in the table, the map and the plots. */
 export interface RobotView {
   id: string;
-  /** The id as the server spells it (number or string), for request bodies. */
-  rawId: string | number;
-  markerId: number | null;
+  markerId: number;
   pose: Pose | null;
   poseAgeMs: number | null;
   link: LinkState;
+  /** The serial link is up (`link === 'online'`). */
   online: boolean;
   v: number;
   omega: number;
@@ -61,29 +75,30 @@ export interface RobotView {
   /** Wheel speeds ω_l, ω_r in rad/s. */
   wheels: { left: number; right: number };
   formationId: string | null;
-  taskId: string | null;
 }
 
 /** A formation: members (leader first), links and run state. */
 export interface FormationView {
   id: string;
-  routeId: string | null;
+  routeId: string;
   members: string[];
   links: [string, string][];
-  state: string;
-  progress: number | null;
-  goal: { x: number; y: number } | null;
+  state: FormationState;
+  /** Fraction of route points reached, 0..1. */
+  progress: number;
 }
 
-/** A task (issue 6): a delivery with a formation. */
+/** A delivery task driven by a formation. */
 export interface TaskView {
   id: string;
-  state: string;
+  state: TaskState;
   formationId: string | null;
   routeIds: string[];
   /** Assigned robots, leader first (empty until planned). */
   robots: string[];
-  progress: number | null;
+  /** Overall fraction done, 0..1. */
+  progress: number;
+  /** Why it fails, waits or is paused, as a sentence. */
   reason: string | null;
   from: string;
   to: string;
@@ -92,7 +107,7 @@ export interface TaskView {
 /** A discrete event from the telemetry stream (started, waypoint reached, completed, fault). */
 export interface EventView {
   at: number;
-  kind: string;
+  kind: Schemas['EventKind']['kind'];
   text: string;
 }
 
@@ -102,12 +117,12 @@ export interface Sample {
   robot: RobotView;
 }
 
-/** A past run (issue 6): its summary fields as key/value pairs. */
+/** A recorded run of a formation, with the server's summary. */
 export interface RunView {
   id: string;
   title: string;
-  startedAt: string | null;
-  durationS: number | null;
+  startedAt: string;
+  durationS: number;
   state: string;
-  summary: Record<string, unknown>;
+  summary: Schemas['RunSummary'];
 }

@@ -1,8 +1,9 @@
 // The robot table: link state, online/offline, pose age, pose, velocities and current task.
 
 import type { Store } from './store';
+import { taskEnded } from './model';
 
-/** Pose age above which a robot gets zero wheel speeds (issue 5: 250 ms). */
+/** Pose age above which the server commands a robot zero wheel speeds (250 ms). */
 export const STALE_POSE_MS = 250;
 /** A reading older than this (no telemetry reaching the page) is shown as "no data". */
 export const NO_DATA_MS = 2000;
@@ -45,15 +46,12 @@ export class RobotTable {
       const noData = since > NO_DATA_MS;
       const stale = (age ?? Infinity) > STALE_POSE_MS;
       tr.classList.toggle('no-data', noData);
-      const liveTask = [...this.store.tasks.values()].find(
-        (t) => t.robots.includes(id) && !/completed|failed|aborted/.test(t.state),
-      );
-      const taskId = r.taskId ?? liveTask?.id ?? null;
-      const task = taskId ? `task ${taskId}` : r.formationId ? `formation ${r.formationId}` : 'idle';
+      const liveTask = [...this.store.tasks.values()].find((t) => t.robots.includes(id) && !taskEnded(t.state));
+      const task = liveTask ? `task ${liveTask.id}` : r.formationId ? `formation ${r.formationId}` : 'idle';
       const cells: [string, string][] = [
         [id, 'id'],
-        [r.markerId === null ? '—' : String(r.markerId), ''],
-        [noData ? 'no data' : r.link, noData ? 'muted' : `link link-${r.link.toLowerCase()}`],
+        [String(r.markerId), ''],
+        [noData ? 'no data' : r.link, noData ? 'muted' : `link link-${r.link}`],
         [noData ? 'unknown' : r.online ? 'online' : 'offline', noData ? 'muted' : r.online ? 'ok' : 'bad'],
         [age === null ? '—' : age < 10000 ? `${Math.round(age)} ms` : `${(age / 1000).toFixed(0)} s`, stale ? 'bad' : ''],
         [r.pose ? `${fmt(r.pose.x)}, ${fmt(r.pose.y)}, ${fmt(r.pose.theta)}` : '—', 'mono'],

@@ -1,13 +1,12 @@
-// The runs page: past formation runs (issue 6) with their summary, the recorded signals
-// plotted with uPlot, the server-drawn PNG plots and the CSV download. A server without
-// the runs API (404) gets an explanatory empty state.
+// The runs page: recorded formation runs with their summary, the recorded signals plotted
+// with uPlot, the server-drawn PNG plots and the CSV download.
 
 import uPlot from 'uplot';
-import { API, ApiError, getOptional } from './api';
+import { API, ApiError, get } from './api';
 import { parseCsv, type Table } from './csv';
 import type { RunView } from './model';
 import { CHARTS, chartOptions } from './plots';
-import { list, runView } from './wire';
+import { runView } from './wire';
 
 /** CSV column names accepted for each plotted signal. */
 const SIGNAL_COLUMNS: Record<string, string[]> = {
@@ -73,19 +72,13 @@ export class RunsPage {
 
   /** Loads the run list. */
   async load(): Promise<void> {
-    let body: unknown | null;
+    let runs: RunView[];
     try {
-      body = await getOptional('/runs');
+      runs = (await get('/runs')).map(runView);
     } catch (e) {
       this.listRoot.replaceChildren(this.empty(`Could not load runs: ${e instanceof ApiError ? e.message : String(e)}`));
       return;
     }
-    if (body === null) {
-      this.listRoot.replaceChildren(this.empty('This server does not record runs yet (no /api/v1/runs).'));
-      this.detail.replaceChildren(this.empty('Runs appear here once the server records formation runs.'));
-      return;
-    }
-    const runs = list(body, 'runs').map(runView).filter((r): r is RunView => r !== null);
     if (runs.length === 0) {
       this.listRoot.replaceChildren(this.empty('No runs recorded yet. Start a task on the live page.'));
       return;
@@ -97,7 +90,7 @@ export class RunsPage {
         b.dataset.run = r.id;
         b.innerHTML = '<b></b><span class="muted"></span>';
         (b.children[0] as HTMLElement).textContent = r.title;
-        (b.children[1] as HTMLElement).textContent = [r.state, r.durationS !== null ? `${r.durationS.toFixed(2)} s` : '', r.startedAt ?? ''].filter(Boolean).join(' · ');
+        (b.children[1] as HTMLElement).textContent = [r.state, `${r.durationS.toFixed(2)} s`, r.startedAt].filter(Boolean).join(' · ');
         b.onclick = () => void this.show(r);
         return b;
       }),
@@ -150,7 +143,7 @@ export class RunsPage {
       summary.append(dt, dd);
     }
     const extras: HTMLElement[] = [];
-    const rms = Array.isArray(run.summary.rms) ? (run.summary.rms as Record<string, unknown>[]) : [];
+    const rms = run.summary.rms;
     if (rms.length > 0) {
       const table = document.createElement('table');
       table.className = 'robots rms';
@@ -158,10 +151,9 @@ export class RunsPage {
       const body = document.createElement('tbody');
       for (const r of rms) {
         const tr = document.createElement('tr');
-        for (const k of ['robot_id', 'e_x', 'e_y', 'e_theta']) {
+        for (const text of [String(r.robot_id), r.e_x.toFixed(4), r.e_y.toFixed(4), r.e_theta.toFixed(4)]) {
           const td = document.createElement('td');
-          const v = r[k];
-          td.textContent = typeof v === 'number' ? (k === 'robot_id' ? String(v) : v.toFixed(4)) : '—';
+          td.textContent = text;
           tr.appendChild(td);
         }
         body.appendChild(tr);
@@ -169,14 +161,14 @@ export class RunsPage {
       table.appendChild(body);
       extras.push(table);
     }
-    const faults = Array.isArray(run.summary.faults) ? run.summary.faults : [];
+    const faults = run.summary.faults;
     if (faults.length > 0) {
       const f = document.createElement('div');
       f.className = 'bad small';
-      f.textContent = `Faults: ${faults.map(String).join('; ')}`;
+      f.textContent = `Faults: ${faults.join('; ')}`;
       extras.push(f);
     }
-    const pngNames = Array.isArray(run.summary.plots) ? run.summary.plots.filter((p): p is string => typeof p === 'string') : [];
+    const pngNames = run.summary.plots;
     if (pngNames.length > 0) {
       const gallery = document.createElement('div');
       gallery.className = 'png-plots';

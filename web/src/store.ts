@@ -151,25 +151,16 @@ export class Store {
 
   /** Records one telemetry (or REST) reading of a robot. */
   updateRobot(r: RobotView, tMs = performance.now()): void {
-    const prev = this.robots.get(r.id);
-    // Telemetry frames may omit fields a REST reply carried (marker id, link): keep them.
-    const merged: RobotView = {
-      ...r,
-      markerId: r.markerId ?? prev?.markerId ?? null,
-      formationId: r.formationId ?? (prev && r.link === 'unknown' ? prev.formationId : null),
-      taskId: r.taskId ?? (prev && r.link === 'unknown' ? prev.taskId : null),
-      link: r.link === 'unknown' && prev ? prev.link : r.link,
-    };
-    this.robots.set(r.id, merged);
+    this.robots.set(r.id, r);
     this.seenAt.set(r.id, tMs);
     if (!this.selectedRobot) this.selectedRobot = r.id;
     let h = this.history.get(r.id);
     if (!h) this.history.set(r.id, (h = new History()));
-    h.push((tMs - this.t0) / 1000, merged);
-    if (merged.pose) {
+    h.push((tMs - this.t0) / 1000, r);
+    if (r.pose) {
       let tr = this.tracks.get(r.id);
       if (!tr) this.tracks.set(r.id, (tr = new Track()));
-      tr.push(tMs, merged.pose);
+      tr.push(tMs, r.pose);
     }
   }
 

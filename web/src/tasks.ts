@@ -1,12 +1,17 @@
-// Task submission and run control. With the tasks API (`POST /api/v1/tasks`, issue 6) a task
-// is one request; a server without it (404) gets the same form carried out as a reserved
-// route (`POST /routes`) plus a formation (`POST /formations`, `…/start`). Either way the
-// planned route is previewed on the map before anything moves.
+// Task submission and run control: a task is one `POST /api/v1/tasks` (the server picks the
+// robots, plans, queues and runs it); the route can be previewed on the map first (a
+// reserved `POST /routes`, released again before the task is submitted). Formations and
+// tasks get their controls (start, pause, resume, abort, cancel) by state.
 
-import { ApiError, del, get, getOptional, post } from './api';
-import type { Cell, FormationView, RobotView, RouteView } from './model';
+import { ApiError, del, get, post } from './api';
+import type { components } from './generated/api';
+import { formationEnded, taskEnded, type Cell, type RobotView, type RouteView } from './model';
 import type { Store } from './store';
-import { formationView, list, routeView, taskView } from './wire';
+import { formationView, routeView, taskView } from './wire';
+
+type TaskSpec = components['schemas']['TaskSpec'];
+type Place = components['schemas']['Place'];
+type Topology = components['schemas']['Topology'];
 
 /** Which cell the next map click fills. */
 export type PickMode = 'start' | 'goal' | null;
@@ -25,21 +30,15 @@ function h<K extends keyof HTMLElementTagNameMap>(
   return el;
 }
 
-/** Formation states after which its robots are free again. */
-const TERMINAL = /completed|aborted|failed|done|cancel/i;
 
 const cellText = (c: Cell | null): string => (c ? `(${c.x}, ${c.y})` : '—');
 
 /** The operations panel: task form, active formations/tasks with their controls. */
 export class TaskPanel {
-  /** True when the server has the tasks API; null until probed. */
-  tasksApi: boolean | null = null;
   pickMode: PickMode = null;
   /** Called when the pick mode changes (the map shows a hint). */
   onPickMode: ((m: PickMode) => void) | null = null;
   private previewOwned = false;
-  /** Routes this page reserved for formations it started: released once those end. */
-  private ownedRoutes = new Set<string>();
   private readonly el: Record<string, HTMLElement> = {};
 
   constructor(
@@ -86,9 +85,8 @@ export class TaskPanel {
     const submit = h('button', { class: 'btn primary', 'data-testid': 'submit-task', type: 'button' }, 'Start task');
     const clear = h('button', { class: 'btn ghost', type: 'button' }, 'Clear');
     const info = h('div', { class: 'route-info', 'data-testid': 'route-info' });
-    const mode = h('div', { class: 'api-mode', 'data-testid': 'api-mode' }, 'Checking the server for the tasks API…');
 
-    Object.assign(this.el, { fromStation, toStation, startText, goalText, count, robotBoxes, topology, offset, ret, priority, info, mode, pickStart, pickGoal, modeCount, modePick, submit });
+    Object.assign(this.el, { fromStation, toStation, startText, goalText, count, robotBoxes, topology, offset, ret, priority, info, pickStart, pickGoal, modeCount, modePick, submit });
 
     pickStart.onclick = () => this.setPickMode(this.pickMode === 'start' ? null : 'start');
     pickGoal.onclick = () => this.setPickMode(this.pickMode === 'goal' ? null : 'goal');
@@ -101,7 +99,6 @@ export class TaskPanel {
 
     this.root.replaceChildren(
       h('h2', {}, 'New task'),
-      mode,
       field('From', h('div', { class: 'row' }, startText, pickStart, fromLeader), fromStation),
       field('To', h('div', { class: 'row' }, goalText, pickGoal), toStation),
       field(
@@ -143,19 +140,6 @@ export class TaskPanel {
         return h('label', { class: 'inline chip' }, cb, ` ${id}`);
       }),
     );
-  }
-
-  /** Shows whether tasks go through the tasks API or routes + formations. */
-  setTasksApi(available: boolean): void {
-    this.tasksApi = available;
-    for (const k of ['ret', 'priority']) {
-      const el = this.q<HTMLInputElement>(k);
-      el.disabled = !available;
-      el.title = available ? '' : 'Needs the tasks API';
-    }
-    this.q<HTMLElement>('mode').textContent = available
-      ? 'Tasks API: the server picks, plans, queues and runs.'
-      : 'Tasks API not on this server: runs as a reserved route + formation.';
   }
 
   setPickMode(m: PickMode): void {
@@ -206,7 +190,7 @@ export class TaskPanel {
     const start = this.store.pick.start;
     const busy = (r: RobotView): boolean => {
       const f = r.formationId ? this.store.formations.get(r.formationId) : undefined;
-      return f !== undefined && !TERMINAL.test(f.state);
+      return f !== undefined && !formationEnded(f.state);
     };
     const free = all.filter((r) => r.online && !busy(r) && r.pose);
     if (!start || !this.store.map) return free.slice(0, n);
@@ -271,7 +255,7 @@ export class TaskPanel {
         const f = r.formationId ? this.store.formations.get(r.formationId) : undefined;
         const c = r.pose ? this.cellOf(r.pose.x, r.pose.y) : null;
         const dc = c ? (dist[c.y * m.width + c.x] ?? Infinity) : Infinity;
-        if (r.online && !(f && !TERMINAL.test(f.state)) && dc < best) {
+        if (r.online && !(f && !formationEnded(f.state)) && dc < best) {
           best = dc;
           leader = r;
         }
@@ -286,7 +270,7 @@ export class TaskPanel {
     this.setCell('start', c);
   }
 
-  private placeBody(which: 'start' | 'goal'): unknown {
+  private placeBody(which: 'start' | 'goal'): Place | null {
     const sel = this.q<HTMLSelectElement>(which === 'start' ? 'fromStation' : 'toStation').value;
     if (sel) return sel;
     const c = this.store.pick[which];
@@ -300,7 +284,7 @@ export class TaskPanel {
     if (p && this.previewOwned) {
       this.previewOwned = false;
       try {
-        await del(`/routes/${encodeURIComponent(p.id)}`);
+        await del('/routes/{id}', { params: { id: Number(p.id) } });
       } catch {
         // Already released or in use by a formation: nothing to undo.
       }
@@ -317,12 +301,10 @@ export class TaskPanel {
     }
     if (this.store.preview && this.previewOwned) return this.store.preview;
     try {
-      const r = routeView(await post('/routes', { start: [start.x, start.y], goal: [goal.x, goal.y] }));
-      if (!r) throw new ApiError(0, 'bad_reply', 'route reply not understood');
+      const r = routeView(await post('/routes', { body: { start: [start.x, start.y], goal: [goal.x, goal.y] } }));
       this.previewOwned = true;
       this.store.setPreview(r);
-      const cost = r.cost !== null ? `cost ${r.cost.toFixed(2)}` : '';
-      this.q<HTMLElement>('info').textContent = `Route ${r.id}: ${r.cells.length} cells, ${r.waypoints.length} waypoints ${cost}`;
+      this.q<HTMLElement>('info').textContent = `Route ${r.id}: ${r.cells.length} cells, ${r.waypoints.length} waypoints, cost ${r.cost.toFixed(2)}`;
       return r;
     } catch (e) {
       const msg = e instanceof ApiError ? (e.code === 'no_path' ? 'No free path between these cells' : e.message) : String(e);
@@ -339,53 +321,34 @@ export class TaskPanel {
     this.setPickMode(null);
   }
 
-  /** Submits the form: a task, or a route + formation started at once. */
+  /** Submits the form as a task. */
   async submit(): Promise<void> {
-    const robots = this.chosenRobots();
     const spacing = Math.abs(Number(this.q<HTMLInputElement>('offset').value) || 0.25);
-    const topology = this.q<HTMLSelectElement>('topology').value;
+    const topology = this.q<HTMLSelectElement>('topology').value as Topology;
     const btn = this.q<HTMLButtonElement>('submit');
     btn.disabled = true;
     try {
-      if (this.tasksApi) {
-        const from = this.placeBody('start');
-        const to = this.placeBody('goal');
-        if (!from || !to) throw new ApiError(0, 'form', 'Pick From and To (cells or stations)');
-        await this.dropPreview();
-        // `robots` is a list of ids or a count (issue 6's RobotChoice).
-        const body: Record<string, unknown> = {
-          from,
-          to,
-          robots: this.q<HTMLInputElement>('modePick').checked
-            ? robots.map((r) => r.rawId)
-            : Math.max(1, Math.floor(Number(this.q<HTMLInputElement>('count').value) || 1)),
-          topology,
-          offset_m: spacing,
-          return_trip: this.q<HTMLInputElement>('ret').checked,
-          priority: Math.round(Number(this.q<HTMLInputElement>('priority').value) || 0),
-        };
-        const t = taskView(await post('/tasks', body));
-        this.toast(`Task ${t?.id ?? ''} submitted`, 'ok');
-        this.setCell('start', null);
-        this.setCell('goal', null);
-        await this.refresh();
-      } else {
-        if (robots.length === 0) throw new ApiError(0, 'form', 'No free robot with a pose to run it');
-        const route = await this.preview();
-        if (!route) return;
-        const members = robots.map((r, i) => ({ robot_id: r.rawId, offset_m: -i * spacing }));
-        const f = formationView(await post('/formations', { route_id: isNaN(Number(route.id)) ? route.id : Number(route.id), members, topology, direction: 'forward' }));
-        if (!f) throw new ApiError(0, 'bad_reply', 'formation reply not understood');
-        await post(`/formations/${encodeURIComponent(f.id)}/start`);
-        this.previewOwned = false; // the formation now uses the reservation
-        this.ownedRoutes.add(route.id);
-        this.store.upsertRoute(route);
-        this.store.setPreview(null);
-        this.toast(`Formation ${f.id} started with ${robots.map((r) => r.id).join(', ')}`, 'ok');
-        this.setCell('start', null);
-        this.setCell('goal', null);
-        await this.refresh();
-      }
+      const from = this.placeBody('start');
+      const to = this.placeBody('goal');
+      if (!from || !to) throw new ApiError(0, 'form', 'Pick From and To (cells or stations)');
+      const picked = this.q<HTMLInputElement>('modePick').checked;
+      const robots = picked ? this.chosenRobots().map((r) => Number(r.id)) : Math.max(1, Math.floor(Number(this.q<HTMLInputElement>('count').value) || 1));
+      if (Array.isArray(robots) && robots.length === 0) throw new ApiError(0, 'form', 'Choose at least one robot');
+      await this.dropPreview();
+      const body: TaskSpec = {
+        from,
+        to,
+        robots,
+        topology,
+        offset_m: spacing,
+        return_trip: this.q<HTMLInputElement>('ret').checked,
+        priority: Math.round(Number(this.q<HTMLInputElement>('priority').value) || 0),
+      };
+      const t = taskView(await post('/tasks', { body }));
+      this.toast(`Task ${t.id} submitted`, 'ok');
+      this.setCell('start', null);
+      this.setCell('goal', null);
+      await this.refresh();
     } catch (e) {
       this.toast(e instanceof Error ? e.message : String(e), 'error');
     } finally {
@@ -396,39 +359,18 @@ export class TaskPanel {
   /** Reloads routes, formations and tasks over REST. */
   async refresh(): Promise<void> {
     try {
-      const [routes, formations] = await Promise.all([get('/routes'), get('/formations')]);
-      this.store.setRoutes(list(routes, 'routes').map(routeView).filter((r): r is RouteView => r !== null && r.id !== this.store.preview?.id));
-      const fs = list(formations, 'formations').map(formationView).filter((f): f is FormationView => f !== null);
-      this.store.setFormations(fs);
-      // Formations this page started (without the tasks API) release their route when done.
-      for (const f of fs) {
-        if (f.routeId && this.ownedRoutes.has(f.routeId) && TERMINAL.test(f.state)) {
-          this.ownedRoutes.delete(f.routeId);
-          try {
-            await del(`/routes/${encodeURIComponent(f.routeId)}`);
-            this.store.removeRoute(f.routeId);
-          } catch {
-            // Still in use or already gone: nothing to release.
-          }
-        }
-      }
-      if (this.tasksApi !== false) {
-        const tasks = await getOptional('/tasks');
-        if (tasks === null) {
-          this.setTasksApi(false);
-        } else {
-          if (this.tasksApi !== true) this.setTasksApi(true);
-          this.store.setTasks(list(tasks, 'tasks').map(taskView).filter((t) => t !== null));
-        }
-      }
+      const [routes, formations, tasks] = await Promise.all([get('/routes'), get('/formations'), get('/tasks')]);
+      this.store.setRoutes(routes.map(routeView).filter((r) => r.id !== this.store.preview?.id));
+      this.store.setFormations(formations.map(formationView));
+      this.store.setTasks(tasks.map(taskView));
     } catch {
       // The connection banner reports an unreachable server.
     }
   }
 
-  private async act(path: string, label: string): Promise<void> {
+  private async act(call: () => Promise<unknown>, label: string): Promise<void> {
     try {
-      await post(path);
+      await call();
       this.toast(label, 'ok');
     } catch (e) {
       this.toast(e instanceof Error ? e.message : String(e), 'error');
@@ -442,24 +384,25 @@ export class TaskPanel {
     // Telemetry updates formations at 10 Hz; rebuild the list only when something shown
     // changed, so buttons stay put under the pointer.
     const key = JSON.stringify([
-      [...this.store.tasks.values()].map((t) => [t.id, t.state, t.progress?.toFixed(3), t.reason, t.robots]),
-      [...this.store.formations.values()].map((f) => [f.id, f.state, f.progress?.toFixed(3), f.members]),
+      [...this.store.tasks.values()].map((t) => [t.id, t.state, t.progress.toFixed(3), t.reason, t.robots]),
+      [...this.store.formations.values()].map((f) => [f.id, f.state, f.progress.toFixed(3), f.members]),
     ]);
     if (key === this.listKey) return;
     this.listKey = key;
     const rows: HTMLElement[] = [];
-    const state = (s: string): HTMLElement => h('span', { class: `state state-${s.toLowerCase()}` }, s);
-    const bar = (p: number | null): HTMLElement => {
+    const state = (s: string): HTMLElement => h('span', { class: `state state-${s}` }, s);
+    const bar = (p: number): HTMLElement => {
       const b = h('div', { class: 'progress' }, h('div', { class: 'progress-fill' }));
-      (b.firstChild as HTMLElement).style.width = `${Math.round(Math.min(1, Math.max(0, p ?? 0)) * 100)}%`;
+      (b.firstChild as HTMLElement).style.width = `${Math.round(Math.min(1, Math.max(0, p)) * 100)}%`;
       return b;
     };
     for (const t of [...this.store.tasks.values()].reverse()) {
       const btns: HTMLElement[] = [];
-      const s = t.state.toLowerCase();
-      if (['queued', 'planning', 'running', 'paused'].includes(s)) {
-        if (s === 'paused') btns.push(this.button('Resume', () => this.act(`/tasks/${t.id}/resume`, `Task ${t.id} resumed`)));
-        btns.push(this.button('Cancel', () => this.act(`/tasks/${t.id}/cancel`, `Task ${t.id} cancelled`), 'danger'));
+      const s = t.state;
+      const params = { params: { id: Number(t.id) } };
+      if (!taskEnded(s)) {
+        if (s === 'paused') btns.push(this.button('Resume', () => this.act(() => post('/tasks/{id}/resume', params), `Task ${t.id} resumed`)));
+        btns.push(this.button('Cancel', () => this.act(() => post('/tasks/{id}/cancel', params), `Task ${t.id} cancelled`), 'danger'));
       }
       rows.push(
         h(
@@ -473,12 +416,13 @@ export class TaskPanel {
       );
     }
     for (const f of [...this.store.formations.values()].reverse()) {
-      const s = f.state.toLowerCase();
+      const s = f.state;
+      const params = { params: { id: Number(f.id) } };
       const btns: HTMLElement[] = [];
-      if (/idle|ready|created|pending/.test(s)) btns.push(this.button('Start', () => this.act(`/formations/${f.id}/start`, `Formation ${f.id} started`), 'primary'));
-      if (/running|active/.test(s)) btns.push(this.button('Pause', () => this.act(`/formations/${f.id}/pause`, `Formation ${f.id} paused`)));
-      if (/paused/.test(s)) btns.push(this.button('Resume', () => this.act(`/formations/${f.id}/resume`, `Formation ${f.id} resumed`), 'primary'));
-      if (!/completed|aborted|failed|done/.test(s)) btns.push(this.button('Abort', () => this.act(`/formations/${f.id}/abort`, `Formation ${f.id} aborted`), 'danger'));
+      if (s === 'created') btns.push(this.button('Start', () => this.act(() => post('/formations/{id}/start', params), `Formation ${f.id} started`), 'primary'));
+      if (s === 'running') btns.push(this.button('Pause', () => this.act(() => post('/formations/{id}/pause', params), `Formation ${f.id} paused`)));
+      if (s === 'paused') btns.push(this.button('Resume', () => this.act(() => post('/formations/{id}/resume', params), `Formation ${f.id} resumed`), 'primary'));
+      if (!formationEnded(s)) btns.push(this.button('Abort', () => this.act(() => post('/formations/{id}/abort', params), `Formation ${f.id} aborted`), 'danger'));
       rows.push(
         h(
           'div',

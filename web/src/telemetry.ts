@@ -1,73 +1,61 @@
-// Telemetry frames (`GET /api/v1/telemetry`, api-spec/asyncapi.yaml) → store updates.
+// Telemetry messages (`GET /api/v1/telemetry`, the spec's `WsMessage`) → store updates.
 
 import type { Store } from './store';
-import { arr, eventView, formationView, mapView, obj, robotView, routeView, str } from './wire';
+import { eventView, formationView, mapView, robotView, routeView, withProgress, type WireMessage } from './wire';
 
 /** Applies one WebSocket text frame; returns true if it carried robot poses. */
 export function handleTelemetry(store: Store, text: string, now: number): boolean {
-  let msg: unknown;
+  let msg: WireMessage;
   try {
-    msg = JSON.parse(text);
+    msg = JSON.parse(text) as WireMessage;
   } catch {
     return false;
   }
-  const o = obj(msg);
-  if (!o) return false;
-  const kind = (str(o, 'type', 'kind') ?? '').toLowerCase();
-
-  if (kind.includes('lag') || kind.includes('skip')) {
-    const n = typeof o.skipped === 'number' ? o.skipped : 1;
-    store.skipped += n;
-    return false;
-  }
-  if (kind === 'event' || obj(o.event) || (typeof o.event === 'string' && !Array.isArray(o.robots))) {
-    const e = eventView(o, now);
-    if (e) {
+  switch (msg.type) {
+    case 'lagged':
+      store.skipped += msg.skipped;
+      return false;
+    case 'event': {
+      const e = eventView(msg, now);
       store.pushEvent(e);
-      if (/estop|emergency/i.test(e.kind)) store.reportEstop(!/clear/i.test(e.kind), now);
+      if (msg.event.kind === 'estop_engaged' || msg.event.kind === 'estop_cleared') {
+        store.reportEstop(msg.event.kind === 'estop_engaged', now);
+      }
+      return false;
     }
-    return false;
+    case 'snapshot':
+      // The full state: the map, the routes (replacing ours, except the form's preview),
+      // the formations and the latest telemetry frame.
+      store.setMap(mapView(msg.map));
+      store.setRoutes(msg.routes.map(routeView).filter((r) => r.id !== store.preview?.id));
+      store.setFormations(msg.formations.map(formationView));
+      return applyFrame(store, msg.telemetry, now);
+    case 'telemetry':
+      return applyFrame(store, msg, now);
+    default:
+      // A message type this build does not know (a newer server): ignored.
+      return false;
   }
+}
 
-  const body = obj(o.snapshot) ?? obj(o.data) ?? o;
+type Frame = Extract<WireMessage, { type: 'snapshot' }>['telemetry'];
+
+/** One telemetry frame: robots, formation progress, e-stop. */
+function applyFrame(store: Store, frame: Frame, now: number): boolean {
   let poses = false;
-  // A snapshot carries the map, the routes (replacing ours) and a telemetry frame.
-  if (kind === 'snapshot') {
-    const m = mapView(body.map);
-    if (m) store.setMap(m);
-    if (Array.isArray(body.routes)) {
-      store.setRoutes(arr(body.routes).map(routeView).filter((r) => r !== null && r.id !== store.preview?.id) as NonNullable<ReturnType<typeof routeView>>[]);
-    }
-    if (Array.isArray(body.formations)) {
-      store.setFormations(arr(body.formations).map(formationView).filter((f) => f !== null) as NonNullable<ReturnType<typeof formationView>>[]);
-    }
-  }
-  const robots = Array.isArray(body.robots) ? body.robots : obj(body.robots) ? Object.entries(obj(body.robots) ?? {}).map(([id, r]) => ({ id, ...(obj(r) ?? {}) })) : [];
-  for (const r of robots) {
+  for (const r of frame.robots) {
     const v = robotView(r);
-    if (v) {
-      store.updateRobot(v, now);
-      poses = poses || v.pose !== null;
-    }
+    store.updateRobot(v, now);
+    poses = poses || v.pose !== null;
   }
-  if (Array.isArray(body.formations)) {
-    for (const f of body.formations) {
-      const fv = formationView(f);
-      if (!fv) continue;
-      const prev = store.formations.get(fv.id);
-      // Telemetry progress frames may be partial: keep what REST told us.
-      store.upsertFormation({
-        ...fv,
-        members: fv.members.length ? fv.members : (prev?.members ?? []),
-        links: fv.links.length ? fv.links : (prev?.links ?? []),
-        routeId: fv.routeId ?? prev?.routeId ?? null,
-        state: fv.state !== 'unknown' ? fv.state : (prev?.state ?? 'unknown'),
-      });
-    }
+  for (const p of frame.formations) {
+    // Frames carry progress only; members, links and route come with the formation itself
+    // (snapshot or `GET /formations`), which the next REST refresh brings for a new one.
+    const f = store.formations.get(String(p.id));
+    if (f) store.upsertFormation(withProgress(f, p));
   }
-  const estop = body.estop ?? body.e_stop ?? obj(body.telemetry)?.estop;
-  if (typeof estop === 'boolean') store.reportEstop(estop, now);
-  if (robots.length > 0) {
+  store.reportEstop(frame.estop, now);
+  if (frame.robots.length > 0) {
     store.frames++;
     store.emit('telemetry');
   }
