@@ -42,7 +42,7 @@ pub struct ApiState {
     pub cancel: CancellationToken,
     /// Tracks WebSocket tasks so shutdown can wait for them.
     pub tracker: TaskTracker,
-    /// Overlaid camera frames for `GET /camera` ([`camera::CameraFeed::none`] without a camera).
+    /// Overlaid camera frames for `GET /camera`.
     pub camera: camera::CameraFeed,
     /// The store thread: every accepted command is committed before the response.
     pub persist: crate::fleet::persist::Persist,
