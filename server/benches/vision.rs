@@ -1,13 +1,22 @@
 //! Criterion bench of ArUco tracking on 1280×720 rendered frames of four moving robots:
 //! full-frame detection with OpenCV's defaults vs the tracker (search windows; a tile sweep
-//! only while a configured marker is missing). The same frames as `convoy bench vision`; accuracy is asserted once up front.
+//! only while a configured marker is missing). The same frames as `convoy bench vision`;
+//! accuracy is asserted once up front.
 
-use convoy::sim::camera::{SimCamera, SimCameraConfig, StaticTruth};
-use convoy::vision::benchmark::{moving_robot_poses, render_moving_frames, run_vision_bench};
+// The harness of `convoy bench vision`, compiled into this bench as well (it lives on the
+// binary's side, out of the library); only its accuracy check is used here.
+#[path = "../src/cli/bench/vision.rs"]
+#[allow(dead_code)]
+mod vision_bench;
+
+use convoy::sim::camera::{
+    SimCamera, SimCameraConfig, StaticTruth, moving_robot_poses, render_moving_frames,
+};
 use convoy::vision::{CameraModel, DetectorTuning, MarkerDetector, Tracker, TrackerConfig};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::sync::Arc;
+use vision_bench::run_vision_bench;
 
 fn vision(c: &mut Criterion) {
     let report = run_vision_bench(60).expect("benchmark frames render and track");

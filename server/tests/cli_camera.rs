@@ -110,7 +110,20 @@ fn bench_vision_prints_the_issue_json() {
     let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
     assert_eq!(v["frame"], "1280x720");
     assert_eq!(v["robots"], 4);
-    assert_eq!(v.as_object().unwrap().len(), 6, "{stdout}");
+    let mut keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+    keys.sort_unstable();
+    assert_eq!(
+        keys,
+        [
+            "frame",
+            "full_frame_ms_median",
+            "heading_error_deg_max",
+            "position_error_m_max",
+            "robots",
+            "tracked_ms_median",
+        ],
+        "{stdout}"
+    );
     assert!(v["tracked_ms_median"].as_f64().unwrap() > 0.0);
     assert!(v["full_frame_ms_median"].as_f64().unwrap() > 0.0);
     assert!(v["position_error_m_max"].as_f64().unwrap() <= 0.01);
@@ -139,7 +152,7 @@ fn recorded_video_replays_through_camera_track() {
         .collect();
     assert_eq!(lines.len(), 12);
     for (k, line) in lines.iter().enumerate() {
-        let truth = convoy::vision::benchmark::moving_robot_poses(k);
+        let truth = convoy::sim::camera::moving_robot_poses(k);
         let robots = line["robots"].as_array().unwrap();
         assert_eq!(robots.len(), 4, "{line}");
         for r in robots {

@@ -1,4 +1,9 @@
-//! `convoy bench`: measurements printed as text or JSON.
+//! `convoy bench`: measurements printed as text or JSON. The harnesses live here, on the
+//! binary's side, not in the library: [`latency`] opens WebSocket clients against a running
+//! server and [`vision`] drives the tracker with the simulator's camera.
+
+pub mod latency;
+pub mod vision;
 
 use anyhow::Context;
 use std::process::ExitCode;
@@ -55,7 +60,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 }
 
 fn latency(args: LatencyArgs) -> anyhow::Result<ExitCode> {
-    use convoy::fleet::latency::{LatencyOptions, run};
+    use latency::{LatencyOptions, run};
     anyhow::ensure!(
         args.seconds.is_finite() && args.seconds > 0.0 && args.seconds <= 600.0,
         "--seconds must be in (0, 600]"
@@ -112,8 +117,7 @@ fn latency(args: LatencyArgs) -> anyhow::Result<ExitCode> {
 
 fn vision(args: VisionArgs) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(args.frames > 0, "--frames must be at least 1");
-    let report = convoy::vision::benchmark::run_vision_bench(args.frames)
-        .context("vision benchmark failed")?;
+    let report = vision::run_vision_bench(args.frames).context("vision benchmark failed")?;
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {

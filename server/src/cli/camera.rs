@@ -211,8 +211,7 @@ fn parse_points(s: &str) -> anyhow::Result<Vec<Point>> {
 
 fn record(args: RecordArgs) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(args.frames > 0, "--frames must be at least 1");
-    let frames =
-        convoy::vision::benchmark::render_moving_frames(args.frames, CameraModel::default())?;
+    let frames = convoy::sim::camera::render_moving_frames(args.frames, CameraModel::default())?;
     let mut writer = aruco::VideoWriter::create(&args.out, 1280, 720, 30.0)?;
     for (frame, _) in &frames {
         writer.write(frame)?;

@@ -8,7 +8,6 @@ pub mod control_loop;
 pub mod error;
 pub mod guard;
 pub mod hardware;
-pub mod latency;
 pub mod law;
 pub mod maps;
 pub mod metrics;

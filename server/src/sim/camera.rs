@@ -231,6 +231,53 @@ impl FrameSource for SimCamera {
     }
 }
 
+/// A rendered frame and the true `(marker id, pose)` of every robot in it.
+pub type RenderedFrame = (Frame, Vec<(u32, Pose)>);
+
+/// The true marker poses of robot `i` (of 4) at frame `k` of a fixed scene: each drives its
+/// own loop (ellipse) through the default camera's field of view at ≈ 0.3 m/s, turning as it
+/// goes, at 30 fps. The scene of `convoy bench vision`, `convoy camera record` and the
+/// tracker tests.
+pub fn moving_robot_poses(k: usize) -> Vec<(u32, Pose)> {
+    let t = k as f64 / 30.0;
+    (0..4u32)
+        .map(|i| {
+            let fi = i as f64;
+            let (cx, cy) = (0.8 + 0.8 * fi, 0.6 + 0.35 * (fi % 2.0) + 0.2);
+            let (rx, ry) = (0.3, 0.35);
+            let w = 0.3 / 0.33 * if i % 2 == 0 { 1.0 } else { -1.0 };
+            let phase = w * t + fi;
+            let x = cx + rx * phase.cos();
+            let y = cy + ry * phase.sin();
+            // Heading along the velocity of the ellipse.
+            let theta = (w * ry * phase.cos()).atan2(-w * rx * phase.sin());
+            (i, Pose::new(x, y, theta))
+        })
+        .collect()
+}
+
+/// Pre-renders `frames` frames of [`moving_robot_poses`] through `model` (noise σ = 2,
+/// blur σ = 0.5 px, as a real camera), with their true poses.
+pub fn render_moving_frames(
+    frames: usize,
+    model: CameraModel,
+) -> Result<Vec<RenderedFrame>, VisionError> {
+    let config = SimCameraConfig {
+        paced: false,
+        model,
+        noise_sigma: 2.0,
+        blur_sigma: 0.5,
+        ..SimCameraConfig::default()
+    };
+    let mut camera = SimCamera::new(config, Arc::new(StaticTruth::default()))?;
+    (0..frames)
+        .map(|k| {
+            let truth = moving_robot_poses(k);
+            Ok((camera.render(&truth)?, truth))
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -461,7 +508,7 @@ mod tests {
         let mut cam = camera(unpaced(model));
         let mut tracker = Tracker::new(TrackerConfig::default(), model).unwrap();
         for k in 0..60 {
-            let truth = crate::vision::benchmark::moving_robot_poses(k);
+            let truth = moving_robot_poses(k);
             let seen = tracker.process(&cam.render(&truth).unwrap()).unwrap();
             assert_eq!(seen.robots.len(), 4, "frame {k}");
             // Only the very first frame (nothing tracked yet) is searched in full.
@@ -573,5 +620,18 @@ mod tests {
             SimCamera::new(c, Arc::new(StaticTruth::default())),
             Err(VisionError::InvalidConfig(_))
         ));
+    }
+
+    #[test]
+    fn moving_robots_stay_in_view_and_apart() {
+        for k in 0..600 {
+            let poses = moving_robot_poses(k);
+            for (i, (_, p)) in poses.iter().enumerate() {
+                assert!(p.x > 0.1 && p.x < 3.9 && p.y > 0.1 && p.y < 2.1, "{p:?}");
+                for (_, q) in &poses[i + 1..] {
+                    assert!(p.point().distance(q.point()) > 0.15, "{p:?} {q:?}");
+                }
+            }
+        }
     }
 }

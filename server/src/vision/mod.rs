@@ -11,11 +11,9 @@
 //! - [`calibration`]: homography from reference markers.
 //! - [`source`]: the [`FrameSource`] trait, camera and video-file sources.
 //! - [`capture`]: the capture thread publishing [`PoseFrame`]s on a `watch` channel.
-//! - [`benchmark`]: the `convoy bench vision` measurement (also used by the criterion bench).
 //! - [`overlay`]: the virtual environment (grid, blocked cells, routes, marker axes) as shapes.
 
 pub mod aruco;
-pub mod benchmark;
 pub mod calibration;
 pub mod camera_model;
 pub mod capture;

@@ -5,10 +5,10 @@
 //! - pose age at use: age of each pose the controller used,
 //! - tick period: measured time between control ticks.
 
-use crate::config::Config;
-use crate::fleet::metrics::Samples;
-use crate::fleet::model::{FormationRequest, MemberRequest, RouteRequest, Topology};
-use crate::fleet::server::{self, ServerError};
+use convoy::config::Config;
+use convoy::fleet::metrics::Samples;
+use convoy::fleet::model::{FormationRequest, MemberRequest, RouteRequest, Topology};
+use convoy::fleet::server::{self, ServerError};
 use futures_util::StreamExt;
 use serde::Serialize;
 use std::net::SocketAddr;
@@ -44,7 +44,7 @@ pub enum LatencyError {
     Server(#[from] ServerError),
     /// A fleet command was refused.
     #[error("fleet: {0}")]
-    Fleet(#[from] crate::fleet::FleetError),
+    Fleet(#[from] convoy::fleet::FleetError),
     /// A WebSocket client could not connect.
     #[error("websocket client: {0}")]
     WebSocket(String),
@@ -161,7 +161,7 @@ pub async fn run(options: &LatencyOptions) -> Result<LatencyDetails, LatencyErro
     loop {
         let robots = fleet.robots();
         if robots.iter().all(|r| {
-            r.link == crate::fleet::telemetry::LinkStateView::Online
+            r.link == convoy::fleet::telemetry::LinkStateView::Online
                 && r.pose_age_ms.is_some_and(|a| a < 200.0)
         }) {
             break;

@@ -1,16 +1,16 @@
-//! The vision benchmark behind `convoy bench vision` and `benches/vision.rs`: four robots
-//! driving through the simulated camera's 1280×720 view; every frame is detected once in
+//! The vision benchmark behind `convoy bench vision` (and included by `benches/vision.rs`):
+//! four robots driving through the simulated camera's 1280×720 view
+//! ([`convoy::sim::camera::moving_robot_poses`]); every frame is detected once in
 //! full with OpenCV's default parameters (the reference) and once by the [`Tracker`]
 //! (search windows, tuned parameters), and the tracker's poses are checked against truth.
 
-use super::VisionError;
-use super::aruco::{DetectorTuning, Frame, MarkerDetector};
-use super::camera_model::CameraModel;
-use super::tracker::{MarkerAssignment, Tracker, TrackerConfig};
-use crate::pose::{Pose, wrap_angle};
-use crate::sim::camera::{SimCamera, SimCameraConfig, StaticTruth};
+use convoy::pose::wrap_angle;
+use convoy::sim::camera::render_moving_frames;
+use convoy::vision::{
+    CameraModel, DetectorTuning, MarkerAssignment, MarkerDetector, Tracker, TrackerConfig,
+    VisionError,
+};
 use serde::Serialize;
-use std::sync::Arc;
 use std::time::Instant;
 
 /// The numbers `convoy bench vision --json` prints (field order is the output order).
@@ -50,51 +50,6 @@ pub struct VisionBenchReport {
     pub heading_error_deg_max: f64,
 }
 
-/// A rendered frame and the true `(marker id, pose)` of every robot in it.
-pub type RenderedFrame = (Frame, Vec<(u32, Pose)>);
-
-/// The true marker poses of robot `i` (of 4) at frame `k`: each drives its own loop
-/// (ellipse) through the field of view at ≈ 0.3 m/s, turning as it goes, at 30 fps.
-pub fn moving_robot_poses(k: usize) -> Vec<(u32, Pose)> {
-    let t = k as f64 / 30.0;
-    (0..4u32)
-        .map(|i| {
-            let fi = i as f64;
-            let (cx, cy) = (0.8 + 0.8 * fi, 0.6 + 0.35 * (fi % 2.0) + 0.2);
-            let (rx, ry) = (0.3, 0.35);
-            let w = 0.3 / 0.33 * if i % 2 == 0 { 1.0 } else { -1.0 };
-            let phase = w * t + fi;
-            let x = cx + rx * phase.cos();
-            let y = cy + ry * phase.sin();
-            // Heading along the velocity of the ellipse.
-            let theta = (w * ry * phase.cos()).atan2(-w * rx * phase.sin());
-            (i, Pose::new(x, y, theta))
-        })
-        .collect()
-}
-
-/// Pre-renders `frames` frames of [`moving_robot_poses`] through `model` (noise σ = 2,
-/// blur σ = 0.5 px, as a real camera), with their true poses.
-pub fn render_moving_frames(
-    frames: usize,
-    model: CameraModel,
-) -> Result<Vec<RenderedFrame>, VisionError> {
-    let config = SimCameraConfig {
-        paced: false,
-        model,
-        noise_sigma: 2.0,
-        blur_sigma: 0.5,
-        ..SimCameraConfig::default()
-    };
-    let mut camera = SimCamera::new(config, Arc::new(StaticTruth::default()))?;
-    (0..frames)
-        .map(|k| {
-            let truth = moving_robot_poses(k);
-            Ok((camera.render(&truth)?, truth))
-        })
-        .collect()
-}
-
 fn median(v: &[f64]) -> f64 {
     let mut v = v.to_vec();
     if v.is_empty() {
@@ -111,7 +66,7 @@ fn median(v: &[f64]) -> f64 {
 
 /// The nearest-rank 99th percentile (NaN when empty).
 fn p99(v: &[f64]) -> f64 {
-    crate::stats::quantile(v.iter().copied(), 0.99).unwrap_or(f64::NAN)
+    convoy::stats::quantile(v.iter().copied(), 0.99).unwrap_or(f64::NAN)
 }
 
 /// Runs the benchmark over `frames` rendered frames (rendering is not timed). A robot the
@@ -180,50 +135,4 @@ pub fn run_vision_bench(frames: usize) -> Result<VisionBenchReport, VisionError>
         position_error_m_max: pos_max,
         heading_error_deg_max: heading_max,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn report_has_the_issue_json_keys_and_accuracy() {
-        let report = run_vision_bench(20).unwrap();
-        let json = serde_json::to_value(&report).unwrap();
-        let keys: Vec<&str> = json
-            .as_object()
-            .unwrap()
-            .keys()
-            .map(|k| k.as_str())
-            .collect();
-        let mut expected = vec![
-            "frame",
-            "robots",
-            "full_frame_ms_median",
-            "tracked_ms_median",
-            "position_error_m_max",
-            "heading_error_deg_max",
-        ];
-        let mut sorted = keys.clone();
-        sorted.sort_unstable();
-        expected.sort_unstable();
-        assert_eq!(sorted, expected);
-        assert_eq!(report.frame, "1280x720");
-        assert!(report.position_error_m_max <= 0.01, "{report:?}");
-        assert!(report.heading_error_deg_max <= 2.0, "{report:?}");
-        assert!(report.tracked_ms_median > 0.0 && report.full_frame_ms_median > 0.0);
-    }
-
-    #[test]
-    fn moving_robots_stay_in_view_and_apart() {
-        for k in 0..600 {
-            let poses = moving_robot_poses(k);
-            for (i, (_, p)) in poses.iter().enumerate() {
-                assert!(p.x > 0.1 && p.x < 3.9 && p.y > 0.1 && p.y < 2.1, "{p:?}");
-                for (_, q) in &poses[i + 1..] {
-                    assert!(p.point().distance(q.point()) > 0.15, "{p:?} {q:?}");
-                }
-            }
-        }
-    }
 }
