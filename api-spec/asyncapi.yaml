@@ -642,6 +642,13 @@ components:
     FormationView:
       description: A formation.
       properties:
+        blocked:
+          description: |-
+            Why it makes no progress: the progress watchdog fired (its leader gained no distance
+            along the route for the stall timeout), or the collision guard paused it.
+          type:
+          - string
+          - 'null'
         coupling:
           $ref: '#/components/schemas/Coupling'
           description: Coupling gains.
@@ -687,7 +694,7 @@ components:
           type: integer
         safety:
           $ref: '#/components/schemas/SafetyCounters'
-          description: Collision-guard trips and safety-filter interventions of its members (issue 8).
+          description: Collision-guard trips and safety-filter interventions of its members.
         state:
           $ref: '#/components/schemas/FormationState'
           description: Life-cycle state.
@@ -810,6 +817,13 @@ components:
           items:
             format: double
             type: number
+          type: array
+        parking:
+          description: |-
+            Names of the stations that are parking places: robots whose task is over wait there,
+            off the corridors.
+          items:
+            type: string
           type: array
         rows:
           description: One string per row, top row first; `.` free, `@` (or `T`, `O`, `W`) blocked.
@@ -1443,6 +1457,7 @@ components:
       - planning
       - running
       - paused
+      - blocked
       - completed
       - failed
       - aborted
@@ -1734,6 +1749,19 @@ components:
             - no_free_route
             type: string
         required:
+        - kind
+        type: object
+      - description: 'A started task makes no progress (state `blocked`): what holds it.'
+        properties:
+          kind:
+            enum:
+            - blocked
+            type: string
+          reason:
+            description: The cause in the operator's words (`robot 1 at (0,3) stands on the route`).
+            type: string
+        required:
+        - reason
         - kind
         type: object
     WheelsView:

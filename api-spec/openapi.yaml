@@ -1630,6 +1630,13 @@ components:
       - elapsed_s
       - safety
       properties:
+        blocked:
+          type:
+          - string
+          - 'null'
+          description: |-
+            Why it makes no progress: the progress watchdog fired (its leader gained no distance
+            along the route for the stall timeout), or the collision guard paused it.
         coupling:
           $ref: '#/components/schemas/Coupling'
           description: Coupling gains.
@@ -1675,7 +1682,7 @@ components:
           minimum: 0
         safety:
           $ref: '#/components/schemas/SafetyCounters'
-          description: Collision-guard trips and safety-filter interventions of its members (issue 8).
+          description: Collision-guard trips and safety-filter interventions of its members.
         state:
           $ref: '#/components/schemas/FormationState'
           description: Life-cycle state.
@@ -1790,6 +1797,13 @@ components:
             type: number
             format: double
           description: World position of the map's lower-left corner, metres `[x, y]`.
+        parking:
+          type: array
+          items:
+            type: string
+          description: |-
+            Names of the stations that are parking places: robots whose task is over wait there,
+            off the corridors.
         rows:
           type: array
           items:
@@ -2417,6 +2431,7 @@ components:
       - planning
       - running
       - paused
+      - blocked
       - completed
       - failed
       - aborted
@@ -2708,6 +2723,19 @@ components:
             type: string
             enum:
             - no_free_route
+      - type: object
+        description: 'A started task makes no progress (state `blocked`): what holds it.'
+        required:
+        - reason
+        - kind
+        properties:
+          kind:
+            type: string
+            enum:
+            - blocked
+          reason:
+            type: string
+            description: The cause in the operator's words (`robot 1 at (0,3) stands on the route`).
       description: Why a queued task does not start yet. Shown to clients (`Display` gives the sentence).
     WheelsView:
       type: object
