@@ -1,4 +1,4 @@
-//! Sample statistics shared by the benchmarks and the control-loop metrics.
+//! Sample statistics shared by the benchmarks (`convoy bench`, criterion benches).
 
 /// The `q` quantile (0..=1, nearest rank) of `values`, or `None` when there are none.
 pub fn quantile(values: impl IntoIterator<Item = f64>, q: f64) -> Option<f64> {

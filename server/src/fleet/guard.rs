@@ -243,9 +243,15 @@ mod tests {
         let out = stage.apply(&close);
         assert_eq!(out.trips.len(), 1);
         assert_eq!((out.new_trips[0].a, out.new_trips[0].b), (1, 2));
+        // Robot 1 drives into robot 2: stopped. Robot 2 drives away from robot 1: it may.
         assert_eq!(out.commands[0], (0.0, 0.0));
-        assert_eq!(out.commands[1], (0.0, 0.0));
+        assert_eq!(out.commands[1], (0.1, 0.0));
         assert_eq!(out.commands[2], (0.1, 0.0));
+        let mut facing = close;
+        facing[1].pose.theta = std::f64::consts::PI;
+        let both = SafetyStage::new(SafetyConfig::default()).unwrap().apply(&facing);
+        assert_eq!(both.commands[0], (0.0, 0.0), "closing: stopped");
+        assert_eq!(both.commands[1], (0.0, 0.0), "closing: stopped");
         let again = stage.apply(&close);
         assert_eq!(again.trips.len(), 1);
         assert!(again.new_trips.is_empty());

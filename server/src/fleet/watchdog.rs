@@ -57,19 +57,24 @@ mod tests {
     #[test]
     fn a_leader_that_gains_ground_is_never_stalled_and_one_that_stands_is_after_the_timeout() {
         let t0 = Instant::now();
+        let at = |s: f64| t0 + Duration::from_secs_f64(s);
         let timeout = Duration::from_secs(10);
         let mut w = ProgressWatch::new(t0);
-        for k in 0..100u64 {
-            let now = t0 + Duration::from_millis(200 * k);
-            assert!(!w.observe(Some(0.01 * k as f64), now, timeout), "moving at 5 cm/s");
+        // 5 cm/s for 20 s: a gain of MIN_GAIN_M every second.
+        for k in 0..=100u32 {
+            let t = 0.2 * f64::from(k);
+            assert!(!w.observe(Some(0.05 * t), at(t), timeout), "moving at {t} s");
         }
-        let stop = t0 + Duration::from_millis(200 * 99);
-        // Jitter below the minimum gain is no progress.
-        assert!(!w.observe(Some(0.99), stop + Duration::from_secs(9), timeout));
-        assert!(w.observe(Some(1.0), stop + Duration::from_secs(10), timeout));
-        assert_eq!(w.stalled_for(stop + Duration::from_secs(10)), timeout);
-        w.restart(stop + Duration::from_secs(11));
-        assert!(!w.observe(None, stop + Duration::from_secs(20), timeout));
-        assert!(w.observe(None, stop + Duration::from_secs(21), timeout));
+        // Stopped at 1.0 m (the last gain counted at 20 s); jitter below MIN_GAIN_M is no
+        // progress, and the formation is stalled 10 s after the last gain.
+        assert!(!w.observe(Some(1.03), at(29.9), timeout));
+        assert!(w.observe(Some(1.01), at(30.0), timeout));
+        assert_eq!(w.stalled_for(at(30.0)), timeout);
+        // Resumed after a pause at 31 s: the clock restarts.
+        w.restart(at(31.0));
+        assert!(!w.observe(None, at(40.9), timeout));
+        assert!(w.observe(None, at(41.0), timeout));
+        // A real gain ends the stall.
+        assert!(!w.observe(Some(1.2), at(42.0), timeout));
     }
 }

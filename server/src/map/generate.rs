@@ -92,7 +92,8 @@ impl Default for WarehouseLayout {
 }
 
 /// Generates a warehouse grid called `name`. Two stations are placed in the middle of the
-/// side margins when they exist: `inbound` (left edge) and `outbound` (right edge).
+/// side margins when they exist: `inbound` (left edge) and `outbound` (right edge); margins
+/// two or more cells wide get parking stations (`park-N`) along their outer lane.
 pub fn warehouse(name: impl Into<String>, layout: &WarehouseLayout) -> Result<Grid, GridError> {
     let (Some(width), Some(height)) = (layout.width(), layout.height()) else {
         return Err(GridError::InvalidSize {
@@ -117,6 +118,25 @@ pub fn warehouse(name: impl Into<String>, layout: &WarehouseLayout) -> Result<Gr
     if layout.margin_x > 0 {
         grid.set_station("inbound", Cell::new(0, height / 2))?;
         grid.set_station("outbound", Cell::new(width - 1, height / 2))?;
+    }
+    // Parking: the outer lane of each side margin at least two cells wide, beside the shelf
+    // rows (not on a cross aisle), so the inner lane stays free to pass.
+    if layout.margin_x >= 2 {
+        let shelf_rows: Vec<u32> = (0..layout.block_rows)
+            .flat_map(|by| {
+                let y0 = layout.margin_y + by * step_y;
+                y0..y0 + layout.block_height
+            })
+            .collect();
+        let mut n = 0;
+        for x in [0, width - 1] {
+            for &y in &shelf_rows {
+                n += 1;
+                let name = format!("park-{n}");
+                grid.set_station(name.clone(), Cell::new(x, y))?;
+                grid.set_station_kind(&name, crate::map::StationKind::Parking);
+            }
+        }
     }
     Ok(grid)
 }
