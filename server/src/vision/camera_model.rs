@@ -8,14 +8,45 @@
 //!
 //! Optional [`LensDistortion`] (Brown–Conrady, OpenCV's `k1 k2 p1 p2 k3`) is removed from
 //! pixels before the floor model and added back when projecting. Pixel coordinates follow
-//! OpenCV: `x` right, `y` down, pixel centres at integers. Everything here is pure maths.
+//! OpenCV: `x` right, `y` down, pixel centres at integers. Everything here is pure maths,
+//! done with `nalgebra`; the public API speaks [`Point`] and row-major [`Matrix3`] arrays.
 
 use super::VisionError;
 use crate::pose::Point;
+use nalgebra as na;
 use serde::{Deserialize, Serialize};
 
-/// A 3×3 matrix, row-major.
+/// A 3×3 matrix, row-major (the interchange form of a homography).
 pub type Matrix3 = [[f64; 3]; 3];
+
+/// `w` (homogeneous scale) below which a point is treated as on the horizon.
+const HORIZON_W: f64 = 1e-12;
+
+/// Relative size `|det| / max|m|³` below which a 3×3 matrix counts as singular.
+const SINGULAR_DET: f64 = 1e-12;
+
+/// Ratio of the second-smallest to the largest singular value of the DLT system below which
+/// its null space has more than one dimension (the points do not fix a homography).
+const RANK_DEFICIENT: f64 = 1e-9;
+
+/// Sweeps allowed to nalgebra's SVD before it gives up (it needs a few dozen at most).
+const SVD_MAX_ITERATIONS: usize = 10_000;
+
+fn to_na(p: Point) -> na::Point2<f64> {
+    na::Point2::new(p.x, p.y)
+}
+
+fn from_na(p: na::Point2<f64>) -> Point {
+    Point::new(p.x, p.y)
+}
+
+fn to_na_matrix(m: &Matrix3) -> na::Matrix3<f64> {
+    na::Matrix3::from_fn(|r, c| m[r][c])
+}
+
+fn from_na_matrix(m: &na::Matrix3<f64>) -> Matrix3 {
+    std::array::from_fn(|r| std::array::from_fn(|c| m[(r, c)]))
+}
 
 /// The thesis's pinhole scaling (4.18): `x[cm] = d (x_px − Co_x)/f_x`,
 /// `y[cm] = d (Co_y − y_px)/f_y`, output here in metres.
@@ -60,22 +91,30 @@ impl PinholeScaling {
         Ok(())
     }
 
-    /// Floor point (metres) seen at an (undistorted) pixel — equation (4.18).
-    pub fn floor_from_image(&self, pixel: Point) -> Point {
-        let d_m = self.distance_cm / 100.0;
-        Point::new(
-            d_m * (pixel.x - self.co_x) / self.f_x,
-            d_m * (self.co_y - pixel.y) / self.f_y,
-        )
+    /// `Co`: the pixel at which the world origin is seen.
+    fn origin_px(&self) -> na::Point2<f64> {
+        na::Point2::new(self.co_x, self.co_y)
     }
 
-    /// Pixel at which a floor point (metres) is seen — the inverse of (4.18).
-    pub fn image_from_floor(&self, floor: Point) -> Point {
+    /// Metres on the floor per pixel along each image axis, `(d/f_x, −d/f_y)`; the sign
+    /// flips y because image rows grow downwards and the world's y grows upwards.
+    fn metres_per_pixel(&self) -> na::Vector2<f64> {
         let d_m = self.distance_cm / 100.0;
-        Point::new(
-            self.co_x + floor.x * self.f_x / d_m,
-            self.co_y - floor.y * self.f_y / d_m,
-        )
+        na::Vector2::new(d_m / self.f_x, -d_m / self.f_y)
+    }
+
+    /// Floor point (metres) seen at an (undistorted) pixel — equation (4.18):
+    /// `floor = (pixel − Co) ⊙ (d/f_x, −d/f_y)`.
+    pub fn floor_from_image(&self, pixel: Point) -> Point {
+        let floor = (to_na(pixel) - self.origin_px()).component_mul(&self.metres_per_pixel());
+        Point::new(floor.x, floor.y)
+    }
+
+    /// Pixel at which a floor point (metres) is seen — the inverse of (4.18):
+    /// `pixel = Co + floor ⊘ (d/f_x, −d/f_y)`.
+    pub fn image_from_floor(&self, floor: Point) -> Point {
+        let offset = na::Vector2::new(floor.x, floor.y).component_div(&self.metres_per_pixel());
+        from_na(self.origin_px() + offset)
     }
 
     /// Pixels per metre along x at the marker plane (`f_x / d`).
@@ -85,26 +124,61 @@ impl PinholeScaling {
 }
 
 /// A floor homography: `floor ~ H · image` in homogeneous coordinates, and its inverse.
+///
+/// Both matrices are kept scaled so that their bottom-right entry is 1 (when it is not
+/// zero), which makes [`Self::image_from_floor_matrix`] comparable with the matrix a
+/// homography was built from. Serialised as two row-major [`Matrix3`] arrays.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(from = "HomographyMatrices", into = "HomographyMatrices")]
 pub struct FloorHomography {
+    floor_from_image: na::Matrix3<f64>,
+    image_from_floor: na::Matrix3<f64>,
+}
+
+/// The serialised form of [`FloorHomography`] (row-major arrays, as before nalgebra).
+#[derive(Clone, Copy, Serialize, Deserialize)]
+struct HomographyMatrices {
     floor_from_image: Matrix3,
     image_from_floor: Matrix3,
+}
+
+impl From<HomographyMatrices> for FloorHomography {
+    fn from(m: HomographyMatrices) -> Self {
+        Self {
+            floor_from_image: to_na_matrix(&m.floor_from_image),
+            image_from_floor: to_na_matrix(&m.image_from_floor),
+        }
+    }
+}
+
+impl From<FloorHomography> for HomographyMatrices {
+    fn from(h: FloorHomography) -> Self {
+        Self {
+            floor_from_image: from_na_matrix(&h.floor_from_image),
+            image_from_floor: from_na_matrix(&h.image_from_floor),
+        }
+    }
 }
 
 impl FloorHomography {
     /// A homography from its `image_from_floor` matrix (floor metres → pixels).
     pub fn from_image_from_floor(image_from_floor: Matrix3) -> Result<Self, VisionError> {
-        let floor_from_image = invert3(&image_from_floor).ok_or_else(|| {
+        let image_from_floor = to_na_matrix(&image_from_floor);
+        let floor_from_image = invert(&image_from_floor).ok_or_else(|| {
             VisionError::DegenerateReference("the homography matrix is singular".into())
         })?;
         Ok(Self {
-            floor_from_image,
+            floor_from_image: unit_corner(floor_from_image),
             image_from_floor,
         })
     }
 
     /// Fits the homography to `(pixel, floor point)` pairs by the normalised direct linear
-    /// transform (least squares over all pairs). Needs at least 4 pairs not all on one line.
+    /// transform: both point sets are moved to their centroid and scaled to a mean distance
+    /// of √2 (Hartley), the homogeneous system `A h = 0` (two rows per pair) is solved in
+    /// the least-squares sense by SVD — `h` is the right singular vector of the smallest
+    /// singular value — and the result is denormalised. Needs at least 4 pairs, no three
+    /// of four on one line, finite coordinates; anything else is a typed error.
     pub fn fit(pairs: &[(Point, Point)]) -> Result<Self, VisionError> {
         if pairs.len() < 4 {
             return Err(VisionError::NotEnoughReferencePoints(pairs.len()));
@@ -113,54 +187,60 @@ impl FloorHomography {
             .iter()
             .all(|(a, b)| a.x.is_finite() && a.y.is_finite() && b.x.is_finite() && b.y.is_finite());
         if !finite {
-            return Err(VisionError::DegenerateReference(
-                "a reference point is not finite".into(),
-            ));
+            return Err(degenerate("a reference point is not finite"));
         }
-        let image: Vec<Point> = pairs.iter().map(|p| p.0).collect();
-        let floor: Vec<Point> = pairs.iter().map(|p| p.1).collect();
-        let t_image = normalising_transform(&image, "image")?;
-        let t_floor = normalising_transform(&floor, "floor")?;
-        // Rows of A h = b with h33 = 1, for normalised points.
-        let mut ata = [[0.0f64; 8]; 8];
-        let mut atb = [0.0f64; 8];
-        for (img, flr) in image.iter().zip(&floor) {
-            let (x, y) = apply_affine(&t_image, *img);
-            let (u, v) = apply_affine(&t_floor, *flr);
-            let rows = [
-                ([x, y, 1.0, 0.0, 0.0, 0.0, -x * u, -y * u], u),
-                ([0.0, 0.0, 0.0, x, y, 1.0, -x * v, -y * v], v),
-            ];
-            for (a, b) in rows {
-                for i in 0..8 {
-                    atb[i] += a[i] * b;
-                    for j in 0..8 {
-                        ata[i][j] += a[i] * a[j];
-                    }
-                }
-            }
+        let image: Vec<na::Point2<f64>> = pairs.iter().map(|p| to_na(p.0)).collect();
+        let floor: Vec<na::Point2<f64>> = pairs.iter().map(|p| to_na(p.1)).collect();
+        let image_norm = normalising_similarity(&image, "image")?;
+        let floor_norm = normalising_similarity(&floor, "floor")?;
+
+        // For `floor ~ H image` with x = (x, y, 1)ᵀ (image) and (u, v) (floor), both
+        // normalised, each pair gives `[xᵀ 0ᵀ −u xᵀ] h = 0` and `[0ᵀ xᵀ −v xᵀ] h = 0` for
+        // h = H row by row. Four pairs give 8 rows; zero rows pad A to 9 so that the thin
+        // SVD returns the whole 9×9 Vᵀ (zero rows do not change its right singular vectors).
+        let mut a = na::DMatrix::<f64>::zeros((2 * pairs.len()).max(9), 9);
+        for (k, (img, flr)) in image.iter().zip(&floor).enumerate() {
+            let x = (image_norm * img).to_homogeneous().transpose();
+            let f = floor_norm * flr;
+            a.fixed_view_mut::<1, 3>(2 * k, 0).copy_from(&x);
+            a.fixed_view_mut::<1, 3>(2 * k, 6).copy_from(&(-f.x * x));
+            a.fixed_view_mut::<1, 3>(2 * k + 1, 3).copy_from(&x);
+            a.fixed_view_mut::<1, 3>(2 * k + 1, 6)
+                .copy_from(&(-f.y * x));
         }
-        let h = solve8(ata, atb).ok_or_else(|| {
-            VisionError::DegenerateReference("the reference points do not fix a homography".into())
-        })?;
-        let normalised = [[h[0], h[1], h[2]], [h[3], h[4], h[5]], [h[6], h[7], 1.0]];
-        let t_floor_inv = invert3(&t_floor).ok_or_else(|| {
-            VisionError::DegenerateReference("floor normalisation is singular".into())
-        })?;
-        let floor_from_image = mul3(&mul3(&t_floor_inv, &normalised), &t_image);
-        let image_from_floor = invert3(&floor_from_image).ok_or_else(|| {
-            VisionError::DegenerateReference("the fitted homography is singular".into())
-        })?;
+        if a.iter().any(|v| !v.is_finite()) {
+            return Err(degenerate("the reference points overflow"));
+        }
+        let svd =
+            na::linalg::SVD::try_new_unordered(a, false, true, f64::EPSILON, SVD_MAX_ITERATIONS)
+                .ok_or_else(|| degenerate("the SVD of the reference system did not converge"))?;
+        let v_t = svd
+            .v_t
+            .ok_or_else(|| degenerate("the SVD returned no right singular vectors"))?;
+        let sv = &svd.singular_values;
+        let mut order: Vec<usize> = (0..sv.len()).collect();
+        order.sort_by(|&i, &j| sv[i].total_cmp(&sv[j]));
+        let (smallest, second, largest) = (order[0], order[1], order[order.len() - 1]);
+        // A second (near-)zero singular value: a family of homographies fits equally well.
+        if !(sv[second] > RANK_DEFICIENT * sv[largest]) {
+            return Err(degenerate("the reference points do not fix a homography"));
+        }
+        let h = v_t.row(smallest);
+        let normalised = na::Matrix3::from_fn(|r, c| h[3 * r + c]);
+        let floor_from_image = unit_corner(
+            floor_norm.inverse().to_homogeneous() * normalised * image_norm.to_homogeneous(),
+        );
+        let image_from_floor = invert(&floor_from_image)
+            .map(unit_corner)
+            .ok_or_else(|| degenerate("the fitted homography is singular"))?;
         let fitted = Self {
             floor_from_image,
             image_from_floor,
         };
         // A fit through points on one side of the horizon must keep them there.
         for img in &image {
-            if fitted.floor_from_image(*img).is_none() {
-                return Err(VisionError::DegenerateReference(
-                    "a reference point maps to infinity".into(),
-                ));
+            if fitted.floor_from_image(from_na(*img)).is_none() {
+                return Err(degenerate("a reference point maps to infinity"));
             }
         }
         Ok(fitted)
@@ -176,9 +256,9 @@ impl FloorHomography {
         apply_projective(&self.image_from_floor, floor)
     }
 
-    /// The `image_from_floor` matrix.
+    /// The `image_from_floor` matrix (row-major).
     pub fn image_from_floor_matrix(&self) -> Matrix3 {
-        self.image_from_floor
+        from_na_matrix(&self.image_from_floor)
     }
 }
 
@@ -208,40 +288,60 @@ pub struct LensDistortion {
 }
 
 impl LensDistortion {
-    /// The distorted pixel at which an ideal (undistorted) pixel is recorded.
+    /// The distorted pixel at which an ideal (undistorted) pixel is recorded:
+    /// `n_d = n·radial(‖n‖²) + tangential(n)` in normalised image coordinates `n`.
     pub fn distort(&self, ideal: Point) -> Point {
-        let x = (ideal.x - self.c_x) / self.f_x;
-        let y = (ideal.y - self.c_y) / self.f_y;
-        let (xd, yd) = self.distort_normalised(x, y);
-        Point::new(xd * self.f_x + self.c_x, yd * self.f_y + self.c_y)
+        let n = self.normalised(ideal);
+        self.pixel(n * self.radial(n.norm_squared()) + self.tangential(&n))
     }
 
     /// The ideal pixel of a recorded (distorted) pixel, by fixed-point iteration as OpenCV's
-    /// `undistortPoints` does.
+    /// `undistortPoints` does: `n ← (n_d − tangential(n)) / radial(‖n‖²)`.
     pub fn undistort(&self, recorded: Point) -> Point {
-        let xd = (recorded.x - self.c_x) / self.f_x;
-        let yd = (recorded.y - self.c_y) / self.f_y;
-        let (mut x, mut y) = (xd, yd);
+        let recorded_n = self.normalised(recorded);
+        let mut n = recorded_n;
         for _ in 0..20 {
-            let r2 = x * x + y * y;
-            let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
-            let dx = 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x);
-            let dy = self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y;
+            let radial = self.radial(n.norm_squared());
             if radial.abs() < 1e-12 {
                 break;
             }
-            x = (xd - dx) / radial;
-            y = (yd - dy) / radial;
+            n = (recorded_n - self.tangential(&n)) / radial;
         }
-        Point::new(x * self.f_x + self.c_x, y * self.f_y + self.c_y)
+        self.pixel(n)
     }
 
-    fn distort_normalised(&self, x: f64, y: f64) -> (f64, f64) {
-        let r2 = x * x + y * y;
-        let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
-        (
-            x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x),
-            y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y,
+    /// Focal lengths `(f_x, f_y)` of the camera matrix.
+    fn focal(&self) -> na::Vector2<f64> {
+        na::Vector2::new(self.f_x, self.f_y)
+    }
+
+    /// Principal point `(c_x, c_y)` of the camera matrix.
+    fn principal(&self) -> na::Point2<f64> {
+        na::Point2::new(self.c_x, self.c_y)
+    }
+
+    /// Normalised image coordinates of a pixel (the inverse camera matrix applied).
+    fn normalised(&self, pixel: Point) -> na::Vector2<f64> {
+        (to_na(pixel) - self.principal()).component_div(&self.focal())
+    }
+
+    /// The pixel of normalised image coordinates (the camera matrix applied).
+    fn pixel(&self, normalised: na::Vector2<f64>) -> Point {
+        from_na(self.principal() + normalised.component_mul(&self.focal()))
+    }
+
+    /// Radial factor `1 + k1 r² + k2 r⁴ + k3 r⁶`.
+    fn radial(&self, r2: f64) -> f64 {
+        1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3))
+    }
+
+    /// Tangential (decentring) displacement of normalised coordinates `n`.
+    fn tangential(&self, n: &na::Vector2<f64>) -> na::Vector2<f64> {
+        let (x, y) = (n.x, n.y);
+        let r2 = n.norm_squared();
+        na::Vector2::new(
+            2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x),
+            self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y,
         )
     }
 }
@@ -328,14 +428,24 @@ impl CameraModel {
     }
 }
 
-/// Similarity transform moving points' centroid to 0 and their mean distance to √2.
-fn normalising_transform(points: &[Point], what: &str) -> Result<Matrix3, VisionError> {
+fn degenerate(why: &str) -> VisionError {
+    VisionError::DegenerateReference(why.into())
+}
+
+/// Hartley's normalisation: the similarity moving `points`' centroid to 0 and their mean
+/// distance from it to √2. Coincident or collinear points are errors (no homography).
+fn normalising_similarity(
+    points: &[na::Point2<f64>],
+    what: &str,
+) -> Result<na::Similarity2<f64>, VisionError> {
     let n = points.len() as f64;
-    let cx = points.iter().map(|p| p.x).sum::<f64>() / n;
-    let cy = points.iter().map(|p| p.y).sum::<f64>() / n;
+    let centroid = points
+        .iter()
+        .fold(na::Vector2::zeros(), |sum, p| sum + p.coords)
+        / n;
     let mean_dist = points
         .iter()
-        .map(|p| (p.x - cx).hypot(p.y - cy))
+        .map(|p| (p.coords - centroid).norm())
         .sum::<f64>()
         / n;
     if mean_dist <= 1e-12 {
@@ -345,104 +455,50 @@ fn normalising_transform(points: &[Point], what: &str) -> Result<Matrix3, Vision
     }
     let s = std::f64::consts::SQRT_2 / mean_dist;
     // Collinearity: the normalised points' scatter matrix must have two non-zero eigenvalues.
-    let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
-    for p in points {
-        let (x, y) = ((p.x - cx) * s, (p.y - cy) * s);
-        sxx += x * x;
-        syy += y * y;
-        sxy += x * y;
-    }
-    let trace = sxx + syy;
-    let det = sxx * syy - sxy * sxy;
-    let disc = (trace * trace / 4.0 - det).max(0.0).sqrt();
-    let smallest = trace / 2.0 - disc;
-    let largest = trace / 2.0 + disc;
-    if smallest <= 1e-6 * largest {
+    let scatter = points.iter().fold(na::Matrix2::zeros(), |sum, p| {
+        let d = (p.coords - centroid) * s;
+        sum + d * d.transpose()
+    });
+    let eigen = scatter.symmetric_eigenvalues();
+    if eigen.min() <= 1e-6 * eigen.max() {
         return Err(VisionError::DegenerateReference(format!(
             "the {what} points are collinear"
         )));
     }
-    Ok([[s, 0.0, -s * cx], [0.0, s, -s * cy], [0.0, 0.0, 1.0]])
+    Ok(na::Similarity2::new(-s * centroid, 0.0, s))
 }
 
-fn apply_affine(m: &Matrix3, p: Point) -> (f64, f64) {
-    (
-        m[0][0] * p.x + m[0][1] * p.y + m[0][2],
-        m[1][0] * p.x + m[1][1] * p.y + m[1][2],
-    )
+/// `m` scaled so that its bottom-right entry is 1 (left as it is when that entry is ~0: a
+/// homography mapping the origin to infinity).
+fn unit_corner(m: na::Matrix3<f64>) -> na::Matrix3<f64> {
+    let corner = m[(2, 2)];
+    if corner.abs() > 1e-12 * m.amax() {
+        m / corner
+    } else {
+        m
+    }
 }
 
-fn apply_projective(m: &Matrix3, p: Point) -> Option<Point> {
-    let w = m[2][0] * p.x + m[2][1] * p.y + m[2][2];
-    if w.abs() < 1e-12 || !w.is_finite() {
+/// `m · (p, 1)` dehomogenised; `None` at the horizon (`w ≈ 0`) or on overflow.
+fn apply_projective(m: &na::Matrix3<f64>, p: Point) -> Option<Point> {
+    let q = m * to_na(p).to_homogeneous();
+    if !(q.z.is_finite() && q.z.abs() >= HORIZON_W) {
         return None;
     }
-    let x = (m[0][0] * p.x + m[0][1] * p.y + m[0][2]) / w;
-    let y = (m[1][0] * p.x + m[1][1] * p.y + m[1][2]) / w;
-    (x.is_finite() && y.is_finite()).then_some(Point::new(x, y))
+    let out = na::Point2::from_homogeneous(q)?;
+    (out.x.is_finite() && out.y.is_finite()).then_some(from_na(out))
 }
 
-fn mul3(a: &Matrix3, b: &Matrix3) -> Matrix3 {
-    let mut out = [[0.0; 3]; 3];
-    for (i, row) in out.iter_mut().enumerate() {
-        for (j, v) in row.iter_mut().enumerate() {
-            *v = (0..3).map(|k| a[i][k] * b[k][j]).sum();
-        }
-    }
-    out
-}
-
-/// Inverse of a 3×3 matrix, `None` when (numerically) singular.
-pub(crate) fn invert3(m: &Matrix3) -> Option<Matrix3> {
-    let c =
-        |r0: usize, c0: usize, r1: usize, c1: usize| m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0];
-    let cof = [
-        [c(1, 1, 2, 2), -c(1, 0, 2, 2), c(1, 0, 2, 1)],
-        [-c(0, 1, 2, 2), c(0, 0, 2, 2), -c(0, 0, 2, 1)],
-        [c(0, 1, 1, 2), -c(0, 0, 1, 2), c(0, 0, 1, 1)],
-    ];
-    let det = m[0][0] * cof[0][0] + m[0][1] * cof[0][1] + m[0][2] * cof[0][2];
-    let scale = m.iter().flatten().map(|v| v.abs()).fold(0.0, f64::max);
-    if !det.is_finite() || scale == 0.0 || det.abs() <= 1e-12 * scale.powi(3) {
+/// Inverse of a 3×3 matrix, `None` when (numerically) singular: `|det|` at most
+/// `SINGULAR_DET · max|m|³`, or non-finite.
+fn invert(m: &na::Matrix3<f64>) -> Option<na::Matrix3<f64>> {
+    let scale = m.amax();
+    let det = m.determinant();
+    if !det.is_finite() || scale == 0.0 || det.abs() <= SINGULAR_DET * scale.powi(3) {
         return None;
     }
-    let mut inv = [[0.0; 3]; 3];
-    for (i, row) in inv.iter_mut().enumerate() {
-        for (j, v) in row.iter_mut().enumerate() {
-            *v = cof[j][i] / det;
-        }
-    }
-    Some(inv)
-}
-
-/// Solves an 8×8 linear system by Gaussian elimination with partial pivoting.
-fn solve8(mut a: [[f64; 8]; 8], mut b: [f64; 8]) -> Option<[f64; 8]> {
-    let scale = a.iter().flatten().map(|v| v.abs()).fold(0.0, f64::max);
-    if scale == 0.0 || !scale.is_finite() {
-        return None;
-    }
-    for col in 0..8 {
-        let pivot = (col..8).max_by(|&i, &j| a[i][col].abs().total_cmp(&a[j][col].abs()))?;
-        if a[pivot][col].abs() <= 1e-10 * scale {
-            return None;
-        }
-        a.swap(col, pivot);
-        b.swap(col, pivot);
-        for row in col + 1..8 {
-            let f = a[row][col] / a[col][col];
-            let pivot_row = a[col];
-            for (v, p) in a[row].iter_mut().zip(pivot_row).skip(col) {
-                *v -= f * p;
-            }
-            b[row] -= f * b[col];
-        }
-    }
-    let mut x = [0.0; 8];
-    for row in (0..8).rev() {
-        let s: f64 = (row + 1..8).map(|k| a[row][k] * x[k]).sum();
-        x[row] = (b[row] - s) / a[row][row];
-    }
-    x.iter().all(|v| v.is_finite()).then_some(x)
+    m.try_inverse()
+        .filter(|inv| inv.iter().all(|v| v.is_finite()))
 }
 
 #[cfg(test)]
@@ -552,5 +608,208 @@ mod tests {
             .floor_from_image(model.image_from_floor(f).unwrap())
             .unwrap();
         assert!(back.distance(f) < 1e-5);
+    }
+
+    fn tilted_truth() -> FloorHomography {
+        FloorHomography::from_image_from_floor([
+            [300.0, 25.0, 100.0],
+            [-10.0, -310.0, 700.0],
+            [0.02, 0.05, 1.0],
+        ])
+        .unwrap()
+    }
+
+    /// Largest floor error of `fitted` against `truth` over a 10 cm grid of the field.
+    fn max_floor_error_m(truth: &FloorHomography, fitted: &FloorHomography) -> f64 {
+        let mut worst = 0.0_f64;
+        for i in 0..=36 {
+            for j in 0..=18 {
+                let probe = Point::new(0.2 + 0.1 * i as f64, 0.2 + 0.1 * j as f64);
+                let px = truth.image_from_floor(probe).unwrap();
+                let est = fitted.floor_from_image(px).unwrap();
+                worst = worst.max(est.distance(probe));
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn homography_fit_to_noisy_correspondences_recovers_a_known_one() {
+        use rand::{Rng, SeedableRng};
+        use rand_distr::{Distribution, Normal};
+        let truth = tilted_truth();
+        let noise = Normal::new(0.0, 0.5).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        // (pairs, bound on the RMS reprojection error in px, bound on the floor error in m).
+        // Four pairs are interpolated exactly (zero residual), so only the floor error says
+        // how far the noise moved the fit; with more pairs the residual tends to the noise's
+        // 2-D RMS σ√2 ≈ 0.71 px and the floor error shrinks (a pixel is ≈ 3.3 mm here).
+        for (count, rms_bound_px, floor_bound_m) in [
+            (4, 1e-6, 0.006),
+            (9, 1.0, 0.006),
+            (25, 1.0, 0.004),
+            (100, 1.0, 0.002),
+        ] {
+            // The first four near the field's corners (as reference markers would be), the
+            // rest anywhere on it.
+            let corners = [(0.3, 0.3), (3.7, 0.3), (3.7, 1.9), (0.3, 1.9)];
+            let pairs: Vec<(Point, Point)> = (0..count)
+                .map(|k| {
+                    let f = match corners.get(k) {
+                        Some(&(x, y)) => Point::new(
+                            x + rng.random_range(-0.1..0.1),
+                            y + rng.random_range(-0.1..0.1),
+                        ),
+                        None => Point::new(rng.random_range(0.2..3.8), rng.random_range(0.2..2.0)),
+                    };
+                    let px = truth.image_from_floor(f).unwrap();
+                    let noisy =
+                        Point::new(px.x + noise.sample(&mut rng), px.y + noise.sample(&mut rng));
+                    (noisy, f)
+                })
+                .collect();
+            let fitted = FloorHomography::fit(&pairs).unwrap();
+            let squared: f64 = pairs
+                .iter()
+                .map(|(px, f)| fitted.image_from_floor(*f).unwrap().distance(*px).powi(2))
+                .sum();
+            let rms_px = (squared / count as f64).sqrt();
+            let floor_m = max_floor_error_m(&truth, &fitted);
+            println!(
+                "{count} pairs: RMS reprojection {rms_px:.4} px, max floor error {floor_m:.5} m"
+            );
+            assert!(rms_px <= rms_bound_px, "{count} pairs: RMS {rms_px} px");
+            assert!(
+                floor_m <= floor_bound_m,
+                "{count} pairs: floor error {floor_m} m"
+            );
+        }
+    }
+
+    #[test]
+    fn fitted_matrix_matches_the_generating_one_and_serialises_as_arrays() {
+        let truth = tilted_truth();
+        let floor = [
+            Point::new(0.2, 0.2),
+            Point::new(3.5, 0.3),
+            Point::new(3.4, 1.9),
+            Point::new(0.3, 2.0),
+        ];
+        let pairs: Vec<_> = floor
+            .iter()
+            .map(|f| (truth.image_from_floor(*f).unwrap(), *f))
+            .collect();
+        let fitted = FloorHomography::fit(&pairs).unwrap();
+        let (want, got) = (
+            truth.image_from_floor_matrix(),
+            fitted.image_from_floor_matrix(),
+        );
+        for (w, g) in want.iter().flatten().zip(got.iter().flatten()) {
+            assert!(
+                (w - g).abs() <= 1e-9 * w.abs().max(1.0),
+                "{want:?} vs {got:?}"
+            );
+        }
+        let json = serde_json::to_value(fitted).unwrap();
+        assert_eq!(json["image_from_floor"].as_array().map(Vec::len), Some(3));
+        assert_eq!(
+            json["floor_from_image"][2].as_array().map(Vec::len),
+            Some(3)
+        );
+        let back: FloorHomography = serde_json::from_value(json).unwrap();
+        assert_eq!(back, fitted);
+    }
+
+    #[test]
+    fn homography_fitted_to_the_pinhole_model_reproduces_it() {
+        let pinhole = PinholeScaling::default();
+        let pairs: Vec<_> = [(0.1, 0.1), (3.9, 0.2), (3.8, 2.1), (0.2, 2.0), (2.0, 1.0)]
+            .iter()
+            .map(|&(x, y)| {
+                let f = Point::new(x, y);
+                (pinhole.image_from_floor(f), f)
+            })
+            .collect();
+        let fitted = FloorHomography::fit(&pairs).unwrap();
+        for px in [
+            Point::new(0.0, 720.0),
+            Point::new(640.0, 360.0),
+            Point::new(1279.0, 1.0),
+        ] {
+            let d = fitted
+                .floor_from_image(px)
+                .unwrap()
+                .distance(pinhole.floor_from_image(px));
+            assert!(d < 1e-9, "{px:?}: {d}");
+        }
+    }
+
+    #[test]
+    fn degenerate_inputs_are_typed_errors_without_panic_or_nan() {
+        let truth = tilted_truth();
+        let pair = |x: f64, y: f64| {
+            let f = Point::new(x, y);
+            (truth.image_from_floor(f).unwrap(), f)
+        };
+        for n in 0..4 {
+            let few: Vec<_> = (0..n)
+                .map(|k| pair(0.5 + k as f64, 0.5 * k as f64))
+                .collect();
+            assert_eq!(
+                FloorHomography::fit(&few),
+                Err(VisionError::NotEnoughReferencePoints(n))
+            );
+        }
+        // Floor points on one line (and so, through a homography, their pixels too).
+        let on_a_line: Vec<_> = (0..6)
+            .map(|k| pair(0.3 + 0.5 * k as f64, 0.4 + 0.2 * k as f64))
+            .collect();
+        // Pixels on one line but floor points spread (no homography maps them).
+        let pixels_on_a_line: Vec<_> = [(0.2, 0.2), (3.5, 0.3), (3.4, 1.9), (0.3, 2.0)]
+            .iter()
+            .enumerate()
+            .map(|(k, &(x, y))| {
+                (
+                    Point::new(100.0 + 50.0 * k as f64, 600.0 - 20.0 * k as f64),
+                    Point::new(x, y),
+                )
+            })
+            .collect();
+        // Four pairs of which three are collinear on both sides: a family of homographies.
+        let three_collinear = vec![
+            pair(0.5, 0.5),
+            pair(1.5, 1.0),
+            pair(2.5, 1.5),
+            pair(3.0, 0.3),
+        ];
+        // Nearly collinear: off the line by a nanometre.
+        let mut nearly = on_a_line.clone();
+        nearly[3].1.y += 1e-9;
+        nearly[3].0 = truth.image_from_floor(nearly[3].1).unwrap();
+        // Coordinates whose products overflow.
+        let huge: Vec<_> = [(1.0, 0.0), (0.0, 1.0), (1.0, 1.0), (0.0, 0.0)]
+            .iter()
+            .map(|&(x, y)| (Point::new(1e300 * x, 1e300 * y), Point::new(x, y)))
+            .collect();
+        let infinite = vec![
+            (Point::new(f64::INFINITY, 0.0), Point::new(0.0, 0.0)),
+            pair(1.0, 0.0),
+            pair(1.0, 1.0),
+            pair(0.0, 1.0),
+        ];
+        for (what, pairs) in [
+            ("on a line", on_a_line),
+            ("pixels on a line", pixels_on_a_line),
+            ("three collinear", three_collinear),
+            ("nearly collinear", nearly),
+            ("huge", huge),
+            ("infinite", infinite),
+        ] {
+            let result = FloorHomography::fit(&pairs);
+            assert!(
+                matches!(result, Err(VisionError::DegenerateReference(_))),
+                "{what}: {result:?}"
+            );
+        }
     }
 }
