@@ -24,6 +24,8 @@ pub mod neighbours;
 pub mod projection;
 
 #[cfg(test)]
+mod oracle_tests;
+#[cfg(test)]
 mod tests;
 
 pub use config::{BarrierRate, SafetyConfig, SafetyError};

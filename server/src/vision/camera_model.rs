@@ -222,7 +222,7 @@ impl FloorHomography {
         order.sort_by(|&i, &j| sv[i].total_cmp(&sv[j]));
         let (smallest, second, largest) = (order[0], order[1], order[order.len() - 1]);
         // A second (near-)zero singular value: a family of homographies fits equally well.
-        if !(sv[second] > RANK_DEFICIENT * sv[largest]) {
+        if sv[second].is_nan() || sv[second] <= RANK_DEFICIENT * sv[largest] {
             return Err(degenerate("the reference points do not fix a homography"));
         }
         let h = v_t.row(smallest);
