@@ -25,6 +25,8 @@ pub mod projection;
 pub mod walls;
 
 #[cfg(test)]
+mod oracle_tests;
+#[cfg(test)]
 mod tests;
 
 pub use config::{BarrierRate, SafetyConfig, SafetyError};
