@@ -56,6 +56,8 @@ impl Default for StoreOptions {
 pub struct Store {
     conn: Connection,
     path: PathBuf,
+    /// Test switch: while set, every write transaction is refused ([`StoreError::Refused`]).
+    refuse_writes: bool,
 }
 
 fn classify(path: &Path, e: rusqlite::Error) -> StoreError {
@@ -388,6 +390,32 @@ fn read_runs(
         .collect()
 }
 
+fn read_run_map(conn: &Connection, run_id: u64) -> Result<Option<MapRecord>, StoreError> {
+    let id = int("run id", run_id)?;
+    conn.query_row(
+        "SELECT name, movingai, sidecar, updated_ms FROM run_maps WHERE run_id = ?1",
+        [id],
+        |r| {
+            Ok((
+                r.get::<_, String>(0)?,
+                r.get::<_, String>(1)?,
+                r.get::<_, String>(2)?,
+                r.get::<_, i64>(3)?,
+            ))
+        },
+    )
+    .optional()?
+    .map(|(name, movingai, sidecar, updated)| {
+        Ok(MapRecord {
+            updated_ms: uint(&format!("run {run_id} map updated_ms"), updated)?,
+            name,
+            movingai,
+            sidecar,
+        })
+    })
+    .transpose()
+}
+
 fn read_recording(conn: &Connection, run_id: u64) -> Result<Option<String>, StoreError> {
     let id = int("run id", run_id)?;
     let exists: bool = conn.query_row(
@@ -463,7 +491,11 @@ impl Store {
         // Take the write lock now (a no-op transaction), not at the first command.
         conn.execute_batch("BEGIN IMMEDIATE; COMMIT;")
             .map_err(|e| in_use(&path, StoreError::Sqlite(e)))?;
-        Ok(Store { conn, path })
+        Ok(Store {
+            conn,
+            path,
+            refuse_writes: false,
+        })
     }
 
     /// The database file.
@@ -483,6 +515,9 @@ impl Store {
         &mut self,
         f: impl FnOnce(&mut Writer<'_>) -> Result<T, StoreError>,
     ) -> Result<T, StoreError> {
+        if self.refuse_writes {
+            return Err(StoreError::Refused);
+        }
         let tx = self
             .conn
             .transaction_with_behavior(TransactionBehavior::Immediate)?;
@@ -490,6 +525,14 @@ impl Store {
         let out = f(&mut writer)?;
         writer.tx.commit()?;
         Ok(out)
+    }
+
+    /// Makes every later write transaction fail with [`StoreError::Refused`] (or work again),
+    /// leaving the file untouched: tests use it to check that a refused commit changes
+    /// nothing in memory either. Reads keep working.
+    #[doc(hidden)]
+    pub fn set_refuse_writes(&mut self, refuse: bool) {
+        self.refuse_writes = refuse;
     }
 
     // -- reads
@@ -554,6 +597,11 @@ impl Store {
     /// Every run, by id.
     pub fn runs(&self) -> Result<Vec<RunRecord>, StoreError> {
         read_runs(&self.conn, "", &[])
+    }
+
+    /// The map a run was driven on (`None` for runs recorded before maps were kept with runs).
+    pub fn run_map(&self, run_id: u64) -> Result<Option<MapRecord>, StoreError> {
+        read_run_map(&self.conn, run_id)
     }
 
     /// A run's recording: its CSV chunks concatenated in order (`""` if none yet), or `None`
@@ -836,6 +884,23 @@ impl Writer<'_> {
                 int("run started_ms", r.started_ms)?,
                 opt_int("run finished_ms", r.finished_ms)?,
                 to_json(&format!("run {}", r.id), &r.summary)?
+            ],
+        )?;
+        Ok(())
+    }
+
+    /// Stores the map a run is driven on (replacing one stored before for it); the run must
+    /// be stored first. Deleted with the run.
+    pub fn put_run_map(&mut self, run_id: u64, map: &MapRecord) -> Result<(), StoreError> {
+        self.tx.execute(
+            "INSERT OR REPLACE INTO run_maps (run_id, name, movingai, sidecar, updated_ms) \
+             VALUES (?1, ?2, ?3, ?4, ?5)",
+            rusqlite::params![
+                int("run id", run_id)?,
+                map.name,
+                map.movingai,
+                map.sidecar,
+                int("run map updated_ms", map.updated_ms)?
             ],
         )?;
         Ok(())

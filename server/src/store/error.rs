@@ -108,6 +108,10 @@ pub enum StoreError {
         /// The id asked for.
         id: u64,
     },
+    /// Writes are switched off ([`crate::store::Store::set_refuse_writes`], tests only):
+    /// nothing was written.
+    #[error("the database refused the write (writes are switched off)")]
+    Refused,
     /// The task event is not legal in the task's state (nothing was written).
     #[error(transparent)]
     Transition(#[from] TransitionError),

@@ -90,6 +90,19 @@ CREATE TABLE run_recordings (
 ) WITHOUT ROWID;
 "#,
     },
+    Migration {
+        version: 3,
+        description: "the map each run was driven on",
+        sql: r#"
+CREATE TABLE run_maps (
+    run_id      INTEGER PRIMARY KEY REFERENCES runs (id) ON DELETE CASCADE,
+    name        TEXT NOT NULL,
+    movingai    TEXT NOT NULL,   -- the .map file's text
+    sidecar     TEXT NOT NULL,   -- the metadata sidecar's text (TOML)
+    updated_ms  INTEGER NOT NULL
+);
+"#,
+    },
 ];
 
 /// The schema version this build reads and writes.

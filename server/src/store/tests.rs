@@ -64,7 +64,7 @@ fn open_creates_the_directory_and_sets_wal_and_latest_schema() {
     assert!(path.exists());
     assert_eq!(store.path(), path);
     assert_eq!(store.schema_version().unwrap(), latest_version());
-    assert_eq!(latest_version(), 2);
+    assert_eq!(latest_version(), 3);
     drop(store);
     let conn = Connection::open(&path).unwrap();
     let mode: String = conn
@@ -282,6 +282,60 @@ fn out_of_range_ids_are_refused() {
             ..
         }
     ));
+}
+
+#[test]
+fn a_run_keeps_the_map_it_was_driven_on() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = Store::open(dir.path().join("run-map.db")).unwrap();
+    let run = RunRecord {
+        id: 4,
+        formation_id: Some(1),
+        task_id: None,
+        started_ms: 10,
+        finished_ms: None,
+        summary: json!({}),
+    };
+    let map = MapRecord {
+        name: "old".into(),
+        movingai: "type octile\nheight 1\nwidth 2\nmap\n.@\n".into(),
+        sidecar: "cell_size_m = 0.5\n".into(),
+        updated_ms: 10,
+    };
+    s.write(|w| {
+        w.put_run(&run)?;
+        w.put_run_map(run.id, &map)
+    })
+    .unwrap();
+    s.put_map(&MapRecord {
+        name: "new".into(),
+        ..map.clone()
+    })
+    .unwrap();
+    // Updating the run (an upsert) keeps its map.
+    s.put_run(&run).unwrap();
+    assert_eq!(s.run_map(4).unwrap(), Some(map));
+    assert_eq!(s.run_map(5).unwrap(), None);
+}
+
+#[test]
+fn refused_writes_change_nothing_and_reads_still_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = Store::open(dir.path().join("refuse.db")).unwrap();
+    s.put_route(&route(1, None)).unwrap();
+    s.set_refuse_writes(true);
+    assert!(matches!(
+        s.put_route(&route(2, None)).unwrap_err(),
+        StoreError::Refused
+    ));
+    assert!(matches!(
+        s.delete_route(1, None).unwrap_err(),
+        StoreError::Refused
+    ));
+    assert_eq!(s.routes().unwrap(), vec![route(1, None)]);
+    s.set_refuse_writes(false);
+    s.put_route(&route(2, None)).unwrap();
+    assert_eq!(s.routes().unwrap().len(), 2);
 }
 
 #[test]
