@@ -5,6 +5,7 @@
 //! only OpenCV code, `api` the only axum code).
 
 pub mod api;
+pub mod app;
 pub mod config;
 pub mod control;
 pub mod experiment;

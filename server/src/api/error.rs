@@ -75,6 +75,16 @@ impl From<FleetError> for ApiError {
     }
 }
 
+impl From<crate::app::ServiceError> for ApiError {
+    fn from(e: crate::app::ServiceError) -> Self {
+        match e {
+            crate::app::ServiceError::Fleet(f) => f.into(),
+            crate::app::ServiceError::Persist(p) => crate::api::tasks::persist_error(p),
+            crate::app::ServiceError::Task(t) => t.into(),
+        }
+    }
+}
+
 impl From<JsonRejection> for ApiError {
     fn from(r: JsonRejection) -> Self {
         let (status, code) = match &r {

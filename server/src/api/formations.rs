@@ -4,6 +4,7 @@
 use crate::api::ApiState;
 use crate::api::error::{ApiResult, ErrorBody};
 use crate::fleet::model::{FormationRequest, FormationView};
+use crate::fleet::runtime::FormationAction;
 use axum::Json;
 use axum::extract::rejection::{JsonRejection, PathRejection};
 use axum::extract::{Path, State};
@@ -18,15 +19,17 @@ use axum::http::StatusCode;
               (status = 409, description = "Route in use or robot busy", body = ErrorBody),
               (status = 413, description = "Body too large", body = ErrorBody),
               (status = 415, description = "Not JSON", body = ErrorBody),
-              (status = 422, description = "Invalid members, links or gains", body = ErrorBody)))]
+              (status = 422, description = "Invalid members, links or gains", body = ErrorBody),
+              (status = 503, description = "The database did not take the formation (nothing created)", body = ErrorBody)))]
 pub async fn create_formation(
     State(s): State<ApiState>,
     body: Result<Json<FormationRequest>, JsonRejection>,
 ) -> ApiResult<(StatusCode, Json<FormationView>)> {
     let Json(req) = body?;
-    let view = s.fleet.create_formation(&req)?;
-    crate::api::tasks::persisted(s.persist.formation_changed(&view).await)?;
-    Ok((StatusCode::CREATED, Json(view)))
+    Ok((
+        StatusCode::CREATED,
+        Json(s.service.create_formation(&req).await?),
+    ))
 }
 
 /// Every formation.
@@ -51,22 +54,25 @@ pub async fn get_formation(
 }
 
 macro_rules! action {
-    ($name:ident, $path:literal, $method:ident, $doc:literal, $ok:literal) => {
+    ($name:ident, $path:literal, $action:ident, $doc:literal, $ok:literal) => {
         #[doc = $doc]
         #[utoipa::path(post, path = $path, tag = "formations",
             params(("id" = u64, Path, description = "Formation id")),
             responses((status = 200, description = $ok, body = FormationView),
                       (status = 400, description = "Malformed id", body = ErrorBody),
                       (status = 404, description = "No such formation", body = ErrorBody),
-                      (status = 409, description = "Not allowed in the formation's state (or e-stop engaged)", body = ErrorBody)))]
+                      (status = 409, description = "Not allowed in the formation's state (or e-stop engaged)", body = ErrorBody),
+                      (status = 503, description = "The database did not take the change (nothing changed)", body = ErrorBody)))]
         pub async fn $name(
             State(s): State<ApiState>,
             id: Result<Path<u64>, PathRejection>,
         ) -> ApiResult<Json<FormationView>> {
             let Path(id) = id?;
-            let view = s.fleet.$method(id)?;
-            crate::api::tasks::persisted(s.persist.formation_changed(&view).await)?;
-            Ok(Json(view))
+            Ok(Json(
+                s.service
+                    .formation_action(id, FormationAction::$action)
+                    .await?,
+            ))
         }
     };
 }
@@ -74,28 +80,28 @@ macro_rules! action {
 action!(
     start_formation,
     "/api/v1/formations/{id}/start",
-    start_formation,
+    Start,
     "Starts a created formation.",
     "Started (state `running`)"
 );
 action!(
     pause_formation,
     "/api/v1/formations/{id}/pause",
-    pause_formation,
+    Pause,
     "Pauses a running formation: its robots stop.",
     "Paused"
 );
 action!(
     resume_formation,
     "/api/v1/formations/{id}/resume",
-    resume_formation,
+    Resume,
     "Resumes a paused formation.",
     "Resumed (state `running`)"
 );
 action!(
     abort_formation,
     "/api/v1/formations/{id}/abort",
-    abort_formation,
-    "Aborts a formation for good; its robots are freed.",
+    Abort,
+    "Aborts a formation for good; its robots are freed and its route released.",
     "Aborted"
 );

@@ -21,15 +21,14 @@ pub async fn get_map(State(s): State<ApiState>) -> Json<MapView> {
               (status = 409, description = "A formation is active", body = ErrorBody),
               (status = 413, description = "Body too large", body = ErrorBody),
               (status = 415, description = "Not JSON", body = ErrorBody),
-              (status = 422, description = "Invalid map", body = ErrorBody)))]
+              (status = 422, description = "Invalid map", body = ErrorBody),
+              (status = 503, description = "The database did not take the map (the old one stays)", body = ErrorBody)))]
 pub async fn put_map(
     State(s): State<ApiState>,
     body: Result<Json<MapView>, JsonRejection>,
 ) -> ApiResult<Json<MapView>> {
     let Json(view) = body?;
-    let view = s.fleet.replace_map(&view)?;
-    crate::api::tasks::persisted(s.persist.map_replaced(&s.fleet.grid()).await)?;
-    Ok(Json(view))
+    Ok(Json(s.service.replace_map(&view).await?))
 }
 
 /// The maps shipped with the server.

@@ -48,6 +48,8 @@ pub struct ApiState {
     pub persist: crate::fleet::persist::Persist,
     /// The task runner (`/tasks`).
     pub tasks: crate::fleet::tasks::TaskRunner,
+    /// Every command that changes the fleet: decide, commit to the store, apply.
+    pub service: crate::app::FleetService,
 }
 
 /// The `/api/v1` routes.
@@ -56,6 +58,7 @@ pub fn api_routes() -> Router<ApiState> {
         .route("/health", get(system::health))
         .route("/estop", post(system::estop))
         .route("/estop/clear", post(system::estop_clear))
+        .route("/resume-all", post(system::resume_all))
         .route("/map", get(map::get_map).put(map::put_map))
         .route("/maps", get(map::list_maps))
         .route(

@@ -5,6 +5,7 @@ use crate::api::error::ErrorBody;
 use crate::api::faults::{FaultAck, FaultRequest};
 use crate::api::telemetry::{LaggedStream, WsMessage};
 use crate::api::{camera, faults, formations, map, robots, routes, runs, system, tasks, telemetry};
+use crate::app::{EstopStatus, ResumeAll};
 use crate::fleet::guard::SafetyCounters;
 use crate::fleet::model::*;
 use crate::fleet::runs::{RobotRms, RunSummary};
@@ -26,7 +27,7 @@ use utoipa::OpenApi;
         license(name = "MIT"),
     ),
     paths(
-        system::health, system::estop, system::estop_clear,
+        system::health, system::estop, system::estop_clear, system::resume_all,
         map::get_map, map::put_map, map::list_maps,
         routes::create_route, routes::list_routes, routes::get_route, routes::delete_route,
         robots::list_robots, robots::get_robot,
@@ -41,7 +42,7 @@ use utoipa::OpenApi;
         runs::list_runs, runs::get_run, runs::run_csv, runs::run_plot,
     ),
     components(schemas(
-        ErrorBody, Health, EstopView, MapView, ShippedMap, RouteRequest, RouteView,
+        ErrorBody, Health, EstopStatus, ResumeAll, MapView, ShippedMap, RouteRequest, RouteView,
         ConnectivityParam, HeuristicParam, RobotView, FormationRequest, FormationView,
         MemberRequest, MemberView, Gains, Coupling, Tolerances, Topology, Direction,
         Snapshot, TelemetryFrame, RobotTelemetry, FormationProgress, FormationState, Event,

@@ -15,15 +15,17 @@ use axum::http::StatusCode;
               (status = 409, description = "Start or goal already reserved", body = ErrorBody),
               (status = 413, description = "Body too large", body = ErrorBody),
               (status = 415, description = "Not JSON", body = ErrorBody),
-              (status = 422, description = "No path (`no_path`) or invalid cells", body = ErrorBody)))]
+              (status = 422, description = "No path (`no_path`) or invalid cells", body = ErrorBody),
+              (status = 503, description = "The database did not take the route (nothing reserved)", body = ErrorBody)))]
 pub async fn create_route(
     State(s): State<ApiState>,
     body: Result<Json<RouteRequest>, JsonRejection>,
 ) -> ApiResult<(StatusCode, Json<RouteView>)> {
     let Json(req) = body?;
-    let view = s.fleet.create_route(&req)?;
-    crate::api::tasks::persisted(s.persist.route_created(&view).await)?;
-    Ok((StatusCode::CREATED, Json(view)))
+    Ok((
+        StatusCode::CREATED,
+        Json(s.service.create_route(&req).await?),
+    ))
 }
 
 /// Every reserved route.
@@ -53,13 +55,13 @@ pub async fn get_route(
     responses((status = 204, description = "Released"),
               (status = 400, description = "Malformed id", body = ErrorBody),
               (status = 404, description = "No such route", body = ErrorBody),
-              (status = 409, description = "In use by a formation", body = ErrorBody)))]
+              (status = 409, description = "In use by a formation", body = ErrorBody),
+              (status = 503, description = "The database did not take the release (still reserved)", body = ErrorBody)))]
 pub async fn delete_route(
     State(s): State<ApiState>,
     id: Result<Path<u64>, PathRejection>,
 ) -> ApiResult<StatusCode> {
     let Path(id) = id?;
-    s.fleet.delete_route(id)?;
-    crate::api::tasks::persisted(s.persist.route_deleted(id).await)?;
+    s.service.delete_route(id).await?;
     Ok(StatusCode::NO_CONTENT)
 }

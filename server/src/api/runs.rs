@@ -4,6 +4,7 @@
 use crate::api::ApiState;
 use crate::api::error::{ApiError, ApiResult, ErrorBody};
 use crate::api::tasks::persisted;
+use crate::fleet::persist::grid_of;
 use crate::fleet::runs::{PLOT_NAMES, RunError, RunSummary, render_plot};
 use axum::Json;
 use axum::extract::rejection::PathRejection;
@@ -109,7 +110,17 @@ pub async fn run_plot(
     }
     let summary = summary(&s, id).await?;
     let csv = persisted(s.persist.call(move |st| st.recording(id)).await)?.unwrap_or_default();
-    let grid = s.fleet.grid();
+    // The map the run was driven on; runs recorded before maps were kept use the current one.
+    let grid = match persisted(s.persist.call(move |st| st.run_map(id)).await)? {
+        Some(record) => grid_of(&record).map_err(|e| {
+            ApiError::new(
+                StatusCode::UNPROCESSABLE_ENTITY,
+                "bad_run_record",
+                format!("run {id}'s stored map does not load: {e}"),
+            )
+        })?,
+        None => s.fleet.grid(),
+    };
     let png = tokio::task::spawn_blocking(move || render_plot(&name, &summary, &csv, &grid))
         .await
         .map_err(|e| {

@@ -1,8 +1,9 @@
-//! `GET /health`, `POST /estop`, `POST /estop/clear`.
+//! `GET /health`, `POST /estop`, `POST /estop/clear`, `POST /resume-all`.
 
 use crate::api::ApiState;
-use crate::api::error::ErrorBody;
-use crate::fleet::model::{EstopView, Health};
+use crate::api::error::{ApiResult, ErrorBody};
+use crate::app::{EstopStatus, ResumeAll};
+use crate::fleet::model::Health;
 use axum::Json;
 use axum::extract::State;
 
@@ -13,22 +14,31 @@ pub async fn health(State(s): State<ApiState>) -> Json<Health> {
     Json(s.fleet.health())
 }
 
-/// Emergency stop: every robot commanded to zero now; running formations paused.
+/// Emergency stop: every robot commanded to zero now; running formations paused. They stay
+/// paused after the e-stop is cleared, until `POST /resume-all` (or a resume each).
 #[utoipa::path(post, path = "/api/v1/estop", tag = "system",
-    responses((status = 200, description = "E-stop engaged", body = EstopView),
+    responses((status = 200, description = "E-stop engaged (as read after the command)", body = EstopStatus),
               (status = 400, description = "Malformed request", body = ErrorBody)))]
-pub async fn estop(State(s): State<ApiState>) -> Json<EstopView> {
-    Json(EstopView {
-        engaged: s.fleet.estop(),
-    })
+pub async fn estop(State(s): State<ApiState>) -> Json<EstopStatus> {
+    Json(s.service.estop().await)
 }
 
-/// Clears the emergency stop; paused formations stay paused until resumed.
+/// Clears the emergency stop. Nothing starts moving: formations the e-stop paused stay paused
+/// (listed in `paused_formations`) until `POST /resume-all` or a resume each.
 #[utoipa::path(post, path = "/api/v1/estop/clear", tag = "system",
-    responses((status = 200, description = "E-stop cleared", body = EstopView),
+    responses((status = 200, description = "E-stop cleared (as read after the command)", body = EstopStatus),
               (status = 400, description = "Malformed request", body = ErrorBody)))]
-pub async fn estop_clear(State(s): State<ApiState>) -> Json<EstopView> {
-    Json(EstopView {
-        engaged: s.fleet.estop_clear(),
-    })
+pub async fn estop_clear(State(s): State<ApiState>) -> Json<EstopStatus> {
+    Json(s.service.estop_clear().await)
+}
+
+/// Resumes every formation the e-stop paused (those still paused) and the tasks on them.
+/// Formations an operator paused stay paused. Refused while the e-stop is engaged.
+#[utoipa::path(post, path = "/api/v1/resume-all", tag = "system",
+    responses((status = 200, description = "What was resumed (empty lists if nothing waited)", body = ResumeAll),
+              (status = 400, description = "Malformed request", body = ErrorBody),
+              (status = 409, description = "The e-stop is engaged (`estop_engaged`)", body = ErrorBody),
+              (status = 503, description = "The database did not take a resume (that formation and the rest stay paused)", body = ErrorBody)))]
+pub async fn resume_all(State(s): State<ApiState>) -> ApiResult<Json<ResumeAll>> {
+    Ok(Json(s.service.resume_all().await?))
 }

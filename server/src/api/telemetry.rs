@@ -39,7 +39,8 @@ pub enum LaggedStream {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum WsMessage {
-    /// The full state, first message of every connection.
+    /// The full state: the first message of every connection, and again whenever a new map
+    /// is put in use (its routes were released with the old map).
     Snapshot(Box<Snapshot>),
     /// Periodic telemetry (default 10 Hz).
     Telemetry(TelemetryFrame),
@@ -122,10 +123,11 @@ pub async fn telemetry(
     let frames = s.telemetry.clone();
     let cancel = s.cancel.clone();
     let tracker = s.tracker.clone();
+    let map = s.service.subscribe_map();
     ws.on_upgrade(move |socket| async move {
         let _slot = slot;
         tracker
-            .track_future(client(socket, fleet, frames, cancel))
+            .track_future(client(socket, fleet, frames, map, cancel))
             .await;
     })
 }
@@ -134,10 +136,14 @@ async fn client(
     socket: WebSocket,
     fleet: Arc<Fleet>,
     mut frames: watch::Receiver<Arc<TelemetryText>>,
+    mut map: watch::Receiver<crate::map::Grid>,
     cancel: CancellationToken,
 ) {
     let (mut tx, mut rx) = socket.split();
     let mut events = fleet.subscribe_events();
+    // The snapshot below carries the map in use now.
+    map.borrow_and_update();
+    let mut map_open = true;
     let snapshot = to_text(&WsMessage::Snapshot(Box::new(fleet.snapshot())));
     if tx.send(Message::Text(snapshot)).await.is_err() {
         return;
@@ -163,6 +169,14 @@ async fn client(
                     }
                 }
                 frame.text.clone()
+            }
+            changed = map.changed(), if map_open => {
+                if changed.is_err() {
+                    map_open = false;
+                    continue;
+                }
+                map.borrow_and_update();
+                to_text(&WsMessage::Snapshot(Box::new(fleet.snapshot())))
             }
             event = events.recv() => match event {
                 Ok(e) => to_text(&WsMessage::Event(e)),

@@ -91,6 +91,18 @@ impl Persist {
         Ok(rx.await.map_err(|_| PersistError::Stopped)??)
     }
 
+    /// Switches the store's writes off (every commit fails with
+    /// [`StoreError::Refused`], nothing is written) or back on. For tests of what a refused
+    /// commit leaves behind.
+    #[doc(hidden)]
+    pub async fn refuse_writes(&self, refuse: bool) -> Result<(), PersistError> {
+        self.call(move |s| {
+            s.set_refuse_writes(refuse);
+            Ok(())
+        })
+        .await
+    }
+
     /// Runs `f` on the store thread and blocks this (non-async) thread until it is done.
     pub fn call_blocking<T: Send + 'static>(
         &self,

@@ -166,6 +166,10 @@ pub struct RunSummary {
     pub safety: crate::fleet::guard::SafetyCounters,
     /// The route driven, metres (for the `paths` plot).
     pub route_m: Vec<[f64; 2]>,
+    /// The name of the map the run was driven on (the `paths` plot draws that map, kept with
+    /// the run; `None` for runs recorded before maps were kept).
+    #[serde(default)]
+    pub map: Option<String>,
     /// Plot names: `GET /api/v1/runs/{id}/plots/{name}.png`.
     pub plots: Vec<String>,
 }
@@ -394,6 +398,7 @@ impl Worker {
         let id = self.next_id;
         self.next_id += 1;
         let robots: Vec<u32> = sample.robots.iter().map(|(r, _)| *r).collect();
+        let grid = self.fleet.grid();
         let route_m = self
             .fleet
             .formation(sample.formation_id)
@@ -423,11 +428,21 @@ impl Worker {
             dropped_samples: 0,
             safety: Default::default(),
             route_m,
+            // No map can replace this one while the formation drives (`PUT /map` is refused
+            // then), so the map in use now is the run's.
+            map: Some(grid.name().to_string()),
             plots: PLOT_NAMES.iter().map(|s| s.to_string()).collect(),
         };
         let record = summary.record();
-        // A failed write is retried at the next flush (put_run is idempotent).
-        let _ = self.persist.call_blocking(move |s| s.put_run(&record));
+        let map = crate::fleet::persist::map_record(&grid);
+        // A failed write is retried at the next flush (put_run is idempotent); the map then
+        // is missing and the plot falls back to the map in use.
+        let _ = self.persist.call_blocking(move |s| {
+            s.write(|w| {
+                w.put_run(&record)?;
+                w.put_run_map(record.id, &map)
+            })
+        });
         let labels = robots.iter().map(|r| format!("r{r}")).collect();
         self.active.insert(
             sample.formation_id,
@@ -733,6 +748,7 @@ mod tests {
                 dropped_samples: 0,
                 safety: Default::default(),
                 route_m: Vec::new(),
+                map: None,
                 plots: Vec::new(),
             },
             recording: Recording::new(vec!["r1".into(), "r2".into()]),

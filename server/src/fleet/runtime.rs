@@ -43,6 +43,83 @@ pub struct WheelCommand {
     pub right: f64,
 }
 
+/// Why a formation aborted by request says it ended.
+const ABORT_REASON: &str = "aborted by request";
+
+/// An operator's command on one formation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FormationAction {
+    /// `created` → `running`.
+    Start,
+    /// `running` → `paused`.
+    Pause,
+    /// `paused` → `running`.
+    Resume,
+    /// `created`, `running` or `paused` → `aborted`.
+    Abort,
+}
+
+impl FormationAction {
+    fn verb(self) -> &'static str {
+        match self {
+            Self::Start => "start",
+            Self::Pause => "pause",
+            Self::Resume => "resume",
+            Self::Abort => "abort",
+        }
+    }
+
+    fn allowed_from(self) -> &'static [FormationState] {
+        match self {
+            Self::Start => &[FormationState::Created],
+            Self::Pause => &[FormationState::Running],
+            Self::Resume => &[FormationState::Paused],
+            Self::Abort => &[
+                FormationState::Created,
+                FormationState::Running,
+                FormationState::Paused,
+            ],
+        }
+    }
+
+    /// The state the formation is in after the action.
+    pub fn target(self) -> FormationState {
+        match self {
+            Self::Start | Self::Resume => FormationState::Running,
+            Self::Pause => FormationState::Paused,
+            Self::Abort => FormationState::Aborted,
+        }
+    }
+}
+
+/// A planned route with its id, not reserved yet ([`Fleet::prepare_route`]).
+pub struct PreparedRoute {
+    view: RouteView,
+    record: RouteRecord,
+}
+
+impl PreparedRoute {
+    /// The route as it will be reserved.
+    pub fn view(&self) -> &RouteView {
+        &self.view
+    }
+}
+
+/// A validated formation with its id and controller, not in the fleet yet
+/// ([`Fleet::prepare_formation`]).
+pub struct PreparedFormation {
+    view: FormationView,
+    record: FormationRecord,
+    robots: Vec<u32>,
+}
+
+impl PreparedFormation {
+    /// The formation as it will be created (state `created`).
+    pub fn view(&self) -> &FormationView {
+        &self.view
+    }
+}
+
 struct RouteRecord {
     id: u64,
     start: Cell,
@@ -93,7 +170,7 @@ struct State {
     estop: bool,
     tick: u64,
     last_frame_seq: Option<u64>,
-    /// Formations the e-stop paused; clearing it resumes them (issue 8).
+    /// Formations the e-stop paused, waiting for an operator's "resume all".
     estop_paused: Vec<u64>,
     /// The safety filter and collision guard (issue 8), run every tick; `None` (invalid
     /// parameters, which `Config::validate` rejects first) stops every robot.
@@ -362,19 +439,25 @@ impl Fleet {
     /// Replaces the map; refused while any formation is created, running or paused. Every
     /// route (reservation) is released, since its cells refer to the old map.
     pub fn replace_map(&self, view: &MapView) -> Result<MapView, FleetError> {
+        let grid = self.prepare_map(view)?;
+        self.install_map(grid)
+    }
+
+    /// Checks that `view` is a valid map that may replace the one in use now (no formation
+    /// created, running or paused); returns its grid. Changes nothing.
+    pub fn prepare_map(&self, view: &MapView) -> Result<Grid, FleetError> {
         let grid = view
             .to_grid()
             .map_err(|m| FleetError::invalid("invalid_map", m))?;
+        map_replaceable(&self.lock())?;
+        Ok(grid)
+    }
+
+    /// Puts `grid` in use and releases every route, checking again that no formation is
+    /// active; returns the map as now in use.
+    pub fn install_map(&self, grid: Grid) -> Result<MapView, FleetError> {
         let mut s = self.lock();
-        if let Some(f) = s.formations.values().find(|f| !f.state.is_terminal()) {
-            return Err(FleetError::conflict(
-                "map_in_use",
-                format!(
-                    "formation {} is {:?}: abort it (or let it complete) before replacing the map",
-                    f.id, f.state
-                ),
-            ));
-        }
+        map_replaceable(&s)?;
         s.routes.clear();
         s.map = grid;
         Ok(MapView::from_grid(&s.map))
@@ -398,6 +481,13 @@ impl Fleet {
 
     /// Plans and reserves a route (thesis Algorithm 2: reserved cells count as obstacles).
     pub fn create_route(&self, req: &RouteRequest) -> Result<RouteView, FleetError> {
+        let prepared = self.prepare_route(req)?;
+        self.reserve_prepared(prepared)
+    }
+
+    /// Plans a route like [`Fleet::create_route`] and gives it the next route id, but
+    /// reserves nothing yet: [`Fleet::reserve_prepared`] does, once the route is stored.
+    pub fn prepare_route(&self, req: &RouteRequest) -> Result<PreparedRoute, FleetError> {
         let mut s = self.lock();
         let start = Cell::new(req.start[0], req.start[1]);
         let goal = Cell::new(req.goal[0], req.goal[1]);
@@ -410,7 +500,41 @@ impl Fleet {
             req.connectivity.unwrap_or_default(),
             req.heuristic,
         )?;
-        Ok(Self::reserve(&mut s, start, goal, planned))
+        let id = s.next_route_id;
+        s.next_route_id += 1;
+        let record = RouteRecord {
+            id,
+            start,
+            goal,
+            cells: planned.cells,
+            waypoints: planned.waypoints,
+            cost: planned.cost,
+        };
+        let view = Self::route_view(&s, &record);
+        Ok(PreparedRoute { view, record })
+    }
+
+    /// Reserves a prepared route; refused (`route_conflict`) if another route reserved one of
+    /// its cells since it was planned.
+    pub fn reserve_prepared(&self, prepared: PreparedRoute) -> Result<RouteView, FleetError> {
+        let mut s = self.lock();
+        let PreparedRoute { record, .. } = prepared;
+        if let Some(other) = s
+            .routes
+            .values()
+            .find(|r| r.cells.iter().any(|c| record.cells.contains(c)))
+        {
+            return Err(FleetError::conflict(
+                "route_conflict",
+                format!(
+                    "route {} reserved some of these cells meanwhile: plan again",
+                    other.id
+                ),
+            ));
+        }
+        let view = Self::route_view(&s, &record);
+        s.routes.insert(record.id, record);
+        Ok(view)
     }
 
     /// Records a planned route under the next route id (its cells are reserved from now on).
@@ -454,17 +578,27 @@ impl Fleet {
     /// Releases a route's reservation; refused while a formation uses it.
     pub fn delete_route(&self, id: u64) -> Result<(), FleetError> {
         let mut s = self.lock();
+        Self::route_releasable(&s, id)?;
+        s.routes.remove(&id);
+        Ok(())
+    }
+
+    /// Checks that route `id` exists and may be released now; changes nothing.
+    pub fn check_delete_route(&self, id: u64) -> Result<(), FleetError> {
+        Self::route_releasable(&self.lock(), id)
+    }
+
+    fn route_releasable(s: &State, id: u64) -> Result<(), FleetError> {
         let r = s
             .routes
             .get(&id)
             .ok_or_else(|| FleetError::not_found("route", id))?;
-        if let Some(f) = Self::route_view(&s, r).in_use_by {
+        if let Some(f) = Self::route_view(s, r).in_use_by {
             return Err(FleetError::conflict(
                 "route_in_use",
                 format!("route {id} is in use by formation {f}: abort or complete it first"),
             ));
         }
-        s.routes.remove(&id);
         Ok(())
     }
 
@@ -529,24 +663,23 @@ impl Fleet {
     /// Creates a formation on a reserved route: validates members, links and gains and
     /// builds its controller. Members must be free (in no other active formation).
     pub fn create_formation(&self, req: &FormationRequest) -> Result<FormationView, FleetError> {
+        let prepared = self.prepare_formation(req)?;
+        self.insert_prepared(prepared)
+    }
+
+    /// Validates and builds a formation like [`Fleet::create_formation`] and gives it the
+    /// next formation id, but changes nothing else: [`Fleet::insert_prepared`] puts it in the
+    /// fleet (and takes its robots), once it is stored.
+    pub fn prepare_formation(
+        &self,
+        req: &FormationRequest,
+    ) -> Result<PreparedFormation, FleetError> {
         let mut s = self.lock();
+        Self::formation_admissible(&s, req.route_id, &[])?;
         let route = s
             .routes
             .get(&req.route_id)
             .ok_or_else(|| FleetError::not_found("route", req.route_id))?;
-        if let Some(f) = s
-            .formations
-            .values()
-            .find(|f| f.route_id == req.route_id && !f.state.is_terminal())
-        {
-            return Err(FleetError::conflict(
-                "route_in_use",
-                format!(
-                    "route {} is already used by formation {}",
-                    req.route_id, f.id
-                ),
-            ));
-        }
         if req.members.is_empty() {
             return Err(FleetError::invalid(
                 "invalid_formation",
@@ -635,9 +768,6 @@ impl Fleet {
         })?;
         let id = s.next_formation_id;
         s.next_formation_id += 1;
-        for r in s.robots.iter_mut().filter(|r| ids.contains(&r.config.id)) {
-            r.formation = Some(id);
-        }
         let record = FormationRecord {
             id,
             route_id: req.route_id,
@@ -655,8 +785,62 @@ impl Fleet {
             safety: SafetyCounters::default(),
         };
         let view = self.formation_view(&record, Instant::now());
-        s.formations.insert(id, record);
+        Ok(PreparedFormation {
+            view,
+            record,
+            robots: ids,
+        })
+    }
+
+    /// Puts a prepared formation in the fleet; refused if its route was released or taken,
+    /// or one of its robots joined another formation, since it was prepared.
+    pub fn insert_prepared(
+        &self,
+        prepared: PreparedFormation,
+    ) -> Result<FormationView, FleetError> {
+        let mut s = self.lock();
+        let PreparedFormation { record, robots, .. } = prepared;
+        Self::formation_admissible(&s, record.route_id, &robots)?;
+        for r in s
+            .robots
+            .iter_mut()
+            .filter(|r| robots.contains(&r.config.id))
+        {
+            r.formation = Some(record.id);
+        }
+        let view = self.formation_view(&record, Instant::now());
+        s.formations.insert(record.id, record);
         Ok(view)
+    }
+
+    /// Whether a formation on `route_id` with `robots` may be created now: the route is
+    /// reserved and not driven by another formation, the robots are in no formation.
+    fn formation_admissible(s: &State, route_id: u64, robots: &[u32]) -> Result<(), FleetError> {
+        if !s.routes.contains_key(&route_id) {
+            return Err(FleetError::not_found("route", route_id));
+        }
+        if let Some(f) = s
+            .formations
+            .values()
+            .find(|f| f.route_id == route_id && !f.state.is_terminal())
+        {
+            return Err(FleetError::conflict(
+                "route_in_use",
+                format!("route {route_id} is already used by formation {}", f.id),
+            ));
+        }
+        if let Some((id, f)) = s
+            .robots
+            .iter()
+            .filter(|r| robots.contains(&r.config.id))
+            .find_map(|r| r.formation.map(|f| (r.config.id, f)))
+        {
+            return Err(FleetError::conflict(
+                "robot_busy",
+                format!("robot {id} already belongs to formation {f}"),
+            ));
+        }
+        Ok(())
     }
 
     /// Every formation.
@@ -679,32 +863,39 @@ impl Fleet {
             .ok_or_else(|| FleetError::not_found("formation", id))
     }
 
-    fn transition(
+    /// Checks that `action` is allowed on formation `id` now and returns the formation as it
+    /// would be after it (state, and for an abort its reason); changes nothing. An abort
+    /// also releases the formation's route (see [`Fleet::apply_action`]).
+    pub fn preview_action(
         &self,
         id: u64,
-        action: &'static str,
-        allowed: &[FormationState],
-        to: FormationState,
+        action: FormationAction,
+    ) -> Result<FormationView, FleetError> {
+        let s = self.lock();
+        let f = Self::action_allowed(&s, id, action)?;
+        let mut view = self.formation_view(f, Instant::now());
+        view.state = action.target();
+        if action == FormationAction::Abort {
+            view.reason = Some(ABORT_REASON.into());
+        }
+        Ok(view)
+    }
+
+    /// Does `action` on formation `id` (checked as [`Fleet::preview_action`] does). An abort
+    /// frees the robots and releases the route the formation drove, as a task cancel does.
+    pub fn apply_action(
+        &self,
+        id: u64,
+        action: FormationAction,
     ) -> Result<FormationView, FleetError> {
         let now = Instant::now();
+        let to = action.target();
         let mut s = self.lock();
-        let estop = s.estop;
+        Self::action_allowed(&s, id, action)?;
         let f = s
             .formations
             .get_mut(&id)
             .ok_or_else(|| FleetError::not_found("formation", id))?;
-        if !allowed.contains(&f.state) {
-            return Err(FleetError::conflict(
-                "invalid_state",
-                format!("cannot {action} formation {id}: it is {:?}", f.state),
-            ));
-        }
-        if estop && to == FormationState::Running {
-            return Err(FleetError::conflict(
-                "estop_engaged",
-                "the emergency stop is engaged: POST /api/v1/estop/clear first",
-            ));
-        }
         f.state = to;
         let event = match to {
             FormationState::Running if f.started_at.is_none() => {
@@ -715,68 +906,80 @@ impl Fleet {
             FormationState::Paused => EventKind::Paused { formation_id: id },
             _ => {
                 f.finished_at = Some(now);
-                f.reason = Some("aborted by request".into());
+                f.reason = Some(ABORT_REASON.into());
                 EventKind::Aborted {
                     formation_id: id,
-                    reason: "aborted by request".into(),
+                    reason: ABORT_REASON.into(),
                 }
             }
         };
         let view = self.formation_view(f, now);
+        let route_id = f.route_id;
+        if to != FormationState::Paused {
+            // Resumed or ended by hand: no longer waiting for "resume all".
+            s.estop_paused.retain(|f| *f != id);
+        }
         if to.is_terminal() {
             release_members(&mut s, id);
+            s.routes.remove(&route_id);
         }
         drop(s);
         self.emit(event);
         Ok(view)
     }
 
+    fn action_allowed(
+        s: &State,
+        id: u64,
+        action: FormationAction,
+    ) -> Result<&FormationRecord, FleetError> {
+        let f = s
+            .formations
+            .get(&id)
+            .ok_or_else(|| FleetError::not_found("formation", id))?;
+        if !action.allowed_from().contains(&f.state) {
+            return Err(FleetError::conflict(
+                "invalid_state",
+                format!(
+                    "cannot {} formation {id}: it is {:?}",
+                    action.verb(),
+                    f.state
+                ),
+            ));
+        }
+        if s.estop && action.target() == FormationState::Running {
+            return Err(FleetError::conflict(
+                "estop_engaged",
+                "the emergency stop is engaged: POST /api/v1/estop/clear first",
+            ));
+        }
+        Ok(f)
+    }
+
     /// Starts a created formation.
     pub fn start_formation(&self, id: u64) -> Result<FormationView, FleetError> {
-        self.transition(
-            id,
-            "start",
-            &[FormationState::Created],
-            FormationState::Running,
-        )
+        self.apply_action(id, FormationAction::Start)
     }
 
     /// Pauses a running formation (its robots get zero wheel speeds).
     pub fn pause_formation(&self, id: u64) -> Result<FormationView, FleetError> {
-        self.transition(
-            id,
-            "pause",
-            &[FormationState::Running],
-            FormationState::Paused,
-        )
+        self.apply_action(id, FormationAction::Pause)
     }
 
     /// Resumes a paused formation.
     pub fn resume_formation(&self, id: u64) -> Result<FormationView, FleetError> {
-        self.transition(
-            id,
-            "resume",
-            &[FormationState::Paused],
-            FormationState::Running,
-        )
+        self.apply_action(id, FormationAction::Resume)
     }
 
-    /// Aborts a formation that has not ended; its robots are freed.
+    /// Aborts a formation that has not ended; its robots are freed and its route released.
     pub fn abort_formation(&self, id: u64) -> Result<FormationView, FleetError> {
-        self.transition(
-            id,
-            "abort",
-            &[
-                FormationState::Created,
-                FormationState::Running,
-                FormationState::Paused,
-            ],
-            FormationState::Aborted,
-        )
+        self.apply_action(id, FormationAction::Abort)
     }
 
     /// Engages the emergency stop: from the next tick on every robot gets zero wheel speeds;
-    /// running formations are paused (never lost). Idempotent.
+    /// running formations are paused (never lost) and stay paused until an operator resumes
+    /// them ([`Fleet::estop_paused`]). Idempotent. Returns whether the e-stop is engaged, as
+    /// read after the change.
     pub fn estop(&self) -> bool {
         let mut s = self.lock();
         let was = s.estop;
@@ -793,6 +996,7 @@ impl Fleet {
             r.command = MemberStep::default();
         }
         let links: Vec<_> = s.robots.iter().filter_map(|r| r.link.clone()).collect();
+        let engaged = s.estop;
         drop(s);
         let now = Instant::now();
         for l in links {
@@ -804,32 +1008,46 @@ impl Fleet {
         for id in paused {
             self.emit(EventKind::Paused { formation_id: id });
         }
-        true
+        engaged
     }
 
-    /// Clears the emergency stop and resumes the formations it paused (those still paused;
-    /// formations an operator paused before the e-stop stay paused).
+    /// Clears the emergency stop. Nothing starts moving: the formations it paused stay
+    /// paused until an operator resumes them (one by one, or all at once). Returns whether
+    /// the e-stop is engaged, as read after the change.
     pub fn estop_clear(&self) -> bool {
         let mut s = self.lock();
         let was = s.estop;
         s.estop = false;
-        let mut resumed = Vec::new();
-        for id in std::mem::take(&mut s.estop_paused) {
-            if let Some(f) = s.formations.get_mut(&id)
-                && f.state == FormationState::Paused
-            {
-                f.state = FormationState::Running;
-                resumed.push(id);
-            }
-        }
+        let engaged = s.estop;
         drop(s);
         if was {
             self.emit(EventKind::EstopCleared);
         }
-        for id in resumed {
-            self.emit(EventKind::Resumed { formation_id: id });
-        }
-        false
+        engaged
+    }
+
+    /// Whether the emergency stop is engaged now.
+    pub fn estop_engaged(&self) -> bool {
+        self.lock().estop
+    }
+
+    /// The formations the e-stop paused that are still paused, by id: what "resume all"
+    /// resumes.
+    pub fn estop_paused(&self) -> Vec<u64> {
+        let s = self.lock();
+        let mut ids: Vec<u64> = s
+            .estop_paused
+            .iter()
+            .copied()
+            .filter(|id| {
+                s.formations
+                    .get(id)
+                    .is_some_and(|f| f.state == FormationState::Paused)
+            })
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
+        ids
     }
 
     /// Commands zero wheel speeds to every robot now (shutdown, before anything else stops).
@@ -1171,6 +1389,20 @@ fn chain_links(ids: &[u32], topology: Topology) -> Vec<[u32; 2]> {
         }
     }
     links
+}
+
+/// Refuses a map change while a formation is created, running or paused.
+fn map_replaceable(s: &State) -> Result<(), FleetError> {
+    match s.formations.values().find(|f| !f.state.is_terminal()) {
+        Some(f) => Err(FleetError::conflict(
+            "map_in_use",
+            format!(
+                "formation {} is {:?}: abort it (or let it complete) before replacing the map",
+                f.id, f.state
+            ),
+        )),
+        None => Ok(()),
+    }
 }
 
 fn release_members(s: &mut State, formation: u64) {

@@ -7,6 +7,7 @@
 
 use crate::api::access::AccessPolicy;
 use crate::api::{self, ApiState};
+use crate::app::FleetService;
 use crate::config::{CameraSource as CameraSourceConfig, Config};
 use crate::fleet::control_loop::{ControlLoop, ControlLoopError};
 use crate::fleet::hardware::{SerialLink, VisionFeed};
@@ -89,6 +90,7 @@ pub struct RunningServer {
     access: AccessPolicy,
     persist: Persist,
     tasks: TaskRunner,
+    service: FleetService,
     recorder: Option<Recorder>,
     temp_db: Option<std::path::PathBuf>,
 }
@@ -132,6 +134,11 @@ impl RunningServer {
     /// The task runner.
     pub fn tasks(&self) -> &TaskRunner {
         &self.tasks
+    }
+
+    /// The application service (every command that changes the fleet).
+    pub fn service(&self) -> &FleetService {
+        &self.service
     }
 
     /// `http://ADDR/`.
@@ -276,10 +283,13 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     // Every 2nd frame (15 fps at 30 fps) is drawn with the overlay and JPEG-encoded for the
     // dashboard's camera view (`GET /api/v1/camera`).
     let (route_points_tx, route_points) = tokio::sync::watch::channel(Vec::new());
+    // The map the overlay draws follows the fleet's (the service publishes every change,
+    // starting with the map recovered from the database).
+    let (map_tx, map_rx) = tokio::sync::watch::channel(map.clone());
     let camera_viewers = Arc::new(std::sync::atomic::AtomicUsize::new(0));
     let capture_options = CaptureOptions {
         jpeg_every: config.camera.jpeg_every,
-        grid: Some(map.clone()),
+        grid: Some(map_rx),
         routes: Some(route_points),
         jpeg_demand: Some(camera_viewers.clone()),
         // Poses feed the control loop: detection must not wait behind HTTP and WebSocket work.
@@ -325,6 +335,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         .restore(recovered.tasks.clone(), &report.task_formations)
         .await;
     let recorder = Recorder::spawn(fleet.clone(), persist.clone(), registry, next_run)?;
+    let service = FleetService::new(fleet.clone(), persist.clone(), tasks.clone(), map_tx);
     control.start(
         fleet.clone(),
         Box::new(VisionFeed::new(capture.poses.clone())),
@@ -348,6 +359,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         camera: api::camera::CameraFeed::with_viewers(capture.jpeg.clone(), camera_viewers),
         persist: persist.clone(),
         tasks: tasks.clone(),
+        service: service.clone(),
     };
     let warehouse = warehouse.map(Arc::new);
     let faults = warehouse
@@ -384,6 +396,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         access,
         persist,
         tasks,
+        service,
         recorder: Some(recorder),
         temp_db,
     })

@@ -97,8 +97,9 @@ pub struct CaptureOptions {
     pub jpeg_every: u32,
     /// JPEG quality, 1–100.
     pub jpeg_quality: u8,
-    /// Map drawn under the markers in the JPEG (grid and blocked cells), if any.
-    pub grid: Option<Grid>,
+    /// Map drawn under the markers in the JPEG (grid and blocked cells), kept current by the
+    /// fleet (each JPEG draws the latest), if any.
+    pub grid: Option<watch::Receiver<Grid>>,
     /// Route points (metres) drawn in the JPEG, kept current by the fleet, if any.
     pub routes: Option<watch::Receiver<Vec<Vec<Point>>>>,
     /// Encode JPEGs only while this count (the dashboard's camera viewers) is above zero;
@@ -239,8 +240,10 @@ fn overlay_jpeg(
     robots: &[RobotObservation],
     options: &CaptureOptions,
 ) -> Result<Vec<u8>, VisionError> {
+    // Cloned out of the watch: the fleet may put a new map in use while this frame draws.
+    let grid = options.grid.as_ref().map(|g| g.borrow().clone());
     let scene = OverlayScene {
-        grid: options.grid.as_ref(),
+        grid: grid.as_ref(),
         routes: options
             .routes
             .as_ref()
@@ -300,7 +303,7 @@ mod tests {
         let options = CaptureOptions {
             jpeg_every: 2,
             jpeg_quality: 70,
-            grid: Some(crate::map::Grid::new("t", 11, 6).unwrap()),
+            grid: Some(watch::channel(crate::map::Grid::new("t", 11, 6).unwrap()).1),
             // The overlay reads the latest route points, even after the sender is gone.
             routes: Some(watch::channel(vec![vec![Point::new(0.5, 0.5), Point::new(1.5, 0.5)]]).1),
             jpeg_demand: None,
