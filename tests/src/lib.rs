@@ -57,6 +57,27 @@ impl TestServer {
         Ok((r.status().as_u16(), r.json().await.unwrap_or(Value::Null)))
     }
 
+    /// PUT JSON, returning status and body (JSON or `Null`).
+    pub async fn put(&self, path: &str, body: &Value) -> anyhow::Result<(u16, Value)> {
+        let r = self
+            .http
+            .put(format!("{}{path}", self.api))
+            .json(body)
+            .send()
+            .await?;
+        Ok((r.status().as_u16(), r.json().await.unwrap_or(Value::Null)))
+    }
+
+    /// DELETE, returning status and body (JSON or `Null`).
+    pub async fn delete(&self, path: &str) -> anyhow::Result<(u16, Value)> {
+        let r = self
+            .http
+            .delete(format!("{}{path}", self.api))
+            .send()
+            .await?;
+        Ok((r.status().as_u16(), r.json().await.unwrap_or(Value::Null)))
+    }
+
     /// POST with no body.
     pub async fn post_empty(&self, path: &str) -> anyhow::Result<(u16, Value)> {
         let r = self.http.post(format!("{}{path}", self.api)).send().await?;

@@ -3,6 +3,7 @@
 //! (tokio-tungstenite) clients.
 
 mod api_errors;
+mod consistency;
 mod drive;
 mod formations;
 mod hardening;
