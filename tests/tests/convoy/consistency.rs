@@ -194,8 +194,16 @@ async fn concurrent_map_puts_store_the_map_in_memory() -> anyhow::Result<()> {
     let dir = tempfile::tempdir()?;
     let db = dir.path().join("convoy.db");
     let s = start_on(&db).await?;
-    let (_, map) = s.get("/map").await?;
-    let width = map["width"].as_u64().unwrap_or_default() as usize;
+    // Large maps: storing one takes long enough for the requests to overlap.
+    let side = 400;
+    let map = json!({
+        "name": "large",
+        "width": side,
+        "height": side,
+        "cell_size_m": 0.05,
+        "rows": vec![".".repeat(side); side],
+    });
+    let width = side;
     for round in 0..6 {
         let puts = (0..24).map(|k| {
             let body = with_blocked(&map, &format!("m{round}-{k}"), width - 1 - k % 4, 0);
