@@ -95,14 +95,24 @@ components:
       - y
       - theta
       type: object
-    EstopView:
-      description: '`POST /estop`, `POST /estop/clear`.'
+    EstopStatus:
+      description: The e-stop as read after a command (`POST /estop`, `POST /estop/clear`).
       properties:
         engaged:
-          description: Whether the emergency stop is engaged now.
+          description: Whether the emergency stop is engaged.
           type: boolean
+        paused_formations:
+          description: |-
+            Formations the e-stop paused that are still paused, by id. Clearing the e-stop starts
+            nothing: they wait for `POST /api/v1/resume-all` (or a resume each).
+          items:
+            format: int64
+            minimum: 0
+            type: integer
+          type: array
       required:
       - engaged
+      - paused_formations
       type: object
     Event:
       description: A discrete event with its order number and time.
@@ -962,6 +972,23 @@ components:
       - total
       - fraction
       type: object
+    ResumeAll:
+      description: What `POST /api/v1/resume-all` resumed.
+      properties:
+        formations:
+          description: The formations resumed (state `running`), by id.
+          items:
+            $ref: '#/components/schemas/FormationView'
+          type: array
+        tasks:
+          description: The tasks on them, resumed with them.
+          items:
+            $ref: '#/components/schemas/TaskView'
+          type: array
+      required:
+      - formations
+      - tasks
+      type: object
     RobotChoice:
       description: |-
         Which robots do the task: named robots, or a number of free robots the server chooses
@@ -1274,6 +1301,13 @@ components:
           format: int64
           minimum: 0
           type: integer
+        map:
+          description: |-
+            The name of the map the run was driven on (the `paths` plot draws that map, kept with
+            the run; `None` for runs recorded before maps were kept).
+          type:
+          - string
+          - 'null'
         min_pair_distance_m:
           description: Smallest distance between any two robots of the formation during the run, metres.
           format: double
@@ -1756,7 +1790,9 @@ components:
       oneOf:
       - allOf:
         - $ref: '#/components/schemas/Snapshot'
-          description: The full state, first message of every connection.
+          description: |-
+            The full state: the first message of every connection, and again whenever a new map
+            is put in use (its routes were released with the old map).
         - properties:
             type:
               enum:
@@ -1765,7 +1801,9 @@ components:
           required:
           - type
           type: object
-        description: The full state, first message of every connection.
+        description: |-
+          The full state: the first message of every connection, and again whenever a new map
+          is put in use (its routes were released with the old map).
       - allOf:
         - $ref: '#/components/schemas/TelemetryFrame'
           description: Periodic telemetry (default 10 Hz).

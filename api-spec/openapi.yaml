@@ -25,15 +25,17 @@ paths:
     post:
       tags:
       - system
-      summary: 'Emergency stop: every robot commanded to zero now; running formations paused.'
+      summary: |-
+        Emergency stop: every robot commanded to zero now; running formations paused. They stay
+        paused after the e-stop is cleared, until `POST /resume-all` (or a resume each).
       operationId: estop
       responses:
         '200':
-          description: E-stop engaged
+          description: E-stop engaged (as read after the command)
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/EstopView'
+                $ref: '#/components/schemas/EstopStatus'
         '400':
           description: Malformed request
           content:
@@ -44,15 +46,17 @@ paths:
     post:
       tags:
       - system
-      summary: Clears the emergency stop; paused formations stay paused until resumed.
+      summary: |-
+        Clears the emergency stop. Nothing starts moving: formations the e-stop paused stay paused
+        (listed in `paused_formations`) until `POST /resume-all` or a resume each.
       operationId: estop_clear
       responses:
         '200':
-          description: E-stop cleared
+          description: E-stop cleared (as read after the command)
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/EstopView'
+                $ref: '#/components/schemas/EstopStatus'
         '400':
           description: Malformed request
           content:
@@ -128,6 +132,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The database did not take the formation (nothing created)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /api/v1/formations/{id}:
     get:
       tags:
@@ -166,7 +176,7 @@ paths:
     post:
       tags:
       - formations
-      summary: Aborts a formation for good; its robots are freed.
+      summary: Aborts a formation for good; its robots are freed and its route released.
       operationId: abort_formation
       parameters:
       - name: id
@@ -198,6 +208,12 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '409':
           description: Not allowed in the formation's state (or e-stop engaged)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The database did not take the change (nothing changed)
           content:
             application/json:
               schema:
@@ -242,6 +258,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The database did not take the change (nothing changed)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /api/v1/formations/{id}/resume:
     post:
       tags:
@@ -282,6 +304,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The database did not take the change (nothing changed)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /api/v1/formations/{id}/start:
     post:
       tags:
@@ -318,6 +346,12 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '409':
           description: Not allowed in the formation's state (or e-stop engaged)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The database did not take the change (nothing changed)
           content:
             application/json:
               schema:
@@ -396,6 +430,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The database did not take the map (the old one stays)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /api/v1/maps:
     get:
       tags:
@@ -411,6 +451,39 @@ paths:
                 type: array
                 items:
                   $ref: '#/components/schemas/ShippedMap'
+  /api/v1/resume-all:
+    post:
+      tags:
+      - system
+      summary: |-
+        Resumes every formation the e-stop paused (those still paused) and the tasks on them.
+        Formations an operator paused stay paused. Refused while the e-stop is engaged.
+      operationId: resume_all
+      responses:
+        '200':
+          description: What was resumed (empty lists if nothing waited)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ResumeAll'
+        '400':
+          description: Malformed request
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: The e-stop is engaged (`estop_engaged`)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The database did not take a resume (that formation and the rest stay paused)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /api/v1/robots:
     get:
       tags:
@@ -523,6 +596,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The database did not take the route (nothing reserved)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /api/v1/routes/{id}:
     get:
       tags:
@@ -588,6 +667,12 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '409':
           description: In use by a formation
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The database did not take the release (still reserved)
           content:
             application/json:
               schema:
@@ -1068,15 +1153,25 @@ components:
           type: number
           format: double
           description: Lateral error e_y, metres.
-    EstopView:
+    EstopStatus:
       type: object
-      description: '`POST /estop`, `POST /estop/clear`.'
+      description: The e-stop as read after a command (`POST /estop`, `POST /estop/clear`).
       required:
       - engaged
+      - paused_formations
       properties:
         engaged:
           type: boolean
-          description: Whether the emergency stop is engaged now.
+          description: Whether the emergency stop is engaged.
+        paused_formations:
+          type: array
+          items:
+            type: integer
+            format: int64
+            minimum: 0
+          description: |-
+            Formations the e-stop paused that are still paused, by id. Clearing the e-stop starts
+            nothing: they wait for `POST /api/v1/resume-all` (or a resume each).
     Event:
       type: object
       description: A discrete event with its order number and time.
@@ -1935,6 +2030,23 @@ components:
         total:
           type: integer
           minimum: 0
+    ResumeAll:
+      type: object
+      description: What `POST /api/v1/resume-all` resumed.
+      required:
+      - formations
+      - tasks
+      properties:
+        formations:
+          type: array
+          items:
+            $ref: '#/components/schemas/FormationView'
+          description: The formations resumed (state `running`), by id.
+        tasks:
+          type: array
+          items:
+            $ref: '#/components/schemas/TaskView'
+          description: The tasks on them, resumed with them.
     RobotChoice:
       oneOf:
       - type: array
@@ -2261,6 +2373,13 @@ components:
           format: int64
           description: Run id.
           minimum: 0
+        map:
+          type:
+          - string
+          - 'null'
+          description: |-
+            The name of the map the run was driven on (the `paths` plot draws that map, kept with
+            the run; `None` for runs recorded before maps were kept).
         min_pair_distance_m:
           type:
           - number
@@ -2728,7 +2847,9 @@ components:
       oneOf:
       - allOf:
         - $ref: '#/components/schemas/Snapshot'
-          description: The full state, first message of every connection.
+          description: |-
+            The full state: the first message of every connection, and again whenever a new map
+            is put in use (its routes were released with the old map).
         - type: object
           required:
           - type
@@ -2737,7 +2858,9 @@ components:
               type: string
               enum:
               - snapshot
-        description: The full state, first message of every connection.
+        description: |-
+          The full state: the first message of every connection, and again whenever a new map
+          is put in use (its routes were released with the old map).
       - allOf:
         - $ref: '#/components/schemas/TelemetryFrame'
           description: Periodic telemetry (default 10 Hz).
