@@ -93,10 +93,7 @@ function onSocketState(s: SocketState): void {
 async function loadStatic(): Promise<void> {
   try {
     const m = mapView(await get('/map'));
-    if (m) {
-      store.setMap(m);
-      $('map-name').textContent = `${m.name} · ${m.width}×${m.height} cells · ${(m.cellSizeM * 100).toFixed(1)} cm`;
-    }
+    if (m) store.setMap(m);
   } catch (e) {
     toast(`Map not loaded: ${e instanceof ApiError ? e.message : String(e)}`, 'error');
   }
@@ -122,6 +119,13 @@ async function pollRobots(): Promise<void> {
     // Reported by the connection banner.
   }
 }
+
+// The map label follows every map the store gets: from REST here, and from the snapshot the
+// server sends again on the telemetry socket when a new map is put in use.
+store.on('map', () => {
+  const m = store.map;
+  if (m) $('map-name').textContent = `${m.name} · ${m.width}×${m.height} cells · ${(m.cellSizeM * 100).toFixed(1)} cm`;
+});
 
 // ---- e-stop ----------------------------------------------------------------------------
 

@@ -177,12 +177,16 @@ test('e-stop stops the moving robots and shows it', async () => {
 });
 
 test('pause, resume and completion from the formation controls', async () => {
-  // Clearing the e-stop resumed the formation it had paused (issue 8: "clear resumes");
-  // now drive that formation from its card.
-  const sel = '[data-testid^=formation-][data-state=running]';
-  const running = await waitFor(() => page.$(sel), 5000, 'the formation running again after the clear');
-  const id = (await running.getAttribute('data-testid')).replace('formation-', '');
+  // Clearing the e-stop restarts nothing: the formation it paused waits for an operator.
+  // Resume it from its card, then pause and resume it again.
+  const sel = '[data-testid^=formation-][data-state=paused]';
+  const held = await waitFor(() => page.$(sel), 5000, 'the formation still paused after the clear');
+  const id = (await held.getAttribute('data-testid')).replace('formation-', '');
   const card = `[data-testid=formation-${id}]`;
+  await sleep(1500);
+  assert.equal(await page.getAttribute(card, 'data-state'), 'paused', 'clearing the e-stop restarted the formation');
+  await page.click(`${card} [data-action=resume]`);
+  await waitFor(async () => (await page.getAttribute(card, 'data-state')) === 'running', 5000, 'running after the operator resumes it');
   await page.click(`${card} [data-action=pause]`);
   await waitFor(async () => (await page.getAttribute(card, 'data-state')) === 'paused', 5000, 'paused');
   await sleep(500);

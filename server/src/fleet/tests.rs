@@ -190,9 +190,14 @@ fn estop_zeroes_every_robot_pauses_and_blocks_start_until_cleared() {
     let e = f.resume_formation(id).expect_err("estop engaged");
     assert_eq!(e.code(), "estop_engaged");
     assert!(!f.estop_clear());
-    // Clearing resumes the formations the e-stop paused (issue 8).
-    assert_eq!(f.formation(id).expect("f").state, FormationState::Running);
+    // Clearing restarts nothing: the formation waits for an operator.
+    assert_eq!(f.formation(id).expect("f").state, FormationState::Paused);
+    assert_eq!(f.estop_paused(), vec![id]);
     let commands = f.tick(t0, Some(&frame(&world, 2, t0)), 0.02);
+    assert!(commands.iter().all(|c| (c.left, c.right) == (0.0, 0.0)));
+    f.resume_formation(id).expect("resume");
+    assert!(f.estop_paused().is_empty());
+    let commands = f.tick(t0, Some(&frame(&world, 3, t0)), 0.02);
     assert!(commands.iter().any(|c| c.left != 0.0));
 }
 

@@ -329,7 +329,7 @@ fn refused_writes_change_nothing_and_reads_still_work() {
         StoreError::Refused
     ));
     assert!(matches!(
-        s.delete_route(1, None).unwrap_err(),
+        s.delete_route(1).unwrap_err(),
         StoreError::Refused
     ));
     assert_eq!(s.routes().unwrap(), vec![route(1, None)]);

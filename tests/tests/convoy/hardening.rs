@@ -536,7 +536,7 @@ async fn robots_closing_in_are_slowed_by_the_filter_before_the_guard() -> anyhow
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn estop_zeroes_every_robot_within_a_tick_and_clear_resumes() -> anyhow::Result<()> {
+async fn estop_zeroes_every_robot_within_a_tick_and_resume_all_resumes() -> anyhow::Result<()> {
     let s = TestServer::start(sim_config()).await?;
     let rec = Recorder::start(s.server.fleet());
     let fid = driving(&s, &rec).await?;
@@ -557,7 +557,11 @@ async fn estop_zeroes_every_robot_within_a_tick_and_clear_resumes() -> anyhow::R
     let (st, _) = s.post_empty("/estop/clear").await?;
     assert_eq!(st, 200);
     let (_, v) = s.get(&format!("/formations/{fid}")).await?;
-    assert_eq!(v["state"], "running", "clear resumes");
+    assert_eq!(v["state"], "paused", "clearing restarts nothing");
+    let (st, _) = s.post_empty("/resume-all").await?;
+    assert_eq!(st, 200);
+    let (_, v) = s.get(&format!("/formations/{fid}")).await?;
+    assert_eq!(v["state"], "running", "resume all resumes");
     wait_for("driving again", Duration::from_secs(3), || {
         rec.frames_since(0)
             .last()
