@@ -236,7 +236,12 @@ fn routes_in_use_cannot_be_released_and_robots_cannot_join_twice() {
         direction: None,
     });
     assert_eq!(busy.map(|v| v.id).map_err(|e| e.code()), Err("robot_busy"));
+    // Aborting releases the formation's route, as a task cancel does.
     f.abort_formation(id).expect("abort");
-    f.delete_route(route).expect("released");
     assert!(matches!(f.route(route), Err(FleetError::NotFound { .. })));
+    f.delete_route(other.id).expect("released");
+    assert!(matches!(
+        f.route(other.id),
+        Err(FleetError::NotFound { .. })
+    ));
 }

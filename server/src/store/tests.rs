@@ -415,7 +415,7 @@ fn migrates_from_version_1_keeping_its_data() {
         assert_eq!(has_runs, 0);
     }
     let mut s = Store::open(&path).unwrap();
-    assert_eq!(s.schema_version().unwrap(), 2);
+    assert_eq!(s.schema_version().unwrap(), latest_version());
     let t = s.task(1).unwrap().unwrap();
     assert_eq!(t.spec, spec(5));
     assert_eq!(t.wait_reason, None);
@@ -441,19 +441,19 @@ fn a_future_schema_is_refused_and_left_untouched() {
     drop(s);
     {
         let conn = Connection::open(&path).unwrap();
-        conn.pragma_update(None, "user_version", 3).unwrap();
+        conn.pragma_update(None, "user_version", 4).unwrap();
     }
     let before = bytes(&path);
     let err = Store::open(&path).unwrap_err();
     match &err {
         StoreError::FutureSchema {
             found, supported, ..
-        } => assert_eq!((*found, *supported), (3, 2)),
+        } => assert_eq!((*found, *supported), (4, 3)),
         other => panic!("expected FutureSchema, got {other:?}"),
     }
     let msg = err.to_string();
     assert!(
-        msg.contains("schema version 3") && msg.contains("supports") && msg.contains("untouched"),
+        msg.contains("schema version 4") && msg.contains("supports") && msg.contains("untouched"),
         "{msg}"
     );
     assert_eq!(bytes(&path), before);
