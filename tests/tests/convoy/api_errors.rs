@@ -187,7 +187,8 @@ async fn bad_requests_get_clear_4xx_errors() -> anyhow::Result<()> {
     assert_eq!((st, b["state"].as_str()), (200, Some("aborted")), "{b}");
     let (st, b) = s.post_empty(&format!("/formations/{fid}/start")).await?;
     assert_error(st, &b, 409, "invalid_state", "Aborted");
-    // Once aborted the route can be released and the map replaced (with a bad map: 422).
+    // The abort released the route (as a task cancel does); the map can be replaced (with a
+    // bad map: 422).
     let (st, _) = s
         .raw(
             Method::DELETE,
@@ -196,7 +197,7 @@ async fn bad_requests_get_clear_4xx_errors() -> anyhow::Result<()> {
             "",
         )
         .await?;
-    assert_eq!(st, 204);
+    assert_eq!(st, 404);
     let mut bad = map.clone();
     bad["rows"][0] = json!("x");
     let (st, b) = s

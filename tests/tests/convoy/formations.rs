@@ -225,8 +225,10 @@ async fn coupling_tolerances_and_gains_are_echoed() -> anyhow::Result<()> {
     assert_ne!(got["members"][1]["gains"], gains, "{got}");
 
     // Without them, the defaults (thesis experiment 1: C = (1.2, 1e-5), 0.10 m / 0.10 m).
+    // The abort released the route: plan it again.
     let (st, _) = s.post_empty(&format!("/formations/{fid}/abort")).await?;
     assert_eq!(st, 200);
+    let r = route(&s, json!({"start": [0, 3], "goal": [10, 5]})).await?;
     let f = s
         .create_formation(&json!({"route_id": r["id"], "members": [{"robot_id": 1}]}))
         .await?;
