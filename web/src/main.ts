@@ -95,7 +95,6 @@ async function loadStatic(): Promise<void> {
   try {
     const m = mapView(await get('/map'));
     store.setMap(m);
-    $('map-name').textContent = `${m.name} · ${m.width}×${m.height} cells · ${(m.cellSizeM * 100).toFixed(1)} cm`;
   } catch (e) {
     toast(`Map not loaded: ${e instanceof ApiError ? e.message : String(e)}`, 'error');
   }
@@ -117,6 +116,13 @@ async function pollRobots(): Promise<void> {
     // Reported by the connection banner.
   }
 }
+
+// The map label follows every map the store gets: from REST here, and from the snapshot the
+// server sends again on the telemetry socket when a new map is put in use.
+store.on('map', () => {
+  const m = store.map;
+  if (m) $('map-name').textContent = `${m.name} · ${m.width}×${m.height} cells · ${(m.cellSizeM * 100).toFixed(1)} cm`;
+});
 
 // ---- e-stop ----------------------------------------------------------------------------
 

@@ -91,6 +91,18 @@ impl Persist {
         Ok(rx.await.map_err(|_| PersistError::Stopped)??)
     }
 
+    /// Switches the store's writes off (every commit fails with
+    /// [`StoreError::Refused`], nothing is written) or back on. For tests of what a refused
+    /// commit leaves behind.
+    #[doc(hidden)]
+    pub async fn refuse_writes(&self, refuse: bool) -> Result<(), PersistError> {
+        self.call(move |s| {
+            s.set_refuse_writes(refuse);
+            Ok(())
+        })
+        .await
+    }
+
     /// Runs `f` on the store thread and blocks this (non-async) thread until it is done.
     pub fn call_blocking<T: Send + 'static>(
         &self,
@@ -275,44 +287,4 @@ pub async fn recover(
     }
     fleet.reserve_ids(next_route, next_formation);
     Ok(report)
-}
-
-impl Persist {
-    /// Stores a route the API just reserved.
-    pub async fn route_created(&self, view: &RouteView) -> Result<(), PersistError> {
-        let record = route_record(view, None);
-        self.call(move |s| s.put_route(&record)).await
-    }
-
-    /// Deletes a released route from the store.
-    pub async fn route_deleted(&self, id: u64) -> Result<(), PersistError> {
-        self.call(move |s| s.delete_route(id).map(|_| ())).await
-    }
-
-    /// Stores a formation's definition and state, keeping the task it serves (if stored).
-    pub async fn formation_changed(&self, view: &FormationView) -> Result<(), PersistError> {
-        let mut record = formation_record(view, None);
-        self.call(move |s| {
-            if let Some(old) = s.formation(record.id)? {
-                record.task_id = old.task_id;
-            }
-            s.put_formation(&record)
-        })
-        .await
-    }
-
-    /// Stores a new map in use; every route was released with the old map.
-    pub async fn map_replaced(&self, grid: &Grid) -> Result<(), PersistError> {
-        let record = map_record(grid);
-        self.call(move |s| {
-            let routes = s.routes()?;
-            s.write(|w| {
-                for r in &routes {
-                    w.delete_route(r.id)?;
-                }
-                w.put_map(&record)
-            })
-        })
-        .await
-    }
 }

@@ -190,9 +190,14 @@ fn estop_zeroes_every_robot_pauses_and_blocks_start_until_cleared() {
     let e = f.resume_formation(id).expect_err("estop engaged");
     assert_eq!(e.code(), "estop_engaged");
     assert!(!f.estop_clear());
-    // Clearing resumes the formations the e-stop paused (issue 8).
-    assert_eq!(f.formation(id).expect("f").state, FormationState::Running);
+    // Clearing restarts nothing: the formation waits for an operator.
+    assert_eq!(f.formation(id).expect("f").state, FormationState::Paused);
+    assert_eq!(f.estop_paused(), vec![id]);
     let commands = f.tick(t0, Some(&frame(&world, 2, t0)), 0.02);
+    assert!(commands.iter().all(|c| (c.left, c.right) == (0.0, 0.0)));
+    f.resume_formation(id).expect("resume");
+    assert!(f.estop_paused().is_empty());
+    let commands = f.tick(t0, Some(&frame(&world, 3, t0)), 0.02);
     assert!(commands.iter().any(|c| c.left != 0.0));
 }
 
@@ -231,7 +236,12 @@ fn routes_in_use_cannot_be_released_and_robots_cannot_join_twice() {
         direction: None,
     });
     assert_eq!(busy.map(|v| v.id).map_err(|e| e.code()), Err("robot_busy"));
+    // Aborting releases the formation's route, as a task cancel does.
     f.abort_formation(id).expect("abort");
-    f.delete_route(route).expect("released");
     assert!(matches!(f.route(route), Err(FleetError::NotFound { .. })));
+    f.delete_route(other.id).expect("released");
+    assert!(matches!(
+        f.route(other.id),
+        Err(FleetError::NotFound { .. })
+    ));
 }
