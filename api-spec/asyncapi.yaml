@@ -654,7 +654,7 @@ components:
       properties:
         blocked:
           description: |-
-            Why it makes no progress: the progress watchdog fired (its leader gained no distance
+            Why it makes no progress: the progress watchdog fired (its members gained no distance
             along the route for the stall timeout), or the collision guard paused it.
           type:
           - string
@@ -1153,7 +1153,7 @@ components:
           - 'null'
         safety:
           $ref: '#/components/schemas/SafetyCounters'
-          description: Collision-guard trips and safety-filter interventions (issue 8).
+          description: Collision-guard trips and safety-filter interventions.
         serial:
           description: Serial port path, when known.
           type:
@@ -1355,7 +1355,7 @@ components:
           type: array
         safety:
           $ref: '#/components/schemas/SafetyCounters'
-          description: Collision-guard trips and safety-filter interventions of the formation (issue 8).
+          description: Collision-guard trips and safety-filter interventions of the formation.
         samples:
           description: Rows recorded.
           minimum: 0

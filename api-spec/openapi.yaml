@@ -1730,7 +1730,7 @@ components:
           - string
           - 'null'
           description: |-
-            Why it makes no progress: the progress watchdog fired (its leader gained no distance
+            Why it makes no progress: the progress watchdog fired (its members gained no distance
             along the route for the stall timeout), or the collision guard paused it.
         coupling:
           $ref: '#/components/schemas/Coupling'
@@ -2224,7 +2224,7 @@ components:
           description: Age of that pose, ms.
         safety:
           $ref: '#/components/schemas/SafetyCounters'
-          description: Collision-guard trips and safety-filter interventions (issue 8).
+          description: Collision-guard trips and safety-filter interventions.
         serial:
           type:
           - string
@@ -2427,7 +2427,7 @@ components:
           description: The route driven, metres (for the `paths` plot).
         safety:
           $ref: '#/components/schemas/SafetyCounters'
-          description: Collision-guard trips and safety-filter interventions of the formation (issue 8).
+          description: Collision-guard trips and safety-filter interventions of the formation.
         samples:
           type: integer
           description: Rows recorded.

@@ -54,9 +54,9 @@ pub struct Config {
     pub tasks: TasksConfig,
     /// WebSocket telemetry.
     pub telemetry: TelemetryConfig,
-    /// Access control (issue 8): bearer token, read protection, CORS allow-list.
+    /// Access control: bearer token, read protection, CORS allow-list.
     pub auth: AuthConfig,
-    /// Collision guard and safety filter (issue 8); distances default from the diameter.
+    /// Collision guard and safety filter; distances default from the diameter.
     pub safety: crate::safety::SafetyConfig,
     /// Directory of the built dashboard (`web/dist`), served at `/` when it exists.
     pub web_dir: PathBuf,
@@ -151,7 +151,7 @@ pub struct ControlConfig {
     /// A formation with a member unseen or offline is held at zero and resumes by itself
     /// when all are back (default `true`); `false` pauses it for an operator to resume.
     pub resume_when_seen: bool,
-    /// A running formation whose leader gains no distance along its route for this long is
+    /// A running formation whose members gain no distance along its route for this long is
     /// blocked, seconds (default 10).
     pub stall_timeout_s: f64,
 }
@@ -200,7 +200,7 @@ pub struct TelemetryConfig {
     pub max_message_bytes: usize,
 }
 
-/// Access control (issue 8). The token can also come from `convoy serve --token` or the
+/// Access control. The token can also come from `convoy serve --token` or the
 /// `CONVOY_TOKEN` environment variable.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

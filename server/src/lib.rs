@@ -19,6 +19,7 @@ pub mod pose;
 pub mod realtime;
 pub mod recording;
 pub mod safety;
+pub mod server;
 pub mod sim;
 pub mod soak;
 pub mod stats;

@@ -2,7 +2,7 @@
 //! WebSocket clients). The tests themselves live in `tests/tests/`.
 
 use convoy::config::Config;
-use convoy::fleet::server::{self, RunningServer};
+use convoy::server::{self, RunningServer};
 use futures_util::StreamExt;
 use serde_json::Value;
 use std::net::SocketAddr;

@@ -1,4 +1,4 @@
-//! Access and limits (issue 8): bearer-token authentication, the CORS allow-list and the
+//! Access and limits: bearer-token authentication, the CORS allow-list and the
 //! cap on WebSocket clients, as layers around the whole application.
 //!
 //! * With a token configured, every mutating request (any method but GET, HEAD and OPTIONS)

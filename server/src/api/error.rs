@@ -66,9 +66,7 @@ impl From<FleetError> for ApiError {
     fn from(e: FleetError) -> Self {
         let status = match &e {
             FleetError::NotFound { .. } => StatusCode::NOT_FOUND,
-            FleetError::Conflict { .. } | FleetError::RobotsInTheWay { .. } => {
-                StatusCode::CONFLICT
-            }
+            FleetError::Conflict { .. } | FleetError::RobotsInTheWay { .. } => StatusCode::CONFLICT,
             FleetError::NoPath { .. } | FleetError::Invalid { .. } => {
                 StatusCode::UNPROCESSABLE_ENTITY
             }

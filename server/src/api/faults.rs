@@ -1,5 +1,5 @@
 //! `POST /api/v1/sim/faults`: fault injection into the embedded simulated warehouse
-//! (issue 8). Outside simulated mode the endpoint answers 404 with the JSON error body.
+//!. Outside simulated mode the endpoint answers 404 with the JSON error body.
 //!
 //! The injector reaches the handler as an `Extension<Arc<FaultInjector>>` layer that the
 //! server adds only when it runs the simulator.

@@ -116,7 +116,7 @@ pub async fn telemetry(
     slot: Option<axum::Extension<crate::api::access::WsSlot>>,
     Upgrade(ws): Upgrade,
 ) -> Response {
-    // Client message limits and the client slot (issue 8, `api::access`).
+    // Client message limits and the client slot (`api::access`).
     let limit = s.fleet.config().telemetry.max_message_bytes;
     let ws = ws.max_message_size(limit).max_frame_size(limit);
     let fleet = s.fleet.clone();

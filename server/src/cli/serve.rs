@@ -2,7 +2,7 @@
 
 use anyhow::Context;
 use convoy::config::Config;
-use convoy::fleet::server;
+use convoy::server;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -1,4 +1,4 @@
-//! Safety in the control loop (issue 8): the per-tick stage that runs the barrier-certificate
+//! Safety in the control loop: the per-tick stage that runs the barrier-certificate
 //! [`SafetyFilter`] and then the collision [`Guard`] on the unicycle commands `(v, ω)` of
 //! every robot, after the formation law and before the wheel commands go out.
 //!
@@ -249,7 +249,9 @@ mod tests {
         assert_eq!(out.commands[2], (0.1, 0.0));
         let mut facing = close;
         facing[1].pose.theta = std::f64::consts::PI;
-        let both = SafetyStage::new(SafetyConfig::default()).unwrap().apply(&facing);
+        let both = SafetyStage::new(SafetyConfig::default())
+            .unwrap()
+            .apply(&facing);
         assert_eq!(both.commands[0], (0.0, 0.0), "closing: stopped");
         assert_eq!(both.commands[1], (0.0, 0.0), "closing: stopped");
         let again = stage.apply(&close);

@@ -2,7 +2,7 @@
 //!
 //! [`runtime::Fleet`] owns the state; [`control_loop`] ticks it at the control rate on its own
 //! thread; [`ports`] are the traits behind which poses, serial links and the formation law
-//! sit; [`server`] wires everything (simulated or real hardware) with the HTTP API.
+//! sit. Start-up (the composition root) is [`crate::server`], above `api`.
 
 pub mod control_loop;
 pub mod error;
@@ -17,7 +17,6 @@ pub mod ports;
 pub mod routing;
 pub mod runs;
 pub mod runtime;
-pub mod server;
 pub mod tasks;
 pub mod telemetry;
 pub mod watchdog;

@@ -327,7 +327,7 @@ pub struct FormationView {
     pub reason: Option<String>,
     /// Collision-guard trips and safety-filter interventions of its members.
     pub safety: crate::fleet::guard::SafetyCounters,
-    /// Why it makes no progress: the progress watchdog fired (its leader gained no distance
+    /// Why it makes no progress: the progress watchdog fired (its members gained no distance
     /// along the route for the stall timeout), or the collision guard paused it.
     pub blocked: Option<String>,
 }
@@ -363,7 +363,7 @@ pub struct RobotView {
     pub wheel_base_m: f64,
     /// Wheel speed limit, rad/s.
     pub max_wheel_speed_rad_s: f64,
-    /// Collision-guard trips and safety-filter interventions (issue 8).
+    /// Collision-guard trips and safety-filter interventions.
     pub safety: crate::fleet::guard::SafetyCounters,
 }
 

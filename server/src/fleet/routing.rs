@@ -98,7 +98,10 @@ pub fn cells_covered(grid: &Grid, p: Point, radius: f64) -> Vec<Cell> {
     let hi = |v: f64, o: f64| ((v + radius - o) / s).floor().max(0.0) as u32;
     for gx in lo(p.x, o.x)..=hi(p.x, o.x) {
         for gy in lo(p.y, o.y)..=hi(p.y, o.y) {
-            let centre = Point::new(o.x + (f64::from(gx) + 0.5) * s, o.y + (f64::from(gy) + 0.5) * s);
+            let centre = Point::new(
+                o.x + (f64::from(gx) + 0.5) * s,
+                o.y + (f64::from(gy) + 0.5) * s,
+            );
             let Some(cell) = grid.cell_at_m(centre) else {
                 continue;
             };
@@ -202,7 +205,10 @@ mod tests {
     #[test]
     fn a_robot_on_the_only_corridor_is_named_and_its_route_returned() {
         let g = env1();
-        let robots = [standing(&g, 1, Cell::new(0, 3)), standing(&g, 4, Cell::new(0, 0))];
+        let robots = [
+            standing(&g, 1, Cell::new(0, 3)),
+            standing(&g, 4, Cell::new(0, 0)),
+        ];
         let err = plan_route_around(
             &g,
             &[],

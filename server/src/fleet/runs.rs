@@ -161,7 +161,7 @@ pub struct RunSummary {
     pub faults: Vec<String>,
     /// Samples lost because the recorder fell behind (the control loop never waits).
     pub dropped_samples: u64,
-    /// Collision-guard trips and safety-filter interventions of the formation (issue 8).
+    /// Collision-guard trips and safety-filter interventions of the formation.
     #[serde(default)]
     pub safety: crate::fleet::guard::SafetyCounters,
     /// The route driven, metres (for the `paths` plot).

@@ -16,11 +16,11 @@ use crate::fleet::model::{
 };
 use crate::fleet::ports::{FormationLaw, MemberStep, ObservedPoses, RobotLink};
 use crate::fleet::routing::{self, StandingRobot};
-use crate::fleet::watchdog::ProgressWatch;
 use crate::fleet::telemetry::{
     ErrorView, Event, EventKind, FormationProgress, FormationState, LinkStateView, RobotTelemetry,
     TelemetryFrame,
 };
+use crate::fleet::watchdog::ProgressWatch;
 use crate::map::{Cell, Grid};
 use crate::pose::{Point, Pose};
 use std::collections::BTreeMap;
@@ -170,6 +170,11 @@ struct FormationRecord {
     blocked: Option<String>,
     /// Each member's safety-filter interventions when the leader last gained ground.
     filter_mark: Vec<u64>,
+    /// The leader's waypoint index when the watchdog last saw it advance.
+    watched_index: usize,
+    /// Route points behind the leader when the formation was created, not driven (its law
+    /// starts after them; indices and counts reported include them, as reached).
+    skipped: usize,
 }
 
 struct State {
@@ -184,7 +189,7 @@ struct State {
     last_frame_seq: Option<u64>,
     /// Formations the e-stop paused, waiting for an operator's "resume all".
     estop_paused: Vec<u64>,
-    /// The safety filter and collision guard (issue 8), run every tick; `None` (invalid
+    /// The safety filter and collision guard, run every tick; `None` (invalid
     /// parameters, which `Config::validate` rejects first) stops every robot.
     safety: Option<SafetyStage>,
     /// Radius of the disc a robot's body covers on the map, metres (half the diameter plus
@@ -448,7 +453,10 @@ impl Fleet {
         let seq = self.event_seq.fetch_add(1, Ordering::Relaxed) + 1;
         let event = Event {
             seq,
-            t_s: self.now().saturating_duration_since(self.started).as_secs_f64(),
+            t_s: self
+                .now()
+                .saturating_duration_since(self.started)
+                .as_secs_f64(),
             event: kind,
         };
         // No receiver is fine: events are for whoever listens now.
@@ -462,7 +470,10 @@ impl Fleet {
             status: "ok".into(),
             version: env!("CARGO_PKG_VERSION").into(),
             simulated: self.simulated,
-            uptime_s: self.now().saturating_duration_since(self.started).as_secs_f64(),
+            uptime_s: self
+                .now()
+                .saturating_duration_since(self.started)
+                .as_secs_f64(),
             ticks: s.tick,
             estop: s.estop,
         }
@@ -528,8 +539,9 @@ impl Fleet {
     }
 
     /// Plans and reserves a route (thesis Algorithm 2: reserved cells count as obstacles).
-    /// Robots in no formation are obstacles too, except on the start cell (where the
-    /// formation's leader will stand): a route through one is refused, naming it.
+    /// Robots in no formation are avoided too (but on the start cell, where the formation's
+    /// leader will stand); when every way passes one, the route goes through it as asked
+    /// (an explicit route is the operator's call; the task runner moves such robots aside).
     pub fn create_route(&self, req: &RouteRequest) -> Result<RouteView, FleetError> {
         let prepared = self.prepare_route(req)?;
         self.reserve_prepared(prepared)
@@ -543,15 +555,21 @@ impl Fleet {
         let goal = Cell::new(req.goal[0], req.goal[1]);
         let reserved: Vec<Vec<Cell>> = s.routes.values().map(|r| r.cells.clone()).collect();
         let robots = standing_robots(&s, |r| r.formation.is_none());
-        let planned = routing::plan_route_around(
+        let connectivity = req.connectivity.unwrap_or_default();
+        let planned = match routing::plan_route_around(
             &s.map,
             &reserved,
             &robots,
             start,
             goal,
-            req.connectivity.unwrap_or_default(),
+            connectivity,
             req.heuristic,
-        )?;
+        ) {
+            Err(FleetError::RobotsInTheWay { .. }) => {
+                routing::plan_route(&s.map, &reserved, start, goal, connectivity, req.heuristic)?
+            }
+            other => other?,
+        };
         let id = s.next_route_id;
         s.next_route_id += 1;
         let record = RouteRecord {
@@ -739,7 +757,7 @@ impl Fleet {
     }
 
     fn formation_view(&self, f: &FormationRecord, now: Instant) -> FormationView {
-        let count = f.law.waypoint_count();
+        let count = f.law.waypoint_count() + f.skipped;
         FormationView {
             id: f.id,
             route_id: f.route_id,
@@ -749,7 +767,7 @@ impl Fleet {
             coupling: f.coupling,
             tolerances: f.tolerances,
             direction: f.direction,
-            waypoint_index: f.law.waypoint_index(),
+            waypoint_index: f.law.waypoint_index() + f.skipped,
             waypoint_count: count,
             progress: progress(f.reached, count, f.state),
             elapsed_s: elapsed_s(f, now),
@@ -835,7 +853,9 @@ impl Fleet {
         }
         let path = waypoints.clone();
         check_member_order(&s, &ids, &path, req.route_id)?;
+        let all = waypoints.len();
         let waypoints = ahead_of_leader(&s, ids[0], waypoints);
+        let skipped = all - waypoints.len();
         let coupling = req.coupling.unwrap_or(law::DEFAULT_COUPLING);
         let tolerances = req.tolerances.unwrap_or(law::DEFAULT_TOLERANCES);
         let members: Vec<MemberView> = req
@@ -888,6 +908,8 @@ impl Fleet {
             reason: None,
             safety: SafetyCounters::default(),
             filter_mark: vec![0; ids.len()],
+            watched_index: 0,
+            skipped,
             cells,
             path,
             watch: ProgressWatch::new(self.now()),
@@ -1272,7 +1294,7 @@ impl Fleet {
                             && r.pose.is_some()
                             && r.seen_at.is_some()
                             // A configured link that is offline holds the formation
-                            // (issue 8); a robot without one (tests) is not held.
+                            //; a robot without one (tests) is not held.
                             && (r.link.is_none() || r.link_state == LinkStateView::Online) =>
                     {
                         poses.push(r.pose.unwrap_or_default());
@@ -1308,8 +1330,8 @@ impl Fleet {
                     r.command = *step;
                 }
             }
-            let index = f.law.waypoint_index();
-            let count = f.law.waypoint_count();
+            let index = f.law.waypoint_index() + f.skipped;
+            let count = f.law.waypoint_count() + f.skipped;
             let reached = if f.law.is_complete() { count } else { index };
             while f.reached < reached {
                 events.push(EventKind::WaypointReached {
@@ -1408,7 +1430,7 @@ impl Fleet {
     }
 }
 
-/// Runs the safety filter and guard on every robot with a known pose (issue 8), rewrites
+/// Runs the safety filter and guard on every robot with a known pose, rewrites
 /// the commands it changed, counts interventions and trips, and pauses formations whose
 /// members tripped the guard.
 fn apply_safety(s: &mut State, events: &mut Vec<EventKind>) {
@@ -1540,9 +1562,10 @@ fn check_member_order(
         return Ok(());
     };
     let cell_of = |p: Point| {
-        s.map
-            .cell_at_m(p)
-            .map_or_else(|| "off the map".to_string(), |c| format!("({},{})", c.x, c.y))
+        s.map.cell_at_m(p).map_or_else(
+            || "off the map".to_string(),
+            |c| format!("({},{})", c.x, c.y),
+        )
     };
     for &id in &ids[1..] {
         let Some((at, arc, off)) = place(id) else {
@@ -1569,7 +1592,12 @@ fn check_member_order(
 /// from there instead of turning back to points behind it, towards its followers. The last
 /// point is always kept.
 fn ahead_of_leader(s: &State, leader: u32, waypoints: Vec<Point>) -> Vec<Point> {
-    let Some(p) = s.robots.iter().find(|r| r.config.id == leader).and_then(|r| r.pose) else {
+    let Some(p) = s
+        .robots
+        .iter()
+        .find(|r| r.config.id == leader)
+        .and_then(|r| r.pose)
+    else {
         return waypoints;
     };
     let Some((arc, _)) = crate::task::arc_position(&waypoints, Point::new(p.x, p.y)) else {
@@ -1591,17 +1619,20 @@ fn ahead_of_leader(s: &State, leader: u32, waypoints: Vec<Point>) -> Vec<Point> 
 
 /// The cells reserved by routes or covered by robots other than `except`.
 fn obstacle_cells(s: &State, except: u32) -> std::collections::BTreeSet<Cell> {
-    let mut cells: std::collections::BTreeSet<Cell> =
-        s.routes.values().flat_map(|r| r.cells.iter().copied()).collect();
+    let mut cells: std::collections::BTreeSet<Cell> = s
+        .routes
+        .values()
+        .flat_map(|r| r.cells.iter().copied())
+        .collect();
     for r in standing_robots(s, |r| r.config.id != except) {
         cells.extend(r.covers);
     }
     cells
 }
 
-/// The progress watchdog stage: a running formation whose leader has gained no distance
+/// The progress watchdog stage: a running formation whose members have gained no distance
 /// along its route for `control.stall_timeout_s` is marked blocked, with the cause (a
-/// `formation_blocked` fault); it is unmarked (`recovered`) when the leader gains ground.
+/// `formation_blocked` fault); it is unmarked (`recovered`) when they gain ground.
 fn watch_progress(s: &mut State, now: Instant, config: &Config, events: &mut Vec<EventKind>) {
     let timeout = Duration::from_secs_f64(config.control.stall_timeout_s);
     let pose_timeout = Duration::from_millis(config.control.pose_timeout_ms);
@@ -1624,11 +1655,25 @@ fn watch_progress(s: &mut State, now: Instant, config: &Config, events: &mut Vec
             continue;
         };
         let leader_id = leader.config.id;
-        let arc = leader
-            .pose
-            .filter(|_| !leader.stale)
-            .and_then(|p| crate::task::arc_position(&f.path, Point::new(p.x, p.y)))
-            .map(|(arc, _)| arc);
+        // The formation gains ground when its members do, together: the sum of their arc
+        // positions along the route (a leader waiting at a corner for its followers to catch
+        // up is not a stall while they move up).
+        let arc = f
+            .members
+            .iter()
+            .map(|m| {
+                let r = robots.iter().find(|r| r.config.id == m.robot_id)?;
+                let p = r.pose.filter(|_| !r.stale)?;
+                crate::task::arc_position(&f.path, Point::new(p.x, p.y)).map(|(arc, _)| arc)
+            })
+            .sum::<Option<f64>>();
+        // Reaching a route point is progress too (the arc sum can dip while followers close
+        // up behind a leader that rounds a corner).
+        let index = f.law.waypoint_index() + f.skipped;
+        if index > f.watched_index {
+            f.watched_index = index;
+            f.watch.restart(now);
+        }
         let stalled = f.watch.observe(arc, now, timeout);
         if f.watch.stalled_for(now).is_zero() {
             f.filter_mark = f
@@ -1820,11 +1865,11 @@ fn telemetry_frame(s: &State, started: Instant, now: Instant) -> TelemetryFrame 
             .formations
             .values()
             .map(|f| {
-                let count = f.law.waypoint_count();
+                let count = f.law.waypoint_count() + f.skipped;
                 FormationProgress {
                     id: f.id,
                     state: f.state,
-                    waypoint_index: f.law.waypoint_index(),
+                    waypoint_index: f.law.waypoint_index() + f.skipped,
                     waypoint_count: count,
                     progress: progress(f.reached, count, f.state),
                     elapsed_s: elapsed_s(f, now),

@@ -223,8 +223,16 @@ pub fn plan_leg(
     let goal_m = grid.cell_center_m(target);
     let mut ordered: Vec<(u32, Cell)> = robots.to_vec();
     ordered.sort_by(|a, b| {
-        let sa = steps.get(grid.index(a.1)).copied().flatten().unwrap_or(u32::MAX);
-        let sb = steps.get(grid.index(b.1)).copied().flatten().unwrap_or(u32::MAX);
+        let sa = steps
+            .get(grid.index(a.1))
+            .copied()
+            .flatten()
+            .unwrap_or(u32::MAX);
+        let sb = steps
+            .get(grid.index(b.1))
+            .copied()
+            .flatten()
+            .unwrap_or(u32::MAX);
         let da = grid.cell_center_m(a.1).distance(goal_m);
         let db = grid.cell_center_m(b.1).distance(goal_m);
         sa.cmp(&sb).then(da.total_cmp(&db)).then(a.0.cmp(&b.0))
@@ -427,8 +435,8 @@ impl TaskRunner {
         }
         let fleet = &self.inner.fleet;
         let live = entry.formation.and_then(|f| fleet.formation(f).ok());
-        // Clearing the e-stop already resumes the formations it paused (issue 8): then
-        // resuming the task only catches up with its formation.
+        // A formation already running again (resumed by `resume-all` or on its own card)
+        // only needs the task to catch up with it.
         let replan = entry.task.pause_cause == Some(PauseCause::Restart)
             || !live.as_ref().is_some_and(|f| {
                 matches!(f.state, FormationState::Paused | FormationState::Running)
@@ -478,9 +486,15 @@ impl TaskRunner {
         entry.formation = None;
         let robots = entry.task.robots.clone();
         let view = self.fleet_view(&tasks);
-        let all_free = robots
-            .iter()
-            .all(|r| matches!(view.robots.get(r), Some(RobotStatus::Free { .. })));
+        // The task's own robots count as free for it (they are held for it).
+        let free_for_it = |r: &u32| match view.robots.get(r) {
+            Some(RobotStatus::Free { .. }) => true,
+            Some(RobotStatus::Busy { task: Some(t) }) => {
+                *t == id && fleet.robot(*r).is_ok_and(|v| v.formation_id.is_none())
+            }
+            _ => false,
+        };
+        let all_free = robots.iter().all(free_for_it);
         let Some(entry) = tasks.get_mut(&id) else {
             return Err(FleetError::not_found("task", id).into());
         };
@@ -490,11 +504,7 @@ impl TaskRunner {
             self.wait(
                 entry,
                 WaitReason::RobotsBusy {
-                    robots: robots
-                        .iter()
-                        .copied()
-                        .filter(|r| !matches!(view.robots.get(r), Some(RobotStatus::Free { .. })))
-                        .collect(),
+                    robots: robots.iter().copied().filter(|r| !free_for_it(r)).collect(),
                 },
             )
             .await;
@@ -670,9 +680,9 @@ impl TaskRunner {
     /// around every other robot and reservation.
     fn start_move(&self, robot: u32, target: Cell, kind: MoveKind) -> Result<(), FleetError> {
         let fleet = &self.inner.fleet;
-        let from = fleet
-            .robot_cell(robot)
-            .ok_or_else(|| FleetError::invalid("not_on_map", format!("robot {robot} is not on the map")))?;
+        let from = fleet.robot_cell(robot).ok_or_else(|| {
+            FleetError::invalid("not_on_map", format!("robot {robot} is not on the map"))
+        })?;
         let leg = RouteRequest {
             start: [from.x, from.y],
             goal: [target.x, target.y],
@@ -736,7 +746,12 @@ impl TaskRunner {
             if !idle {
                 continue;
             }
-            let taken: Vec<Cell> = self.lock_moves().active.values().map(|m| m.target).collect();
+            let taken: Vec<Cell> = self
+                .lock_moves()
+                .active
+                .values()
+                .map(|m| m.target)
+                .collect();
             avoid.extend(taken);
             let Some(target) = fleet.yield_target(robot, &avoid) else {
                 continue;
@@ -800,14 +815,22 @@ impl TaskRunner {
                 continue;
             }
             let here = fleet.robot_cell(robot);
-            if attempts >= PARK_ATTEMPTS || parking.is_empty() || here.is_some_and(|c| parking.contains(&c)) {
+            if attempts >= PARK_ATTEMPTS
+                || parking.is_empty()
+                || here.is_some_and(|c| parking.contains(&c))
+            {
                 self.lock_moves().to_park.remove(&robot);
                 continue;
             }
             if fleet.robot(robot).is_ok_and(|r| r.formation_id.is_some()) {
                 continue;
             }
-            let taken: Vec<Cell> = self.lock_moves().active.values().map(|m| m.target).collect();
+            let taken: Vec<Cell> = self
+                .lock_moves()
+                .active
+                .values()
+                .map(|m| m.target)
+                .collect();
             match fleet.parking_target(robot, &taken) {
                 Some(target) => {
                     if self.start_move(robot, target, MoveKind::Park).is_err()
@@ -1361,7 +1384,11 @@ mod tests {
             &grid,
         )
         .expect("leg");
-        assert_eq!(order, vec![2, 1], "robot 2 is nearer the pickup: it leads back");
+        assert_eq!(
+            order,
+            vec![2, 1],
+            "robot 2 is nearer the pickup: it leads back"
+        );
         let leg = leg.expect("a leg to drive");
         assert_eq!((leg.start, leg.goal), ([2, 1], [0, 4]));
     }

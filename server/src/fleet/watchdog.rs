@@ -1,5 +1,6 @@
-//! The progress watchdog: a running formation whose leader gains no distance along its route
-//! for the stall timeout is blocked. Pure: fed the leader's arc position and the time.
+//! The progress watchdog: a running formation that gains no distance along its route for the
+//! stall timeout is blocked. Pure: fed the formation's arc position (the runtime passes the
+//! sum of its members' arc positions) and the time.
 
 use std::time::{Duration, Instant};
 
@@ -29,7 +30,7 @@ impl ProgressWatch {
         self.since = now;
     }
 
-    /// Takes the leader's arc position along the route (`None`: not known this tick) and
+    /// Takes the formation's arc position along the route (`None`: not known this tick) and
     /// says whether the formation has now gone `timeout` without gaining [`MIN_GAIN_M`].
     pub fn observe(&mut self, arc_m: Option<f64>, now: Instant, timeout: Duration) -> bool {
         if let Some(arc) = arc_m {
@@ -63,7 +64,10 @@ mod tests {
         // 5 cm/s for 20 s: a gain of MIN_GAIN_M every second.
         for k in 0..=100u32 {
             let t = 0.2 * f64::from(k);
-            assert!(!w.observe(Some(0.05 * t), at(t), timeout), "moving at {t} s");
+            assert!(
+                !w.observe(Some(0.05 * t), at(t), timeout),
+                "moving at {t} s"
+            );
         }
         // Stopped at 1.0 m (the last gain counted at 20 s); jitter below MIN_GAIN_M is no
         // progress, and the formation is stalled 10 s after the last gain.

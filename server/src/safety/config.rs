@@ -3,10 +3,10 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-/// The guard's trip distance as a multiple of the robot diameter (issue 8: "below 1.25·D").
+/// The guard's trip distance as a multiple of the robot diameter ("below 1.25·D").
 pub const GUARD_FACTOR: f64 = 1.25;
 
-/// Default robot diameter `D` in metres (issue 8).
+/// Default robot diameter `D` in metres.
 pub const DEFAULT_ROBOT_DIAMETER_M: f64 = 0.15;
 
 /// How the barrier's admissible rate of decrease scales with the barrier value `h`:

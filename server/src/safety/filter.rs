@@ -30,10 +30,10 @@ use super::config::{SafetyConfig, SafetyError};
 use super::guard::finite_points;
 use super::hildreth::{self, PairRow};
 use super::neighbours::pairs_within;
-use super::walls::{WALL_MARGIN_M, Walls};
 use super::projection::{
     point_velocity_from_unicycle, projected_point, unicycle_from_point_velocity,
 };
+use super::walls::{WALL_MARGIN_M, Walls};
 use crate::pose::Pose;
 use serde::{Deserialize, Serialize};
 
@@ -229,8 +229,25 @@ impl SafetyFilter {
             });
         }
 
-        // Walls: only the centre's motion along its heading matters (braking rows), as for
-        // the centre rows of pairs, with the wall point standing still.
+        // Walls, two rows per robot and nearby wall square, as for pairs with the wall
+        // standing still: the projected point keeps `r_w + l` from the wall (a row the filter
+        // can meet by steering, so a robot cutting a corner slides along the wall instead of
+        // stopping against it), and the centre keeps `r_w` (braking only, the hard bound).
+        let point_radius = wall_radius + l;
+        for (i, q) in points.iter().enumerate() {
+            let p = crate::pose::Point::new(q[0], q[1]);
+            for o in walls.nearest_points(p, point_radius + cfg.safety_distance_m) {
+                let e = [p.x - o.x, p.y - o.y];
+                let h = e[0] * e[0] + e[1] * e[1] - point_radius * point_radius;
+                rows.push(PairRow {
+                    i,
+                    j: wall,
+                    a_i: free(i, [-2.0 * e[0], -2.0 * e[1]]),
+                    a_j: [0.0, 0.0],
+                    b: barrier(h),
+                });
+            }
+        }
         for (i, points) in near_walls.iter().enumerate() {
             let c = centres[i];
             let u = heading[i];

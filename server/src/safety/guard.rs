@@ -79,7 +79,8 @@ impl Guard {
         for p in &pairs {
             for (me, other) in [(p.i, p.j), (p.j, p.i)] {
                 let (s, c) = poses[me].1.theta.sin_cos();
-                let away = (points[me].x - points[other].x) * c + (points[me].y - points[other].y) * s;
+                let away =
+                    (points[me].x - points[other].x) * c + (points[me].y - points[other].y) * s;
                 if commands[me].0 * away <= 0.0 {
                     stop[me] = true;
                 }

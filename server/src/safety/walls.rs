@@ -6,7 +6,9 @@
 //! point `o` nearest `c` and imposes `g = ‖c − o‖² − r_w² ≥ 0` with
 //! `ġ ≥ −γ α(max(g, 0))` ([`super::filter`]), `r_w` the robot's radius plus
 //! [`WALL_MARGIN_M`]: a robot may drive along a wall and turn in place beside it, but its
-//! centre never closes on a wall nearer than its own radius.
+//! centre never closes on a wall nearer than its own radius. The same is imposed on the
+//! projected point `p = c + l·u` with radius `r_w + l`, which the filter can meet by
+//! steering: a robot that cuts a corner turns along the wall instead of stopping at it.
 
 use crate::map::{Cell, Grid};
 use crate::pose::Point;
@@ -85,10 +87,21 @@ mod tests {
         let c = g.cell_center_m(Cell::new(0, 2));
         let pts = Walls::of(&g).nearest_points(c, 0.2);
         let s = g.cell_size_m();
-        assert!(pts.iter().any(|p| (p.x - 0.0).abs() < 1e-9 && (p.y - c.y).abs() < 1e-9), "left edge: {pts:?}");
-        assert!(pts.iter().any(|p| (p.x - s).abs() < 1e-9 && (p.y - c.y).abs() < 1e-9), "column 1: {pts:?}");
+        assert!(
+            pts.iter()
+                .any(|p| (p.x - 0.0).abs() < 1e-9 && (p.y - c.y).abs() < 1e-9),
+            "left edge: {pts:?}"
+        );
+        assert!(
+            pts.iter()
+                .any(|p| (p.x - s).abs() < 1e-9 && (p.y - c.y).abs() < 1e-9),
+            "column 1: {pts:?}"
+        );
         assert!(pts.iter().all(|p| p.distance(c) < 0.2));
-        assert!(Walls::of(&g).nearest_points(c, 0.1).is_empty(), "walls are 0.18 m away");
+        assert!(
+            Walls::of(&g).nearest_points(c, 0.1).is_empty(),
+            "walls are 0.18 m away"
+        );
         assert!(Walls::none().nearest_points(c, 10.0).is_empty());
     }
 

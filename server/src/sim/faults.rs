@@ -1,4 +1,4 @@
-//! Fault injection for the embedded simulated warehouse (issue 8): the fault state the
+//! Fault injection for the embedded simulated warehouse: the fault state the
 //! simulator applies, and the wrappers that apply it where a real fault would act.
 //!
 //! * camera faults act on what the camera sees: [`FaultyTruth`] hides a robot's marker or

@@ -384,7 +384,7 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
                     height: config.camera.height_px,
                     fps: config.camera.fps,
                     paced: false,
-                    model: crate::fleet::server::camera_model(&config),
+                    model: crate::server::camera_model(&config),
                     dictionary: config.camera.dictionary,
                     marker_side_m: config.camera.marker_side_m,
                     seed: cfg.seed,
@@ -394,7 +394,7 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
             )?;
             Observer::Camera {
                 camera: Box::new(camera),
-                tracker: Box::new(crate::fleet::server::tracker(&config)?),
+                tracker: Box::new(crate::server::tracker(&config)?),
                 period_s: 1.0 / config.camera.fps,
                 next_s: 0.0,
                 last: None,
@@ -537,7 +537,10 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
         step += 1;
         while let Ok(e) = events.try_recv() {
             if cfg.trace {
-                eprintln!("{t:9.2} {}", serde_json::to_string(&e.event).unwrap_or_default());
+                eprintln!(
+                    "{t:9.2} {}",
+                    serde_json::to_string(&e.event).unwrap_or_default()
+                );
             }
         }
         if step % pass_every == 0 {
@@ -553,8 +556,10 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
                         TaskState::Failed => {
                             report.failed += 1;
                             let reason = v.failure.clone().unwrap_or_default();
-                            *report.failure_reasons.entry(generalise(&reason)).or_default() +=
-                                1;
+                            *report
+                                .failure_reasons
+                                .entry(generalise(&reason))
+                                .or_default() += 1;
                         }
                         _ => {}
                     }

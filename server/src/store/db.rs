@@ -675,7 +675,11 @@ impl Store {
         self.write(|w| {
             let mut paused_tasks = Vec::new();
             let mut requeued_tasks = Vec::new();
-            for mut task in read_tasks(&w.tx, "WHERE state IN ('running', 'blocked', 'planning')", &[])? {
+            for mut task in read_tasks(
+                &w.tx,
+                "WHERE state IN ('running', 'blocked', 'planning')",
+                &[],
+            )? {
                 if matches!(task.state, TaskState::Running | TaskState::Blocked) {
                     task.apply(
                         &TaskEvent::Pause {

@@ -208,21 +208,28 @@ pub fn euclidean_on(grid: &Grid) -> impl FnMut(Point, &ResolvedSpec) -> Option<f
 
 /// A distance for [`plan_starts`]: steps along the map's corridors from the robot's cell to
 /// the task's pickup (`None` when it cannot get there), ties going to the robot nearer the
-/// drop-off — in a corridor, the robot on the drop-off side of the pickup is the one that
-/// would otherwise stand in the formation's way.
+/// drop-off. Robots standing on a shortest way from the pickup to the drop-off come first,
+/// nearest the pickup first: left out, they would stand in the formation's way (in a
+/// corridor, they could not even get out of it).
 pub fn corridor_distance_on(grid: &Grid) -> impl FnMut(Point, &ResolvedSpec) -> Option<f64> + '_ {
     let mut floods: BTreeMap<Cell, Vec<Option<u32>>> = BTreeMap::new();
     move |p, spec| {
         let cell = grid.cell_at_m(p)?;
-        let mut steps = |target: Cell| -> Option<u32> {
+        let mut steps = |target: Cell, at: Cell| -> Option<u32> {
             let flood = floods
                 .entry(target)
                 .or_insert_with(|| crate::plan::distances_to(grid, target));
-            flood.get(grid.index(cell)).copied().flatten()
+            flood.get(grid.index(at)).copied().flatten()
         };
-        let to_pickup = steps(spec.from)?;
-        let to_dropoff = steps(spec.to).unwrap_or(u32::MAX / 2);
-        Some((f64::from(to_pickup) + f64::from(to_dropoff) * 1e-4) * grid.cell_size_m())
+        let to_pickup = steps(spec.from, cell)?;
+        let to_dropoff = steps(spec.to, cell).unwrap_or(u32::MAX / 4);
+        let between = steps(spec.to, spec.from).unwrap_or(u32::MAX / 4);
+        let on_the_way = to_pickup.saturating_add(to_dropoff) == between;
+        let off_the_way = if on_the_way { 0.0 } else { 1e6 };
+        Some(
+            (off_the_way + f64::from(to_pickup) + f64::from(to_dropoff) * 1e-4)
+                * grid.cell_size_m(),
+        )
     }
 }
 
@@ -307,8 +314,7 @@ pub fn plan_starts(
                     .filter(|id| !held.contains_key(id))
                     .filter_map(|&id| free_here(id, &claimed).map(|p| (id, p)))
                     .collect();
-                let chosen =
-                    select_nearest_by(&candidates, *n, |_, p| distance(p, &entry.spec));
+                let chosen = select_nearest_by(&candidates, *n, |_, p| distance(p, &entry.spec));
                 let block = (chosen.len() < *n).then_some(WaitReason::NotEnoughFreeRobots {
                     needed: *n,
                     free: chosen.len(),

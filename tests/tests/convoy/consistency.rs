@@ -266,7 +266,7 @@ async fn camera_gray(
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_camera_overlay_and_websocket_clients_follow_a_map_change() -> anyhow::Result<()> {
     let config = sim_config();
-    let model = convoy::fleet::server::camera_model(&config);
+    let model = convoy::server::camera_model(&config);
     let s = TestServer::start(config).await?;
     let (_, map) = s.get("/map").await?;
     let (c, r) = far_free_cell(&map);

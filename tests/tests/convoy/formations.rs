@@ -262,9 +262,11 @@ async fn shipped_maps_are_listed_including_env1() -> anyhow::Result<()> {
     assert_eq!(m["cell_size_m"], 0.353, "{m}");
     assert_eq!(
         m["stations"],
-        json!({"start": [0, 2], "goal": [10, 5]}),
+        json!({"start": [0, 2], "goal": [10, 5], "park-1": [0, 0], "park-2": [0, 1]}),
         "{m}"
     );
+    assert_eq!(m["parking"], json!(["park-1", "park-2"]), "{m}");
+    assert_eq!(m["stations"]["start"], json!([0, 2]), "{m}");
     // Its rows are those of maps/env1.map, and it is the map in use by default.
     let text = std::fs::read_to_string(spec_path("../maps/env1.map"))?;
     let rows: Vec<&str> = text.lines().skip_while(|l| *l != "map").skip(1).collect();
@@ -368,11 +370,12 @@ async fn eight_connected_routes_cost_the_octile_optimum() -> anyhow::Result<()> 
     )
     .await?;
     assert_eq!(cost, 4.0);
-    let (_, cost) = plan(&s, [0, 2], [1, 3], eight("octile")).await?;
-    assert!(
-        (cost - std::f64::consts::SQRT_2).abs() < 1e-9,
-        "cost {cost}"
-    );
+    // [0, 2] → [1, 3] is one diagonal (√2) on the empty map, but robot 1 still stands on
+    // [0, 3] (where the map change left it): no corner cutting past a robot, so the route goes
+    // round it, [0, 2] → [1, 2] → [1, 3], cost 2.
+    let (cells, cost) = plan(&s, [0, 2], [1, 3], eight("octile")).await?;
+    assert_eq!(cost, 2.0, "{cells}");
+    assert_eq!(cells, json!([[0, 2], [1, 2], [1, 3]]));
     s.server.shutdown().await;
     Ok(())
 }

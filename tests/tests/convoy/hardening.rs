@@ -301,7 +301,7 @@ async fn frozen_camera_stops_every_robot_and_the_formation_resumes() -> anyhow::
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn occluding_a_robot_stops_it_and_holds_its_formation() -> anyhow::Result<()> {
     let config = sim_config();
-    let model = convoy::fleet::server::camera_model(&config);
+    let model = convoy::server::camera_model(&config);
     let s = TestServer::start(config).await?;
     let rec = Recorder::start(s.server.fleet());
     let _fid = driving(&s, &rec).await?;
@@ -457,7 +457,9 @@ async fn push_below_the_guard_distance_stops_both_and_pauses_the_formation() -> 
         rec.has_fault("collision_guard", Some(1))
     })
     .await;
-    // Every tick in which the tracked poses were closer than 1.25·D had both stopped.
+    // Every tick in which the tracked poses were closer than 1.25·D, neither robot drove
+    // towards the other: each was stopped or drove its centre away (the guard lets a robot
+    // that came too close separate).
     let frames = rec.frames_since(before);
     let mut close = 0;
     for f in &frames {
@@ -467,11 +469,15 @@ async fn push_below_the_guard_distance_stops_both_and_pauses_the_formation() -> 
         };
         if (pa.x - pb.x).hypot(pa.y - pb.y) < GUARD_M {
             close += 1;
-            assert!(
-                stopped(a) && stopped(b),
-                "tick {}: moving below the guard distance",
-                f.tick
-            );
+            for (r, p, q) in [(a, pa, pb), (b, pb, pa)] {
+                let away = (p.x - q.x) * p.theta.cos() + (p.y - q.y) * p.theta.sin();
+                assert!(
+                    stopped(r) || r.v * away > 0.0,
+                    "tick {}: robot {} drives towards the other below the guard distance",
+                    f.tick,
+                    r.id
+                );
+            }
         }
     }
     assert!(close > 0, "the tracker never saw them close");

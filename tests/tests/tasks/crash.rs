@@ -41,7 +41,11 @@ async fn killed_mid_task_the_server_comes_back_with_every_task_and_reservation()
         .await;
     let (_, routes_before) = api.get("/routes").await;
     let routes = ids(&before["route_ids"]);
-    assert_eq!(routes.len(), 2);
+    assert_eq!(
+        routes.len(),
+        1,
+        "the leg being driven is reserved: {before}"
+    );
 
     // SIGKILL (std's Child::kill): no shutdown code runs.
     first.child.kill().expect("kill -9");

@@ -50,11 +50,8 @@ async fn task_with_return_trip_completes_records_runs_and_releases_its_reservati
         .iter()
         .filter_map(Value::as_u64)
         .collect();
-    assert_eq!(
-        routes.len(),
-        2,
-        "to the pickup, then to the drop-off: {running}"
-    );
+    // Each leg is planned and reserved when it starts, from where the robots stand then.
+    assert_eq!(routes.len(), 1, "the leg to the pickup: {running}");
     let reserved = api.route_ids().await;
     assert!(
         routes.iter().all(|r| reserved.contains(r)),
@@ -67,8 +64,23 @@ async fn task_with_return_trip_completes_records_runs_and_releases_its_reservati
         "planned from where the leader stands"
     );
     assert_eq!(first["goal"], json!([0, 4]), "to the pickup");
-    let (_, second) = api.get(&format!("/routes/{}", routes[1])).await;
-    assert_eq!(second["start"], json!([0, 4]));
+    let dropoff = api
+        .wait_task(id, Duration::from_secs(60), |t| {
+            t["progress"]["current"] == 1 && t["state"] == "running"
+        })
+        .await;
+    let second_id = dropoff["route_ids"][0].as_u64().expect("drop-off route");
+    let (_, second) = api.get(&format!("/routes/{second_id}")).await;
+    let start = second["start"].as_array().expect("start").clone();
+    let leader = robot_xy(&api, 1).await;
+    let (sx, sy) = centre(
+        start[0].as_u64().unwrap_or(0) as u32,
+        start[1].as_u64().unwrap_or(0) as u32,
+    );
+    assert!(
+        ((leader.0 - sx).powi(2) + (leader.1 - sy).powi(2)).sqrt() < 0.3,
+        "the drop-off leg starts where the leader stands: {second}"
+    );
     assert_eq!(second["goal"], json!([2, 2]));
 
     let done = api.wait_task(id, DRIVE, state_is("completed")).await;

@@ -1,7 +1,7 @@
 //! Helpers: an in-process server on port 0, the real binary as a child process, and HTTP.
 
 use convoy::config::Config;
-use convoy::fleet::server::{self, RunningServer};
+use convoy::server::{self, RunningServer};
 use serde_json::Value;
 use std::io::{BufRead, BufReader};
 use std::net::SocketAddr;

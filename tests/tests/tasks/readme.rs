@@ -7,22 +7,30 @@ use super::helpers::{Api, SERIAL, start_in_process, state_is};
 use serde_json::Value;
 use std::time::{Duration, Instant};
 
-/// Every `curl ... -d '{...}'` body of README.md with the path it is posted to, in order.
-fn readme_posts() -> Vec<(String, Value)> {
+/// Every `curl -XPOST ... [-d '{...}']` and `curl -XDELETE ...` of README.md: method, path
+/// and body, in order.
+fn readme_posts() -> Vec<(String, String, Value)> {
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../README.md");
     let text = std::fs::read_to_string(&path).expect("README.md");
     // Join continued lines (`\` at the end), then take each curl command.
     let joined = text.replace("\\\n", " ");
     let mut posts = Vec::new();
-    for line in joined.lines().filter(|l| l.trim_start().starts_with("curl")) {
+    for line in joined
+        .lines()
+        .filter(|l| l.trim_start().starts_with("curl"))
+    {
         let Some(at) = line.find("localhost:8080/api/v1") else {
             continue;
         };
         let rest = &line[at + "localhost:8080/api/v1".len()..];
         let path: String = rest.chars().take_while(|c| !c.is_whitespace()).collect();
-        if !line.contains("-XPOST") {
+        let method = if line.contains("-XPOST") {
+            "POST"
+        } else if line.contains("-XDELETE") {
+            "DELETE"
+        } else {
             continue;
-        }
+        };
         let body = match line.find("-d '") {
             Some(d) => {
                 let b = &line[d + 4..];
@@ -31,7 +39,7 @@ fn readme_posts() -> Vec<(String, Value)> {
             }
             None => Value::Null,
         };
-        posts.push((path, body));
+        posts.push((method.to_string(), path, body));
     }
     posts
 }
@@ -59,25 +67,43 @@ async fn wait_formation_completed(api: &Api, id: u64, timeout: Duration) -> Valu
 async fn the_readme_examples_complete_one_after_the_other() {
     let _one = SERIAL.lock().await;
     let posts = readme_posts();
-    let paths: Vec<&str> = posts.iter().map(|(p, _)| p.as_str()).collect();
+    let calls: Vec<(&str, &str)> = posts
+        .iter()
+        .map(|(m, p, _)| (m.as_str(), p.as_str()))
+        .collect();
     assert_eq!(
-        paths,
-        ["/routes", "/formations", "/formations/1/start", "/tasks"],
+        calls,
+        [
+            ("POST", "/routes"),
+            ("POST", "/formations"),
+            ("POST", "/formations/1/start"),
+            ("DELETE", "/routes/1"),
+            ("POST", "/tasks")
+        ],
         "the README's examples changed: update this test's expectations"
     );
     let (server, api) = start_in_process().await;
 
-    let (status, route) = api.post(&posts[0].0, &posts[0].1).await;
+    let (status, route) = api.post(&posts[0].1, &posts[0].2).await;
     assert_eq!(status, 201, "README route: {route}");
-    let (status, formation) = api.post(&posts[1].0, &posts[1].1).await;
+    let (status, formation) = api.post(&posts[1].1, &posts[1].2).await;
     assert_eq!(status, 201, "README formation: {formation}");
-    let (status, started) = api.post_empty(&posts[2].0).await;
+    let (status, started) = api.post_empty(&posts[2].1).await;
     assert_eq!(status, 200, "README start: {started}");
     let done = wait_formation_completed(&api, 1, Duration::from_secs(150)).await;
     assert_eq!(done["progress"], 1.0);
+    let status = api
+        .http
+        .delete(format!("{}{}", api.base, posts[3].1))
+        .send()
+        .await
+        .expect("DELETE route")
+        .status()
+        .as_u16();
+    assert_eq!(status, 204, "README route release");
 
     // The task example, from where the formation left robots 1 and 2.
-    let (status, task) = api.post(&posts[3].0, &posts[3].1).await;
+    let (status, task) = api.post(&posts[4].1, &posts[4].2).await;
     assert_eq!(status, 201, "README task: {task}");
     let id = task["id"].as_u64().expect("task id");
     let t = api
@@ -90,27 +116,15 @@ async fn the_readme_examples_complete_one_after_the_other() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_route_through_an_idle_robot_is_refused_naming_it() {
+async fn members_listed_out_of_order_along_the_route_are_refused_naming_where_they_stand() {
     let _one = SERIAL.lock().await;
     let (_server, api) = start_in_process().await;
-    // Robot 1 stands on (0,3), between (0,2) and the rest of environment 1's corridor.
-    let (status, err) = api
-        .post(
-            "/routes",
-            &serde_json::json!({"start": [0, 2], "goal": [10, 5]}),
-        )
-        .await;
-    assert_eq!(status, 409, "{err}");
-    assert_eq!(err["error"], "robot_in_the_way");
-    assert_eq!(
-        err["message"],
-        "robot 1 at (0,3) stands on the route from [0, 2] to [10, 5]"
-    );
-    // A follower listed ahead of its leader is refused with where each stands.
+    // Robot 1 stands on (0,3), robot 2 behind it on (0,2): along a route from (0,3) onwards,
+    // robot 2 cannot lead.
     let (status, route) = api
         .post(
             "/routes",
-            &serde_json::json!({"start": [0, 3], "goal": [10, 5]}),
+            &serde_json::json!({"start": [0, 2], "goal": [10, 5]}),
         )
         .await;
     assert_eq!(status, 201, "{route}");
@@ -125,7 +139,18 @@ async fn a_route_through_an_idle_robot_is_refused_naming_it() {
     assert_eq!(err["error"], "member_order");
     let message = err["message"].as_str().unwrap_or_default();
     assert!(
-        message.starts_with("robot 1 at (0,3) stands on route 1 ahead of the leader, robot 2 at (0,2)"),
+        message.starts_with(
+            "robot 1 at (0,3) stands on route 1 ahead of the leader, robot 2 at (0,2)"
+        ),
         "{message}"
     );
+    // Listed front to back, the same robots are accepted.
+    let (status, ok) = api
+        .post(
+            "/formations",
+            &serde_json::json!({"route_id": route["id"], "members": [
+                {"robot_id": 1, "offset_m": 0.0}, {"robot_id": 2, "offset_m": -0.25}]}),
+        )
+        .await;
+    assert_eq!(status, 201, "{ok}");
 }

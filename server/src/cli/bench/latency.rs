@@ -8,7 +8,7 @@
 use convoy::config::Config;
 use convoy::fleet::metrics::Samples;
 use convoy::fleet::model::{FormationRequest, MemberRequest, RouteRequest, Topology};
-use convoy::fleet::server::{self, ServerError};
+use convoy::server::{self, ServerError};
 use futures_util::StreamExt;
 use serde::Serialize;
 use std::net::SocketAddr;

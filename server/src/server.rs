@@ -106,7 +106,7 @@ impl RunningServer {
         self.warehouse.as_deref()
     }
 
-    /// The fault injector of the simulated warehouse (issue 8).
+    /// The fault injector of the simulated warehouse.
     pub fn faults(&self) -> Option<&Arc<FaultInjector>> {
         self.faults.as_ref()
     }
