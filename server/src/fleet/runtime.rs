@@ -1441,10 +1441,15 @@ fn apply_safety(s: &mut State, events: &mut Vec<EventKind>) {
         .iter()
         .map(|&k| {
             let r = &s.robots[k];
+            let follower = r
+                .formation
+                .and_then(|f| s.formations.get(&f))
+                .is_some_and(|f| f.members.first().map(|m| m.robot_id) != Some(r.config.id));
             SafetyInput {
                 robot_id: r.config.id,
                 pose: r.pose.unwrap_or_default(),
                 command: (r.command.v, r.command.omega),
+                interior_walls: !follower,
             }
         })
         .collect();
