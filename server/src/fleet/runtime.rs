@@ -697,7 +697,7 @@ impl Fleet {
     pub fn robot_cell(&self, id: u32) -> Option<Cell> {
         let s = self.lock();
         let p = s.robots.iter().find(|r| r.config.id == id)?.pose?;
-        s.map.cell_at_m(Point::new(p.x, p.y))
+        s.map.free_cell_near_m(Point::new(p.x, p.y))
     }
 
     /// Where robot `id` should go to leave a route: the nearest cell it can reach through
@@ -707,7 +707,7 @@ impl Fleet {
         let s = self.lock();
         let from = {
             let p = s.robots.iter().find(|r| r.config.id == id)?.pose?;
-            s.map.cell_at_m(Point::new(p.x, p.y))?
+            s.map.free_cell_near_m(Point::new(p.x, p.y))?
         };
         let blocked = obstacle_cells(&s, id);
         crate::plan::nearest_where(
@@ -726,7 +726,7 @@ impl Fleet {
         let parking = s.map.parking_cells();
         let from = {
             let p = s.robots.iter().find(|r| r.config.id == id)?.pose?;
-            s.map.cell_at_m(Point::new(p.x, p.y))?
+            s.map.free_cell_near_m(Point::new(p.x, p.y))?
         };
         let blocked = obstacle_cells(&s, id);
         crate::plan::nearest_where(
@@ -1534,7 +1534,7 @@ fn standing_robots(s: &State, include: impl Fn(&RobotRecord) -> bool) -> Vec<Sta
         .filter_map(|r| {
             let p = r.pose?;
             let centre = Point::new(p.x, p.y);
-            let cell = s.map.cell_at_m(centre)?;
+            let cell = s.map.free_cell_near_m(centre)?;
             Some(StandingRobot {
                 id: r.config.id,
                 cell,

@@ -182,6 +182,28 @@ impl Grid {
         self.station_kinds.get(name).copied().unwrap_or_default()
     }
 
+    /// The free cell a robot at `p` stands in: the cell containing `p` when it is free, else
+    /// the free cell around it whose centre is nearest `p` (a robot whose centre strayed over
+    /// a wall still belongs to the corridor beside it); `None` off the map or walled in.
+    pub fn free_cell_near_m(&self, p: Point) -> Option<Cell> {
+        let c = self.cell_at_m(p)?;
+        if self.is_free(c) {
+            return Some(c);
+        }
+        let (x, y) = (i64::from(c.x), i64::from(c.y));
+        (-1..=1i64)
+            .flat_map(|dx| (-1..=1i64).map(move |dy| (x + dx, y + dy)))
+            .filter_map(|(nx, ny)| {
+                Some(Cell::new(u32::try_from(nx).ok()?, u32::try_from(ny).ok()?))
+            })
+            .filter(|n| self.is_free(*n))
+            .min_by(|a, b| {
+                let da = self.cell_center_m(*a).distance(p);
+                let db = self.cell_center_m(*b).distance(p);
+                da.total_cmp(&db)
+            })
+    }
+
     /// The cells of the parking stations that are free, in name order.
     pub fn parking_cells(&self) -> Vec<Cell> {
         self.stations

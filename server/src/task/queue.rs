@@ -214,7 +214,7 @@ pub fn euclidean_on(grid: &Grid) -> impl FnMut(Point, &ResolvedSpec) -> Option<f
 pub fn corridor_distance_on(grid: &Grid) -> impl FnMut(Point, &ResolvedSpec) -> Option<f64> + '_ {
     let mut floods: BTreeMap<Cell, Vec<Option<u32>>> = BTreeMap::new();
     move |p, spec| {
-        let cell = grid.cell_at_m(p)?;
+        let cell = grid.free_cell_near_m(p)?;
         let mut steps = |target: Cell, at: Cell| -> Option<u32> {
             let flood = floods
                 .entry(target)
