@@ -919,6 +919,11 @@ impl TaskRunner {
                     let list: Vec<String> = moving.iter().map(|r| r.to_string()).collect();
                     format!("{message}: moving robot {} out of the way", list.join(", "))
                 };
+                if entry.task.times.started_ms.is_none() {
+                    // Not started: it waits in the queue (its robots stay free for others)
+                    // while the robots in its way move aside.
+                    return self.wait(entry, WaitReason::Blocked { reason }).await;
+                }
                 entry.task.progress = task.progress;
                 return self.block(entry, reason, ordered).await;
             }
