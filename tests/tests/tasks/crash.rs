@@ -103,9 +103,17 @@ async fn killed_mid_task_the_server_comes_back_with_every_task_and_reservation()
     for r in ids(&done["route_ids"]).iter().chain(&routes) {
         assert!(!reserved.contains(r), "route {r} still reserved");
     }
-    // The waiting task gets its turn.
-    api.wait_task(waiting, Duration::from_secs(15), state_is("running"))
+    // The waiting task's robot 3 stands behind robots 2 and 1 in environment 1's one
+    // corridor: it cannot reach the pickup past them, and says so while it waits.
+    let w = api
+        .wait_task(waiting, Duration::from_secs(15), |t| {
+            t["state"] == "queued"
+                && t["wait_message"]
+                    .as_str()
+                    .is_some_and(|m| m.contains("stands on the route"))
+        })
         .await;
+    assert!(w["robots"].as_array().is_some_and(Vec::is_empty), "{w}");
     let (status, _) = api.post_empty(&format!("/tasks/{waiting}/cancel")).await;
     assert_eq!(status, 200);
     second.child.kill().expect("kill");
