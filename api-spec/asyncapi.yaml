@@ -1785,7 +1785,9 @@ components:
         required:
         - kind
         type: object
-      - description: 'A started task makes no progress (state `blocked`): what holds it.'
+      - description: |-
+          Robots or reservations hold the task: a started one makes no progress (state
+          `blocked`), a queued one waits while robots in its way move aside.
         properties:
           kind:
             enum:

@@ -2843,7 +2843,9 @@ components:
             enum:
             - no_free_route
       - type: object
-        description: 'A started task makes no progress (state `blocked`): what holds it.'
+        description: |-
+          Robots or reservations hold the task: a started one makes no progress (state
+          `blocked`), a queued one waits while robots in its way move aside.
         required:
         - reason
         - kind

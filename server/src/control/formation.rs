@@ -11,7 +11,12 @@
 //!
 //! * Reference of each member: the leader regulates to the current route point (the
 //!   [`Sequencer`]) moved forward along the route by its own offset `δ_0` (the thesis:
-//!   "Δ > 0 if the robot is to be ahead of each A* point"); a follower regulates to its parent's position. Either way the reference
+//!   "Δ > 0 if the robot is to be ahead of each A* point"); a follower regulates to its
+//!   parent's position ([`FollowerReference::Parent`], the thesis's reading and the
+//!   experiments' default), or to the first route point its parent has passed and it has
+//!   not, with its spacing measured along the route ([`FollowerReference::Trail`], what the
+//!   fleet drives: a straight line to the parent crosses the inside of every corner, and in
+//!   a one-cell corridor that is the wall). Either way the reference
 //!   heading is the bearing to the reference point, held inside `tolerance_theta`, and
 //!   `e_i = (e_x, e_y, e_θ)` is the error (3.14) to that reference.
 //! * Own error `ē_i` of (4.1): the leader's error to its route point; a follower's
@@ -74,6 +79,9 @@ use crate::pose::{Point, Pose};
 use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 
+/// Formations up to this size step without allocating.
+const MAX_INLINE: usize = 16;
+
 /// Which reading of the coupling (4.1)/(4.4) a [`Formation`] uses (see the module docs).
 /// Both give identical commands for unidirectional chains; they differ where a robot
 /// hears a neighbour that follows it (bidirectional links).
@@ -88,6 +96,22 @@ pub enum CouplingLaw {
     /// bidirectional leader in formation moves with gain `k_x + C_x`.
     #[default]
     ErrorDifference,
+}
+
+/// What a follower steers towards (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FollowerReference {
+    /// The thesis's reading (default): the parent's position, in a straight line. Across
+    /// the inside of a corner that line crosses the corner's wall.
+    #[default]
+    Parent,
+    /// The parent's trail: while the parent has passed route points the follower has not,
+    /// the follower steers to the first of them, and its spacing is measured along the
+    /// route (to that point, then point to point, then to the parent). Without such points
+    /// it is [`Self::Parent`]. The fleet drives this one: followers keep to the route
+    /// round corners instead of cutting them.
+    Trail,
 }
 
 /// Formation-wide coupling gains `C_x`, `C_y` of (4.4); both positive.
@@ -259,8 +283,12 @@ pub struct Formation {
     start: Vec<usize>,
     neighbours: Vec<usize>,
     held_theta: Vec<Option<f64>>,
+    /// Per member, the next route point it has not passed (followers under
+    /// [`FollowerReference::Trail`]; unused for the leader).
+    trail: Vec<usize>,
     complete: bool,
     law: CouplingLaw,
+    follower_reference: FollowerReference,
 }
 
 impl Formation {
@@ -346,8 +374,10 @@ impl Formation {
             start,
             neighbours,
             held_theta: vec![None; n],
+            trail: vec![0; n],
             complete: false,
             law: CouplingLaw::default(),
+            follower_reference: FollowerReference::default(),
         })
     }
 
@@ -365,6 +395,77 @@ impl Formation {
     /// The coupling law in use.
     pub fn law(&self) -> CouplingLaw {
         self.law
+    }
+
+    /// The same formation with followers steering by `reference`.
+    pub fn with_follower_reference(mut self, reference: FollowerReference) -> Self {
+        self.follower_reference = reference;
+        self
+    }
+
+    /// What the followers steer towards.
+    pub fn follower_reference(&self) -> FollowerReference {
+        self.follower_reference
+    }
+
+    /// Route points member `i` has passed: the leader's reached points, a follower's own
+    /// trail position.
+    fn passed(&self, i: usize) -> usize {
+        match self.parent[i] {
+            None => self.sequencer.index(),
+            Some(_) => self.trail[i],
+        }
+    }
+
+    /// Follower `i`'s reference point and the length to add to that point's distance ahead
+    /// to reach its parent `p`: the parent itself (length 0), or under
+    /// [`FollowerReference::Trail`] the first route point the parent has passed and `i` has
+    /// not, with the rest of the way along the route (but never more than the straight
+    /// line to the parent). Advances `i`'s trail past the points it
+    /// has reached (inside `tolerance_xy`) or gone beyond (across the line through the
+    /// point square to the way it came).
+    fn follower_target(&mut self, i: usize, p: usize, poses: &[Pose]) -> (Point, f64) {
+        let parent = poses[p].point();
+        if self.follower_reference == FollowerReference::Parent {
+            return (parent, 0.0);
+        }
+        let ahead = self.passed(p);
+        let pose = poses[i].point();
+        let points = self.sequencer.waypoints();
+        let mut k = self.trail[i].min(ahead);
+        while k < ahead {
+            let w = points[k];
+            let way = if k > 0 {
+                Some(points[k - 1])
+            } else {
+                points
+                    .get(1)
+                    .map(|n| Point::new(2.0 * w.x - n.x, 2.0 * w.y - n.y))
+            };
+            let beyond = way.is_some_and(|b| {
+                (pose.x - w.x) * (w.x - b.x) + (pose.y - w.y) * (w.y - b.y) >= 0.0
+            });
+            if beyond || pose.distance(w) <= self.tolerances.xy_m {
+                k += 1;
+            } else {
+                break;
+            }
+        }
+        self.trail[i] = k;
+        if k >= ahead {
+            return (parent, 0.0);
+        }
+        let mut along = points[ahead - 1].distance(parent);
+        for j in k..ahead - 1 {
+            along += points[j].distance(points[j + 1]);
+        }
+        // Round a corner the straight line to the parent is shorter than the way along the
+        // route: the spacing takes the shorter, so that a follower never closes in on its
+        // parent across the corner.
+        let q = points[k];
+        let (q_x, _) = robot_from_world(&poses[i], q);
+        let ahead_m = (q_x + along).min(pose.distance(parent));
+        (q, ahead_m - q_x)
     }
 
     /// Number of members.
@@ -435,9 +536,18 @@ impl Formation {
         let leader_error = self.sequencer.update(&poses[0]);
         let route_finished = leader_error.is_none();
         let mut settled = true;
+        // Each follower's reference point and the route length from it to the parent.
+        let mut reference = [(Point::new(0.0, 0.0), 0.0); MAX_INLINE];
+        let mut spill;
+        let reference: &mut [(Point, f64)] = if n <= MAX_INLINE {
+            &mut reference[..n]
+        } else {
+            spill = vec![(Point::new(0.0, 0.0), 0.0); n];
+            &mut spill
+        };
         for i in 0..n {
             let pose = &poses[i];
-            let member = &self.members[i];
+            let member = self.members[i];
             // Own reference: route point (leader) or parent's position (follower).
             let (error, own_v, own_y, spacing) = match self.parent[i] {
                 None => match leader_error {
@@ -445,14 +555,15 @@ impl Formation {
                     None => (RobotError::default(), 0.0, 0.0, 0.0),
                 },
                 Some(p) => {
-                    let target = poses[p].point();
+                    let (target, along) = self.follower_target(i, p, poses);
+                    reference[i] = (target, along);
                     let held = self.held_theta[i]
                         .filter(|t| t.is_finite())
                         .unwrap_or(pose.theta);
                     let theta = bearing_or_hold(pose, target, held, self.tolerances.theta_m);
                     self.held_theta[i] = Some(theta);
                     let e = robot_frame_error(pose, &Pose::new(target.x, target.y, theta));
-                    let spacing = e.x + self.offset_between(i, p);
+                    let spacing = e.x + along + self.offset_between(i, p);
                     (e, 0.0, 0.0, spacing)
                 }
             };
@@ -476,8 +587,16 @@ impl Formation {
                     u_x += own_error_x - e_x_ji + delta;
                     u_y += own_error_y - e_y_ji;
                 } else {
-                    // d_ij: neighbour j's position in robot i's frame, (3.14)'s position part.
-                    let (d_x, d_y) = robot_from_world(pose, poses[j].point());
+                    // d_ij: neighbour j's position in robot i's frame, (3.14)'s position part
+                    // (for the parent under a trail reference: its trail point, the rest
+                    // of the way to the parent added along the route).
+                    let (d_x, d_y) = if self.parent[i] == Some(j) {
+                        let (q, along) = reference[i];
+                        let (x, y) = robot_from_world(pose, q);
+                        (x + along, y)
+                    } else {
+                        robot_from_world(pose, poses[j].point())
+                    };
                     u_x += d_x + delta;
                     if self.members[j].offset_m > member.offset_m {
                         u_y += d_y;
@@ -555,6 +674,7 @@ impl Formation {
     fn restart(&mut self) {
         self.sequencer.restart();
         self.held_theta.fill(None);
+        self.trail.fill(0);
         self.complete = false;
     }
 }
@@ -708,6 +828,86 @@ mod tests {
             t += dt;
         }
         (poses, t, min_gap)
+    }
+
+    /// Distance from `p` to the polyline `line`.
+    fn off_line(p: Point, line: &[Point]) -> f64 {
+        line.windows(2)
+            .map(|w| {
+                let (a, b) = (w[0], w[1]);
+                let (dx, dy) = (b.x - a.x, b.y - a.y);
+                let t =
+                    (((p.x - a.x) * dx + (p.y - a.y) * dy) / (dx * dx + dy * dy)).clamp(0.0, 1.0);
+                p.distance(Point::new(a.x + t * dx, a.y + t * dy))
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// A three-robot chain round a right-angle corner of a one-cell corridor (35.3 cm
+    /// cells): the farthest any follower's centre strays from the route, the farthest the
+    /// leader's does, and whether the formation completed.
+    fn corner_run(reference: FollowerReference) -> (f64, f64, bool) {
+        let c = 0.353;
+        let mut way: Vec<Point> = (1..=4).map(|k| Point::new(0.0, -c * k as f64)).collect();
+        way.extend((1..=4).map(|k| Point::new(c * k as f64, -4.0 * c)));
+        let mut f = Formation::new(
+            spec(&[0.0, -0.25, -0.5], FormationSpec::chain_links(3)),
+            way.clone(),
+        )
+        .unwrap()
+        .with_follower_reference(reference);
+        let h = -std::f64::consts::FRAC_PI_2;
+        let mut poses = vec![
+            Pose::new(0.0, 0.0, h),
+            Pose::new(0.0, 0.25, h),
+            Pose::new(0.0, 0.5, h),
+        ];
+        // The line the followers should keep to: from behind the start along the route.
+        let mut line = vec![Point::new(0.0, 0.5), Point::new(0.0, 0.0)];
+        line.extend(way.iter().copied());
+        let dt = 0.02;
+        let mut worst: f64 = 0.0;
+        let mut lead: f64 = 0.0;
+        let mut out = vec![MemberCommand::default(); 3];
+        let mut t = 0.0;
+        while t < 120.0 && !f.is_complete() {
+            f.step_into(&poses, &mut out).unwrap();
+            for (p, (cmd, m)) in poses.iter_mut().zip(out.iter().zip(f.members())) {
+                let u = unicycle_from_wheels(&m.wheel, cmd.wheels);
+                *p = Pose::new(
+                    p.x + u.v * p.theta.cos() * dt,
+                    p.y + u.v * p.theta.sin() * dt,
+                    p.theta + u.omega * dt,
+                );
+            }
+            for p in &poses[1..] {
+                worst = worst.max(off_line(p.point(), &line));
+            }
+            lead = lead.max(off_line(poses[0].point(), &line));
+            t += dt;
+        }
+        (worst, lead, f.is_complete())
+    }
+
+    #[test]
+    fn trail_followers_keep_to_the_corridor_round_a_corner_where_parent_followers_cut_it() {
+        let (parent, _, parent_done) = corner_run(FollowerReference::Parent);
+        let (trail, lead, trail_done) = corner_run(FollowerReference::Trail);
+        assert!(parent_done && trail_done);
+        println!(
+            "followers off the route: parent {parent:.3} m, trail {trail:.3} m, leader {lead:.3} m"
+        );
+        // The leader's own overshoot at the corner (9 cm here, on an untrimmed route) bounds
+        // what a follower on its trail does (10 cm); a straight line to the parent cuts the
+        // corner deeper (14 cm).
+        assert!(
+            trail <= lead + 0.015,
+            "trail followers strayed {trail:.3} m, the leader {lead:.3} m"
+        );
+        assert!(
+            parent > trail + 0.03,
+            "parent followers strayed {parent:.3} m, trail followers {trail:.3} m"
+        );
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! the runtime's [`FormationLaw`] port, built from an API formation request.
 
 use crate::config::RobotConfig;
-use crate::control::formation::{Formation, FormationSpec, MemberSpec};
+use crate::control::formation::{FollowerReference, Formation, FormationSpec, MemberSpec};
 use crate::control::regulation;
 use crate::control::sequencer;
 use crate::control::wheels::{Saturation, WheelParams};
@@ -81,8 +81,10 @@ pub fn build(input: &LawInput<'_>) -> Result<Box<dyn FormationLaw>, FleetError> 
             theta_m: input.tolerances.theta_m,
         },
     };
+    // Followers keep to the route round corners (the walls are the safety stage's too).
     let formation = Formation::new(spec, input.waypoints.clone())
-        .map_err(|e| FleetError::invalid("invalid_formation", e.to_string()))?;
+        .map_err(|e| FleetError::invalid("invalid_formation", e.to_string()))?
+        .with_follower_reference(FollowerReference::Trail);
     Ok(Box::new(ConsensusLaw { formation }))
 }
 

@@ -702,18 +702,24 @@ impl Fleet {
 
     /// Where robot `id` should go to leave a route: the nearest cell it can reach through
     /// free, unreserved cells no other robot covers, that is not in `avoid` (the route and
-    /// the cells of its formation).
-    pub fn yield_target(&self, id: u32, avoid: &[Cell]) -> Option<Cell> {
+    /// the cells of its formation). The cells of the robots in `movable` (idle robots that
+    /// can themselves be moved on) may be driven through, but are no target.
+    pub fn yield_target(&self, id: u32, avoid: &[Cell], movable: &[u32]) -> Option<Cell> {
         let s = self.lock();
         let from = {
             let p = s.robots.iter().find(|r| r.config.id == id)?.pose?;
             s.map.free_cell_near_m(Point::new(p.x, p.y))?
         };
         let blocked = obstacle_cells(&s, id);
+        let through: std::collections::BTreeSet<Cell> =
+            standing_robots(&s, |r| r.config.id != id && movable.contains(&r.config.id))
+                .into_iter()
+                .flat_map(|r| r.covers)
+                .collect();
         crate::plan::nearest_where(
             &s.map,
             from,
-            |c| !blocked.contains(&c),
+            |c| !blocked.contains(&c) || through.contains(&c),
             |c| !blocked.contains(&c) && !avoid.contains(&c),
         )
         .map(|(c, _)| c)
@@ -1441,15 +1447,11 @@ fn apply_safety(s: &mut State, events: &mut Vec<EventKind>) {
         .iter()
         .map(|&k| {
             let r = &s.robots[k];
-            let follower = r
-                .formation
-                .and_then(|f| s.formations.get(&f))
-                .is_some_and(|f| f.members.first().map(|m| m.robot_id) != Some(r.config.id));
             SafetyInput {
                 robot_id: r.config.id,
                 pose: r.pose.unwrap_or_default(),
                 command: (r.command.v, r.command.omega),
-                interior_walls: !follower,
+                interior_walls: true,
             }
         })
         .collect();

@@ -25,8 +25,9 @@
 
 use crate::config::IdlePolicy;
 use crate::fleet::error::FleetError;
+use crate::fleet::law::DEFAULT_TOLERANCES;
 use crate::fleet::model::{
-    Direction, FormationRequest, FormationView, MemberRequest, RobotView, RouteRequest,
+    Direction, FormationRequest, FormationView, MemberRequest, RobotView, RouteRequest, Tolerances,
 };
 use crate::fleet::persist::{Persist, PersistError, formation_record, route_record};
 use crate::fleet::runs::RunRegistry;
@@ -53,6 +54,13 @@ pub const PASS_PERIOD: Duration = Duration::from_millis(100);
 pub const FRESH_POSE_MS: f64 = 1000.0;
 /// A blocked task is planned again at most this often.
 pub const BLOCKED_RETRY: Duration = Duration::from_secs(1);
+/// How close a robot moving aside or to parking comes to its cell's centre, metres: a
+/// robot inside `cota_xy` (10 cm) of a centre can still cover the next cell, and would
+/// stand in the way of routes through it.
+pub const MOVE_TOLERANCE_M: f64 = 0.04;
+/// How many robots deep one yield may push: a robot whose way out is blocked by idle
+/// robots pushes them on first, and so on.
+pub const PUSH_DEPTH: usize = 4;
 /// Attempts to send an idle robot to parking before it is left where it stands.
 pub const PARK_ATTEMPTS: u32 = 3;
 
@@ -113,6 +121,8 @@ struct Entry {
     blocked_since: Option<Instant>,
     /// When a blocked task is planned again next.
     retry_at: Option<Instant>,
+    /// Since when a queued task has waited for its way while nothing in the fleet drove.
+    quiet_since: Option<Instant>,
 }
 
 impl Entry {
@@ -122,6 +132,7 @@ impl Entry {
             formation,
             blocked_since: None,
             retry_at: None,
+            quiet_since: None,
         }
     }
 }
@@ -151,6 +162,9 @@ struct Moves {
     to_park: BTreeMap<u32, u32>,
     /// Robots that started tasks keep (see [`held_robots`]), as of the last pass.
     held: BTreeMap<u32, TaskId>,
+    /// Those of them whose task is blocked with no formation: they stand still, and an
+    /// older task may move them out of its way (their task replans from where they end).
+    standing: BTreeSet<u32>,
 }
 
 /// The robots of tasks that have started and not ended (planning, running, paused,
@@ -165,6 +179,15 @@ fn held_robots(tasks: &BTreeMap<TaskId, Entry>) -> BTreeMap<u32, TaskId> {
             )
         })
         .flat_map(|e| e.task.robots.iter().map(move |r| (*r, e.task.id)))
+        .collect()
+}
+
+/// The held robots of blocked tasks without a formation (see [`Moves::standing`]).
+fn standing_robots(tasks: &BTreeMap<TaskId, Entry>) -> BTreeSet<u32> {
+    tasks
+        .values()
+        .filter(|e| e.task.state == TaskState::Blocked && e.formation.is_none())
+        .flat_map(|e| e.task.robots.iter().copied())
         .collect()
 }
 
@@ -284,7 +307,10 @@ fn move_request(robot: u32, route_id: u64) -> FormationRequest {
         topology: None,
         links: None,
         coupling: None,
-        tolerances: None,
+        tolerances: Some(Tolerances {
+            xy_m: MOVE_TOLERANCE_M,
+            ..DEFAULT_TOLERANCES
+        }),
         direction: Some(Direction::Forward),
     }
 }
@@ -672,6 +698,13 @@ impl TaskRunner {
         }
     }
 
+    /// Records which robots the tasks keep, for this pass's moves.
+    fn hold(&self, tasks: &BTreeMap<TaskId, Entry>) {
+        let mut moves = self.lock_moves();
+        moves.held = held_robots(tasks);
+        moves.standing = standing_robots(tasks);
+    }
+
     fn lock_moves(&self) -> std::sync::MutexGuard<'_, Moves> {
         self.inner.moves.lock().unwrap_or_else(|p| p.into_inner())
     }
@@ -724,26 +757,66 @@ impl TaskRunner {
 
     /// Moves the idle robots among `blockers` out of the way of a task whose route (ignoring
     /// robots) is `path` and whose members are `members`: each to the nearest free cell off
-    /// that route it can reach. Returns the robots now moving away (started now or before).
+    /// that route it can reach. A robot whose way out is itself blocked by idle robots
+    /// pushes them on first (down to [`PUSH_DEPTH`] robots deep: in a one-cell corridor the
+    /// robots ahead must move further along before it can). Returns the robots now moving
+    /// away (started now or before).
     fn request_yields(
         &self,
+        requester: TaskId,
         blockers: &[(u32, [u32; 2])],
         path: &[[u32; 2]],
         members: &[u32],
     ) -> Vec<u32> {
         let fleet = &self.inner.fleet;
-        let held = self.lock_moves().held.clone();
         let mut avoid: Vec<Cell> = path.iter().map(|c| Cell::new(c[0], c[1])).collect();
         avoid.extend(members.iter().filter_map(|m| fleet.robot_cell(*m)));
         let mut moving = Vec::new();
-        for &(robot, _) in blockers {
+        let robots: Vec<u32> = blockers.iter().map(|(r, _)| *r).collect();
+        self.push_aside(requester, &robots, &mut avoid, members, 0, &mut moving);
+        moving
+    }
+
+    /// Robots task `requester` may move out of its way: standing still, in no move of the
+    /// runner, and in no task — or in a younger task that is blocked and stands (the older
+    /// task goes first, so two tasks never push each other's robots back and forth).
+    fn idle_robots(&self, requester: TaskId) -> Vec<u32> {
+        let moves = self.lock_moves();
+        self.inner
+            .fleet
+            .robots()
+            .iter()
+            .filter(|r| {
+                let free = match moves.held.get(&r.id) {
+                    None => true,
+                    Some(owner) => *owner > requester && moves.standing.contains(&r.id),
+                };
+                r.formation_id.is_none() && free && !moves.active.contains_key(&r.id)
+            })
+            .map(|r| r.id)
+            .collect()
+    }
+
+    /// [`Self::request_yields`]' recursion: moves each idle robot of `robots` to the
+    /// nearest cell off `avoid`, driving through other idle robots' cells where it must and
+    /// pushing those robots on (one level deeper) when its move finds them in the way.
+    fn push_aside(
+        &self,
+        requester: TaskId,
+        robots: &[u32],
+        avoid: &mut Vec<Cell>,
+        keep: &[u32],
+        depth: usize,
+        moving: &mut Vec<u32>,
+    ) {
+        let fleet = &self.inner.fleet;
+        for &robot in robots {
             if self.lock_moves().active.contains_key(&robot) {
                 moving.push(robot);
                 continue;
             }
-            let idle = !held.contains_key(&robot)
-                && fleet.robot(robot).is_ok_and(|r| r.formation_id.is_none());
-            if !idle {
+            let idle = self.idle_robots(requester);
+            if !idle.contains(&robot) || keep.contains(&robot) {
                 continue;
             }
             let taken: Vec<Cell> = self
@@ -753,16 +826,41 @@ impl TaskRunner {
                 .map(|m| m.target)
                 .collect();
             avoid.extend(taken);
-            let Some(target) = fleet.yield_target(robot, &avoid) else {
+            let movable: Vec<u32> = if depth + 1 < PUSH_DEPTH {
+                idle.iter().copied().filter(|r| !keep.contains(r)).collect()
+            } else {
+                Vec::new()
+            };
+            let Some(target) = fleet.yield_target(robot, avoid, &movable) else {
                 continue;
             };
-            if self.start_move(robot, target, MoveKind::Yield).is_ok() {
-                self.lock_moves().to_park.remove(&robot);
-                avoid.push(target);
-                moving.push(robot);
+            match self.start_move(robot, target, MoveKind::Yield) {
+                Ok(()) => {
+                    self.lock_moves().to_park.remove(&robot);
+                    avoid.push(target);
+                    moving.push(robot);
+                }
+                Err(FleetError::RobotsInTheWay {
+                    robots: ahead,
+                    path: way,
+                    ..
+                }) if depth + 1 < PUSH_DEPTH => {
+                    // Its way out is blocked by idle robots: push them on first, off its
+                    // way and its target too; it follows on a later pass.
+                    avoid.extend(way.iter().map(|c| Cell::new(c[0], c[1])));
+                    avoid.push(target);
+                    let ahead: Vec<u32> = ahead.iter().map(|(r, _)| *r).collect();
+                    let mut keep_more = keep.to_vec();
+                    keep_more.push(robot);
+                    let before = moving.len();
+                    self.push_aside(requester, &ahead, avoid, &keep_more, depth + 1, moving);
+                    if moving.len() > before {
+                        moving.push(robot);
+                    }
+                }
+                Err(_) => {}
             }
         }
-        moving
     }
 
     /// Follows the runner's own moves: ended ones release their route; one the progress
@@ -912,7 +1010,7 @@ impl TaskRunner {
                 path,
                 message,
             }) => {
-                let moving = self.request_yields(&blockers, &path, &ordered);
+                let moving = self.request_yields(entry.task.id, &blockers, &path, &ordered);
                 let reason = if moving.is_empty() {
                     message
                 } else {
@@ -922,6 +1020,7 @@ impl TaskRunner {
                 if entry.task.times.started_ms.is_none() {
                     // Not started: it waits in the queue (its robots stay free for others)
                     // while the robots in its way move aside.
+                    entry.retry_at = Some(fleet.now() + BLOCKED_RETRY);
                     return self.wait(entry, WaitReason::Blocked { reason }).await;
                 }
                 entry.task.progress = task.progress;
@@ -941,6 +1040,7 @@ impl TaskRunner {
                         .await;
                 }
                 if entry.task.times.started_ms.is_none() {
+                    entry.retry_at = Some(fleet.now() + BLOCKED_RETRY);
                     return self.wait(entry, WaitReason::NoFreeRoute).await;
                 }
                 entry.task.progress = task.progress;
@@ -1044,7 +1144,7 @@ impl TaskRunner {
         let mut tasks = self.inner.tasks.lock().await;
         let fleet = self.inner.fleet.clone();
         let estop = fleet.health().estop;
-        self.lock_moves().held = held_robots(&tasks);
+        self.hold(&tasks);
         self.follow_moves();
         let ids: Vec<TaskId> = tasks.keys().copied().collect();
         for id in ids {
@@ -1083,9 +1183,9 @@ impl TaskRunner {
         if estop {
             return;
         }
-        self.lock_moves().held = held_robots(&tasks);
+        self.hold(&tasks);
         self.start_queued(&mut tasks).await;
-        self.lock_moves().held = held_robots(&tasks);
+        self.hold(&tasks);
         self.park_idle();
     }
 
@@ -1112,6 +1212,18 @@ impl TaskRunner {
         }
         if entry.retry_at.is_some_and(|t| now < t) {
             return;
+        }
+        // An older task is moving one of its robots out of its way: plan once it stands.
+        {
+            let moves = self.lock_moves();
+            if entry
+                .task
+                .robots
+                .iter()
+                .any(|r| moves.active.contains_key(r))
+            {
+                return;
+            }
         }
         let robots = entry.task.robots.clone();
         let reason = entry_block_reason(entry);
@@ -1149,6 +1261,45 @@ impl TaskRunner {
         if entries.is_empty() {
             return;
         }
+        let now = fleet.now();
+        let limit = Duration::from_secs_f64(fleet.config().tasks.recovery_limit_s);
+        // Nothing drives and no blocked task may still recover: a task that waits now waits
+        // for something that cannot happen by itself (nothing will move the robots or free
+        // the reservations).
+        let quiet = !fleet
+            .formations()
+            .iter()
+            .any(|f| f.state == FormationState::Running)
+            && !tasks.values().any(|e| e.task.state == TaskState::Blocked);
+        for entry in tasks.values_mut() {
+            if entry.task.state != TaskState::Queued {
+                continue;
+            }
+            // Offline robots wait for a person, not for the fleet.
+            let reason = match &entry.task.wait_reason {
+                Some(WaitReason::RobotsOffline { .. }) | None => {
+                    entry.quiet_since = None;
+                    continue;
+                }
+                Some(reason) => reason.to_string(),
+            };
+            if !quiet {
+                entry.quiet_since = None;
+                continue;
+            }
+            let since = *entry.quiet_since.get_or_insert(now);
+            let waited = now.saturating_duration_since(since);
+            if waited >= limit {
+                self.fail(
+                    entry,
+                    format!(
+                        "could not start: nothing moved for {:.0} s while it waited ({reason})",
+                        waited.as_secs_f64()
+                    ),
+                )
+                .await;
+            }
+        }
         let view = self.fleet_view(tasks);
         for decision in plan_starts(&entries, &view, corridor_distance_on(&grid)) {
             match decision {
@@ -1156,6 +1307,11 @@ impl TaskRunner {
                     let Some(entry) = tasks.get_mut(&task) else {
                         continue;
                     };
+                    if entry.task.state != TaskState::Queued
+                        || entry.retry_at.is_some_and(|t| now < t)
+                    {
+                        continue;
+                    }
                     if entry.task.apply(&TaskEvent::Plan, now_ms()).is_err() {
                         continue;
                     }

@@ -48,8 +48,10 @@ pub struct SafetyConfig {
     pub robot_diameter_m: f64,
     /// Safety distance `D_s` in metres kept by the filter between both the projected points
     /// and the robot centres. Must be at least the guard distance `1.25·D`.
-    /// Default `1.3·D` (0.195 m): above the guard with a 7.5 mm margin, below the thesis's
-    /// tightest formation spacing (0.20 m, experiments 2 and 4).
+    /// Default `1.4·D` (0.21 m): above the guard with a 22.5 mm margin. With `1.3·D` the
+    /// 7.5 mm margin was less than pose noise plus a tick's travel, and pairs the filter held
+    /// at `D_s` tripped the guard (in `convoy soak`, a third of the failed tasks). Formations
+    /// spaced closer than `D_s` (the thesis's 0.20 m of experiments 2 and 4) are held at it.
     pub safety_distance_m: f64,
     /// Projection distance `l` in metres of the near-identity diffeomorphism (the point
     /// `l` ahead of the robot whose velocity is treated as a single integrator).
@@ -80,7 +82,7 @@ impl SafetyConfig {
     pub fn for_diameter(d: f64) -> Self {
         Self {
             robot_diameter_m: d,
-            safety_distance_m: 1.3 * d,
+            safety_distance_m: 1.4 * d,
             projection_distance_m: 0.2 * d,
             sensing_radius_m: 4.0 * d,
             gamma: 5.0,
@@ -238,7 +240,7 @@ mod tests {
         let c = SafetyConfig::default();
         assert_eq!(c.robot_diameter_m, 0.15);
         assert!((c.guard_distance_m() - 0.1875).abs() < 1e-15);
-        assert!((c.safety_distance_m - 0.195).abs() < 1e-15);
+        assert!((c.safety_distance_m - 0.21).abs() < 1e-15);
         assert!((c.projection_distance_m - 0.03).abs() < 1e-15);
         assert!((c.sensing_radius_m - 0.6).abs() < 1e-15);
         assert!(c.validate().is_ok());
@@ -248,7 +250,7 @@ mod tests {
     fn toml_fills_missing_fields_from_the_given_diameter() {
         let c: SafetyConfig = toml::from_str("robot_diameter_m = 0.2\ngamma = 3.0").unwrap();
         assert_eq!(c.gamma, 3.0);
-        assert!((c.safety_distance_m - 0.26).abs() < 1e-12);
+        assert!((c.safety_distance_m - 0.28).abs() < 1e-12);
         assert!((c.projection_distance_m - 0.04).abs() < 1e-12);
         assert!(c.validate().is_ok());
         let empty: SafetyConfig = toml::from_str("").unwrap();

@@ -349,14 +349,14 @@ const FORMATIONS: [(usize, Layout, usize); 3] = [
 ];
 
 /// Crowds: eight robots in a square metre, four overlapping in a 0.4 m square, and
-/// lattices; at 0.21 m neighbours stand inside `D_s` = 0.195 m, where their rows only
+/// lattices; at 0.20 m neighbours stand inside `D_s` = 0.21 m, where their rows only
 /// forbid closing further.
 const CROWDS: [(usize, Layout, usize); 5] = [
     (8, Layout::Scattered(1.0), 80),
     (4, Layout::Overlapping(0.4), 80),
     (20, Layout::Lattice(0.3), 30),
     (20, Layout::Lattice(0.24), 30),
-    (50, Layout::Lattice(0.21), 15),
+    (50, Layout::Lattice(0.20), 15),
 ];
 
 #[test]
@@ -410,8 +410,8 @@ fn hildreth_with_a_tight_tolerance_reaches_clarabels_optimum() {
 #[test]
 fn oracle_programme_matches_a_hand_solved_pair() {
     // Two robots 0.3 m apart facing each other, both driving at 0.2 m/s. Projected points
-    // 0.24 m apart: h = 0.24² − 0.195² = 0.019575, so the point row is
-    // 0.48 ṗ_1x − 0.48 ṗ_2x ≤ 5 h, violated by the desired ±0.2 m/s (0.192 > 0.097875); the
+    // 0.24 m apart: h = 0.24² − 0.21² = 0.0135, so the point row is
+    // 0.48 ṗ_1x − 0.48 ṗ_2x ≤ 5 h, violated by the desired ±0.2 m/s (0.192 > 0.0675); the
     // centre row holds. Symmetric projection: ṗ_1x = −ṗ_2x = 5h / 0.96, no lateral part.
     let cfg = SafetyConfig::default();
     let scene = Scene {
@@ -423,7 +423,7 @@ fn oracle_programme_matches_a_hand_solved_pair() {
     };
     let qp = programme(&cfg, &scene);
     assert_eq!((qp.pairs, qp.rows.len()), (1, 2));
-    let expected = 5.0 * (0.24_f64.powi(2) - 0.195_f64.powi(2)) / 0.96;
+    let expected = 5.0 * (0.24_f64.powi(2) - 0.21_f64.powi(2)) / 0.96;
     let want = [[expected, 0.0], [-expected, 0.0]];
     let oracle = clarabel_solve(&qp);
     assert!(

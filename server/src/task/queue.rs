@@ -116,7 +116,8 @@ pub enum WaitReason {
     },
     /// Planning found no route that avoids the reserved cells (set by the runtime).
     NoFreeRoute,
-    /// A started task makes no progress (state `blocked`): what holds it.
+    /// Robots or reservations hold the task: a started one makes no progress (state
+    /// `blocked`), a queued one waits while robots in its way move aside.
     Blocked {
         /// The cause in the operator's words (`robot 1 at (0,3) stands on the route`).
         reason: String,
