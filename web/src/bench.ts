@@ -27,7 +27,7 @@ export function startBench(store: Store, renderer: MapRenderer, n: number): void
   store.setFormations(
     Array.from({ length: routes }, (_, k) => {
       const members = Array.from({ length: 4 }, (_, i) => String(k * 4 + i)).filter((id) => Number(id) < n);
-      return { id: `f${k}`, routeId: `r${k}`, members, links: members.slice(1).map((m, i) => [members[i] as string, m] as [string, string]), state: 'running', progress: 0.5 };
+      return { id: `f${k}`, routeId: `r${k}`, members, links: members.slice(1).map((m, i) => [members[i] as string, m] as [string, string]), state: 'running', progress: 0.5, blocked: null };
     }),
   );
   const tick = (): void => {

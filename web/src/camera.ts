@@ -20,6 +20,8 @@ export class CameraView {
   constructor(
     private readonly canvas: HTMLCanvasElement,
     private readonly status: HTMLElement,
+    /** Shown over the canvas until the first frame: says why there is none. */
+    private readonly placeholder: HTMLElement | null = null,
   ) {
     const ctx = canvas.getContext('2d');
     if (!ctx) throw new Error('2D canvas not available');
@@ -43,20 +45,23 @@ export class CameraView {
     });
   }
 
-  /** Closes the stream (panel hidden: no bandwidth for frames nobody sees). */
+  /** Closes the stream (panel off-screen or page hidden: no bandwidth for frames nobody
+   * sees). */
   stop(): void {
     this.socket?.close();
     this.socket = null;
-    this.showStatus('Camera paused');
+    this.showStatus('Paused while off-screen');
   }
 
   private onState(s: SocketState): void {
     if (s.kind === 'open') this.showStatus('Connected, waiting for frames…');
     else if (s.kind === 'waiting') this.showStatus(`Camera stream unavailable — retrying (attempt ${s.attempt})`);
+    else this.showStatus('Connecting to the camera…');
   }
 
   private showStatus(text: string): void {
     this.status.textContent = text;
+    if (this.placeholder) this.placeholder.textContent = text;
   }
 
   private async pump(): Promise<void> {

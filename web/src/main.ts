@@ -4,6 +4,7 @@
 import './style.css';
 import { ApiError, get, post, wsUrl } from './api';
 import { CameraView } from './camera';
+import { EventsPanel } from './events';
 import { MapRenderer } from './mapview';
 import { LivePlots } from './plots';
 import { RobotTable } from './robots';
@@ -12,9 +13,9 @@ import { startBench } from './bench';
 import { ReconnectingSocket, type SocketState } from './socket';
 import { store } from './store';
 import { TaskPanel } from './tasks';
+import { alerts, estopPausedFormations } from './status';
 import { handleTelemetry } from './telemetry';
 import { mapView, robotView } from './wire';
-import type { EventView } from './model';
 
 const $ = <T extends HTMLElement>(id: string): T => {
   const el = document.getElementById(id);
@@ -35,8 +36,9 @@ const renderer = new MapRenderer($<HTMLCanvasElement>('map'), store);
 const plots = new LivePlots($('plots'), $('plot-tabs'), store);
 const table = new RobotTable($<HTMLTableSectionElement>('robot-rows'), store);
 const tasks = new TaskPanel($('task-form'), $('ops'), store, toast);
-const camera = new CameraView($<HTMLCanvasElement>('camera'), $('camera-status'));
+const camera = new CameraView($<HTMLCanvasElement>('camera'), $('camera-status'), $('camera-placeholder'));
 const runs = new RunsPage($('runs'), $('run-detail'));
+new EventsPanel($('events'), $('events-filter'), store);
 
 renderer.onClick = (cell, robot) => {
   if (tasks.mapClick(cell)) return;
@@ -121,17 +123,74 @@ async function pollRobots(): Promise<void> {
 // server sends again on the telemetry socket when a new map is put in use.
 store.on('map', () => {
   const m = store.map;
-  if (m) $('map-name').textContent = `${m.name} · ${m.width}×${m.height} cells · ${(m.cellSizeM * 100).toFixed(1)} cm`;
+  if (!m) return;
+  const text = `${m.name} · ${m.width}×${m.height} cells · ${(m.cellSizeM * 100).toFixed(1)} cm`;
+  $('map-name').textContent = text;
+  $('map-name').title = text;
+  // The canvas keeps the map's proportions where its height is not set by the layout.
+  $('map').style.setProperty('--map-aspect', `${m.width} / ${m.height}`);
 });
 
 // ---- e-stop ----------------------------------------------------------------------------
 
 function renderEstop(): void {
-  $('estop-banner').hidden = !store.estop.active;
   $('estop-clear').hidden = !store.estop.active;
   $('estop').classList.toggle('engaged', store.estop.active);
+  renderAlerts();
 }
 store.on('estop', renderEstop);
+
+/** Formation ids of an `EstopStatus` reply, as the store keys them. */
+function notePaused(ids: number[]): void {
+  for (const id of ids) store.estopPaused.add(String(id));
+}
+
+// ---- operator banner -------------------------------------------------------------------
+
+let alertsKey = '';
+/** The banner below the header: everything that needs a person, one short line each. */
+function renderAlerts(): void {
+  const list = alerts(store);
+  const paused = estopPausedFormations(store);
+  const key = JSON.stringify([list, paused]);
+  if (key === alertsKey) return;
+  alertsKey = key;
+  const estopLine = $('estop-banner');
+  estopLine.hidden = !store.estop.active;
+  const items = list
+    .filter((a) => a.kind !== 'estop')
+    .map((a) => {
+      const li = document.createElement('li');
+      li.className = `alert alert-${a.kind}`;
+      li.dataset.kind = a.kind;
+      li.textContent = a.text;
+      return li;
+    });
+  $('alerts-list').replaceChildren(estopLine, ...items);
+  $('resume-all').hidden = paused.length === 0;
+  $('alerts').hidden = list.length === 0;
+  $('alerts').classList.toggle('estop-banner', store.estop.active);
+}
+window.setInterval(renderAlerts, 300);
+store.on('tasks', renderAlerts);
+store.on('formations', renderAlerts);
+
+$('resume-all').onclick = async () => {
+  const b = $<HTMLButtonElement>('resume-all');
+  b.disabled = true;
+  try {
+    const reply = await post('/resume-all');
+    for (const f of reply.formations) store.estopPaused.delete(String(f.id));
+    const n = reply.formations.length;
+    toast(n ? `Resumed ${n === 1 ? 'formation' : 'formations'} ${reply.formations.map((f) => f.id).join(', ')}` : 'Nothing was waiting to resume', 'ok');
+  } catch (e) {
+    toast(`Could not resume: ${e instanceof Error ? e.message : String(e)}`, 'error');
+  } finally {
+    b.disabled = false;
+  }
+  await tasks.refresh();
+  renderAlerts();
+};
 $('estop').onclick = async () => {
   store.setEstop(true); // shown at once; the server's reply confirms
   store.estopHoldUntil = Infinity; // until the reply, older frames must not un-show it
@@ -140,6 +199,7 @@ $('estop').onclick = async () => {
     // Frames serialized before the server acted may still arrive for a moment.
     store.estopHoldUntil = performance.now() + 500;
     store.setEstop(reply.engaged);
+    notePaused(reply.paused_formations);
     toast('E-stop sent: all robots stopping', 'ok');
   } catch (e) {
     store.estopHoldUntil = 0;
@@ -150,7 +210,8 @@ $('estop-clear').onclick = async () => {
   try {
     const reply = await post('/estop/clear');
     store.setEstop(reply.engaged);
-    toast('E-stop cleared', 'ok');
+    notePaused(reply.paused_formations);
+    toast(reply.paused_formations.length ? 'E-stop cleared: paused formations wait for Resume all' : 'E-stop cleared', 'ok');
   } catch (e) {
     toast(`Could not clear e-stop: ${e instanceof Error ? e.message : String(e)}`, 'error');
   }
@@ -168,26 +229,6 @@ let eventRefresh = 0;
 store.on('events', () => {
   window.clearTimeout(eventRefresh);
   eventRefresh = window.setTimeout(() => void tasks.refresh(), 150);
-});
-
-// ---- events list -----------------------------------------------------------------------
-
-/** Events shown in red. */
-const BAD_EVENTS = new Set<EventView['kind']>(['fault', 'aborted', 'estop_engaged']);
-
-store.on('events', () => {
-  $('events').replaceChildren(
-    ...store.events.slice(0, 30).map((e) => {
-      const li = document.createElement('li');
-      const time = new Date(performance.timeOrigin + e.at).toLocaleTimeString();
-      li.innerHTML = '<span class="muted"></span> <b></b> <span></span>';
-      (li.children[0] as HTMLElement).textContent = time;
-      (li.children[1] as HTMLElement).textContent = e.kind;
-      (li.children[2] as HTMLElement).textContent = e.text;
-      li.className = BAD_EVENTS.has(e.kind) ? 'bad' : e.kind === 'completed' ? 'ok' : '';
-      return li;
-    }),
-  );
 });
 
 // ---- pages -----------------------------------------------------------------------------
@@ -254,6 +295,10 @@ declare global {
       renderStats: () => typeof renderer.stats;
       cameraFrames: () => number;
       clientOfCell: (x: number, y: number) => { x: number; y: number } | null;
+      /** How each robot was drawn in the last map frame: `lost`, `offline` or `ok`. */
+      robotMarks: () => Record<string, string>;
+      /** The y-axis labels each live chart drew last, by chart title. */
+      plotTicks: () => Record<string, string[]>;
     };
   }
 }
@@ -262,4 +307,6 @@ window.convoy = {
   renderStats: () => renderer.stats,
   cameraFrames: () => camera.framesShown,
   clientOfCell: (x, y) => renderer.clientOfCell({ x, y }),
+  robotMarks: () => Object.fromEntries(renderer.marks),
+  plotTicks: () => Object.fromEntries(plots.ticks),
 };

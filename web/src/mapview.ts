@@ -5,6 +5,7 @@
 // interpolated between telemetry samples.
 
 import { formationEnded, type Cell, type MapView, type Pose, type RouteView } from './model';
+import { robotStatus, type RobotStatus } from './status';
 import type { PoseSample, Store } from './store';
 
 /** Colour of route `i` (and of its formation's robots). */
@@ -136,6 +137,8 @@ export class MapRenderer {
   private lastArrival = 0;
   private periodEma = 100;
   readonly stats: RenderStats = { frames: 0, drawMs: [], intervalMs: [] };
+  /** How each robot was drawn in the last frame: `lost`, `offline` or `ok` (browser tests). */
+  readonly marks = new Map<string, 'lost' | 'offline' | 'ok'>();
   /** Called with the clicked cell and the robot under the pointer (if any). */
   onClick: ((cell: Cell | null, robot: string | null) => void) | null = null;
   /** Cursor hint shown while the task form picks cells. */
@@ -522,12 +525,16 @@ export class MapRenderer {
     g.font = `700 ${Math.max(9, Math.min(12, rad * 0.9))}px system-ui, sans-serif`;
     g.textAlign = 'center';
     g.textBaseline = 'middle';
+    this.marks.clear();
     for (const [id, p] of poses) {
       const r = this.store.robots.get(id);
       const c = vp.canvasFromWorld(p.x, p.y);
       const since = now - (this.store.seenAt.get(id) ?? 0);
-      const stale = !r || !r.online || (r.poseAgeMs ?? 0) + since > 250 + this.delayMs * 2;
-      const colour = stale ? '#9ca3af' : (colourOf.get(id) ?? '#4b5563');
+      const status: RobotStatus = robotStatus(this.store, id, now);
+      const trouble = status === 'lost' || status === 'offline' ? status : null;
+      this.marks.set(id, trouble ?? 'ok');
+      const stale = !r || trouble !== null || (r.poseAgeMs ?? 0) + since > 250 + this.delayMs * 2;
+      const colour = trouble === 'offline' ? '#475569' : stale ? '#9ca3af' : (colourOf.get(id) ?? '#4b5563');
       if (this.store.selectedRobot === id) {
         g.strokeStyle = '#111827';
         g.lineWidth = 2;
@@ -554,9 +561,28 @@ export class MapRenderer {
       g.moveTo(c.x, c.y);
       g.lineTo(c.x + hx * rad * 1.45, c.y + hy * rad * 1.45);
       g.stroke();
+      if (trouble) {
+        // Lost: the last known pose, ringed in dashed red; offline: a slate body, red ring.
+        g.strokeStyle = '#dc2626';
+        g.lineWidth = 2;
+        g.setLineDash(trouble === 'lost' ? [4, 3] : []);
+        g.beginPath();
+        g.arc(c.x, c.y, rad + 2, 0, 2 * Math.PI);
+        g.stroke();
+        g.setLineDash([]);
+      }
       const label = r ? String(r.markerId) : id;
       g.fillStyle = '#111827';
       g.fillText(label, c.x, c.y - rad - 8);
+      if (trouble) {
+        const tag = trouble === 'lost' ? 'LOST' : 'OFFLINE';
+        const w = g.measureText(tag).width + 8;
+        const y = c.y + rad + 10;
+        g.fillStyle = '#dc2626';
+        g.fillRect(c.x - w / 2, y - 7, w, 14);
+        g.fillStyle = '#fff';
+        g.fillText(tag, c.x, y + 0.5);
+      }
     }
 
     if (this.pickHint && this.hover) {

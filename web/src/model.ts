@@ -86,7 +86,12 @@ export interface FormationView {
   state: FormationState;
   /** Fraction of route points reached, 0..1. */
   progress: number;
+  /** Why it makes no progress (progress watchdog or collision guard), as a sentence. */
+  blocked: string | null;
 }
+
+/** Why a running task was paused. */
+export type PauseCause = Schemas['PauseCause'];
 
 /** A delivery task driven by a formation. */
 export interface TaskView {
@@ -98,8 +103,10 @@ export interface TaskView {
   robots: string[];
   /** Overall fraction done, 0..1. */
   progress: number;
-  /** Why it fails, waits or is paused, as a sentence. */
+  /** Why it fails, waits, is blocked or is paused, as a sentence. */
   reason: string | null;
+  /** Why it is paused (state `paused`). */
+  pauseCause: PauseCause | null;
   from: string;
   to: string;
 }
@@ -109,6 +116,12 @@ export interface EventView {
   at: number;
   kind: Schemas['EventKind']['kind'];
   text: string;
+  /** The formation concerned, if any. */
+  formationId: string | null;
+  /** For `waypoint_reached`: the route point reached (0-based) and the route's count. */
+  waypoint: { index: number; count: number } | null;
+  /** Something an operator should see (faults, aborts, e-stop, tasks failed or blocked). */
+  problem: boolean;
 }
 
 /** One telemetry sample of one robot, timestamped with the dashboard's clock (ms). */

@@ -1,5 +1,7 @@
 // Live per-robot plots (uPlot): v and ω, the robot-frame errors e_x, e_y, e_θ (3.14), and the
-// wheel speeds ω_l, ω_r, over the last 60 s, as the thesis's figures show them.
+// wheel speeds ω_l, ω_r, over the last 60 s, as the thesis's figures show them. Until the
+// operator picks a robot the panel follows one that is moving; a chart with no samples in
+// its window says so instead of drawing a placeholder axis.
 
 import uPlot from 'uplot';
 import 'uplot/dist/uPlot.min.css';
@@ -40,8 +42,32 @@ export const CHARTS: ChartSpec[] = [
   },
 ];
 
-/** Builds the uPlot options of one chart. */
-export function chartOptions(spec: ChartSpec, width: number, height: number, xLabel = 't [s]'): uPlot.Options {
+/** Tick labels for `splits` spaced `incr` apart: as many decimals as the spacing needs, and
+ * never "-0" (a split a rounding error below zero reads "0"). */
+export function tickLabels(splits: number[], incr: number): string[] {
+  const step = Number.isFinite(incr) && incr > 0 ? incr : 1;
+  const decimals = Math.min(6, Math.max(0, Math.ceil(-Math.log10(step) - 1e-9)));
+  return splits.map((v) => {
+    const text = v.toFixed(decimals);
+    return /^-0(\.0*)?$/.test(text) ? text.slice(1) : text;
+  });
+}
+
+/** Speeds below these count as standing still (m/s, rad/s). */
+const MOVING_V = 0.005;
+const MOVING_OMEGA = 0.01;
+
+/** Whether the history shows the robot moving in the last `seconds` up to `nowS`. */
+export function movedWithin(h: History | undefined, nowS: number, seconds: number): boolean {
+  if (!h) return false;
+  for (let i = h.t.length - 1; i >= 0 && (h.t[i] as number) >= nowS - seconds; i--) {
+    if (Math.abs(h.v[i] as number) > MOVING_V || Math.abs(h.omega[i] as number) > MOVING_OMEGA) return true;
+  }
+  return false;
+}
+
+/** Builds the uPlot options of one chart; `onTicks` sees the y-axis labels drawn. */
+export function chartOptions(spec: ChartSpec, width: number, height: number, xLabel = 't [s]', onTicks?: (labels: string[]) => void): uPlot.Options {
   return {
     width,
     height,
@@ -50,8 +76,17 @@ export function chartOptions(spec: ChartSpec, width: number, height: number, xLa
     cursor: { drag: { x: false, y: false } },
     scales: { x: { time: false } },
     axes: [
-      { label: xLabel, size: 36, labelSize: 16, stroke: '#6b7280', grid: { stroke: '#eef0f3' } },
-      { size: 48, stroke: '#6b7280', grid: { stroke: '#eef0f3' } },
+      { label: xLabel, size: 36, labelSize: 16, stroke: '#6b7280', grid: { stroke: '#eef0f3' }, values: (_u, splits, _i, _s, incr) => tickLabels(splits, incr) },
+      {
+        size: 48,
+        stroke: '#6b7280',
+        grid: { stroke: '#eef0f3' },
+        values: (_u, splits, _i, _s, incr) => {
+          const labels = tickLabels(splits, incr);
+          onTicks?.(labels);
+          return labels;
+        },
+      },
     ],
     series: [
       { label: 't' },
@@ -63,8 +98,11 @@ export function chartOptions(spec: ChartSpec, width: number, height: number, xLa
 /** The live plots panel for the selected robot. */
 export class LivePlots {
   private charts: uPlot[] = [];
+  private empties: HTMLElement[] = [];
   private robot: string | null = null;
   private timer = 0;
+  /** The y-axis labels each chart drew last, by chart title (for the browser tests). */
+  readonly ticks = new Map<string, string[]>();
 
   constructor(
     private readonly root: HTMLElement,
@@ -80,20 +118,46 @@ export class LivePlots {
     this.timer = window.setInterval(() => this.update(), 250);
   }
 
+  /** Chart width: three side by side, or fewer (down to one per row) on a narrow card. */
   private width(): number {
-    return Math.max(240, Math.floor((this.root.clientWidth - 24) / CHARTS.length) - 8);
+    const w = this.root.clientWidth;
+    const perRow = Math.max(1, Math.min(CHARTS.length, Math.floor(w / 300)));
+    return Math.max(200, Math.floor((w - 8 * (perRow - 1)) / perRow) - 2);
   }
 
   private build(): void {
     for (const c of this.charts) c.destroy();
     this.root.replaceChildren();
+    this.empties = [];
     this.charts = CHARTS.map((spec) => {
       const host = document.createElement('div');
       host.className = 'chart';
+      const note = document.createElement('div');
+      note.className = 'chart-empty';
+      note.dataset.testid = 'chart-empty';
+      note.textContent = 'no samples yet';
       this.root.appendChild(host);
       const empty: uPlot.AlignedData = [[], ...spec.series.map(() => [])];
-      return new uPlot(chartOptions(spec, this.width(), 190), empty, host);
+      const chart = new uPlot(
+        chartOptions(spec, this.width(), 190, 't [s]', (labels) => this.ticks.set(spec.title, labels)),
+        empty,
+        host,
+      );
+      host.appendChild(note);
+      this.empties.push(note);
+      return chart;
     });
+  }
+
+  /** Until the operator picks a robot: keep a robot that moved in the last few seconds,
+   * else switch to one that is moving now. */
+  private followMoving(now: number): void {
+    if (this.store.selectionPinned) return;
+    const cur = this.store.selectedRobot;
+    if (cur && movedWithin(this.store.history.get(cur), now, 3)) return;
+    const ids = [...this.store.robots.keys()].sort((a, b) => a.localeCompare(b, undefined, { numeric: true }));
+    const moving = ids.find((id) => movedWithin(this.store.history.get(id), now, 0.5));
+    if (moving) this.store.follow(moving);
   }
 
   private resize(): void {
@@ -125,16 +189,23 @@ export class LivePlots {
   /** Pushes the selected robot's history into the charts. */
   update(): void {
     if (this.tabs.children.length !== this.store.robots.size) this.refreshTabs();
+    const now = this.store.nowS();
+    this.followMoving(now);
     const id = this.store.selectedRobot;
     if (this.charts.length === 0 || id !== this.robot) {
       this.robot = id;
       this.build();
       this.refreshTabs();
     }
-    if (!id) return;
-    const h = this.store.history.get(id);
-    if (!h) return;
-    const now = this.store.nowS();
+    const h = id ? this.store.history.get(id) : undefined;
+    const last = h?.t[h.t.length - 1];
+    const empty = !h || last === undefined || last < now - HISTORY_S;
+    for (const note of this.empties) {
+      note.hidden = !empty;
+      note.textContent = !id ? 'No robot reported yet: no samples yet' : last === undefined ? `Robot ${id}: no samples yet` : `Robot ${id}: no samples in the last ${HISTORY_S} s`;
+    }
+    for (const c of this.charts) c.root.classList.toggle('is-empty', empty);
+    if (!h || empty) return;
     CHARTS.forEach((spec, i) => {
       const chart = this.charts[i];
       if (!chart) return;

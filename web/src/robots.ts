@@ -1,12 +1,8 @@
-// The robot table: link state, online/offline, pose age, pose, velocities and current task.
+// The robot table: link state, status (idle, driving, lost, offline, …), pose age, pose,
+// velocities and current task.
 
 import type { Store } from './store';
-import { taskEnded } from './model';
-
-/** Pose age above which the server commands a robot zero wheel speeds (250 ms). */
-export const STALE_POSE_MS = 250;
-/** A reading older than this (no telemetry reaching the page) is shown as "no data". */
-export const NO_DATA_MS = 2000;
+import { BAD_STATUS, NO_DATA_MS, POSE_LIMIT_MS, liveTaskOf, robotStatus } from './status';
 
 const fmt = (v: number | null | undefined, digits = 2): string =>
   v === null || v === undefined || !Number.isFinite(v) ? '—' : v.toFixed(digits);
@@ -41,18 +37,21 @@ export class RobotTable {
       tr.onclick = () => this.store.select(id);
       // Age as of now: the server's figure plus the time since the reading arrived, so a
       // silent connection shows robots going stale instead of frozen "fresh" values.
-      const since = performance.now() - (this.store.seenAt.get(id) ?? 0);
+      const now = performance.now();
+      const since = now - (this.store.seenAt.get(id) ?? 0);
       const age = r.poseAgeMs === null ? null : r.poseAgeMs + since;
       const noData = since > NO_DATA_MS;
-      const stale = (age ?? Infinity) > STALE_POSE_MS;
+      const stale = (age ?? Infinity) > POSE_LIMIT_MS;
+      const status = robotStatus(this.store, id, now);
       tr.classList.toggle('no-data', noData);
-      const liveTask = [...this.store.tasks.values()].find((t) => t.robots.includes(id) && !taskEnded(t.state));
-      const task = liveTask ? `task ${liveTask.id}` : r.formationId ? `formation ${r.formationId}` : 'idle';
+      tr.dataset.status = status;
+      const liveTask = liveTaskOf(this.store, id);
+      const task = liveTask ? `task ${liveTask.id}` : r.formationId ? `formation ${r.formationId}` : '—';
       const cells: [string, string][] = [
         [id, 'id'],
         [String(r.markerId), ''],
         [noData ? 'no data' : r.link, noData ? 'muted' : `link link-${r.link}`],
-        [noData ? 'unknown' : r.online ? 'online' : 'offline', noData ? 'muted' : r.online ? 'ok' : 'bad'],
+        [status, noData ? 'muted status' : BAD_STATUS.has(status) ? 'bad status' : 'status'],
         [age === null ? '—' : age < 10000 ? `${Math.round(age)} ms` : `${(age / 1000).toFixed(0)} s`, stale ? 'bad' : ''],
         [r.pose ? `${fmt(r.pose.x)}, ${fmt(r.pose.y)}, ${fmt(r.pose.theta)}` : '—', 'mono'],
         [fmt(r.v), 'mono'],

@@ -9,6 +9,9 @@ export const HISTORY_S = 60;
 /** Seconds of trail drawn behind each robot. */
 export const TRAIL_S = 6;
 
+/** Events kept (faults are dropped last). */
+export const MAX_EVENTS = 300;
+
 /** Column-oriented signal history of one robot (uPlot's data layout). */
 export class History {
   t: number[] = [];
@@ -99,6 +102,11 @@ export class Store {
     goal: null,
   };
   selectedRobot: string | null = null;
+  /** Whether the operator chose the selected robot (else the page follows a moving one). */
+  selectionPinned = false;
+  /** Formations the e-stop paused (seen running → paused while it was engaged, or listed by
+   * the server's e-stop reply); they wait for an operator's resume. */
+  estopPaused = new Set<string>();
   /** Telemetry frames received (for the status bar). */
   frames = 0;
   /** Frames the server said this client skipped. */
@@ -165,13 +173,23 @@ export class Store {
   }
 
   setFormations(fs: FormationView[]): void {
+    for (const f of fs) this.noteFormation(f);
+    for (const id of this.estopPaused) if (!fs.some((f) => f.id === id)) this.estopPaused.delete(id);
     this.formations = new Map(fs.map((f) => [f.id, f]));
     this.emit('formations');
   }
 
   upsertFormation(f: FormationView): void {
+    this.noteFormation(f);
     this.formations.set(f.id, f);
     this.emit('formations');
+  }
+
+  /** Remembers a formation the e-stop paused; forgets it once it runs or ends. */
+  private noteFormation(f: FormationView): void {
+    const was = this.formations.get(f.id)?.state;
+    if (f.state === 'paused' && was === 'running' && this.estop.active) this.estopPaused.add(f.id);
+    else if (f.state !== 'paused') this.estopPaused.delete(f.id);
   }
 
   setTasks(ts: TaskView[]): void {
@@ -179,9 +197,15 @@ export class Store {
     this.emit('tasks');
   }
 
+  /** Adds an event (newest first). Past the cap, the oldest routine event goes first, so a
+   * burst of `waypoint_reached` never pushes a fault out. */
   pushEvent(e: EventView): void {
     this.events.unshift(e);
-    if (this.events.length > 100) this.events.length = 100;
+    if (this.events.length > MAX_EVENTS) {
+      let i = this.events.length - 1;
+      while (i > 0 && (this.events[i] as EventView).problem) i--;
+      this.events.splice(i > 0 ? i : this.events.length - 1, 1);
+    }
     this.emit('events');
   }
 
@@ -203,7 +227,16 @@ export class Store {
     this.emit('preview');
   }
 
+  /** The operator selects a robot (the plots stop following moving robots). */
   select(robot: string): void {
+    this.selectedRobot = robot;
+    this.selectionPinned = true;
+    this.emit('select');
+  }
+
+  /** Selects `robot` on the page's own initiative (the operator's choice stays pinned). */
+  follow(robot: string): void {
+    if (this.selectionPinned || this.selectedRobot === robot) return;
     this.selectedRobot = robot;
     this.emit('select');
   }

@@ -385,14 +385,14 @@ export class TaskPanel {
     // changed, so buttons stay put under the pointer.
     const key = JSON.stringify([
       [...this.store.tasks.values()].map((t) => [t.id, t.state, t.progress.toFixed(3), t.reason, t.robots]),
-      [...this.store.formations.values()].map((f) => [f.id, f.state, f.progress.toFixed(3), f.members]),
+      [...this.store.formations.values()].map((f) => [f.id, f.state, f.progress.toFixed(3), f.members, f.blocked]),
     ]);
     if (key === this.listKey) return;
     this.listKey = key;
     const rows: HTMLElement[] = [];
     const state = (s: string): HTMLElement => h('span', { class: `state state-${s}` }, s);
-    const bar = (p: number): HTMLElement => {
-      const b = h('div', { class: 'progress' }, h('div', { class: 'progress-fill' }));
+    const bar = (p: number, stuck = false): HTMLElement => {
+      const b = h('div', { class: stuck ? 'progress stuck' : 'progress' }, h('div', { class: 'progress-fill' }));
       (b.firstChild as HTMLElement).style.width = `${Math.round(Math.min(1, Math.max(0, p)) * 100)}%`;
       return b;
     };
@@ -409,8 +409,8 @@ export class TaskPanel {
           'div',
           { class: 'op', 'data-testid': `task-${t.id}`, 'data-state': s },
           h('div', { class: 'op-head' }, h('b', {}, `Task ${t.id}`), state(t.state), h('span', { class: 'muted' }, `${t.from} → ${t.to}${t.robots.length ? ` · robots ${t.robots.join(' → ')}` : ''}`)),
-          bar(t.progress),
-          t.reason ? h('div', { class: 'muted small' }, t.reason) : '',
+          bar(t.progress, t.state === 'blocked'),
+          t.reason ? h('div', { class: t.state === 'blocked' || t.state === 'failed' ? 'reason bad small' : 'reason muted small', 'data-testid': `task-${t.id}-reason` }, t.reason) : '',
           h('div', { class: 'row' }, ...btns),
         ),
       );
@@ -427,8 +427,16 @@ export class TaskPanel {
         h(
           'div',
           { class: 'op', 'data-testid': `formation-${f.id}`, 'data-state': s },
-          h('div', { class: 'op-head' }, h('b', {}, `Formation ${f.id}`), state(f.state), h('span', { class: 'muted' }, `robots ${f.members.join(' → ')}`)),
-          bar(f.progress),
+          h(
+            'div',
+            { class: 'op-head' },
+            h('b', {}, `Formation ${f.id}`),
+            state(f.state),
+            f.blocked && !formationEnded(s) ? state('blocked') : '',
+            h('span', { class: 'muted' }, `robots ${f.members.join(' → ')}`),
+          ),
+          bar(f.progress, f.blocked !== null && !formationEnded(s)),
+          f.blocked && !formationEnded(s) ? h('div', { class: 'reason bad small' }, f.blocked) : '',
           h('div', { class: 'row' }, ...btns),
         ),
       );

@@ -42,6 +42,8 @@ type Frame = Extract<WireMessage, { type: 'snapshot' }>['telemetry'];
 
 /** One telemetry frame: robots, formation progress, e-stop. */
 function applyFrame(store: Store, frame: Frame, now: number): boolean {
+  // The e-stop first: formations paused in this frame are then known as paused by it.
+  store.reportEstop(frame.estop, now);
   let poses = false;
   for (const r of frame.robots) {
     const v = robotView(r);
@@ -54,7 +56,6 @@ function applyFrame(store: Store, frame: Frame, now: number): boolean {
     const f = store.formations.get(String(p.id));
     if (f) store.upsertFormation(withProgress(f, p));
   }
-  store.reportEstop(frame.estop, now);
   if (frame.robots.length > 0) {
     store.frames++;
     store.emit('telemetry');

@@ -89,6 +89,7 @@ export function formationView(f: WireFormation): FormationView {
     links: f.links.map((l) => [String(l[0]), String(l[1])] as [string, string]),
     state: f.state,
     progress: f.progress,
+    blocked: f.blocked ?? null,
   };
 }
 
@@ -102,9 +103,17 @@ function place(p: Schemas['Place']): string {
   return typeof p === 'string' ? p : `(${p[0]}, ${p[1]})`;
 }
 
+/** A pause cause in the operator's words. */
+const PAUSE_TEXT: Record<Schemas['PauseCause'], string> = {
+  operator: 'an operator',
+  estop: 'the e-stop',
+  restart: 'a server restart',
+};
+
 /** A task from `GET /tasks`. */
 export function taskView(t: WireTask): TaskView {
-  const paused = t.pause_cause ? `paused by ${t.pause_cause}` : null;
+  const paused = t.pause_cause ? `paused by ${PAUSE_TEXT[t.pause_cause]}` : null;
+  const blocked = t.wait_reason?.kind === 'blocked' ? t.wait_reason.reason : null;
   return {
     id: String(t.id),
     state: t.state,
@@ -112,7 +121,8 @@ export function taskView(t: WireTask): TaskView {
     routeIds: t.route_ids.map(String),
     robots: t.robots.map(String),
     progress: t.progress.fraction,
-    reason: t.failure ?? t.wait_message ?? paused,
+    reason: t.failure ?? blocked ?? t.wait_message ?? paused,
+    pauseCause: t.pause_cause ?? null,
     from: place(t.spec.from),
     to: place(t.spec.to),
   };
@@ -162,5 +172,16 @@ function eventText(e: Schemas['EventKind']): string[] {
 
 /** A discrete event of the telemetry stream, stamped with the dashboard's clock `now` (ms). */
 export function eventView(e: WireEvent, now: number): EventView {
-  return { at: now, kind: e.event.kind, text: eventText(e.event).join(' · ') };
+  const k = e.event;
+  const formation = 'formation_id' in k && k.formation_id !== undefined && k.formation_id !== null ? String(k.formation_id) : null;
+  const problem =
+    k.kind === 'fault' || k.kind === 'aborted' || k.kind === 'estop_engaged' || (k.kind === 'task_changed' && (k.state === 'failed' || k.state === 'blocked'));
+  return {
+    at: now,
+    kind: k.kind,
+    text: eventText(k).join(' · '),
+    formationId: formation,
+    waypoint: k.kind === 'waypoint_reached' ? { index: k.index, count: k.count } : null,
+    problem,
+  };
 }

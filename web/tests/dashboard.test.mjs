@@ -8,7 +8,7 @@ import assert from 'node:assert/strict';
 import { after, before, test } from 'node:test';
 import { mkdirSync } from 'node:fs';
 import { join } from 'node:path';
-import { SCREENSHOTS, launchBrowser, screenshot, sleep, startServer, waitFor } from './harness.mjs';
+import { SCREENSHOTS, launchBrowser, screenshot, serveDist, sleep, startServer, waitFor } from './harness.mjs';
 
 let server;
 let browser;
@@ -59,6 +59,75 @@ function bfs(map, from, blockedExtra) {
   }
   return cells.map((c) => ({ ...c, d: dist.get(key(c)) }));
 }
+
+/** POSTs a JSON body to the server's API; returns the parsed reply (throws on an error). */
+async function api(path, body) {
+  const res = await fetch(`${server.url}/api/v1${path}`, {
+    method: 'POST',
+    headers: body === undefined ? {} : { 'content-type': 'application/json' },
+    body: body === undefined ? undefined : JSON.stringify(body),
+  });
+  const text = await res.text();
+  if (!res.ok) throw new Error(`POST ${path}: ${res.status} ${text}`);
+  return text ? JSON.parse(text) : null;
+}
+
+/** The robot table's status cell of robot `id`. */
+const statusOf = (id) => page.textContent(`[data-testid=robots] tr[data-robot="${id}"] td.status`);
+
+/** The operator banner's text ('' while hidden). */
+const alertsText = async () => ((await page.isVisible('[data-testid=alerts]')) ? await page.textContent('[data-testid=alerts]') : '');
+
+/** Layout figures of `p`: page width, E-STOP box, map-name and robot-table boxes. */
+const layout = (p) =>
+  p.evaluate(() => {
+    const box = (sel) => {
+      const el = document.querySelector(sel);
+      if (!el) return null;
+      const r = el.getBoundingClientRect();
+      return { left: r.left, right: r.right, top: r.top, bottom: r.bottom, width: r.width, height: r.height };
+    };
+    const name = document.querySelector('[data-testid=map-name]');
+    return {
+      scrollWidth: document.documentElement.scrollWidth,
+      innerWidth,
+      innerHeight,
+      estop: box('[data-testid=estop]'),
+      header: box('.topbar'),
+      mapName: box('[data-testid=map-name]'),
+      mapNameLine: name ? parseFloat(getComputedStyle(name).lineHeight) || 20 : 0,
+      table: box('.table-scroll'),
+    };
+  });
+
+/** Starts a task of `dist` steps through the UI and waits until its formation runs and one
+ * of its robots moves; returns the task's id and its formation's id and members. */
+async function runTask(dist) {
+  const known = await page.evaluate(() => [...window.convoy.store.tasks.keys()]);
+  await pickTask(dist);
+  await page.click('[data-testid=submit-task]');
+  const t = await waitFor(
+    () =>
+      page.evaluate((old) => {
+        const s = window.convoy.store;
+        const task = [...s.tasks.values()].find((t) => !old.includes(t.id) && t.state === 'running' && t.formationId !== null);
+        const f = task && s.formations.get(task.formationId);
+        return f && f.state === 'running' ? { task: task.id, id: f.id, members: f.members } : null;
+      }, known),
+    20000,
+    'the new task running',
+  );
+  const before = (await robots()).filter((r) => t.members.includes(r.id));
+  await waitFor(async () => {
+    const now = await robots();
+    return before.some((b) => {
+      const r = now.find((x) => x.id === b.id);
+      return b.pose && r?.pose && Math.hypot(r.pose.x - b.pose.x, r.pose.y - b.pose.y) > 0.03;
+    });
+  }, 20000, 'a robot of the new task moving');
+  return t;
+}
+
 
 async function clickCell(c) {
   const p = await page.evaluate(([x, y]) => window.convoy.clientOfCell(x, y), [c.x, c.y]);
@@ -115,6 +184,64 @@ test('four robots appear in the table and on the map', async () => {
   for (const r of rows) assert.match(r, /online/);
   // The plots show the selected robot's signals.
   await waitFor(async () => (await page.$$('[data-testid=plots] .uplot')).length === 3, 5000, 'three charts');
+});
+
+test('phone, tablet and desktop widths: no sideways scroll, E-STOP on screen, map name on one line', async () => {
+  const p = await browser.newPage();
+  try {
+    for (const [width, height] of [[390, 844], [360, 740], [768, 1024], [1400, 900]]) {
+      await p.setViewportSize({ width, height });
+      await p.goto(server.url);
+      await waitFor(async () => (await p.textContent('[data-testid=conn]')) === 'live', 10000, `live at ${width}×${height}`);
+      await waitFor(async () => (await p.$$('[data-testid=robots] tbody tr[data-robot]')).length === 4, 5000, 'four table rows');
+      await waitFor(async () => ((await p.textContent('[data-testid=map-name]')) ?? '').length > 0, 5000, 'map name');
+      const l = await layout(p);
+      const at = `at ${width}×${height}`;
+      assert.ok(l.scrollWidth <= l.innerWidth, `page ${l.scrollWidth} px wide ${at}`);
+      assert.ok(l.estop.left >= 0 && l.estop.right <= l.innerWidth && l.estop.top >= 0 && l.estop.bottom <= l.innerHeight, `E-STOP ${JSON.stringify(l.estop)} inside the viewport ${at}`);
+      assert.ok(l.header.right <= l.innerWidth, `header ends at ${l.header.right} ${at}`);
+      assert.ok(l.mapName.height <= l.mapNameLine * 1.5, `map name ${l.mapName.height} px high (one line is ${l.mapNameLine}) ${at}`);
+      assert.ok(l.table.right <= l.innerWidth + 0.5, `robots table scrolls inside its card ${at} (ends at ${l.table.right})`);
+      // The E-STOP works by touch at this width: a tap engages it, the clear releases it.
+      if (width === 390) {
+        await p.click('[data-testid=estop]');
+        await waitFor(() => p.isVisible('[data-testid=estop-banner]'), 3000, 'e-stop shown on the phone');
+        const l2 = await layout(p);
+        assert.ok(l2.scrollWidth <= l2.innerWidth, `page ${l2.scrollWidth} px wide with the e-stop engaged`);
+        await screenshot(p, `09-phone-${width}-estop`);
+        await p.click('[data-testid=estop-clear]');
+        await waitFor(() => p.isHidden('[data-testid=estop-banner]'), 5000, 'e-stop cleared on the phone');
+      }
+      await screenshot(p, `09-width-${width}`, { fullPage: width < 800 });
+    }
+  } finally {
+    await p.close();
+  }
+});
+
+test('a chart without samples says so; tick labels never read -0', async () => {
+  // Without a server (dist only) no robot reports: every chart says it has no samples.
+  const dist = await serveDist();
+  const p = await browser.newPage();
+  try {
+    await p.goto(dist.url);
+    await waitFor(async () => (await p.$$('[data-testid=plots] .uplot')).length === 3, 5000, 'three charts');
+    await waitFor(async () => {
+      const notes = await p.$$eval('[data-testid=chart-empty]', (els) => els.filter((e) => !e.hidden).map((e) => e.textContent));
+      return notes.length === 3 && notes.every((t) => /no samples yet/.test(t));
+    }, 5000, 'three "no samples yet" notes');
+  } finally {
+    await p.close();
+    await dist.stop();
+  }
+  // On the live page every chart has samples (the note is hidden) and no label is "-0".
+  await waitFor(async () => (await page.$$eval('[data-testid=chart-empty]', (els) => els.filter((e) => !e.hidden).length)) === 0, 5000, 'charts with samples');
+  await waitFor(async () => Object.keys(await page.evaluate(() => window.convoy.plotTicks())).length === 3, 5000, 'tick labels drawn');
+  const ticks = await page.evaluate(() => window.convoy.plotTicks());
+  for (const [title, labels] of Object.entries(ticks)) {
+    assert.ok(labels.length > 0, `${title} has tick labels`);
+    for (const t of labels) assert.doesNotMatch(String(t), /^-0(\.0*)?$/, `${title} tick "${t}"`);
+  }
 });
 
 test('a task submitted through the UI previews its route, runs and completes; robots move', async () => {
@@ -195,6 +322,99 @@ test('pause, resume and completion from the formation controls', async () => {
   await page.click(`${card} [data-action=resume]`);
   await waitFor(async () => (await page.getAttribute(card, 'data-state')) === 'running', 5000, 'running after resume');
   await waitFor(async () => (await page.getAttribute(card, 'data-state')) === 'completed', 60000, 'completed after resume');
+});
+
+test('a robot whose marker is hidden reads lost (table, map, banner); its stalled task shows BLOCKED with the reason', async () => {
+  const f = await runTask(6);
+  const task = { id: f.task };
+  const lost = f.members[0];
+  // The plots follow a moving robot until the operator picks one.
+  await waitFor(() => page.evaluate((m) => m.includes(window.convoy.store.selectedRobot), f.members), 5000, 'the plots showing a robot of the moving formation');
+  const ticks = await page.evaluate(() => window.convoy.plotTicks());
+  for (const labels of Object.values(ticks)) for (const t of labels) assert.doesNotMatch(String(t), /^-0(\.0*)?$/);
+  await api('/sim/faults', { kind: 'hide_marker', robot_id: Number(lost), duration_s: 18 });
+  await waitFor(async () => (await statusOf(lost)) === 'lost', 5000, `robot ${lost} reading lost in the table`);
+  assert.notEqual(await statusOf(lost), 'online');
+  await waitFor(() => page.evaluate((id) => window.convoy.robotMarks()[id] === 'lost', lost), 3000, `robot ${lost} drawn as lost on the map`);
+  await waitFor(async () => new RegExp(`robot ${lost} lost`).test(await alertsText()), 3000, 'the banner naming the lost robot');
+  // The progress watchdog (10 s without ground gained) blocks the task with the reason.
+  const card = `[data-testid=task-${task.id}]`;
+  await waitFor(async () => (await page.getAttribute(card, 'data-state')) === 'blocked', 20000, `task ${task.id} blocked`);
+  assert.equal((await page.textContent(`${card} .state`)).trim().toLowerCase(), 'blocked');
+  assert.equal(await page.$(`${card} .state-running`), null, 'no RUNNING badge on a blocked task');
+  const reason = await page.textContent(`[data-testid=task-${task.id}-reason]`);
+  assert.ok(reason.trim().length > 5, `a reason is shown (${reason})`);
+  await waitFor(async () => new RegExp(`Task ${task.id} blocked`).test(await alertsText()), 3000, 'the banner naming the blocked task');
+  await screenshot(page, '10-lost-blocked');
+  // The marker is seen again: the robot is no longer lost, and the banner forgets it.
+  await waitFor(async () => (await statusOf(lost)) !== 'lost', 20000, `robot ${lost} seen again`);
+  await waitFor(async () => !new RegExp(`robot ${lost} lost`).test(await alertsText()), 3000, 'the banner without the lost robot');
+  if (!/completed|failed|aborted/.test(await page.getAttribute(card, 'data-state'))) await page.click(`${card} [data-action=cancel]`);
+  await waitFor(async () => /completed|failed|aborted/.test(await page.getAttribute(card, 'data-state')), 15000, `task ${task.id} ended`);
+});
+
+test('a robot whose serial link is cut reads offline in the table, on the map and in the banner', async () => {
+  const id = (await robots()).find((r) => r.online).id;
+  await api('/sim/faults', { kind: 'cut_link', robot_id: Number(id) });
+  try {
+    await waitFor(async () => (await statusOf(id)) === 'offline', 10000, `robot ${id} reading offline`);
+    await waitFor(() => page.evaluate((r) => window.convoy.robotMarks()[r] === 'offline', id), 3000, `robot ${id} drawn as offline`);
+    await waitFor(async () => new RegExp(`robot ${id} offline`).test(await alertsText()), 3000, 'the banner naming the offline robot');
+    await screenshot(page, '11-offline');
+  } finally {
+    await api('/sim/faults', { kind: 'restore_link', robot_id: Number(id) });
+  }
+  await waitFor(async () => !['offline', 'lost'].includes(await statusOf(id)), 15000, `robot ${id} back online`);
+});
+
+test('clearing the e-stop leaves the formation paused; Resume all starts it again', async () => {
+  // Let robots that finished a task reach their parking places first.
+  await sleep(3000);
+  const f = await runTask(5);
+  await page.click('[data-testid=estop]');
+  await waitFor(() => page.isVisible('[data-testid=estop-banner]'), 2000, 'e-stop banner');
+  assert.match(await alertsText(), /Emergency stop active/);
+  await page.click('[data-testid=estop-clear]');
+  await waitFor(() => page.isHidden('[data-testid=estop-banner]'), 5000, 'e-stop cleared');
+  await waitFor(() => page.isVisible('[data-testid=resume-all]'), 3000, 'the Resume all button');
+  assert.match(await alertsText(), new RegExp(`formation ${f.id} paused by the e-stop`));
+  await sleep(1500);
+  const card = `[data-testid=formation-${f.id}]`;
+  assert.equal(await page.getAttribute(card, 'data-state'), 'paused', 'clearing the e-stop restarted the formation');
+  const still = await robots();
+  for (const r of still.filter((r) => f.members.includes(r.id))) assert.equal(r.v, 0, `robot ${r.id} held after the clear`);
+  await screenshot(page, '12-resume-all');
+  await page.click('[data-testid=resume-all]');
+  await waitFor(async () => (await page.getAttribute(card, 'data-state')) === 'running', 5000, 'running after Resume all');
+  await waitFor(() => page.isHidden('[data-testid=resume-all]'), 3000, 'Resume all gone once nothing waits');
+  await waitFor(async () => (await robots()).some((r) => f.members.includes(r.id) && Math.abs(r.v) > 0.01), 10000, 'the formation driving again');
+  await waitFor(async () => (await page.getAttribute(card, 'data-state')) === 'completed', 90000, 'completed after Resume all');
+});
+
+test('the events panel groups waypoints per formation and keeps faults in view', async () => {
+  const lines = () =>
+    page.$$eval('[data-testid=events] li', (lis) => lis.map((li) => ({ kind: li.dataset.kind, text: li.textContent })));
+  const all = await lines();
+  const wp = all.filter((l) => l.kind === 'waypoint_reached');
+  assert.ok(wp.length > 0, 'waypoint lines');
+  for (const l of wp) assert.match(l.text, /formation \d+: waypoints? \d+(–\d+)? of \d+ reached/);
+  assert.ok(wp.some((l) => /waypoints \d+–\d+/.test(l.text)), 'a run of several waypoints on one line');
+  const raw = await page.evaluate(() => window.convoy.store.events.filter((e) => e.kind === 'waypoint_reached').length);
+  assert.ok(raw > wp.length, `${raw} waypoint events on ${wp.length} lines`);
+  // Two lines in a row never belong to one formation's uninterrupted run.
+  for (let i = 1; i < all.length; i++) {
+    if (all[i].kind === 'waypoint_reached' && all[i - 1].kind === 'waypoint_reached') {
+      assert.notEqual(all[i].text.split(':')[0], all[i - 1].text.split(':')[0], 'consecutive waypoints of one formation on two lines');
+    }
+  }
+  // The lost robot's fault from before is still in view, and alone under Problems.
+  assert.ok(all.some((l) => l.kind === 'fault' && /pose_stale/.test(l.text)), 'the pose_stale fault still listed');
+  await page.click('[data-testid=events-filter] [data-filter=problems]');
+  const problems = await lines();
+  assert.ok(problems.length > 0 && problems.every((l) => ['fault', 'aborted', 'estop_engaged', 'task_changed'].includes(l.kind)), JSON.stringify(problems.slice(0, 5)));
+  assert.ok(problems.some((l) => /pose_stale/.test(l.text)));
+  await screenshot(page, '13-events-problems');
+  await page.click('[data-testid=events-filter] [data-filter=all]');
 });
 
 test('the camera view shows frames', async () => {
