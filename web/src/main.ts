@@ -51,6 +51,29 @@ tasks.onPickMode = (m) => {
 };
 store.on('select', () => table.render());
 
+// The map legend names the colour of each formation under way (its route and robots).
+let legendKey = '';
+function renderRouteLegend(): void {
+  const entries = renderer.formationColours();
+  const key = JSON.stringify(entries);
+  if (key === legendKey) return;
+  legendKey = key;
+  $('route-legend').replaceChildren(
+    ...entries.map((e) => {
+      const span = document.createElement('span');
+      span.className = 'inline';
+      span.dataset.formation = e.id;
+      const sw = document.createElement('i');
+      sw.className = 'sw';
+      sw.style.background = e.colour;
+      span.append(sw, `formation ${e.id}`);
+      return span;
+    }),
+  );
+}
+store.on('formations', renderRouteLegend);
+store.on('routes', renderRouteLegend);
+
 // ---- connection state ------------------------------------------------------------------
 
 let bannerTimer = 0;

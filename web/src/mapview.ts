@@ -390,6 +390,16 @@ export class MapRenderer {
     }
   }
 
+  /** The colour each live formation (and its route) is drawn in, for the map's legend. */
+  formationColours(): { id: string; colour: string }[] {
+    return [...this.store.formations.values()]
+      .filter((f) => !formationEnded(f.state))
+      .map((f) => {
+        const idx = this.routeIndex(f.routeId);
+        return { id: f.id, colour: idx >= 0 ? routeColour(idx) : '#4b5563' };
+      });
+  }
+
   private routeIndex(id: string | null): number {
     if (id === null) return -1;
     let i = 0;

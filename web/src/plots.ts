@@ -53,6 +53,17 @@ export function tickLabels(splits: number[], incr: number): string[] {
   });
 }
 
+/** The y range of a chart: the data's own (padded by uPlot), and for a flat signal (a robot
+ * standing still reads 0) a small band around it instead of uPlot's 0–100 default. */
+export function yRange(min: number | null, max: number | null): uPlot.Range.MinMax {
+  if (min === null || max === null || !Number.isFinite(min) || !Number.isFinite(max)) return [-0.1, 0.1];
+  if (max - min < 1e-9) {
+    const d = Math.max(Math.abs(min) * 0.1, 0.1);
+    return [min - d, max + d];
+  }
+  return uPlot.rangeNum(min, max, 0.1, true);
+}
+
 /** Speeds below these count as standing still (m/s, rad/s). */
 const MOVING_V = 0.005;
 const MOVING_OMEGA = 0.01;
@@ -74,7 +85,7 @@ export function chartOptions(spec: ChartSpec, width: number, height: number, xLa
     title: spec.title,
     legend: { live: true },
     cursor: { drag: { x: false, y: false } },
-    scales: { x: { time: false } },
+    scales: { x: { time: false }, y: { range: (_u, min, max) => yRange(min, max) } },
     axes: [
       { label: xLabel, size: 36, labelSize: 16, stroke: '#6b7280', grid: { stroke: '#eef0f3' }, values: (_u, splits, _i, _s, incr) => tickLabels(splits, incr) },
       {

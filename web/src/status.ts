@@ -77,6 +77,9 @@ export function estopPausedFormations(store: Store): string[] {
 /** `s` without a trailing full stop (reasons are embedded in sentences). */
 const clause = (s: string): string => s.trim().replace(/\.$/, '');
 
+/** `s` with its first letter in upper case (a sentence). */
+const sentence = (s: string): string => s.charAt(0).toUpperCase() + s.slice(1);
+
 /** Everything that needs a person now, worst first. */
 export function alerts(store: Store, now = performance.now()): Alert[] {
   const out: Alert[] = [];
@@ -90,8 +93,8 @@ export function alerts(store: Store, now = performance.now()): Alert[] {
     if (s === 'lost') lost.push(id);
     if (s === 'offline') offline.push(id);
   }
-  if (lost.length) out.push({ kind: 'lost', text: `${robotList(lost)} lost: the camera does not see ${lost.length === 1 ? 'its marker' : 'their markers'}, so ${lost.length === 1 ? 'it is' : 'they are'} stopped.` });
-  if (offline.length) out.push({ kind: 'offline', text: `${robotList(offline)} offline: no serial link.` });
+  if (lost.length) out.push({ kind: 'lost', text: `${sentence(robotList(lost))} lost: the camera does not see ${lost.length === 1 ? 'its marker' : 'their markers'}, so ${lost.length === 1 ? 'it is' : 'they are'} stopped.` });
+  if (offline.length) out.push({ kind: 'offline', text: `${sentence(robotList(offline))} offline: no serial link.` });
   for (const t of store.tasks.values()) {
     if (t.state === 'blocked') out.push({ kind: 'blocked', text: `Task ${t.id} blocked${t.reason ? `: ${clause(t.reason)}` : ''}.` });
   }
@@ -100,6 +103,6 @@ export function alerts(store: Store, now = performance.now()): Alert[] {
     if (f.blocked && !formationEnded(f.state) && !ownTask) out.push({ kind: 'blocked', text: `Formation ${f.id} blocked: ${clause(f.blocked)}.` });
   }
   const paused = estopPausedFormations(store);
-  if (paused.length) out.push({ kind: 'estop-paused', text: `${robotList(paused, 'formation')} paused by the e-stop: press Resume all when it is safe.` });
+  if (paused.length) out.push({ kind: 'estop-paused', text: `${sentence(robotList(paused, 'formation'))} paused by the e-stop: press Resume all when it is safe.` });
   return out;
 }

@@ -202,6 +202,13 @@ test('phone, tablet and desktop widths: no sideways scroll, E-STOP on screen, ma
       assert.ok(l.header.right <= l.innerWidth, `header ends at ${l.header.right} ${at}`);
       assert.ok(l.mapName.height <= l.mapNameLine * 1.5, `map name ${l.mapName.height} px high (one line is ${l.mapNameLine}) ${at}`);
       assert.ok(l.table.right <= l.innerWidth + 0.5, `robots table scrolls inside its card ${at} (ends at ${l.table.right})`);
+      // The map keeps its proportions (no empty bands above and below it) unless capped.
+      const fit = await p.evaluate(() => {
+        const m = window.convoy.store.map;
+        const r = document.querySelector('[data-testid=map]').getBoundingClientRect();
+        return { map: m.width / m.height, canvas: r.width / r.height, capped: r.height >= innerHeight * 0.75 - 1 };
+      });
+      if (!fit.capped) assert.ok(Math.abs(fit.canvas / fit.map - 1) < 0.03, `map canvas ${fit.canvas.toFixed(2)} vs map ${fit.map.toFixed(2)} ${at}`);
       // The E-STOP works by touch at this width: a tap engages it, the clear releases it.
       if (width === 390) {
         await p.click('[data-testid=estop]');
@@ -241,6 +248,8 @@ test('a chart without samples says so; tick labels never read -0', async () => {
   for (const [title, labels] of Object.entries(ticks)) {
     assert.ok(labels.length > 0, `${title} has tick labels`);
     for (const t of labels) assert.doesNotMatch(String(t), /^-0(\.0*)?$/, `${title} tick "${t}"`);
+    // Robots standing still read 0: a band around it, not uPlot's 0–100 placeholder axis.
+    assert.ok(!labels.map(String).includes('100'), `${title} ticks ${labels.join(', ')}`);
   }
 });
 
@@ -336,7 +345,7 @@ test('a robot whose marker is hidden reads lost (table, map, banner); its stalle
   await waitFor(async () => (await statusOf(lost)) === 'lost', 5000, `robot ${lost} reading lost in the table`);
   assert.notEqual(await statusOf(lost), 'online');
   await waitFor(() => page.evaluate((id) => window.convoy.robotMarks()[id] === 'lost', lost), 3000, `robot ${lost} drawn as lost on the map`);
-  await waitFor(async () => new RegExp(`robot ${lost} lost`).test(await alertsText()), 3000, 'the banner naming the lost robot');
+  await waitFor(async () => new RegExp(`robot ${lost} lost`, 'i').test(await alertsText()), 3000, 'the banner naming the lost robot');
   // The progress watchdog (10 s without ground gained) blocks the task with the reason.
   const card = `[data-testid=task-${task.id}]`;
   await waitFor(async () => (await page.getAttribute(card, 'data-state')) === 'blocked', 20000, `task ${task.id} blocked`);
@@ -348,7 +357,7 @@ test('a robot whose marker is hidden reads lost (table, map, banner); its stalle
   await screenshot(page, '10-lost-blocked');
   // The marker is seen again: the robot is no longer lost, and the banner forgets it.
   await waitFor(async () => (await statusOf(lost)) !== 'lost', 20000, `robot ${lost} seen again`);
-  await waitFor(async () => !new RegExp(`robot ${lost} lost`).test(await alertsText()), 3000, 'the banner without the lost robot');
+  await waitFor(async () => !new RegExp(`robot ${lost} lost`, 'i').test(await alertsText()), 3000, 'the banner without the lost robot');
   if (!/completed|failed|aborted/.test(await page.getAttribute(card, 'data-state'))) await page.click(`${card} [data-action=cancel]`);
   await waitFor(async () => /completed|failed|aborted/.test(await page.getAttribute(card, 'data-state')), 15000, `task ${task.id} ended`);
 });
@@ -359,7 +368,7 @@ test('a robot whose serial link is cut reads offline in the table, on the map an
   try {
     await waitFor(async () => (await statusOf(id)) === 'offline', 10000, `robot ${id} reading offline`);
     await waitFor(() => page.evaluate((r) => window.convoy.robotMarks()[r] === 'offline', id), 3000, `robot ${id} drawn as offline`);
-    await waitFor(async () => new RegExp(`robot ${id} offline`).test(await alertsText()), 3000, 'the banner naming the offline robot');
+    await waitFor(async () => new RegExp(`robot ${id} offline`, 'i').test(await alertsText()), 3000, 'the banner naming the offline robot');
     await screenshot(page, '11-offline');
   } finally {
     await api('/sim/faults', { kind: 'restore_link', robot_id: Number(id) });
@@ -371,13 +380,15 @@ test('clearing the e-stop leaves the formation paused; Resume all starts it agai
   // Let robots that finished a task reach their parking places first.
   await sleep(3000);
   const f = await runTask(5);
+  // The legend names the formation's colour.
+  await waitFor(() => page.$(`[data-testid=route-legend] [data-formation="${f.id}"]`), 3000, 'the formation in the map legend');
   await page.click('[data-testid=estop]');
   await waitFor(() => page.isVisible('[data-testid=estop-banner]'), 2000, 'e-stop banner');
   assert.match(await alertsText(), /Emergency stop active/);
   await page.click('[data-testid=estop-clear]');
   await waitFor(() => page.isHidden('[data-testid=estop-banner]'), 5000, 'e-stop cleared');
   await waitFor(() => page.isVisible('[data-testid=resume-all]'), 3000, 'the Resume all button');
-  assert.match(await alertsText(), new RegExp(`formation ${f.id} paused by the e-stop`));
+  assert.match(await alertsText(), new RegExp(`formation ${f.id} paused by the e-stop`, 'i'));
   await sleep(1500);
   const card = `[data-testid=formation-${f.id}]`;
   assert.equal(await page.getAttribute(card, 'data-state'), 'paused', 'clearing the e-stop restarted the formation');
