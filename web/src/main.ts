@@ -254,6 +254,17 @@ store.on('events', () => {
   eventRefresh = window.setTimeout(() => void tasks.refresh(), 150);
 });
 
+// ---- camera: enlarge -------------------------------------------------------------------
+
+function enlargeCamera(on: boolean): void {
+  $('camera-card').classList.toggle('enlarged', on);
+  $('camera-enlarge').textContent = on ? 'Close' : 'Enlarge';
+}
+$('camera-enlarge').onclick = () => enlargeCamera(!$('camera-card').classList.contains('enlarged'));
+window.addEventListener('keydown', (ev) => {
+  if (ev.key === 'Escape') enlargeCamera(false);
+});
+
 // ---- pages -----------------------------------------------------------------------------
 
 const cameraObserver = new IntersectionObserver((entries) => {

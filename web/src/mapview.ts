@@ -342,8 +342,30 @@ export class MapRenderer {
       g.strokeStyle = '#d9822b';
       g.lineWidth = 1.5;
       g.strokeRect(r.x + 1.5, r.y + 1.5, r.side - 3, r.side - 3);
+    }
+  }
+
+  /** Station names, drawn over the robots on a light pill at the bottom of their cell so a
+   * robot standing there never hides them; a long name is shortened to fit the cell. */
+  private drawStationLabels(g: CanvasRenderingContext2D, vp: Viewport, map: MapView): void {
+    const side = map.cellSizeM * vp.scale;
+    const size = Math.max(9, Math.min(12, side * 0.3));
+    g.font = `600 ${size}px system-ui, sans-serif`;
+    g.textAlign = 'center';
+    g.textBaseline = 'middle';
+    for (const s of map.stations) {
+      const r = vp.cellRect(s.cell);
+      const room = Math.max(r.side - 4, size * 2);
+      let text = s.name;
+      while (text.length > 1 && g.measureText(text).width > room - 6) text = text.slice(0, -1);
+      if (text !== s.name) text = `${text.slice(0, -1)}…`;
+      const w = Math.min(room, g.measureText(text).width + 6);
+      const cx = r.x + r.side / 2;
+      const cy = r.y + r.side - size * 0.75 - 2;
+      g.fillStyle = 'rgba(255,255,255,0.85)';
+      g.fillRect(cx - w / 2, cy - size * 0.65, w, size * 1.3);
       g.fillStyle = '#8a4b0f';
-      g.fillText(s.name, r.x + r.side / 2, r.y + r.side / 2);
+      g.fillText(text, cx, cy + 0.5);
     }
   }
 
@@ -508,9 +530,17 @@ export class MapRenderer {
         if (!a || !b) continue;
         const pa = vp.canvasFromWorld(a.x, a.y);
         const pb = vp.canvasFromWorld(b.x, b.y);
-        g.strokeStyle = 'rgba(17,24,39,0.55)';
-        g.lineWidth = 1.5;
-        g.setLineDash([4, 3]);
+        // A white casing under a line in the formation's colour reads on cells and walls.
+        const colour = colourOf.get(from) ?? '#111827';
+        g.strokeStyle = 'rgba(255,255,255,0.9)';
+        g.lineWidth = 5;
+        g.beginPath();
+        g.moveTo(pa.x, pa.y);
+        g.lineTo(pb.x, pb.y);
+        g.stroke();
+        g.strokeStyle = colour;
+        g.lineWidth = 2.5;
+        g.setLineDash([6, 4]);
         g.beginPath();
         g.moveTo(pa.x, pa.y);
         g.lineTo(pb.x, pb.y);
@@ -520,11 +550,11 @@ export class MapRenderer {
         const ang = Math.atan2(pb.y - pa.y, pb.x - pa.x);
         const rr = ROBOT_RADIUS_M * vp.scale + 3;
         const tip = { x: pb.x - Math.cos(ang) * rr, y: pb.y - Math.sin(ang) * rr };
-        g.fillStyle = 'rgba(17,24,39,0.7)';
+        g.fillStyle = colour;
         g.beginPath();
         g.moveTo(tip.x, tip.y);
-        g.lineTo(tip.x - Math.cos(ang - 0.45) * 7, tip.y - Math.sin(ang - 0.45) * 7);
-        g.lineTo(tip.x - Math.cos(ang + 0.45) * 7, tip.y - Math.sin(ang + 0.45) * 7);
+        g.lineTo(tip.x - Math.cos(ang - 0.45) * 9, tip.y - Math.sin(ang - 0.45) * 9);
+        g.lineTo(tip.x - Math.cos(ang + 0.45) * 9, tip.y - Math.sin(ang + 0.45) * 9);
         g.closePath();
         g.fill();
       }
@@ -594,6 +624,8 @@ export class MapRenderer {
         g.fillText(tag, c.x, y + 0.5);
       }
     }
+
+    this.drawStationLabels(g, vp, map);
 
     if (this.pickHint && this.hover) {
       const rect = vp.cellRect(this.hover);

@@ -211,6 +211,8 @@ test('phone, tablet and desktop widths: no sideways scroll, E-STOP on screen, ma
       if (!fit.capped) assert.ok(Math.abs(fit.canvas / fit.map - 1) < 0.03, `map canvas ${fit.canvas.toFixed(2)} vs map ${fit.map.toFixed(2)} ${at}`);
       // The E-STOP works by touch at this width: a tap engages it, the clear releases it.
       if (width === 390) {
+        // The camera card is below the fold here: the stream is paused and says why.
+        await waitFor(async () => (await p.textContent('[data-testid=camera-placeholder]')) === 'Paused while off-screen', 3000, 'camera paused while off-screen');
         await p.click('[data-testid=estop]');
         await waitFor(() => p.isVisible('[data-testid=estop-banner]'), 3000, 'e-stop shown on the phone');
         const l2 = await layout(p);
@@ -438,6 +440,17 @@ test('the camera view shows frames', async () => {
   assert.ok(size.w >= 320 && size.h >= 180, `frame ${size.w}×${size.h}`);
   assert.match(await page.textContent('[data-testid=camera-status]'), /fps/);
   await screenshot(page, '06-camera');
+  // Enlarged, the image fills most of the window; Esc returns it to its card.
+  const small = await page.locator('[data-testid=camera]').boundingBox();
+  await page.click('[data-testid=camera-enlarge]');
+  await waitFor(async () => {
+    const big = await page.locator('[data-testid=camera]').boundingBox();
+    const vp = page.viewportSize();
+    return big.width > small.width * 1.3 && (big.width > vp.width * 0.8 || big.height > vp.height * 0.7);
+  }, 3000, 'the camera enlarged');
+  await screenshot(page, '06-camera-enlarged');
+  await page.keyboard.press('Escape');
+  await waitFor(async () => Math.abs((await page.locator('[data-testid=camera]').boundingBox()).width - small.width) < 2, 3000, 'the camera back in its card');
   mkdirSync(SCREENSHOTS, { recursive: true });
   await page.locator('.camera-card').screenshot({ path: join(SCREENSHOTS, '06-camera-card.png') });
 });
