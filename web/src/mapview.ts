@@ -5,7 +5,7 @@
 // interpolated between telemetry samples.
 
 import { formationEnded, type Cell, type MapView, type Pose, type RouteView } from './model';
-import { robotStatus, type RobotStatus } from './status';
+import { NO_DATA_MS, poseLost } from './status';
 import type { PoseSample, Store } from './store';
 
 /** Colour of route `i` (and of its formation's robots). */
@@ -570,8 +570,8 @@ export class MapRenderer {
       const r = this.store.robots.get(id);
       const c = vp.canvasFromWorld(p.x, p.y);
       const since = now - (this.store.seenAt.get(id) ?? 0);
-      const status: RobotStatus = robotStatus(this.store, id, now);
-      const trouble = status === 'lost' || status === 'offline' ? status : null;
+      // Only the two statuses the map draws (the full `robotStatus` looks at tasks too).
+      const trouble = !r || since > NO_DATA_MS ? null : !r.online ? 'offline' : poseLost(r) ? 'lost' : null;
       this.marks.set(id, trouble ?? 'ok');
       const stale = !r || trouble !== null || (r.poseAgeMs ?? 0) + since > 250 + this.delayMs * 2;
       const colour = trouble === 'offline' ? '#475569' : stale ? '#9ca3af' : (colourOf.get(id) ?? '#4b5563');
