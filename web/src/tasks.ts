@@ -6,6 +6,7 @@
 import { ApiError, del, get, post } from './api';
 import type { components } from './generated/api';
 import { formationEnded, taskEnded, type Cell, type RobotView, type RouteView } from './model';
+import { NO_DATA_MS, poseLost, robotList } from './status';
 import type { Store } from './store';
 import { formationView, routeView, taskView } from './wire';
 
@@ -380,11 +381,32 @@ export class TaskPanel {
 
   private listKey = '';
 
+  /** The robots of `ids` that are lost and those that are offline (for the task cards). */
+  private troubles(ids: string[]): { lost: string[]; offline: string[] } {
+    const now = performance.now();
+    const lost: string[] = [];
+    const offline: string[] = [];
+    for (const id of ids) {
+      const r = this.store.robots.get(id);
+      if (!r || now - (this.store.seenAt.get(id) ?? -Infinity) > NO_DATA_MS) continue;
+      if (!r.online) offline.push(id);
+      else if (poseLost(r)) lost.push(id);
+    }
+    return { lost, offline };
+  }
+
+  /** A card's line naming its lost and offline robots, or nothing. */
+  private troubleLine(ids: string[]): HTMLElement | string {
+    const { lost, offline } = this.troubles(ids);
+    const parts = [lost.length ? `${robotList(lost)} lost (not seen by the camera)` : '', offline.length ? `${robotList(offline)} offline` : ''].filter(Boolean);
+    return parts.length ? h('div', { class: 'reason bad small', 'data-testid': 'op-trouble' }, `${parts.join('; ')}: ${ids.length > 1 ? 'the formation waits' : 'it waits'}`) : '';
+  }
+
   private renderList(): void {
     // Telemetry updates formations at 10 Hz; rebuild the list only when something shown
     // changed, so buttons stay put under the pointer.
     const key = JSON.stringify([
-      [...this.store.tasks.values()].map((t) => [t.id, t.state, t.progress.toFixed(3), t.reason, t.robots]),
+      [...this.store.tasks.values()].map((t) => [t.id, t.state, t.progress.toFixed(3), t.reason, t.robots, taskEnded(t.state) ? null : this.troubles(t.robots)]),
       [...this.store.formations.values()].map((f) => [f.id, f.state, f.progress.toFixed(3), f.members, f.blocked]),
     ]);
     if (key === this.listKey) return;
@@ -411,6 +433,7 @@ export class TaskPanel {
           h('div', { class: 'op-head' }, h('b', {}, `Task ${t.id}`), state(t.state), h('span', { class: 'muted' }, `${t.from} → ${t.to}${t.robots.length ? ` · robots ${t.robots.join(' → ')}` : ''}`)),
           bar(t.progress, t.state === 'blocked'),
           t.reason ? h('div', { class: t.state === 'blocked' || t.state === 'failed' ? 'reason bad small' : 'reason muted small', 'data-testid': `task-${t.id}-reason` }, t.reason) : '',
+          taskEnded(s) ? '' : this.troubleLine(t.robots),
           h('div', { class: 'row' }, ...btns),
         ),
       );

@@ -348,6 +348,8 @@ test('a robot whose marker is hidden reads lost (table, map, banner); its stalle
   assert.notEqual(await statusOf(lost), 'online');
   await waitFor(() => page.evaluate((id) => window.convoy.robotMarks()[id] === 'lost', lost), 3000, `robot ${lost} drawn as lost on the map`);
   await waitFor(async () => new RegExp(`robot ${lost} lost`, 'i').test(await alertsText()), 3000, 'the banner naming the lost robot');
+  const card0 = `[data-testid=task-${task.id}]`;
+  await waitFor(async () => new RegExp(`robot ${lost} lost`).test((await page.textContent(`${card0} [data-testid=op-trouble]`)) ?? ''), 3000, 'the task card naming the lost robot');
   // The progress watchdog (10 s without ground gained) blocks the task with the reason.
   const card = `[data-testid=task-${task.id}]`;
   await waitFor(async () => (await page.getAttribute(card, 'data-state')) === 'blocked', 20000, `task ${task.id} blocked`);
