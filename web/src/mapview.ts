@@ -5,6 +5,7 @@
 // interpolated between telemetry samples.
 
 import { formationEnded, type Cell, type MapView, type Pose, type RouteView } from './model';
+import { NO_DATA_MS, poseLost } from './status';
 import type { PoseSample, Store } from './store';
 
 /** Colour of route `i` (and of its formation's robots). */
@@ -136,6 +137,8 @@ export class MapRenderer {
   private lastArrival = 0;
   private periodEma = 100;
   readonly stats: RenderStats = { frames: 0, drawMs: [], intervalMs: [] };
+  /** How each robot was drawn in the last frame: `lost`, `offline` or `ok` (browser tests). */
+  readonly marks = new Map<string, 'lost' | 'offline' | 'ok'>();
   /** Called with the clicked cell and the robot under the pointer (if any). */
   onClick: ((cell: Cell | null, robot: string | null) => void) | null = null;
   /** Cursor hint shown while the task form picks cells. */
@@ -339,8 +342,30 @@ export class MapRenderer {
       g.strokeStyle = '#d9822b';
       g.lineWidth = 1.5;
       g.strokeRect(r.x + 1.5, r.y + 1.5, r.side - 3, r.side - 3);
+    }
+  }
+
+  /** Station names, drawn over the robots on a light pill at the bottom of their cell so a
+   * robot standing there never hides them; a long name is shortened to fit the cell. */
+  private drawStationLabels(g: CanvasRenderingContext2D, vp: Viewport, map: MapView): void {
+    const side = map.cellSizeM * vp.scale;
+    const size = Math.max(9, Math.min(12, side * 0.3));
+    g.font = `600 ${size}px system-ui, sans-serif`;
+    g.textAlign = 'center';
+    g.textBaseline = 'middle';
+    for (const s of map.stations) {
+      const r = vp.cellRect(s.cell);
+      const room = Math.max(r.side - 4, size * 2);
+      let text = s.name;
+      while (text.length > 1 && g.measureText(text).width > room - 6) text = text.slice(0, -1);
+      if (text !== s.name) text = `${text.slice(0, -1)}…`;
+      const w = Math.min(room, g.measureText(text).width + 6);
+      const cx = r.x + r.side / 2;
+      const cy = r.y + r.side - size * 0.75 - 2;
+      g.fillStyle = 'rgba(255,255,255,0.85)';
+      g.fillRect(cx - w / 2, cy - size * 0.65, w, size * 1.3);
       g.fillStyle = '#8a4b0f';
-      g.fillText(s.name, r.x + r.side / 2, r.y + r.side / 2);
+      g.fillText(text, cx, cy + 0.5);
     }
   }
 
@@ -385,6 +410,16 @@ export class MapRenderer {
         g.stroke();
       }
     }
+  }
+
+  /** The colour each live formation (and its route) is drawn in, for the map's legend. */
+  formationColours(): { id: string; colour: string }[] {
+    return [...this.store.formations.values()]
+      .filter((f) => !formationEnded(f.state))
+      .map((f) => {
+        const idx = this.routeIndex(f.routeId);
+        return { id: f.id, colour: idx >= 0 ? routeColour(idx) : '#4b5563' };
+      });
   }
 
   private routeIndex(id: string | null): number {
@@ -495,9 +530,17 @@ export class MapRenderer {
         if (!a || !b) continue;
         const pa = vp.canvasFromWorld(a.x, a.y);
         const pb = vp.canvasFromWorld(b.x, b.y);
-        g.strokeStyle = 'rgba(17,24,39,0.55)';
-        g.lineWidth = 1.5;
-        g.setLineDash([4, 3]);
+        // A white casing under a line in the formation's colour reads on cells and walls.
+        const colour = colourOf.get(from) ?? '#111827';
+        g.strokeStyle = 'rgba(255,255,255,0.9)';
+        g.lineWidth = 5;
+        g.beginPath();
+        g.moveTo(pa.x, pa.y);
+        g.lineTo(pb.x, pb.y);
+        g.stroke();
+        g.strokeStyle = colour;
+        g.lineWidth = 2.5;
+        g.setLineDash([6, 4]);
         g.beginPath();
         g.moveTo(pa.x, pa.y);
         g.lineTo(pb.x, pb.y);
@@ -507,11 +550,11 @@ export class MapRenderer {
         const ang = Math.atan2(pb.y - pa.y, pb.x - pa.x);
         const rr = ROBOT_RADIUS_M * vp.scale + 3;
         const tip = { x: pb.x - Math.cos(ang) * rr, y: pb.y - Math.sin(ang) * rr };
-        g.fillStyle = 'rgba(17,24,39,0.7)';
+        g.fillStyle = colour;
         g.beginPath();
         g.moveTo(tip.x, tip.y);
-        g.lineTo(tip.x - Math.cos(ang - 0.45) * 7, tip.y - Math.sin(ang - 0.45) * 7);
-        g.lineTo(tip.x - Math.cos(ang + 0.45) * 7, tip.y - Math.sin(ang + 0.45) * 7);
+        g.lineTo(tip.x - Math.cos(ang - 0.45) * 9, tip.y - Math.sin(ang - 0.45) * 9);
+        g.lineTo(tip.x - Math.cos(ang + 0.45) * 9, tip.y - Math.sin(ang + 0.45) * 9);
         g.closePath();
         g.fill();
       }
@@ -522,12 +565,16 @@ export class MapRenderer {
     g.font = `700 ${Math.max(9, Math.min(12, rad * 0.9))}px system-ui, sans-serif`;
     g.textAlign = 'center';
     g.textBaseline = 'middle';
+    this.marks.clear();
     for (const [id, p] of poses) {
       const r = this.store.robots.get(id);
       const c = vp.canvasFromWorld(p.x, p.y);
       const since = now - (this.store.seenAt.get(id) ?? 0);
-      const stale = !r || !r.online || (r.poseAgeMs ?? 0) + since > 250 + this.delayMs * 2;
-      const colour = stale ? '#9ca3af' : (colourOf.get(id) ?? '#4b5563');
+      // Only the two statuses the map draws (the full `robotStatus` looks at tasks too).
+      const trouble = !r || since > NO_DATA_MS ? null : !r.online ? 'offline' : poseLost(r) ? 'lost' : null;
+      this.marks.set(id, trouble ?? 'ok');
+      const stale = !r || trouble !== null || (r.poseAgeMs ?? 0) + since > 250 + this.delayMs * 2;
+      const colour = trouble === 'offline' ? '#475569' : stale ? '#9ca3af' : (colourOf.get(id) ?? '#4b5563');
       if (this.store.selectedRobot === id) {
         g.strokeStyle = '#111827';
         g.lineWidth = 2;
@@ -554,10 +601,31 @@ export class MapRenderer {
       g.moveTo(c.x, c.y);
       g.lineTo(c.x + hx * rad * 1.45, c.y + hy * rad * 1.45);
       g.stroke();
+      if (trouble) {
+        // Lost: the last known pose, ringed in dashed red; offline: a slate body, red ring.
+        g.strokeStyle = '#dc2626';
+        g.lineWidth = 2;
+        g.setLineDash(trouble === 'lost' ? [4, 3] : []);
+        g.beginPath();
+        g.arc(c.x, c.y, rad + 2, 0, 2 * Math.PI);
+        g.stroke();
+        g.setLineDash([]);
+      }
       const label = r ? String(r.markerId) : id;
       g.fillStyle = '#111827';
       g.fillText(label, c.x, c.y - rad - 8);
+      if (trouble) {
+        const tag = trouble === 'lost' ? 'LOST' : 'OFFLINE';
+        const w = g.measureText(tag).width + 8;
+        const y = c.y + rad + 10;
+        g.fillStyle = '#dc2626';
+        g.fillRect(c.x - w / 2, y - 7, w, 14);
+        g.fillStyle = '#fff';
+        g.fillText(tag, c.x, y + 0.5);
+      }
     }
+
+    this.drawStationLabels(g, vp, map);
 
     if (this.pickHint && this.hover) {
       const rect = vp.cellRect(this.hover);
