@@ -7,12 +7,12 @@
 
 use crate::api::access::AccessPolicy;
 use crate::api::{self, ApiState};
-use crate::app::FleetService;
+use crate::app::{self, FleetService, RunArchive};
 use crate::config::{CameraSource as CameraSourceConfig, Config};
 use crate::fleet::control_loop::{ControlLoop, ControlLoopError};
 use crate::fleet::hardware::{SerialLink, VisionFeed};
 use crate::fleet::maps::{load_map, shipped_maps};
-use crate::fleet::persist::{self, Persist};
+use crate::fleet::persist::Persist;
 use crate::fleet::ports::RobotLink;
 use crate::fleet::runs::{self, Recorder, RunRegistry};
 use crate::fleet::runtime::Fleet;
@@ -328,7 +328,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     }
 
     let fleet = Fleet::new(config.clone(), map, by_robot, shipped_maps(&config));
-    let report = persist::recover(&fleet, &persist, &recovered).await?;
+    let report = app::recover(&fleet, &persist, &recovered).await?;
     let next_run = runs::recover_runs(&persist, &recovered.runs).await?;
     let registry = RunRegistry::default();
     let tasks = TaskRunner::new(fleet.clone(), persist.clone(), registry.clone());
@@ -358,7 +358,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         cancel: cancel.clone(),
         tracker: tracker.clone(),
         camera: api::camera::CameraFeed::with_viewers(capture.jpeg.clone(), camera_viewers),
-        persist: persist.clone(),
+        runs: RunArchive::new(persist.clone(), fleet.clone()),
         tasks: tasks.clone(),
         service: service.clone(),
     };

@@ -56,7 +56,7 @@ impl Drop for ViewerGuard {
 }
 
 /// Upgrades to the camera WebSocket.
-#[utoipa::path(get, path = "/api/v1/camera", tag = "camera",
+#[utoipa::path(get, path = "/camera", tag = "camera",
     responses((status = 101, description = "Switching to the WebSocket protocol; each binary message is one JPEG frame of the overlaid camera image"),
               (status = 400, description = "Not a WebSocket upgrade request", body = crate::api::error::ErrorBody)))]
 pub async fn camera(State(s): State<ApiState>, Upgrade(ws): Upgrade) -> Response {

@@ -1,7 +1,10 @@
 //! API errors: every failure is a JSON `{"error": code, "message": text}` with a 4xx status
 //! chosen by what went wrong — never a 500 for anything a client sent.
 
+use crate::app::ServiceError;
 use crate::fleet::FleetError;
+use crate::fleet::persist::PersistError;
+use crate::fleet::tasks::TaskCommandError;
 use axum::Json;
 use axum::extract::rejection::{JsonRejection, PathRejection};
 use axum::http::StatusCode;
@@ -75,12 +78,36 @@ impl From<FleetError> for ApiError {
     }
 }
 
-impl From<crate::app::ServiceError> for ApiError {
-    fn from(e: crate::app::ServiceError) -> Self {
+impl From<ServiceError> for ApiError {
+    fn from(e: ServiceError) -> Self {
         match e {
-            crate::app::ServiceError::Fleet(f) => f.into(),
-            crate::app::ServiceError::Persist(p) => crate::api::tasks::persist_error(p),
-            crate::app::ServiceError::Task(t) => t.into(),
+            ServiceError::Fleet(f) => f.into(),
+            ServiceError::Persist(p) => p.into(),
+            ServiceError::Task(t) => t.into(),
+        }
+    }
+}
+
+/// 503 `store_unavailable`: the database did not take an accepted command, so it is not
+/// acknowledged (or could not be read).
+impl From<PersistError> for ApiError {
+    fn from(e: PersistError) -> Self {
+        ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "store_unavailable",
+            format!("the change could not be stored: {e}"),
+        )
+    }
+}
+
+impl From<TaskCommandError> for ApiError {
+    fn from(e: TaskCommandError) -> Self {
+        match e {
+            TaskCommandError::Invalid(t) => {
+                ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, t.code(), t.to_string())
+            }
+            TaskCommandError::Fleet(f) => f.into(),
+            TaskCommandError::Persist(p) => p.into(),
         }
     }
 }

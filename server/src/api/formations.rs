@@ -11,7 +11,7 @@ use axum::extract::{Path, State};
 use axum::http::StatusCode;
 
 /// Creates a formation on a reserved route (members leader first).
-#[utoipa::path(post, path = "/api/v1/formations", tag = "formations",
+#[utoipa::path(post, path = "/formations", tag = "formations",
     request_body = FormationRequest,
     responses((status = 201, description = "The formation, state `created`", body = FormationView),
               (status = 400, description = "Malformed JSON", body = ErrorBody),
@@ -33,14 +33,14 @@ pub async fn create_formation(
 }
 
 /// Every formation.
-#[utoipa::path(get, path = "/api/v1/formations", tag = "formations",
+#[utoipa::path(get, path = "/formations", tag = "formations",
     responses((status = 200, description = "Formations", body = Vec<FormationView>)))]
 pub async fn list_formations(State(s): State<ApiState>) -> Json<Vec<FormationView>> {
     Json(s.fleet.formations())
 }
 
 /// One formation: state, progress, errors.
-#[utoipa::path(get, path = "/api/v1/formations/{id}", tag = "formations",
+#[utoipa::path(get, path = "/formations/{id}", tag = "formations",
     params(("id" = u64, Path, description = "Formation id")),
     responses((status = 200, description = "The formation", body = FormationView),
               (status = 400, description = "Malformed id", body = ErrorBody),
@@ -79,28 +79,28 @@ macro_rules! action {
 
 action!(
     start_formation,
-    "/api/v1/formations/{id}/start",
+    "/formations/{id}/start",
     Start,
     "Starts a created formation.",
     "Started (state `running`)"
 );
 action!(
     pause_formation,
-    "/api/v1/formations/{id}/pause",
+    "/formations/{id}/pause",
     Pause,
     "Pauses a running formation: its robots stop.",
     "Paused"
 );
 action!(
     resume_formation,
-    "/api/v1/formations/{id}/resume",
+    "/formations/{id}/resume",
     Resume,
     "Resumes a paused formation.",
     "Resumed (state `running`)"
 );
 action!(
     abort_formation,
-    "/api/v1/formations/{id}/abort",
+    "/formations/{id}/abort",
     Abort,
     "Aborts a formation for good; its robots are freed and its route released.",
     "Aborted"

@@ -8,14 +8,14 @@ use axum::extract::State;
 use axum::extract::rejection::JsonRejection;
 
 /// The map in use.
-#[utoipa::path(get, path = "/api/v1/map", tag = "map",
+#[utoipa::path(get, path = "/map", tag = "map",
     responses((status = 200, description = "The map in use", body = MapView)))]
 pub async fn get_map(State(s): State<ApiState>) -> Json<MapView> {
     Json(s.fleet.map())
 }
 
 /// Replaces the map (releases every route); 409 while a formation is active.
-#[utoipa::path(put, path = "/api/v1/map", tag = "map", request_body = MapView,
+#[utoipa::path(put, path = "/map", tag = "map", request_body = MapView,
     responses((status = 200, description = "The new map", body = MapView),
               (status = 400, description = "Malformed JSON", body = ErrorBody),
               (status = 409, description = "A formation is active", body = ErrorBody),
@@ -32,7 +32,7 @@ pub async fn put_map(
 }
 
 /// The maps shipped with the server.
-#[utoipa::path(get, path = "/api/v1/maps", tag = "map",
+#[utoipa::path(get, path = "/maps", tag = "map",
     responses((status = 200, description = "Shipped maps", body = Vec<ShippedMap>)))]
 pub async fn list_maps(State(s): State<ApiState>) -> Json<Vec<ShippedMap>> {
     Json(s.fleet.shipped_maps())

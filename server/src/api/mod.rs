@@ -11,6 +11,7 @@ pub mod faults;
 pub mod formations;
 pub mod map;
 pub mod openapi;
+pub mod registry;
 pub mod robots;
 pub mod routes;
 pub mod runs;
@@ -22,7 +23,8 @@ pub mod upgrade;
 use crate::fleet::Fleet;
 use axum::Router;
 use axum::extract::{DefaultBodyLimit, OriginalUri};
-use axum::routing::{get, post};
+use axum::routing::get;
+use registry::Registry;
 use std::path::Path;
 use std::sync::Arc;
 use tokio::net::TcpListener;
@@ -30,6 +32,7 @@ use tokio::sync::watch;
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
 use tower_http::services::{ServeDir, ServeFile};
+use utoipa_axum::routes;
 
 /// What every handler can reach.
 #[derive(Clone)]
@@ -44,56 +47,56 @@ pub struct ApiState {
     pub tracker: TaskTracker,
     /// Overlaid camera frames for `GET /camera`.
     pub camera: camera::CameraFeed,
-    /// The store thread: every accepted command is committed before the response.
-    pub persist: crate::fleet::persist::Persist,
+    /// The recorded runs (`/runs`).
+    pub runs: crate::app::RunArchive,
     /// The task runner (`/tasks`).
     pub tasks: crate::fleet::tasks::TaskRunner,
     /// Every command that changes the fleet: decide, commit to the store, apply.
     pub service: crate::app::FleetService,
 }
 
-/// The `/api/v1` routes.
+/// The prefix of every endpoint; the registry's paths are relative to it.
+pub const API_PREFIX: &str = "/api/v1";
+
+/// Every endpoint under [`API_PREFIX`], once: the router ([`api_routes`]) and the OpenAPI
+/// document ([`openapi::openapi`]) are both built from this table.
+pub fn endpoints() -> Registry<ApiState> {
+    Registry::new()
+        .routes(routes!(system::health))
+        .routes(routes!(system::estop))
+        .routes(routes!(system::estop_clear))
+        .routes(routes!(system::resume_all))
+        .routes(routes!(map::get_map, map::put_map))
+        .routes(routes!(map::list_maps))
+        .routes(routes!(routes::list_routes, routes::create_route))
+        .routes(routes!(routes::get_route, routes::delete_route))
+        .routes(routes!(robots::list_robots))
+        .routes(routes!(robots::get_robot))
+        .routes(routes!(
+            formations::list_formations,
+            formations::create_formation
+        ))
+        .routes(routes!(formations::get_formation))
+        .routes(routes!(formations::start_formation))
+        .routes(routes!(formations::pause_formation))
+        .routes(routes!(formations::resume_formation))
+        .routes(routes!(formations::abort_formation))
+        .routes(routes!(telemetry::telemetry))
+        .routes(routes!(faults::inject_fault))
+        .routes(routes!(camera::camera))
+        .routes(routes!(tasks::list_tasks, tasks::submit_task))
+        .routes(routes!(tasks::get_task))
+        .routes(routes!(tasks::cancel_task))
+        .routes(routes!(tasks::resume_task))
+        .routes(routes!(runs::list_runs))
+        .routes(routes!(runs::get_run))
+        .routes(routes!(runs::run_csv))
+        .routes(routes!(runs::run_plot))
+}
+
+/// The routes under [`API_PREFIX`] (relative paths, no fallbacks).
 pub fn api_routes() -> Router<ApiState> {
-    Router::new()
-        .route("/health", get(system::health))
-        .route("/estop", post(system::estop))
-        .route("/estop/clear", post(system::estop_clear))
-        .route("/resume-all", post(system::resume_all))
-        .route("/map", get(map::get_map).put(map::put_map))
-        .route("/maps", get(map::list_maps))
-        .route(
-            "/routes",
-            get(routes::list_routes).post(routes::create_route),
-        )
-        .route(
-            "/routes/{id}",
-            get(routes::get_route).delete(routes::delete_route),
-        )
-        .route("/robots", get(robots::list_robots))
-        .route("/robots/{id}", get(robots::get_robot))
-        .route(
-            "/formations",
-            get(formations::list_formations).post(formations::create_formation),
-        )
-        .route("/formations/{id}", get(formations::get_formation))
-        .route("/formations/{id}/start", post(formations::start_formation))
-        .route("/formations/{id}/pause", post(formations::pause_formation))
-        .route(
-            "/formations/{id}/resume",
-            post(formations::resume_formation),
-        )
-        .route("/formations/{id}/abort", post(formations::abort_formation))
-        .route("/telemetry", get(telemetry::telemetry))
-        .route("/sim/faults", post(faults::inject_fault))
-        .route("/camera", get(camera::camera))
-        .route("/tasks", get(tasks::list_tasks).post(tasks::submit_task))
-        .route("/tasks/{id}", get(tasks::get_task))
-        .route("/tasks/{id}/cancel", post(tasks::cancel_task))
-        .route("/tasks/{id}/resume", post(tasks::resume_task))
-        .route("/runs", get(runs::list_runs))
-        .route("/runs/{id}", get(runs::get_run))
-        .route("/runs/{id}/telemetry.csv", get(runs::run_csv))
-        .route("/runs/{id}/plots/{file}", get(runs::run_plot))
+    endpoints().into_router()
 }
 
 async fn api_not_found(OriginalUri(uri): OriginalUri) -> error::ApiError {
@@ -114,7 +117,7 @@ pub fn router(state: ApiState, web_dir: &Path, body_limit_bytes: usize) -> Route
         .fallback(api_not_found)
         .method_not_allowed_fallback(method_not_allowed);
     let mut app = Router::new()
-        .nest("/api/v1", api)
+        .nest(API_PREFIX, api)
         .route("/api", get(api_not_found))
         .route("/api/{*rest}", get(api_not_found));
     if web_dir.is_dir() {

@@ -1,10 +1,14 @@
 //! The OpenAPI document, generated from the handlers' and types' annotations (utoipa), and
 //! the JSON schemas of the WebSocket messages for `api-spec/asyncapi.yaml`.
+//!
+//! [`ApiDoc`] holds what no handler says (title, tags, the WebSocket messages' schemas); the
+//! paths come from the route registry ([`endpoints`]), the same table the router is built
+//! from.
 
 use crate::api::error::ErrorBody;
-use crate::api::faults::{FaultAck, FaultRequest};
 use crate::api::telemetry::{LaggedStream, WsMessage};
-use crate::api::{camera, faults, formations, map, robots, routes, runs, system, tasks, telemetry};
+use crate::api::{API_PREFIX, endpoints};
+use crate::app::faults::{FaultAck, FaultRequest};
 use crate::app::{EstopStatus, ResumeAll};
 use crate::fleet::guard::SafetyCounters;
 use crate::fleet::model::*;
@@ -16,7 +20,8 @@ use crate::task::{
 };
 use utoipa::OpenApi;
 
-/// The REST API's OpenAPI 3.1 document.
+/// The document's frame: info, tags and the schemas no handler names (the WebSocket
+/// messages); [`openapi`] adds the registry's paths.
 #[derive(OpenApi)]
 #[openapi(
     info(
@@ -25,21 +30,6 @@ use utoipa::OpenApi;
             Errors are JSON `{\"error\": code, \"message\": text}`. The telemetry WebSocket \
             (`GET /api/v1/telemetry`) is described in asyncapi.yaml.",
         license(name = "MIT"),
-    ),
-    paths(
-        system::health, system::estop, system::estop_clear, system::resume_all,
-        map::get_map, map::put_map, map::list_maps,
-        routes::create_route, routes::list_routes, routes::get_route, routes::delete_route,
-        robots::list_robots, robots::get_robot,
-        formations::create_formation, formations::list_formations, formations::get_formation,
-        formations::start_formation, formations::pause_formation,
-        formations::resume_formation, formations::abort_formation,
-        telemetry::telemetry,
-        faults::inject_fault,
-        camera::camera,
-        tasks::submit_task, tasks::list_tasks, tasks::get_task, tasks::cancel_task,
-        tasks::resume_task,
-        runs::list_runs, runs::get_run, runs::run_csv, runs::run_plot,
     ),
     components(schemas(
         ErrorBody, Health, EstopStatus, ResumeAll, MapView, ShippedMap, RouteRequest, RouteView,
@@ -66,16 +56,22 @@ use utoipa::OpenApi;
 )]
 pub struct ApiDoc;
 
+/// The REST API's OpenAPI 3.1 document: [`ApiDoc`] with every registered endpoint under
+/// [`API_PREFIX`].
+pub fn openapi() -> utoipa::openapi::OpenApi {
+    ApiDoc::openapi().nest(API_PREFIX, endpoints().into_openapi())
+}
+
 /// The OpenAPI document as YAML (committed as `api-spec/openapi.yaml`).
 pub fn openapi_text() -> String {
-    ApiDoc::openapi()
+    openapi()
         .to_yaml()
         .unwrap_or_else(|e| format!("error: {e}\n"))
 }
 
 /// The OpenAPI document as a JSON value (for validators).
 pub fn openapi_json() -> serde_json::Value {
-    serde_json::to_value(ApiDoc::openapi()).unwrap_or_default()
+    serde_json::to_value(openapi()).unwrap_or_default()
 }
 
 /// The AsyncAPI 3.0 document of the telemetry WebSocket as YAML (committed as
@@ -87,7 +83,7 @@ pub fn asyncapi_text() -> String {
 /// The AsyncAPI 3.0 document of the telemetry WebSocket; message schemas are the same
 /// generated schemas as in the OpenAPI document.
 pub fn asyncapi_json() -> serde_json::Value {
-    let openapi = ApiDoc::openapi();
+    let openapi = openapi();
     let schemas = openapi
         .components
         .as_ref()
@@ -142,4 +138,19 @@ pub fn asyncapi_json() -> serde_json::Value {
         }
     });
     doc
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_path_comes_from_the_registry() {
+        assert!(
+            ApiDoc::openapi().paths.paths.is_empty(),
+            "ApiDoc lists paths of its own: register handlers in api::endpoints instead"
+        );
+        let registered = endpoints().into_openapi().paths.paths.len();
+        assert_eq!(openapi().paths.paths.len(), registered);
+    }
 }

@@ -8,14 +8,14 @@ use axum::extract::rejection::PathRejection;
 use axum::extract::{Path, State};
 
 /// Every robot: link state, pose, pose age, v, ω, wheel speeds, formation.
-#[utoipa::path(get, path = "/api/v1/robots", tag = "robots",
+#[utoipa::path(get, path = "/robots", tag = "robots",
     responses((status = 200, description = "Robots", body = Vec<RobotView>)))]
 pub async fn list_robots(State(s): State<ApiState>) -> Json<Vec<RobotView>> {
     Json(s.fleet.robots())
 }
 
 /// One robot.
-#[utoipa::path(get, path = "/api/v1/robots/{id}", tag = "robots",
+#[utoipa::path(get, path = "/robots/{id}", tag = "robots",
     params(("id" = u32, Path, description = "Robot id")),
     responses((status = 200, description = "The robot", body = RobotView),
               (status = 400, description = "Malformed id", body = ErrorBody),

@@ -9,7 +9,7 @@ use axum::extract::{Path, State};
 use axum::http::StatusCode;
 
 /// Plans and reserves a route (reserved cells of other routes are obstacles).
-#[utoipa::path(post, path = "/api/v1/routes", tag = "routes", request_body = RouteRequest,
+#[utoipa::path(post, path = "/routes", tag = "routes", request_body = RouteRequest,
     responses((status = 201, description = "The reserved route", body = RouteView),
               (status = 400, description = "Malformed JSON", body = ErrorBody),
               (status = 409, description = "Start or goal already reserved", body = ErrorBody),
@@ -29,14 +29,14 @@ pub async fn create_route(
 }
 
 /// Every reserved route.
-#[utoipa::path(get, path = "/api/v1/routes", tag = "routes",
+#[utoipa::path(get, path = "/routes", tag = "routes",
     responses((status = 200, description = "Reserved routes", body = Vec<RouteView>)))]
 pub async fn list_routes(State(s): State<ApiState>) -> Json<Vec<RouteView>> {
     Json(s.fleet.routes())
 }
 
 /// One route.
-#[utoipa::path(get, path = "/api/v1/routes/{id}", tag = "routes",
+#[utoipa::path(get, path = "/routes/{id}", tag = "routes",
     params(("id" = u64, Path, description = "Route id")),
     responses((status = 200, description = "The route", body = RouteView),
               (status = 400, description = "Malformed id", body = ErrorBody),
@@ -50,7 +50,7 @@ pub async fn get_route(
 }
 
 /// Releases a route's reservation; 409 while a formation uses it.
-#[utoipa::path(delete, path = "/api/v1/routes/{id}", tag = "routes",
+#[utoipa::path(delete, path = "/routes/{id}", tag = "routes",
     params(("id" = u64, Path, description = "Route id")),
     responses((status = 204, description = "Released"),
               (status = 400, description = "Malformed id", body = ErrorBody),

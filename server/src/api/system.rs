@@ -8,7 +8,7 @@ use axum::Json;
 use axum::extract::State;
 
 /// Liveness and a few counters.
-#[utoipa::path(get, path = "/api/v1/health", tag = "system",
+#[utoipa::path(get, path = "/health", tag = "system",
     responses((status = 200, description = "The server is running", body = Health)))]
 pub async fn health(State(s): State<ApiState>) -> Json<Health> {
     Json(s.fleet.health())
@@ -16,7 +16,7 @@ pub async fn health(State(s): State<ApiState>) -> Json<Health> {
 
 /// Emergency stop: every robot commanded to zero now; running formations paused. They stay
 /// paused after the e-stop is cleared, until `POST /resume-all` (or a resume each).
-#[utoipa::path(post, path = "/api/v1/estop", tag = "system",
+#[utoipa::path(post, path = "/estop", tag = "system",
     responses((status = 200, description = "E-stop engaged (as read after the command)", body = EstopStatus),
               (status = 400, description = "Malformed request", body = ErrorBody)))]
 pub async fn estop(State(s): State<ApiState>) -> Json<EstopStatus> {
@@ -25,7 +25,7 @@ pub async fn estop(State(s): State<ApiState>) -> Json<EstopStatus> {
 
 /// Clears the emergency stop. Nothing starts moving: formations the e-stop paused stay paused
 /// (listed in `paused_formations`) until `POST /resume-all` or a resume each.
-#[utoipa::path(post, path = "/api/v1/estop/clear", tag = "system",
+#[utoipa::path(post, path = "/estop/clear", tag = "system",
     responses((status = 200, description = "E-stop cleared (as read after the command)", body = EstopStatus),
               (status = 400, description = "Malformed request", body = ErrorBody)))]
 pub async fn estop_clear(State(s): State<ApiState>) -> Json<EstopStatus> {
@@ -34,7 +34,7 @@ pub async fn estop_clear(State(s): State<ApiState>) -> Json<EstopStatus> {
 
 /// Resumes every formation the e-stop paused (those still paused) and the tasks on them.
 /// Formations an operator paused stay paused. Refused while the e-stop is engaged.
-#[utoipa::path(post, path = "/api/v1/resume-all", tag = "system",
+#[utoipa::path(post, path = "/resume-all", tag = "system",
     responses((status = 200, description = "What was resumed (empty lists if nothing waited)", body = ResumeAll),
               (status = 400, description = "Malformed request", body = ErrorBody),
               (status = 409, description = "The e-stop is engaged (`estop_engaged`)", body = ErrorBody),

@@ -1,46 +1,18 @@
 //! `POST /tasks`, `GET /tasks`, `GET /tasks/{id}`, `POST /tasks/{id}/cancel|resume`.
 
 use crate::api::ApiState;
-use crate::api::error::{ApiError, ApiResult, ErrorBody};
-use crate::fleet::persist::PersistError;
-use crate::fleet::tasks::{TaskCommandError, TaskView};
+use crate::api::error::{ApiResult, ErrorBody};
+use crate::fleet::tasks::TaskView;
 use crate::task::TaskSpec;
 use axum::Json;
 use axum::extract::rejection::{JsonRejection, PathRejection};
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 
-/// 503 `store_unavailable`: the database did not take an accepted command, so it is not
-/// acknowledged.
-pub fn persist_error(e: PersistError) -> ApiError {
-    ApiError::new(
-        StatusCode::SERVICE_UNAVAILABLE,
-        "store_unavailable",
-        format!("the change could not be stored: {e}"),
-    )
-}
-
-/// Maps the result of a store commit to the API's error type.
-pub fn persisted<T>(r: Result<T, PersistError>) -> ApiResult<T> {
-    r.map_err(persist_error)
-}
-
-impl From<TaskCommandError> for ApiError {
-    fn from(e: TaskCommandError) -> Self {
-        match e {
-            TaskCommandError::Invalid(t) => {
-                ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, t.code(), t.to_string())
-            }
-            TaskCommandError::Fleet(f) => f.into(),
-            TaskCommandError::Persist(p) => persist_error(p),
-        }
-    }
-}
-
 /// Submits a delivery task: `{from, to, robots: [ids] | count, topology?, offset_m?,
 /// return_trip, priority?}` (places are `[column, row]` or station names). Stored before the
 /// answer; starts when robots and cells allow (priority, then submission order).
-#[utoipa::path(post, path = "/api/v1/tasks", tag = "tasks", request_body = TaskSpec,
+#[utoipa::path(post, path = "/tasks", tag = "tasks", request_body = TaskSpec,
     responses((status = 201, description = "Accepted (state `queued`)", body = TaskView),
               (status = 400, description = "Malformed JSON", body = ErrorBody),
               (status = 413, description = "Body too large", body = ErrorBody),
@@ -56,14 +28,14 @@ pub async fn submit_task(
 }
 
 /// Every task, by id (submission order).
-#[utoipa::path(get, path = "/api/v1/tasks", tag = "tasks",
+#[utoipa::path(get, path = "/tasks", tag = "tasks",
     responses((status = 200, description = "Tasks", body = Vec<TaskView>)))]
 pub async fn list_tasks(State(s): State<ApiState>) -> Json<Vec<TaskView>> {
     Json(s.tasks.list().await)
 }
 
 /// One task: state, progress, timestamps, failure and wait reasons.
-#[utoipa::path(get, path = "/api/v1/tasks/{id}", tag = "tasks",
+#[utoipa::path(get, path = "/tasks/{id}", tag = "tasks",
     params(("id" = u64, Path, description = "Task id")),
     responses((status = 200, description = "The task", body = TaskView),
               (status = 400, description = "Malformed id", body = ErrorBody),
@@ -77,7 +49,7 @@ pub async fn get_task(
 }
 
 /// Cancels a task that has not ended: its robots stop, its reservation is released.
-#[utoipa::path(post, path = "/api/v1/tasks/{id}/cancel", tag = "tasks",
+#[utoipa::path(post, path = "/tasks/{id}/cancel", tag = "tasks",
     params(("id" = u64, Path, description = "Task id")),
     responses((status = 200, description = "Cancelled (state `aborted`)", body = TaskView),
               (status = 400, description = "Malformed id", body = ErrorBody),
@@ -94,7 +66,7 @@ pub async fn cancel_task(
 
 /// Resumes a paused task; one paused by a server restart is replanned from where its robots
 /// stand.
-#[utoipa::path(post, path = "/api/v1/tasks/{id}/resume", tag = "tasks",
+#[utoipa::path(post, path = "/tasks/{id}/resume", tag = "tasks",
     params(("id" = u64, Path, description = "Task id")),
     responses((status = 200, description = "Resumed (state `running`, or `queued` with a wait reason)", body = TaskView),
               (status = 400, description = "Malformed id", body = ErrorBody),

@@ -108,7 +108,7 @@ fn to_text(message: &WsMessage) -> Utf8Bytes {
 }
 
 /// Upgrades to the telemetry WebSocket.
-#[utoipa::path(get, path = "/api/v1/telemetry", tag = "telemetry",
+#[utoipa::path(get, path = "/telemetry", tag = "telemetry",
     responses((status = 101, description = "Switching to the WebSocket protocol; messages are described in api-spec/asyncapi.yaml"),
               (status = 400, description = "Not a WebSocket upgrade request", body = crate::api::error::ErrorBody)))]
 pub async fn telemetry(

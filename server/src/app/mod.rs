@@ -13,7 +13,17 @@
 //! store, because stopping the robots must not depend on the database. The formations it
 //! paused are stored right after (a running formation is restored paused after a restart
 //! anyway).
+//!
+//! Beside it: [`recover`] rebuilds the fleet from the store after a restart, and
+//! [`RunArchive`] reads recorded runs (summaries, CSV, plots on each run's own map), and
+//! [`faults`] checks and applies fault injections into the simulated warehouse.
 
+pub mod faults;
+mod recorder;
+mod recovery;
+mod runs;
 mod service;
 
+pub use recovery::{RecoveryReport, recover};
+pub use runs::{RunArchive, RunQueryError};
 pub use service::{EstopStatus, FleetService, ResumeAll, ServiceError};

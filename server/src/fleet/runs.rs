@@ -9,11 +9,10 @@
 //! run killed mid-way keeps what was flushed). Plots are drawn on request by [`render_plot`]
 //! with the same code as `convoy experiment --out` ([`crate::plot`]).
 
-use crate::fleet::model::MemberView;
+use crate::fleet::model::{FormationView, MemberView, RouteView};
 use crate::fleet::persist::Persist;
 use crate::fleet::ports::MemberStep;
-use crate::fleet::runtime::Fleet;
-use crate::fleet::telemetry::{EventKind, FormationState};
+use crate::fleet::telemetry::{Event, EventKind, FormationState};
 use crate::map::Grid;
 use crate::plot::{self, PlotError};
 use crate::pose::{Point, Pose};
@@ -25,6 +24,7 @@ use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
 use std::time::{Duration, Instant};
+use tokio::sync::broadcast;
 use utoipa::ToSchema;
 
 /// Highest sample rate kept in a recording (the default control rate).
@@ -279,6 +279,22 @@ impl ActiveRun {
     }
 }
 
+/// What the recorder reads from the fleet it records, and where it installs its sample sink.
+/// The fleet runtime implements it (in `app`), so the recorder does not depend on the runtime
+/// whose ticks feed it.
+pub trait RunSource: Send + Sync + 'static {
+    /// Installs the sink each control tick offers its run samples to.
+    fn set_run_sink(&self, sink: RunSink);
+    /// The fleet's discrete events (faults are noted in the runs they concern).
+    fn subscribe_events(&self) -> broadcast::Receiver<Event>;
+    /// The map in use.
+    fn grid(&self) -> Grid;
+    /// A formation, if it exists.
+    fn formation(&self, id: u64) -> Option<FormationView>;
+    /// A reserved route, if it exists.
+    fn route(&self, id: u64) -> Option<RouteView>;
+}
+
 /// The running recorder thread; [`Recorder::stop`] flushes every open run and ends it.
 pub struct Recorder {
     stop: Arc<AtomicBool>,
@@ -288,7 +304,7 @@ pub struct Recorder {
 impl Recorder {
     /// Starts the recorder and installs its sink in `fleet`. New run ids start at `next_id`.
     pub fn spawn(
-        fleet: Arc<Fleet>,
+        fleet: Arc<dyn RunSource>,
         persist: Persist,
         registry: RunRegistry,
         next_id: u64,
@@ -331,7 +347,7 @@ impl Recorder {
 }
 
 struct Worker {
-    fleet: Arc<Fleet>,
+    fleet: Arc<dyn RunSource>,
     persist: Persist,
     registry: RunRegistry,
     sink: RunSink,
@@ -393,8 +409,7 @@ impl Worker {
         let route_m = self
             .fleet
             .formation(sample.formation_id)
-            .ok()
-            .and_then(|f| self.fleet.route(f.route_id).ok().map(|r| (f, r)))
+            .and_then(|f| self.fleet.route(f.route_id).map(|r| (f, r)))
             .map(|(f, r)| {
                 let mut w = r.waypoints_m;
                 if f.direction == crate::fleet::model::Direction::Reverse {
@@ -475,9 +490,9 @@ impl Worker {
             .collect();
         for fid in idle {
             match self.fleet.formation(fid).map(|f| f.state) {
-                Ok(FormationState::Completed) => self.finish(fid, "completed"),
-                Ok(FormationState::Aborted) | Err(_) => self.finish(fid, "aborted"),
-                Ok(_) => {
+                Some(FormationState::Completed) => self.finish(fid, "completed"),
+                Some(FormationState::Aborted) | None => self.finish(fid, "aborted"),
+                Some(_) => {
                     if let Some(r) = self.active.get_mut(&fid) {
                         r.last_seen = Instant::now();
                     }
@@ -488,7 +503,7 @@ impl Worker {
 
     fn flush(&mut self, fid: u64) {
         let dropped = self.sink.dropped();
-        let safety = self.fleet.formation(fid).ok().map(|f| f.safety);
+        let safety = self.fleet.formation(fid).map(|f| f.safety);
         let Some(run) = self.active.get_mut(&fid) else {
             return;
         };

@@ -15,10 +15,9 @@ mod state;
 
 pub use progress::{Phase, Progress, ProgressError};
 pub use queue::{
-    Decision, FleetView, QueueEntry, RobotStatus, WaitReason, corridor_distance_on, euclidean_on,
-    plan_starts,
+    Decision, FleetView, QueueEntry, RobotStatus, corridor_distance_on, euclidean_on, plan_starts,
 };
-pub use record::{Task, TaskId, TaskTimes};
+pub use record::{Task, TaskId, TaskTimes, WaitReason};
 pub use selection::{arc_position, order_along_route, select_nearest, select_nearest_by};
 pub use spec::{
     DEFAULT_OFFSET_M, MAX_OFFSET_M, MIN_OFFSET_M, Place, ResolvedSpec, RobotChoice, TaskError,

@@ -15,15 +15,13 @@
 //! The starts come back in pass order, which is also the priority order in which the runtime
 //! must plan their routes (the thesis's Algorithm 2: earlier routes reserve first).
 
-use super::record::{Task, TaskId};
+use super::record::{Task, TaskId, WaitReason};
 use super::selection::select_nearest_by;
 use super::spec::{ResolvedSpec, RobotChoice, TaskError};
 use crate::map::{Cell, Grid};
 use crate::pose::Point;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
-use std::fmt;
-use utoipa::ToSchema;
 
 /// What a robot is doing, as the queue policy sees it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -72,112 +70,8 @@ impl QueueEntry {
     }
 }
 
-/// Why a queued task does not start yet. Shown to clients (`Display` gives the sentence).
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "snake_case", tag = "kind")]
-pub enum WaitReason {
-    /// Named robots are in other formations.
-    RobotsBusy {
-        /// The busy robots.
-        robots: Vec<u32>,
-    },
-    /// Named robots are offline or unknown to the fleet.
-    RobotsOffline {
-        /// The offline robots.
-        robots: Vec<u32>,
-    },
-    /// Named robots are free but held for a task ahead in the queue.
-    RobotsHeld {
-        /// The held robots.
-        robots: Vec<u32>,
-        /// The task holding them.
-        task: TaskId,
-    },
-    /// Fewer free robots than the count asks for.
-    NotEnoughFreeRobots {
-        /// Robots asked for.
-        needed: usize,
-        /// Free robots not held for tasks ahead.
-        free: usize,
-    },
-    /// The pickup or drop-off lies in a reserved route.
-    CellsReserved {
-        /// The route reserving them.
-        route: u64,
-        /// The task's cells in that route, `[column, row]`.
-        cells: Vec<[u32; 2]>,
-    },
-    /// The pickup or drop-off is also that of a task starting in the same pass.
-    CellsClaimed {
-        /// The starting task.
-        task: TaskId,
-        /// The shared cells, `[column, row]`.
-        cells: Vec<[u32; 2]>,
-    },
-    /// Planning found no route that avoids the reserved cells (set by the runtime).
-    NoFreeRoute,
-    /// A started task makes no progress (state `blocked`): what holds it.
-    Blocked {
-        /// The cause in the operator's words (`robot 1 at (0,3) stands on the route`).
-        reason: String,
-    },
-}
-
-fn list<T: fmt::Display>(items: &[T]) -> String {
-    items
-        .iter()
-        .map(|i| i.to_string())
-        .collect::<Vec<_>>()
-        .join(", ")
-}
-
-fn cells(cells: &[[u32; 2]]) -> String {
-    list(
-        &cells
-            .iter()
-            .map(|c| format!("[{}, {}]", c[0], c[1]))
-            .collect::<Vec<_>>(),
-    )
-}
-
 fn pair(c: Cell) -> [u32; 2] {
     [c.x, c.y]
-}
-
-fn robots_word(n: usize) -> &'static str {
-    if n == 1 { "robot" } else { "robots" }
-}
-
-impl fmt::Display for WaitReason {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            WaitReason::RobotsBusy { robots } => {
-                write!(f, "{} {} busy", robots_word(robots.len()), list(robots))
-            }
-            WaitReason::RobotsOffline { robots } => {
-                write!(f, "{} {} offline", robots_word(robots.len()), list(robots))
-            }
-            WaitReason::RobotsHeld { robots, task } => write!(
-                f,
-                "{} {} held for task {task}, queued ahead",
-                robots_word(robots.len()),
-                list(robots)
-            ),
-            WaitReason::NotEnoughFreeRobots { needed, free } => write!(
-                f,
-                "needs {needed} free {}, {free} free",
-                robots_word(*needed)
-            ),
-            WaitReason::CellsReserved { route, cells: c } => {
-                write!(f, "cells {} reserved by route {route}", cells(c))
-            }
-            WaitReason::CellsClaimed { task, cells: c } => {
-                write!(f, "cells {} used by task {task}, starting now", cells(c))
-            }
-            WaitReason::NoFreeRoute => f.write_str("no route avoids the reserved cells"),
-            WaitReason::Blocked { reason } => f.write_str(reason),
-        }
-    }
 }
 
 /// The outcome of a queue pass for one task.

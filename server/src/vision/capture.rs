@@ -4,30 +4,18 @@
 
 use super::VisionError;
 use super::aruco::{self, Frame};
+use super::marker::RobotObservation;
 use super::overlay::{self, OverlayScene};
 use super::source::FrameSource;
 use super::tracker::Tracker;
 use crate::map::Grid;
-use crate::pose::{Point, Pose};
+use crate::pose::Point;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use tokio::sync::watch;
-
-/// One robot seen in a frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RobotObservation {
-    /// Fleet robot id (from the marker map).
-    pub robot_id: u32,
-    /// The marker's id.
-    pub marker_id: u32,
-    /// Pose on the floor, world frame (metres, radians).
-    pub pose: Pose,
-    /// The marker's corners in pixels (TL, TR, BR, BL of the marker).
-    pub corners_px: [[f32; 2]; 4],
-}
 
 /// The robots seen in one frame. Robots not seen in this frame are absent from `robots`.
 #[derive(Debug, Clone)]
@@ -259,6 +247,7 @@ fn overlay_jpeg(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::pose::Pose;
     use crate::sim::camera::{SimCamera, SimCameraConfig, TruthSource};
     use crate::vision::{CameraModel, TrackerConfig};
     use std::sync::Mutex;

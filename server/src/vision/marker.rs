@@ -166,6 +166,19 @@ pub fn floor_corners(pose: &Pose, side_m: f64) -> [Point; 4] {
     [at(-h, h), at(h, h), at(h, -h), at(-h, -h)]
 }
 
+/// One robot seen in a frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotObservation {
+    /// Fleet robot id (from the marker map).
+    pub robot_id: u32,
+    /// The marker's id.
+    pub marker_id: u32,
+    /// Pose on the floor, world frame (metres, radians).
+    pub pose: Pose,
+    /// The marker's corners in pixels (TL, TR, BR, BL of the marker).
+    pub corners_px: [[f32; 2]; 4],
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -4,7 +4,7 @@
 //! draws them.
 
 use super::camera_model::CameraModel;
-use super::capture::RobotObservation;
+use super::marker::RobotObservation;
 use crate::map::{Cell, Grid};
 use crate::pose::Point;
 

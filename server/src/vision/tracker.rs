@@ -11,7 +11,7 @@
 use super::VisionError;
 use super::aruco::{DetectorTuning, Frame, MarkerDetector};
 use super::camera_model::CameraModel;
-use super::capture::RobotObservation;
+use super::marker::RobotObservation;
 use super::marker::{Dictionary, MarkerCorners, PixelRect, pose_from_corners};
 use crate::pose::Point;
 use serde::{Deserialize, Serialize};
