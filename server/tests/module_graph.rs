@@ -242,10 +242,10 @@ fn find_word(text: &str, word: &str) -> Option<usize> {
 /// The absolute segments of `path` as written in `module`.
 fn absolute(path: &str, module: &ModPath) -> Option<ModPath> {
     let segs: Vec<&str> = path.split("::").filter(|s| !s.is_empty()).collect();
-    let (mut base, rest) = match segs.first()? {
-        &"crate" => (Vec::new(), &segs[1..]),
-        &"self" => (module.clone(), &segs[1..]),
-        &"super" => {
+    let (mut base, rest) = match *segs.first()? {
+        "crate" => (Vec::new(), &segs[1..]),
+        "self" => (module.clone(), &segs[1..]),
+        "super" => {
             let mut base = module.clone();
             let mut k = 0;
             while segs.get(k) == Some(&"super") {
