@@ -242,7 +242,9 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     let (warehouse, source): (Option<Warehouse>, Box<dyn FrameSource>) = match &config.camera.source
     {
         CameraSourceConfig::Simulated => {
-            let w = Warehouse::spawn(&config.robots, WorldConfig::default())?;
+            // Robots stand where they stood when the server last ran on this database.
+            let robots = crate::sim::poses::restored(&persist, &config.robots).await?;
+            let w = Warehouse::spawn(&robots, WorldConfig::default())?;
             let markers: Vec<(u32, u32)> =
                 config.robots.iter().map(|r| (r.id, r.marker_id)).collect();
             let truth = Arc::new(FaultyTruth::new(w.truth(), camera_faults.clone(), &markers));
@@ -347,6 +349,13 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     let telemetry =
         api::telemetry::spawn_hub(&fleet, config.telemetry.rate_hz, cancel.clone(), &tracker);
     tracker.spawn(tasks.clone().run(cancel.clone()));
+    if let Some(w) = &warehouse {
+        tracker.spawn(crate::sim::poses::keep(
+            w.world(),
+            persist.clone(),
+            cancel.clone(),
+        ));
+    }
     tracker.spawn(publish_route_points(
         fleet.clone(),
         route_points_tx,

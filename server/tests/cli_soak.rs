@@ -52,6 +52,53 @@ fn forty_random_tasks_on_environment_1_are_accounted_for_without_contact() {
 }
 
 #[test]
+fn a_soak_with_random_faults_on_environment_1_accounts_for_every_task_without_contact() {
+    let r = soak(&["--tasks", "30", "--seed", "7", "--faults", "--json"]);
+    let n = |k: &str| r[k].as_u64().unwrap_or_else(|| panic!("{k} missing: {r}"));
+    assert_eq!(n("tasks_submitted") + n("rejected"), 30, "{r}");
+    // Hidden markers, frozen camera, cut links and pushes: every task still ends completed,
+    // failed with a reason, or counted stuck (and listed); `stuck` = 0 does not hold yet on
+    // environment 1 (see docs/soak.md), so it is reported, not asserted.
+    assert_eq!(
+        n("completed") + n("failed") + n("stuck"),
+        n("tasks_submitted"),
+        "every task is completed, failed or stuck: {r}"
+    );
+    assert_eq!(
+        r["stuck_tasks"].as_array().map(Vec::len),
+        Some(n("stuck") as usize),
+        "{r}"
+    );
+    assert_eq!(n("collisions"), 0, "{r}");
+    assert!(r["min_pair_distance_m"].as_f64() > Some(0.15), "{r}");
+    for (reason, count) in r["failure_reasons"].as_object().expect("reasons") {
+        assert!(!reason.is_empty() && count.as_u64() > Some(0), "{r}");
+    }
+    let faults = &r["faults_injected"];
+    for kind in ["marker_hidden", "camera_frozen", "link_cut", "pushed"] {
+        assert!(
+            faults[kind].as_u64() > Some(0),
+            "no {kind} fault injected: {r}"
+        );
+    }
+    eprintln!(
+        "faults soak: {} completed, {} failed, {} stuck of {}; faults {faults}",
+        n("completed"),
+        n("failed"),
+        n("stuck"),
+        n("tasks_submitted")
+    );
+}
+
+#[test]
+fn without_faults_none_are_injected() {
+    let r = soak(&["--tasks", "2", "--seed", "3", "--json"]);
+    for kind in ["marker_hidden", "camera_frozen", "link_cut", "pushed"] {
+        assert_eq!(r["faults_injected"][kind], 0, "{r}");
+    }
+}
+
+#[test]
 fn the_same_seed_gives_the_same_soak() {
     let strip = |mut v: serde_json::Value| {
         for k in ["wall_seconds", "speedup"] {
@@ -62,6 +109,20 @@ fn the_same_seed_gives_the_same_soak() {
     let a = strip(soak(&["--tasks", "6", "--seed", "3", "--json"]));
     let b = strip(soak(&["--tasks", "6", "--seed", "3", "--json"]));
     assert_eq!(a, b);
+    // With faults: the same faults at the same simulated times, so the same soak.
+    let with_faults = ["--tasks", "6", "--seed", "3", "--faults", "--json"];
+    let a = strip(soak(&with_faults));
+    let b = strip(soak(&with_faults));
+    assert_eq!(a, b);
+    let faults = a["faults_injected"].as_object().expect("fault counts");
+    assert!(
+        faults
+            .values()
+            .filter_map(serde_json::Value::as_u64)
+            .sum::<u64>()
+            > 0,
+        "{a}"
+    );
 }
 
 #[test]

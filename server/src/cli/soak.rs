@@ -36,6 +36,13 @@ pub struct Args {
     /// Print every fleet event (simulated seconds, JSON) on standard error.
     #[arg(long)]
     trace: bool,
+    /// Inject random faults (marker hidden, camera frozen, link cut and restored, robot
+    /// pushed) on the simulated clock, drawn from the seed.
+    #[arg(long)]
+    faults: bool,
+    /// Mean simulated time between two faults with `--faults`, seconds.
+    #[arg(long, default_value_t = convoy::soak::FAULT_MEAN_INTERVAL_S)]
+    fault_interval_s: f64,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -55,6 +62,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         args.noise_m.is_finite() && args.noise_m >= 0.0,
         "--noise-m must be a non-negative number"
     );
+    anyhow::ensure!(
+        args.fault_interval_s.is_finite() && args.fault_interval_s >= 1.0,
+        "--fault-interval-s must be at least 1 second"
+    );
     let cfg = SoakConfig {
         map,
         robots: args.robots,
@@ -69,6 +80,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             .unwrap_or(120.0 * args.tasks.max(1) as f64),
         pose_noise_m: args.noise_m,
         trace: args.trace,
+        faults: args.faults,
+        fault_interval_s: args.fault_interval_s,
     };
     let report = convoy::soak::run(&cfg)?;
     if args.json {
@@ -104,6 +117,13 @@ fn print_text(r: &SoakReport) {
         "safety: {} collisions, min pair distance {:.3} m, {} robots outside free cells, {} wall overlaps",
         r.collisions, r.min_pair_distance_m, r.robots_outside_free_cells, r.wall_overlaps
     );
+    let f = &r.faults_injected;
+    if f != &convoy::soak::FaultsInjected::default() {
+        println!(
+            "faults: {} markers hidden, {} camera freezes, {} links cut, {} pushes ({} skipped)",
+            f.marker_hidden, f.camera_frozen, f.link_cut, f.pushed, f.pushes_skipped
+        );
+    }
     println!(
         "time: {:.0} s simulated in {:.1} s ({:.0}× real time), {:.1} tasks per hour",
         r.sim_seconds, r.wall_seconds, r.speedup, r.tasks_per_hour

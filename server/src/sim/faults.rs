@@ -16,9 +16,10 @@ use crate::sim::camera::TruthSource;
 use crate::sim::warehouse::Warehouse;
 use crate::sim::world::WorldError;
 use crate::vision::{CapturedFrame, FrameSource, PixelRect, VisionError};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -62,6 +63,18 @@ struct CameraFaultState {
 }
 
 impl CameraFaultState {
+    /// What the camera sees of robot `robot_id`'s marker at `pose`: nothing while it is
+    /// hidden, a jittered pose under noise, else the pose itself.
+    fn seen(&self, robot_id: u32, pose: Pose, rng: &mut ChaCha8Rng) -> Option<Pose> {
+        if self.hidden.contains_key(&robot_id) {
+            return None;
+        }
+        match self.noise.get(&robot_id) {
+            Some(noise) => Some(jitter(pose, noise, rng)),
+            None => Some(pose),
+        }
+    }
+
     fn expire(&mut self, now: Instant) {
         self.hidden.retain(|_, until| *until > now);
         self.occlusions.retain(|(_, until)| *until > now);
@@ -117,6 +130,23 @@ impl CameraFaults {
     pub fn is_frozen(&self, now: Instant) -> bool {
         self.lock().frozen_until.is_some_and(|t| t > now)
     }
+
+    /// The robots the camera sees at `now` (robot id, pose): hidden robots left out, noisy
+    /// ones jittered with `rng`. Faults that ended by `now` are dropped first, so the caller's
+    /// clock decides (the system clock in the server, the simulated one in a lockstep soak).
+    pub fn seen_poses(
+        &self,
+        now: Instant,
+        poses: Vec<(u32, Pose)>,
+        rng: &mut ChaCha8Rng,
+    ) -> Vec<(u32, Pose)> {
+        let mut state = self.lock();
+        state.expire(now);
+        poses
+            .into_iter()
+            .filter_map(|(robot, pose)| state.seen(robot, pose, rng).map(|p| (robot, p)))
+            .collect()
+    }
 }
 
 /// The simulated camera's truth with camera faults applied: hidden markers are left out and
@@ -157,17 +187,9 @@ impl TruthSource for FaultyTruth {
         self.inner
             .marker_poses()
             .into_iter()
-            .filter_map(|(marker, pose)| {
-                let Some(robot) = self.robots.get(&marker) else {
-                    return Some((marker, pose));
-                };
-                if state.hidden.contains_key(robot) {
-                    return None;
-                }
-                let Some(noise) = state.noise.get(robot) else {
-                    return Some((marker, pose));
-                };
-                Some((marker, jitter(pose, noise, &mut rng)))
+            .filter_map(|(marker, pose)| match self.robots.get(&marker) {
+                Some(robot) => state.seen(*robot, pose, &mut rng).map(|p| (marker, p)),
+                None => Some((marker, pose)),
             })
             .collect()
     }
@@ -308,6 +330,151 @@ impl FaultInjector {
     }
 }
 
+/// The kinds of fault [`RandomFaults`] draws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// A robot's marker hidden from the camera.
+    MarkerHidden,
+    /// The camera frozen (every pose ages).
+    CameraFrozen,
+    /// A robot's link cut, then restored.
+    LinkCut,
+    /// A robot pushed in the world.
+    Pushed,
+}
+
+/// One fault drawn by [`RandomFaults`], to apply at the simulated time it was drawn for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RandomFault {
+    /// Hide robot `robot_id`'s marker for `duration`.
+    HideMarker {
+        /// Robot id.
+        robot_id: u32,
+        /// How long.
+        duration: Duration,
+    },
+    /// Freeze the camera for `duration`.
+    FreezeCamera {
+        /// How long.
+        duration: Duration,
+    },
+    /// Cut robot `robot_id`'s link and restore it after `duration`.
+    CutLink {
+        /// Robot id.
+        robot_id: u32,
+        /// How long the link stays cut.
+        duration: Duration,
+    },
+    /// Push robot `robot_id` by `(dx, dy)` metres.
+    Push {
+        /// Robot id.
+        robot_id: u32,
+        /// Shift along x, metres.
+        dx: f64,
+        /// Shift along y, metres.
+        dy: f64,
+    },
+}
+
+impl RandomFault {
+    /// Its kind.
+    pub fn kind(&self) -> FaultKind {
+        match self {
+            RandomFault::HideMarker { .. } => FaultKind::MarkerHidden,
+            RandomFault::FreezeCamera { .. } => FaultKind::CameraFrozen,
+            RandomFault::CutLink { .. } => FaultKind::LinkCut,
+            RandomFault::Push { .. } => FaultKind::Pushed,
+        }
+    }
+}
+
+/// A hidden marker lasts this long, seconds (uniform).
+pub const RANDOM_HIDE_S: (f64, f64) = (1.0, 4.0);
+/// A frozen camera lasts this long, seconds (uniform).
+pub const RANDOM_FREEZE_S: (f64, f64) = (0.5, 3.0);
+/// A cut link stays cut this long, seconds (uniform).
+pub const RANDOM_CUT_S: (f64, f64) = (1.0, 5.0);
+/// A push moves a robot this far, metres (uniform, in a random direction).
+pub const RANDOM_PUSH_M: (f64, f64) = (0.02, 0.05);
+
+/// Faults at random times, each of a random kind, robot, duration or shift, drawn from a
+/// seed on the caller's time axis (seconds): the intervals between faults are exponential
+/// with mean `mean_interval_s`. Pure: the caller applies what [`RandomFaults::due`] returns.
+#[derive(Debug, Clone)]
+pub struct RandomFaults {
+    rng: ChaCha8Rng,
+    robots: Vec<u32>,
+    mean_interval_s: f64,
+    next_s: f64,
+}
+
+impl RandomFaults {
+    /// Faults among `robots`, one every `mean_interval_s` seconds on average (at least 1 s),
+    /// the first after one interval.
+    pub fn new(seed: u64, robots: Vec<u32>, mean_interval_s: f64) -> Self {
+        let mean_interval_s = if mean_interval_s.is_finite() {
+            mean_interval_s.max(1.0)
+        } else {
+            1.0
+        };
+        let mut me = Self {
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            robots,
+            mean_interval_s,
+            next_s: 0.0,
+        };
+        me.next_s = me.interval();
+        me
+    }
+
+    fn interval(&mut self) -> f64 {
+        let u: f64 = self.rng.random_range(f64::EPSILON..1.0);
+        -u.ln() * self.mean_interval_s
+    }
+
+    fn seconds(&mut self, (lo, hi): (f64, f64)) -> Duration {
+        Duration::from_secs_f64(self.rng.random_range(lo..hi))
+    }
+
+    /// The faults due at or before `t_s`, in order (none if there are no robots).
+    pub fn due(&mut self, t_s: f64) -> Vec<RandomFault> {
+        let mut out = Vec::new();
+        while self.next_s <= t_s {
+            self.next_s += self.interval();
+            if self.robots.is_empty() {
+                continue;
+            }
+            let robot_id = self.robots[self.rng.random_range(0..self.robots.len())];
+            out.push(match self.rng.random_range(0..4u8) {
+                0 => RandomFault::HideMarker {
+                    robot_id,
+                    duration: self.seconds(RANDOM_HIDE_S),
+                },
+                1 => RandomFault::FreezeCamera {
+                    duration: self.seconds(RANDOM_FREEZE_S),
+                },
+                2 => RandomFault::CutLink {
+                    robot_id,
+                    duration: self.seconds(RANDOM_CUT_S),
+                },
+                _ => {
+                    let r = self.rng.random_range(RANDOM_PUSH_M.0..RANDOM_PUSH_M.1);
+                    let a = self
+                        .rng
+                        .random_range(-std::f64::consts::PI..std::f64::consts::PI);
+                    RandomFault::Push {
+                        robot_id,
+                        dx: r * a.cos(),
+                        dy: r * a.sin(),
+                    }
+                }
+            });
+        }
+        out
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -329,6 +496,57 @@ mod tests {
         assert_eq!(seen, vec![12]);
         std::thread::sleep(Duration::from_millis(60));
         assert_eq!(truth.marker_poses().len(), 2);
+    }
+
+    #[test]
+    fn random_faults_come_from_the_seed_at_the_mean_rate() {
+        let draw = |seed| {
+            let mut f = RandomFaults::new(seed, vec![1, 2, 3], 10.0);
+            let mut all = Vec::new();
+            for t in 0..10_000 {
+                all.extend(f.due(f64::from(t)));
+            }
+            all
+        };
+        let a = draw(5);
+        assert_eq!(a, draw(5), "same seed, same faults");
+        assert_ne!(a, draw(6));
+        assert!(
+            (800..1200).contains(&a.len()),
+            "{} faults in 10 000 s",
+            a.len()
+        );
+        for kind in [
+            FaultKind::MarkerHidden,
+            FaultKind::CameraFrozen,
+            FaultKind::LinkCut,
+            FaultKind::Pushed,
+        ] {
+            assert!(
+                a.iter().filter(|f| f.kind() == kind).count() > 150,
+                "{kind:?}"
+            );
+        }
+        for f in &a {
+            if let RandomFault::Push { dx, dy, .. } = f {
+                let r = dx.hypot(*dy);
+                assert!((RANDOM_PUSH_M.0..=RANDOM_PUSH_M.1).contains(&r), "{r}");
+            }
+        }
+        assert!(RandomFaults::new(1, Vec::new(), 1.0).due(100.0).is_empty());
+    }
+
+    #[test]
+    fn seen_poses_follow_the_callers_clock() {
+        let faults = CameraFaults::default();
+        let t0 = Instant::now();
+        faults.hide_marker(2, t0 + Duration::from_secs(2));
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let poses = vec![(1, Pose::default()), (2, Pose::new(1.0, 0.0, 0.0))];
+        let seen = faults.seen_poses(t0 + Duration::from_secs(1), poses.clone(), &mut rng);
+        assert_eq!(seen, vec![(1, Pose::default())]);
+        let seen = faults.seen_poses(t0 + Duration::from_secs(3), poses.clone(), &mut rng);
+        assert_eq!(seen, poses, "the fault ended on the caller's clock");
     }
 
     #[test]

@@ -4,6 +4,7 @@
 
 pub mod camera;
 pub mod faults;
+pub mod poses;
 pub mod robot;
 pub mod warehouse;
 pub mod world;

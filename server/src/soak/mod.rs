@@ -17,6 +17,13 @@
 //! changing, or that waits in the queue for [`QUEUE_STALL_S`], is counted `stuck` (and
 //! cancelled, so the soak can go on). Everything random
 //! comes from the seed: the same seed gives the same report, but for `wall_seconds`.
+//!
+//! With [`SoakConfig::faults`], faults arrive at random on the simulated clock
+//! ([`RandomFaults`]) and act where they would in the embedded warehouse: a hidden marker and
+//! a frozen camera through the warehouse's own [`CameraFaults`] (the camera sees what they
+//! leave it), a cut link through the lockstep link (offline; the robot's firmware stops its
+//! wheels after [`WATCHDOG_TIMEOUT`] without a command, as the simulated robot does), a push
+//! through [`World::push`].
 
 use crate::clock::{Clock, SimClock};
 use crate::config::{Config, RobotConfig};
@@ -27,9 +34,11 @@ use crate::fleet::runs::RunRegistry;
 use crate::fleet::tasks::{PASS_PERIOD, TaskRunner, TaskView};
 use crate::fleet::telemetry::LinkStateView;
 use crate::fleet::{Fleet, WheelCommand};
+use crate::link::protocol::WATCHDOG_TIMEOUT;
 use crate::map::{Cell, Grid};
 use crate::pose::{Point, Pose};
 use crate::sim::camera::{SimCamera, SimCameraConfig, TruthSource};
+use crate::sim::faults::{CameraFaults, FaultKind, RandomFault, RandomFaults};
 use crate::sim::warehouse::wheel_params;
 use crate::sim::world::{World, WorldConfig, WorldError};
 use crate::store::{Durability, StoreOptions};
@@ -41,6 +50,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// A task whose state and progress have not changed for this long (simulated seconds) while
@@ -49,6 +59,12 @@ pub const STALL_S: f64 = 60.0;
 /// A queued task that has waited this long (simulated seconds) without starting counts as
 /// stuck: the queue is deadlocked.
 pub const QUEUE_STALL_S: f64 = 300.0;
+
+/// Mean simulated time between two random faults with `--faults`, seconds.
+pub const FAULT_MEAN_INTERVAL_S: f64 = 20.0;
+/// A push is applied only if it leaves the robot at least this far beyond one diameter from
+/// every other robot, metres (a shove into another robot is not the fleet's contact).
+pub const PUSH_CLEARANCE_M: f64 = 0.01;
 
 /// Where the control loop's poses come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -80,6 +96,38 @@ pub struct SoakConfig {
     pub pose_noise_m: f64,
     /// Print every fleet event (simulated time, JSON) on standard error.
     pub trace: bool,
+    /// Inject random faults (hidden markers, frozen camera, cut links, pushes), one every
+    /// [`SoakConfig::fault_interval_s`] simulated seconds on average.
+    pub faults: bool,
+    /// Mean simulated time between two faults, seconds.
+    pub fault_interval_s: f64,
+}
+
+/// Faults injected in one soak, by kind.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FaultsInjected {
+    /// Markers hidden from the camera.
+    pub marker_hidden: u64,
+    /// Camera freezes.
+    pub camera_frozen: u64,
+    /// Links cut (each restored after a few seconds).
+    pub link_cut: u64,
+    /// Robots pushed.
+    pub pushed: u64,
+    /// Pushes drawn but not applied: every direction would have put the robot into contact
+    /// with another robot or over a wall.
+    pub pushes_skipped: u64,
+}
+
+impl FaultsInjected {
+    fn count(&mut self, kind: FaultKind) {
+        match kind {
+            FaultKind::MarkerHidden => self.marker_hidden += 1,
+            FaultKind::CameraFrozen => self.camera_frozen += 1,
+            FaultKind::LinkCut => self.link_cut += 1,
+            FaultKind::Pushed => self.pushed += 1,
+        }
+    }
 }
 
 /// How one soak went.
@@ -124,6 +172,8 @@ pub struct SoakReport {
     pub speedup: f64,
     /// Completed tasks per simulated hour.
     pub tasks_per_hour: f64,
+    /// Faults injected, by kind (all 0 without `--faults`).
+    pub faults_injected: FaultsInjected,
 }
 
 /// A task counted as stuck.
@@ -159,13 +209,20 @@ pub enum SoakError {
     Runtime(std::io::Error),
 }
 
-/// A link that is always online; the soak applies the tick's commands to the world itself.
-struct LockstepLink;
+/// A link that is online unless a fault cut it; the soak applies the tick's commands to the
+/// world itself.
+struct LockstepLink {
+    online: AtomicBool,
+}
 
 impl RobotLink for LockstepLink {
     fn send(&self, _left: f64, _right: f64, _tick: Instant) {}
     fn state(&self) -> LinkStateView {
-        LinkStateView::Online
+        if self.online.load(Ordering::Relaxed) {
+            LinkStateView::Online
+        } else {
+            LinkStateView::Offline
+        }
     }
     fn last_write(&self) -> Option<Instant> {
         None
@@ -318,8 +375,21 @@ enum Observer {
         tracker: Box<Tracker>,
         period_s: f64,
         next_s: f64,
-        last: Option<ObservedPoses>,
     },
+}
+
+/// The faults in force and the random stream that brings new ones.
+struct Faults {
+    /// Hidden markers and the frozen camera, as in the embedded warehouse.
+    camera: CameraFaults,
+    /// New faults (`None` without `--faults`).
+    random: Option<RandomFaults>,
+    /// Jitter of noisy markers.
+    rng: ChaCha8Rng,
+    /// Robot id → simulated second its cut link returns.
+    cut_until: BTreeMap<u32, f64>,
+    /// Robot id → simulated second its firmware last received a command.
+    commanded_at: BTreeMap<u32, f64>,
 }
 
 /// Runs one soak to its end and reports.
@@ -356,9 +426,18 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
     }
     let radius = world.config().robot_diameter_m / 2.0;
     let clock = Arc::new(SimClock::new());
-    let links = robots
+    let lockstep: BTreeMap<u32, Arc<LockstepLink>> = robots
         .iter()
-        .map(|r| (r.id, (Arc::new(LockstepLink) as Arc<dyn RobotLink>, None)))
+        .map(|r| {
+            let link = Arc::new(LockstepLink {
+                online: AtomicBool::new(true),
+            });
+            (r.id, link)
+        })
+        .collect();
+    let links = lockstep
+        .iter()
+        .map(|(id, l)| (*id, (l.clone() as Arc<dyn RobotLink>, None)))
         .collect();
     let fleet = Fleet::with_clock(
         config.clone(),
@@ -397,10 +476,23 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
                 tracker: Box::new(crate::server::tracker(&config)?),
                 period_s: 1.0 / config.camera.fps,
                 next_s: 0.0,
-                last: None,
             }
         }
     };
+    let mut faults = Faults {
+        camera: CameraFaults::default(),
+        random: cfg.faults.then(|| {
+            RandomFaults::new(
+                cfg.seed ^ 0xFA17_5EED,
+                robots.iter().map(|r| r.id).collect(),
+                cfg.fault_interval_s,
+            )
+        }),
+        rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x0015_E000),
+        cut_until: BTreeMap::new(),
+        commanded_at: BTreeMap::new(),
+    };
+    let mut last_frame: Option<ObservedPoses> = None;
 
     let free = free_cells(&cfg.map);
     let pass_every = (PASS_PERIOD.as_secs_f64() / dt).round().max(1.0) as u64;
@@ -424,6 +516,7 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
         wall_seconds: 0.0,
         speedup: 0.0,
         tasks_per_hour: 0.0,
+        faults_injected: FaultsInjected::default(),
     };
     let mut offered = 0usize;
     let mut wave: Vec<TaskId> = Vec::new();
@@ -467,73 +560,98 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
         }
 
         for c in &commands {
-            world.set_wheel_command(
-                c.robot_id,
+            let wheels = if faults.cut_until.contains_key(&c.robot_id) {
+                // Nothing reaches the robot: it keeps its last command until its watchdog
+                // stops the wheels.
+                let last = faults.commanded_at.get(&c.robot_id).copied().unwrap_or(0.0);
+                if t - last < WATCHDOG_TIMEOUT.as_secs_f64() {
+                    continue;
+                }
+                WheelSpeeds::default()
+            } else {
+                faults.commanded_at.insert(c.robot_id, t);
                 WheelSpeeds {
                     left: c.left,
                     right: c.right,
-                },
-            )?;
+                }
+            };
+            world.set_wheel_command(c.robot_id, wheels)?;
         }
         world.step(dt)?;
         clock.advance(Duration::from_secs_f64(dt));
         let t = clock.elapsed().as_secs_f64();
         let now = clock.now();
+        inject_faults(
+            &mut faults,
+            &mut world,
+            &lockstep,
+            &cfg.map,
+            t,
+            now,
+            &mut report.faults_injected,
+        )?;
         for (id, pose) in world.poses() {
             let p = Point::new(pose.x, pose.y);
             let centre_out = cfg.map.cell_at_m(p).is_none_or(|c| cfg.map.is_blocked(c));
             outside.observe(id, centre_out);
             overlaps.observe(id, body_overlaps_walls(&cfg.map, p, radius));
         }
-        let frame = match &mut observer {
+        // A frozen camera delivers its last frame again, with that frame's capture time.
+        let frozen = faults.camera.is_frozen(now);
+        match &mut observer {
             Observer::Truth => {
-                seq += 1;
-                Some(ObservedPoses {
-                    seq,
-                    captured_at: now,
-                    robots: world
-                        .observe()
-                        .into_iter()
-                        .map(|(robot_id, pose)| SeenRobot { robot_id, pose })
-                        .collect(),
-                })
+                if !frozen {
+                    seq += 1;
+                    last_frame = Some(ObservedPoses {
+                        seq,
+                        captured_at: now,
+                        robots: faults
+                            .camera
+                            .seen_poses(now, world.observe(), &mut faults.rng)
+                            .into_iter()
+                            .map(|(robot_id, pose)| SeenRobot { robot_id, pose })
+                            .collect(),
+                    });
+                }
             }
             Observer::Camera {
                 camera,
                 tracker,
                 period_s,
                 next_s,
-                last,
             } => {
                 if t + 1e-9 >= *next_s {
                     *next_s += *period_s;
-                    seq += 1;
-                    let markers: Vec<(u32, Pose)> = world
-                        .poses()
-                        .into_iter()
-                        .filter_map(|(id, p)| {
-                            robots.iter().find(|r| r.id == id).map(|r| (r.marker_id, p))
-                        })
-                        .collect();
-                    let image = camera.render(&markers)?;
-                    let seen = tracker.process(&image)?;
-                    *last = Some(ObservedPoses {
-                        seq,
-                        captured_at: now,
-                        robots: seen
-                            .robots
-                            .iter()
-                            .map(|o| SeenRobot {
-                                robot_id: o.robot_id,
-                                pose: o.pose,
+                    if !frozen {
+                        seq += 1;
+                        let markers: Vec<(u32, Pose)> = faults
+                            .camera
+                            .seen_poses(now, world.poses(), &mut faults.rng)
+                            .into_iter()
+                            .filter_map(|(id, p)| {
+                                robots.iter().find(|r| r.id == id).map(|r| (r.marker_id, p))
                             })
-                            .collect(),
-                    });
+                            .collect();
+                        let image = camera.render(&markers)?;
+                        let seen = tracker.process(&image)?;
+                        last_frame = Some(ObservedPoses {
+                            seq,
+                            captured_at: now,
+                            robots: seen
+                                .robots
+                                .iter()
+                                .map(|o| SeenRobot {
+                                    robot_id: o.robot_id,
+                                    pose: o.pose,
+                                })
+                                .collect(),
+                        });
+                    }
                 }
-                last.clone()
             }
-        };
-        commands = fleet.tick(now, frame.as_ref(), dt);
+        }
+        let frame = last_frame.as_ref();
+        commands = fleet.tick(now, frame, dt);
         step += 1;
         while let Ok(e) = events.try_recv() {
             if cfg.trace {
@@ -596,6 +714,79 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
     report.speedup = report.sim_seconds / report.wall_seconds.max(1e-9);
     report.tasks_per_hour = report.completed as f64 * 3600.0 / report.sim_seconds.max(1e-9);
     Ok(report)
+}
+
+/// Ends the faults whose time is up and applies the new ones due at `t` (simulated seconds).
+fn inject_faults(
+    faults: &mut Faults,
+    world: &mut World,
+    links: &BTreeMap<u32, Arc<LockstepLink>>,
+    map: &Grid,
+    t: f64,
+    now: Instant,
+    counts: &mut FaultsInjected,
+) -> Result<(), SoakError> {
+    faults.cut_until.retain(|id, until| {
+        let cut = *until > t;
+        if !cut && let Some(l) = links.get(id) {
+            l.online.store(true, Ordering::Relaxed);
+        }
+        cut
+    });
+    let Some(random) = faults.random.as_mut() else {
+        return Ok(());
+    };
+    for fault in random.due(t) {
+        match fault {
+            RandomFault::HideMarker { robot_id, duration } => {
+                faults.camera.hide_marker(robot_id, now + duration);
+            }
+            RandomFault::FreezeCamera { duration } => faults.camera.freeze(now + duration),
+            RandomFault::CutLink { robot_id, duration } => {
+                if let Some(l) = links.get(&robot_id) {
+                    l.online.store(false, Ordering::Relaxed);
+                }
+                let until = t + duration.as_secs_f64();
+                let entry = faults.cut_until.entry(robot_id).or_insert(until);
+                *entry = entry.max(until);
+            }
+            RandomFault::Push { robot_id, dx, dy } => {
+                match safe_push(world, map, robot_id, dx, dy) {
+                    Some((dx, dy)) => world.push(robot_id, dx, dy)?,
+                    None => {
+                        counts.pushes_skipped += 1;
+                        continue;
+                    }
+                }
+            }
+        }
+        counts.count(fault.kind());
+    }
+    Ok(())
+}
+
+/// The push `(dx, dy)`, or the first of its quarter turns, that leaves the robot's centre
+/// on a free cell, its body off the walls (unless it was already over one) and at least one
+/// diameter plus [`PUSH_CLEARANCE_M`] from every other robot; `None` if no direction does.
+fn safe_push(world: &World, map: &Grid, robot_id: u32, dx: f64, dy: f64) -> Option<(f64, f64)> {
+    let pose = world.pose(robot_id)?;
+    let radius = world.config().robot_diameter_m / 2.0;
+    let keep = world.config().robot_diameter_m + PUSH_CLEARANCE_M;
+    let was_over_wall = body_overlaps_walls(map, pose.point(), radius);
+    let others: Vec<Point> = world
+        .poses()
+        .into_iter()
+        .filter(|(id, _)| *id != robot_id)
+        .map(|(_, p)| p.point())
+        .collect();
+    [(dx, dy), (-dy, dx), (-dx, -dy), (dy, -dx)]
+        .into_iter()
+        .find(|&(dx, dy)| {
+            let p = Point::new(pose.x + dx, pose.y + dy);
+            map.cell_at_m(p).is_some_and(|c| map.is_free(c))
+                && (was_over_wall || !body_overlaps_walls(map, p, radius))
+                && others.iter().all(|o| o.distance(p) >= keep)
+        })
 }
 
 fn mark_stuck(report: &mut SoakReport, v: &TaskView) {

@@ -7,6 +7,7 @@ use super::records::{
     RunRecord,
 };
 use super::schema::{APPLICATION_ID, latest_version, migrate_to, user_version};
+use crate::pose::Pose;
 use crate::task::{
     PauseCause, Progress, Task, TaskEvent, TaskId, TaskSpec, TaskState, TaskTimes, WaitReason,
 };
@@ -610,7 +611,55 @@ impl Store {
         read_recording(&self.conn, run_id)
     }
 
+    /// Where the embedded simulator's robots stood when last saved (robot id, pose), by id.
+    pub fn sim_poses(&self) -> Result<Vec<(u32, Pose)>, StoreError> {
+        let mut stmt = self.conn.prepare(
+            "SELECT robot_id, x_m, y_m, theta_rad FROM sim_robot_poses ORDER BY robot_id",
+        )?;
+        let rows = stmt.query_map([], |r| {
+            Ok((
+                r.get::<_, i64>(0)?,
+                r.get::<_, f64>(1)?,
+                r.get::<_, f64>(2)?,
+                r.get::<_, f64>(3)?,
+            ))
+        })?;
+        let mut out = Vec::new();
+        for row in rows {
+            let (id, x, y, theta) = row?;
+            let id = u32::try_from(id).map_err(|_| StoreError::Decode {
+                what: "simulated robot id".into(),
+                detail: format!("{id} is not a robot id"),
+            })?;
+            out.push((id, Pose::new(x, y, theta)));
+        }
+        Ok(out)
+    }
+
     // -- single writes (each its own transaction)
+
+    /// Saves where the embedded simulator's robots stand (replacing each robot's previous
+    /// pose), in one transaction. Non-finite poses are refused.
+    pub fn put_sim_poses(&mut self, poses: &[(u32, Pose)], at_ms: u64) -> Result<(), StoreError> {
+        self.write(|w| {
+            for (id, p) in poses {
+                if !(p.x.is_finite() && p.y.is_finite() && p.theta.is_finite()) {
+                    return Err(StoreError::Decode {
+                        what: format!("pose of simulated robot {id}"),
+                        detail: "not finite".into(),
+                    });
+                }
+                w.tx.execute(
+                    "INSERT INTO sim_robot_poses (robot_id, x_m, y_m, theta_rad, updated_ms)
+                     VALUES (?1, ?2, ?3, ?4, ?5)
+                     ON CONFLICT (robot_id) DO UPDATE SET x_m = ?2, y_m = ?3, theta_rad = ?4,
+                     updated_ms = ?5",
+                    rusqlite::params![id, p.x, p.y, p.theta, int("updated_ms", at_ms)?],
+                )?;
+            }
+            Ok(())
+        })
+    }
 
     /// Stores the map in use (replacing the previous one).
     pub fn put_map(&mut self, map: &MapRecord) -> Result<(), StoreError> {

@@ -103,6 +103,19 @@ CREATE TABLE run_maps (
 );
 "#,
     },
+    Migration {
+        version: 4,
+        description: "where the simulated robots stand",
+        sql: r#"
+CREATE TABLE sim_robot_poses (
+    robot_id    INTEGER PRIMARY KEY,
+    x_m         REAL NOT NULL,
+    y_m         REAL NOT NULL,
+    theta_rad   REAL NOT NULL,
+    updated_ms  INTEGER NOT NULL
+);
+"#,
+    },
 ];
 
 /// The schema version this build reads and writes.

@@ -2,7 +2,7 @@
 
 use super::*;
 use crate::map::Cell;
-use crate::pose::Point;
+use crate::pose::{Point, Pose};
 use crate::task::{
     PauseCause, Place, RobotChoice, TaskEvent, TaskSpec, TaskState, Topology, WaitReason,
 };
@@ -64,7 +64,7 @@ fn open_creates_the_directory_and_sets_wal_and_latest_schema() {
     assert!(path.exists());
     assert_eq!(store.path(), path);
     assert_eq!(store.schema_version().unwrap(), latest_version());
-    assert_eq!(latest_version(), 3);
+    assert_eq!(latest_version(), 4);
     drop(store);
     let conn = Connection::open(&path).unwrap();
     let mode: String = conn
@@ -729,5 +729,36 @@ fn kill_9_mid_write_loses_no_committed_task() {
         r.tasks
             .iter()
             .all(|t| t.state != TaskState::Running && t.state != TaskState::Planning)
+    );
+}
+
+#[test]
+fn simulated_robot_poses_are_replaced_per_robot_and_survive_reopening() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("convoy.db");
+    let mut s = Store::open(&path).unwrap();
+    assert!(s.sim_poses().unwrap().is_empty());
+    s.put_sim_poses(
+        &[
+            (2, Pose::new(1.0, 0.5, 0.25)),
+            (1, Pose::new(0.1, 0.2, -1.0)),
+        ],
+        10,
+    )
+    .unwrap();
+    s.put_sim_poses(&[(2, Pose::new(1.5, 0.75, 3.0))], 20)
+        .unwrap();
+    assert!(
+        s.put_sim_poses(&[(3, Pose::new(f64::NAN, 0.0, 0.0))], 30)
+            .is_err()
+    );
+    drop(s);
+    let s = Store::open(&path).unwrap();
+    assert_eq!(
+        s.sim_poses().unwrap(),
+        vec![
+            (1, Pose::new(0.1, 0.2, -1.0)),
+            (2, Pose::new(1.5, 0.75, 3.0))
+        ]
     );
 }
