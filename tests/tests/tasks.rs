@@ -12,4 +12,5 @@ mod tasks {
     pub mod helpers;
     pub mod input;
     pub mod readme;
+    pub mod restart;
 }
