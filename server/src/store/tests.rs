@@ -439,21 +439,24 @@ fn a_future_schema_is_refused_and_left_untouched() {
     let mut s = Store::open(&path).unwrap();
     s.insert_task(&spec(1), 1).unwrap();
     drop(s);
+    let future = latest_version() + 1;
     {
         let conn = Connection::open(&path).unwrap();
-        conn.pragma_update(None, "user_version", 4).unwrap();
+        conn.pragma_update(None, "user_version", future).unwrap();
     }
     let before = bytes(&path);
     let err = Store::open(&path).unwrap_err();
     match &err {
         StoreError::FutureSchema {
             found, supported, ..
-        } => assert_eq!((*found, *supported), (4, 3)),
+        } => assert_eq!((*found, *supported), (future, latest_version())),
         other => panic!("expected FutureSchema, got {other:?}"),
     }
     let msg = err.to_string();
     assert!(
-        msg.contains("schema version 4") && msg.contains("supports") && msg.contains("untouched"),
+        msg.contains(&format!("schema version {future}"))
+            && msg.contains("supports")
+            && msg.contains("untouched"),
         "{msg}"
     );
     assert_eq!(bytes(&path), before);
