@@ -661,7 +661,7 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
                 );
             }
         }
-        if step % pass_every == 0 {
+        if step.is_multiple_of(pass_every) {
             runner.pass().await;
             for v in runner.list().await {
                 if ended.contains_key(&v.id) {
