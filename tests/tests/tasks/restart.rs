@@ -118,12 +118,22 @@ async fn killed_and_restarted_the_simulated_robots_stand_where_they_stood() {
     let task = api
         .submit(json!({"from": [6, 0], "to": [10, 4], "robots": [1]}))
         .await;
-    let before = api
-        .wait_task(task, Duration::from_secs(60), |t| {
-            t["state"] == "running" && t["progress"]["fraction"].as_f64() > Some(0.1)
-        })
-        .await;
-    let last_seen = pose(&api, 1).await;
+    // Killed once robot 1 has driven more than a cell on this task (the task's progress
+    // fraction alone does not say so: a phase whose target the robot stands near is done
+    // at once).
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let (before, last_seen) = loop {
+        let t = api.task(task).await;
+        let p = pose(&api, 1).await;
+        if t["state"] == "running" && distance(p, robot_1) > 1.5 * CELL_M {
+            break (t, p);
+        }
+        assert!(
+            Instant::now() < deadline,
+            "robot 1 did not drive a cell and a half from {robot_1:?} within 60 s: {t}"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
     kill(second);
 
     let mut third = spawn_serve(&db).await;
