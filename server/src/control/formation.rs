@@ -804,11 +804,16 @@ mod tests {
         ));
     }
 
-    /// Integrates a formation with ideal kinematics at dt until complete (or `max_s`).
-    fn drive(f: &mut Formation, mut poses: Vec<Pose>, max_s: f64) -> (Vec<Pose>, f64, f64) {
+    /// Integrates a formation with ideal kinematics at dt until complete (or `max_s`),
+    /// showing `each` the poses after every tick; returns the final poses and the time.
+    fn drive_with(
+        f: &mut Formation,
+        mut poses: Vec<Pose>,
+        max_s: f64,
+        mut each: impl FnMut(&[Pose]),
+    ) -> (Vec<Pose>, f64) {
         let dt = 0.02;
         let mut t = 0.0;
-        let mut min_gap = f64::INFINITY;
         let mut out = vec![MemberCommand::default(); poses.len()];
         while t < max_s && !f.is_complete() {
             f.step_into(&poses, &mut out).unwrap();
@@ -820,13 +825,22 @@ mod tests {
                     p.theta + u.omega * dt,
                 );
             }
+            each(&poses);
+            t += dt;
+        }
+        (poses, t)
+    }
+
+    /// [`drive_with`] keeping the smallest distance between any two members.
+    fn drive(f: &mut Formation, poses: Vec<Pose>, max_s: f64) -> (Vec<Pose>, f64, f64) {
+        let mut min_gap = f64::INFINITY;
+        let (poses, t) = drive_with(f, poses, max_s, |poses| {
             for a in 0..poses.len() {
                 for b in a + 1..poses.len() {
                     min_gap = min_gap.min(poses[a].point().distance(poses[b].point()));
                 }
             }
-            t += dt;
-        }
+        });
         (poses, t, min_gap)
     }
 
@@ -857,7 +871,7 @@ mod tests {
         .unwrap()
         .with_follower_reference(reference);
         let h = -std::f64::consts::FRAC_PI_2;
-        let mut poses = vec![
+        let poses = vec![
             Pose::new(0.0, 0.0, h),
             Pose::new(0.0, 0.25, h),
             Pose::new(0.0, 0.5, h),
@@ -865,27 +879,14 @@ mod tests {
         // The line the followers should keep to: from behind the start along the route.
         let mut line = vec![Point::new(0.0, 0.5), Point::new(0.0, 0.0)];
         line.extend(way.iter().copied());
-        let dt = 0.02;
         let mut worst: f64 = 0.0;
         let mut lead: f64 = 0.0;
-        let mut out = vec![MemberCommand::default(); 3];
-        let mut t = 0.0;
-        while t < 120.0 && !f.is_complete() {
-            f.step_into(&poses, &mut out).unwrap();
-            for (p, (cmd, m)) in poses.iter_mut().zip(out.iter().zip(f.members())) {
-                let u = unicycle_from_wheels(&m.wheel, cmd.wheels);
-                *p = Pose::new(
-                    p.x + u.v * p.theta.cos() * dt,
-                    p.y + u.v * p.theta.sin() * dt,
-                    p.theta + u.omega * dt,
-                );
-            }
+        drive_with(&mut f, poses, 120.0, |poses| {
             for p in &poses[1..] {
                 worst = worst.max(off_line(p.point(), &line));
             }
             lead = lead.max(off_line(poses[0].point(), &line));
-            t += dt;
-        }
+        });
         (worst, lead, f.is_complete())
     }
 

@@ -40,10 +40,6 @@ pub struct SafetyInput {
     pub pose: Pose,
     /// The command `(v, ω)` the law produced (m/s, rad/s); `(0, 0)` for a robot not driving.
     pub command: (f64, f64),
-    /// Whether it keeps off the map's blocked cells as well as its edge. A formation's
-    /// followers keep only the edge: the law steers each towards the robot ahead, across
-    /// the inside of corners, and a wall there would hold it for good.
-    pub interior_walls: bool,
 }
 
 /// What the safety stage decided in one tick.
@@ -111,13 +107,9 @@ impl SafetyStage {
             .map(|&k| (inputs[k].robot_id, inputs[k].pose))
             .collect();
         let mut subset: Vec<(f64, f64)> = valid.iter().map(|&k| commands[k]).collect();
-        let interior: Vec<bool> = valid.iter().map(|&k| inputs[k].interior_walls).collect();
         let mut filtered = Vec::new();
         if subset.iter().any(|&(v, w)| v != 0.0 || w != 0.0) {
-            match self
-                .filter
-                .apply_with_walls(&poses, &mut subset, walls, &interior)
-            {
+            match self.filter.apply_with_walls(&poses, &mut subset, walls) {
                 Ok(report) => filtered = report.intervened_ids(),
                 // Cannot happen with the finite, same-length input built above; if it did,
                 // stopping everyone is the safe answer.
@@ -221,7 +213,6 @@ mod tests {
             robot_id: id,
             pose: Pose::new(x, 0.0, theta),
             command: (v, 0.0),
-            interior_walls: true,
         }
     }
 
@@ -276,7 +267,6 @@ mod tests {
                 robot_id: 1,
                 pose: Pose::new(f64::NAN, 0.0, 0.0),
                 command: (0.1, 0.0),
-                interior_walls: true,
             },
             input(2, 2.0, 0.0, 0.1),
         ]);

@@ -1451,7 +1451,6 @@ fn apply_safety(s: &mut State, events: &mut Vec<EventKind>) {
                 robot_id: r.config.id,
                 pose: r.pose.unwrap_or_default(),
                 command: (r.command.v, r.command.omega),
-                interior_walls: true,
             }
         })
         .collect();

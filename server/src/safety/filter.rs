@@ -121,20 +121,17 @@ impl SafetyFilter {
         poses: &[(u32, Pose)],
         commands: &mut [(f64, f64)],
     ) -> Result<FilterReport, SafetyError> {
-        self.apply_with_walls(poses, commands, &Walls::none(), &[])
+        self.apply_with_walls(poses, commands, &Walls::none())
     }
 
     /// As [`SafetyFilter::apply`], with the map's walls and edge as static obstacles too
     /// ([`super::walls`]): rows per robot and nearby wall square keep the robot's centre at
-    /// least its radius plus [`super::walls::WALL_MARGIN_M`] from it. `interior[k]` says
-    /// whether robot `k` keeps off the blocked cells as well as the map's edge (default
-    /// `true` for robots past the end of the slice).
+    /// least its radius plus [`super::walls::WALL_MARGIN_M`] from it.
     pub fn apply_with_walls(
         &self,
         poses: &[(u32, Pose)],
         commands: &mut [(f64, f64)],
         walls: &Walls,
-        interior: &[bool],
     ) -> Result<FilterReport, SafetyError> {
         if poses.len() != commands.len() {
             return Err(SafetyError::LengthMismatch {
@@ -160,11 +157,7 @@ impl SafetyFilter {
         let wall_reach = wall_radius + cfg.safety_distance_m;
         let near_walls: Vec<Vec<crate::pose::Point>> = centres
             .iter()
-            .enumerate()
-            .map(|(k, c)| {
-                let inside = interior.get(k).copied().unwrap_or(true);
-                walls.nearest_points(*c, wall_reach, inside)
-            })
+            .map(|c| walls.nearest_points(*c, wall_reach))
             .collect();
         if pairs.is_empty() && near_walls.iter().all(Vec::is_empty) {
             return Ok(report);
@@ -243,8 +236,7 @@ impl SafetyFilter {
         let point_radius = wall_radius + l;
         for (i, q) in points.iter().enumerate() {
             let p = crate::pose::Point::new(q[0], q[1]);
-            let inside = interior.get(i).copied().unwrap_or(true);
-            for o in walls.nearest_points(p, point_radius + cfg.safety_distance_m, inside) {
+            for o in walls.nearest_points(p, point_radius + cfg.safety_distance_m) {
                 let e = [p.x - o.x, p.y - o.y];
                 let h = e[0] * e[0] + e[1] * e[1] - point_radius * point_radius;
                 rows.push(PairRow {

@@ -40,9 +40,9 @@ impl Walls {
         self.grid.is_none()
     }
 
-    /// For each wall square nearer `c` than `reach` metres, the square's point nearest `c`:
-    /// blocked cells and cells outside the map, or (`interior = false`) only the latter.
-    pub fn nearest_points(&self, c: Point, reach: f64, interior: bool) -> Vec<Point> {
+    /// For each wall square (a blocked cell or a cell outside the map) nearer `c` than
+    /// `reach` metres, the square's point nearest `c`.
+    pub fn nearest_points(&self, c: Point, reach: f64) -> Vec<Point> {
         let Some(grid) = &self.grid else {
             return Vec::new();
         };
@@ -56,7 +56,7 @@ impl Walls {
         for gx in col(c.x - reach)..=col(c.x + reach) {
             for gy in row(c.y + reach)..=row(c.y - reach) {
                 let inside = (0..w).contains(&gx) && (0..h).contains(&gy);
-                if inside && (!interior || grid.is_free(Cell::new(gx as u32, gy as u32))) {
+                if inside && grid.is_free(Cell::new(gx as u32, gy as u32)) {
                     continue;
                 }
                 let x0 = o.x + gx as f64 * s;
@@ -85,7 +85,7 @@ mod tests {
         // (0,2): column 0 is free down to row 4; column 1 is blocked at rows 0-3; the map's
         // left edge is at x = 0.
         let c = g.cell_center_m(Cell::new(0, 2));
-        let pts = Walls::of(&g).nearest_points(c, 0.2, true);
+        let pts = Walls::of(&g).nearest_points(c, 0.2);
         let s = g.cell_size_m();
         assert!(
             pts.iter()
@@ -99,12 +99,10 @@ mod tests {
         );
         assert!(pts.iter().all(|p| p.distance(c) < 0.2));
         assert!(
-            Walls::of(&g).nearest_points(c, 0.1, true).is_empty(),
+            Walls::of(&g).nearest_points(c, 0.1).is_empty(),
             "walls are 0.18 m away"
         );
-        assert!(Walls::none().nearest_points(c, 10.0, true).is_empty());
-        let edge_only = Walls::of(&g).nearest_points(c, 0.2, false);
-        assert_eq!(edge_only.len(), 1, "the left edge only: {edge_only:?}");
+        assert!(Walls::none().nearest_points(c, 10.0).is_empty());
     }
 
     #[test]
@@ -112,7 +110,7 @@ mod tests {
         let g = env1();
         let (_, height) = g.size_m();
         let c = Point::new(g.cell_center_m(Cell::new(4, 0)).x, height - 0.05);
-        let pts = Walls::of(&g).nearest_points(c, 0.1, false);
+        let pts = Walls::of(&g).nearest_points(c, 0.1);
         assert!(pts.iter().any(|p| (p.y - height).abs() < 1e-9), "{pts:?}");
     }
 }
