@@ -56,6 +56,8 @@ pub struct Config {
     pub telemetry: TelemetryConfig,
     /// Access control: bearer token, read protection, CORS allow-list.
     pub auth: AuthConfig,
+    /// Connection, timeout and size limits of the HTTP server.
+    pub limits: LimitsConfig,
     /// Collision guard and safety filter; distances default from the diameter.
     pub safety: crate::safety::SafetyConfig,
     /// Directory of the built dashboard (`web/dist`), served at `/` when it exists.
@@ -216,6 +218,44 @@ pub struct AuthConfig {
     pub cors_origins: Vec<String>,
 }
 
+/// Connection, timeout and size limits of the HTTP server (`[limits]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LimitsConfig {
+    /// Most TCP connections open at once (HTTP and WebSocket together); a connection beyond
+    /// is closed as soon as it is accepted (default 1024).
+    pub max_connections: usize,
+    /// Time a client has to send a request's headers, from its first byte (or, on a kept-alive
+    /// connection, from the end of the previous response), ms (default 5000).
+    pub header_read_timeout_ms: u64,
+    /// Longest wait for the next piece of a request body, ms (default 5000); a body that
+    /// stalls longer is answered 408 and its connection closed.
+    pub body_read_timeout_ms: u64,
+    /// Most camera WebSocket clients at once; more get 503 (default 16). Each one costs
+    /// a JPEG stream (about 15 frames a second).
+    pub max_camera_clients: usize,
+    /// Largest map `PUT /api/v1/map` accepts: columns (default 1024).
+    pub max_map_width: u32,
+    /// Largest map `PUT /api/v1/map` accepts: rows (default 1024).
+    pub max_map_height: u32,
+    /// Largest map `PUT /api/v1/map` accepts: cells, width × height (default 262144).
+    pub max_map_cells: u64,
+}
+
+impl Default for LimitsConfig {
+    fn default() -> Self {
+        Self {
+            max_connections: 1024,
+            header_read_timeout_ms: 5000,
+            body_read_timeout_ms: 5000,
+            max_camera_clients: 16,
+            max_map_width: 1024,
+            max_map_height: 1024,
+            max_map_cells: 1 << 18,
+        }
+    }
+}
+
 /// Wheel radius of the thesis-like simulated robots, metres (the thesis does not state it;
 /// the same value as `control::wheels::WheelParams::default`).
 pub const DEFAULT_WHEEL_RADIUS_M: f64 = 0.035;
@@ -236,6 +276,7 @@ impl Default for Config {
             tasks: TasksConfig::default(),
             telemetry: TelemetryConfig::default(),
             auth: AuthConfig::default(),
+            limits: LimitsConfig::default(),
             safety: crate::safety::SafetyConfig::default(),
             web_dir: PathBuf::from("web/dist"),
             body_limit_bytes: 1 << 20,
@@ -393,6 +434,17 @@ impl Config {
             .map_err(|e| ConfigError::Invalid(format!("safety: {e}")))?;
         if self.telemetry.max_clients == 0 || self.telemetry.max_message_bytes == 0 {
             return invalid("telemetry.max_clients and max_message_bytes must be > 0".into());
+        }
+        let l = &self.limits;
+        if l.max_connections == 0
+            || l.header_read_timeout_ms == 0
+            || l.body_read_timeout_ms == 0
+            || l.max_camera_clients == 0
+            || l.max_map_width == 0
+            || l.max_map_height == 0
+            || l.max_map_cells == 0
+        {
+            return invalid("every [limits] value must be > 0".into());
         }
         if self
             .auth

@@ -379,7 +379,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     if let Some(f) = &faults {
         app = app.layer(axum::Extension(f.clone()));
     }
-    let (app, access) = api::access::apply(app, &config.auth, &config.telemetry)?;
+    let (app, access) = api::access::apply(app, &config.auth, &config.telemetry, &config.limits)?;
     let listener = tokio::net::TcpListener::bind(config.bind)
         .await
         .map_err(|error| ServerError::Bind {
@@ -390,7 +390,12 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         addr: config.bind,
         error,
     })?;
-    let http = tokio::spawn(api::serve(listener, app, cancel.clone().cancelled_owned()));
+    let http = tokio::spawn(api::serve(
+        listener,
+        app,
+        api::ServeLimits::of(&config.limits),
+        cancel.clone().cancelled_owned(),
+    ));
     Ok(RunningServer {
         addr,
         fleet,

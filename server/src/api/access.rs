@@ -1,26 +1,37 @@
-//! Access and limits: bearer-token authentication, the CORS allow-list and the
-//! cap on WebSocket clients, as layers around the whole application.
+//! Access and limits: bearer-token authentication, the cross-site check, the CORS
+//! allow-list, the caps on WebSocket clients and the request charset, as layers around the
+//! whole application.
 //!
+//! * Cross-site requests: a request a browser could send from another site's page — any
+//!   method but GET, HEAD and OPTIONS, and every WebSocket upgrade — is refused with 403
+//!   `cross_origin` when its `Origin` is neither this server's own origin (the `Host` it was
+//!   sent to) nor in `[auth] cors_origins` (or that list is `["*"]`). Without `Origin`, a
+//!   `Sec-Fetch-Site: cross-site` or `same-site` is refused too. Clients that send neither
+//!   (curl, scripts, the test clients) are not browsers and pass.
 //! * With a token configured, every mutating request (any method but GET, HEAD and OPTIONS)
-//!   needs `Authorization: Bearer <token>`; with `protect_reads`, so do reads (the API's
-//!   GETs, the telemetry WebSocket and the dashboard), except `GET /api/v1/health` (liveness
-//!   probes). Browsers cannot set headers on a WebSocket, so the telemetry upgrade also
-//!   accepts `?token=<token>`. Failures are 401 with the JSON error body and
-//!   `WWW-Authenticate: Bearer`.
+//!   needs `Authorization: Bearer <token>` (the scheme in any case, RFC 7235); with
+//!   `protect_reads`, so do reads (the API's GETs, both WebSockets and the dashboard), except
+//!   `GET /api/v1/health` (liveness probes). Browsers cannot set headers on a WebSocket, so
+//!   the telemetry and camera upgrades also accept `?token=<token>` (percent-encoded).
+//!   Failures are 401 with the JSON error body and `WWW-Authenticate: Bearer`.
 //! * CORS: origins in the allow-list (or `*`) may call the API from a browser; preflight
 //!   requests are answered before authentication.
-//! * WebSocket clients: at most `max_clients` at once; beyond that the upgrade is refused
-//!   with 503 `too_many_clients`. The slot ([`WsSlot`]) travels with the request to the
-//!   telemetry handler, which keeps it for the connection's lifetime.
+//! * WebSocket clients: at most `[telemetry] max_clients` telemetry clients and
+//!   `[limits] max_camera_clients` camera clients at once; beyond that the upgrade is
+//!   refused with 503 `too_many_clients`. The slot ([`WsSlot`]) travels with the request to
+//!   the handler, which keeps it for the connection's lifetime.
+//! * A request body declared in a charset other than UTF-8 (`charset=` parameter of
+//!   `Content-Type`) is refused with 415 `unsupported_charset`: JSON is read as UTF-8 only.
 //!
 //! Request bodies are limited by the router (`DefaultBodyLimit`); WebSocket messages from
-//! clients by the telemetry handler (`max_message_bytes`).
+//! clients by the handlers (`[telemetry] max_message_bytes`); connections, header and body
+//! read times by the HTTP server (`api::serve`).
 
 use crate::api::error::ApiError;
-use crate::config::{AuthConfig, TelemetryConfig};
+use crate::config::{AuthConfig, LimitsConfig, TelemetryConfig};
 use axum::Router;
 use axum::extract::{Request, State};
-use axum::http::{HeaderValue, Method, StatusCode, header};
+use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use std::sync::Arc;
@@ -29,6 +40,8 @@ use tower_http::cors::{AllowOrigin, CorsLayer};
 
 /// Path of the telemetry WebSocket.
 pub const TELEMETRY_PATH: &str = "/api/v1/telemetry";
+/// Path of the camera WebSocket.
+pub const CAMERA_PATH: &str = "/api/v1/camera";
 /// Path of the health check, always open.
 pub const HEALTH_PATH: &str = "/api/v1/health";
 
@@ -43,16 +56,54 @@ pub enum AccessError {
     },
 }
 
+/// A cap on the clients of one WebSocket endpoint.
+#[derive(Debug, Clone)]
+struct Slots {
+    free: Arc<Semaphore>,
+    max: usize,
+    what: &'static str,
+}
+
+impl Slots {
+    fn new(max: usize, what: &'static str) -> Self {
+        Self {
+            free: Arc::new(Semaphore::new(max)),
+            max,
+            what,
+        }
+    }
+
+    fn in_use(&self) -> usize {
+        self.max - self.free.available_permits()
+    }
+
+    fn take(&self) -> Result<WsSlot, ApiError> {
+        match self.free.clone().try_acquire_owned() {
+            Ok(permit) => Ok(WsSlot(Arc::new(permit))),
+            Err(_) => Err(ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "too_many_clients",
+                format!(
+                    "at most {} {} clients may be connected at once",
+                    self.max, self.what
+                ),
+            )),
+        }
+    }
+}
+
 /// The access policy the middleware enforces.
 #[derive(Debug, Clone)]
 pub struct AccessPolicy {
     token: Option<Arc<str>>,
     protect_reads: bool,
-    ws_slots: Arc<Semaphore>,
-    max_clients: usize,
+    telemetry_slots: Slots,
+    camera_slots: Slots,
+    /// `None` = any origin (`["*"]`); else the allowed origins besides the server's own.
+    origins: Option<Arc<[String]>>,
 }
 
-/// A WebSocket client slot, held by the telemetry connection until it closes.
+/// A WebSocket client slot, held by the connection until it closes.
 #[derive(Debug, Clone)]
 pub struct WsSlot(
     /// The permit; the slot frees when the last clone drops.
@@ -60,8 +111,19 @@ pub struct WsSlot(
 );
 
 impl AccessPolicy {
-    /// The policy of `auth` (token, read protection) and `telemetry` (client cap).
-    pub fn new(auth: &AuthConfig, telemetry: &TelemetryConfig) -> Self {
+    /// The policy of `auth` (token, read protection, origins), `telemetry` (its client cap)
+    /// and `limits` (the camera's client cap).
+    pub fn new(auth: &AuthConfig, telemetry: &TelemetryConfig, limits: &LimitsConfig) -> Self {
+        let origins = if auth.cors_origins.iter().any(|o| o == "*") {
+            None
+        } else {
+            Some(
+                auth.cors_origins
+                    .iter()
+                    .map(|o| o.trim_end_matches('/').to_ascii_lowercase())
+                    .collect(),
+            )
+        };
         Self {
             token: auth
                 .token
@@ -69,14 +131,20 @@ impl AccessPolicy {
                 .filter(|t| !t.is_empty())
                 .map(Arc::from),
             protect_reads: auth.protect_reads,
-            ws_slots: Arc::new(Semaphore::new(telemetry.max_clients)),
-            max_clients: telemetry.max_clients,
+            telemetry_slots: Slots::new(telemetry.max_clients, "telemetry"),
+            camera_slots: Slots::new(limits.max_camera_clients, "camera"),
+            origins,
         }
     }
 
-    /// WebSocket clients connected now.
+    /// Telemetry WebSocket clients connected now.
     pub fn ws_clients(&self) -> usize {
-        self.max_clients - self.ws_slots.available_permits()
+        self.telemetry_slots.in_use()
+    }
+
+    /// Camera WebSocket clients connected now.
+    pub fn camera_clients(&self) -> usize {
+        self.camera_slots.in_use()
     }
 
     fn needs_token(&self, method: &Method, path: &str) -> bool {
@@ -98,19 +166,104 @@ impl AccessPolicy {
             .headers()
             .get(header::AUTHORIZATION)
             .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "))
-            .is_some_and(|given| same(given.trim().as_bytes(), token.as_bytes()));
+            .and_then(bearer)
+            .is_some_and(|given| same(given.as_bytes(), token.as_bytes()));
         if header_ok {
             return true;
         }
-        // The WebSocket upgrade may carry the token in the query (browsers cannot set headers).
-        req.uri().path() == TELEMETRY_PATH
+        // The WebSocket upgrades may carry the token in the query (browsers cannot set
+        // headers there).
+        let path = req.uri().path();
+        (path == TELEMETRY_PATH || path == CAMERA_PATH)
             && req.uri().query().is_some_and(|q| {
                 q.split('&')
                     .filter_map(|kv| kv.strip_prefix("token="))
-                    .any(|given| same(given.as_bytes(), token.as_bytes()))
+                    .filter_map(percent_decode)
+                    .any(|given| same(&given, token.as_bytes()))
             })
     }
+
+    /// Whether a request a browser may have sent from another site is allowed: its origin is
+    /// this server's own (`Host`) or in the allow-list. Requests without `Origin` and
+    /// without a cross-site `Sec-Fetch-Site` come from non-browser clients and pass.
+    fn origin_allowed(&self, headers: &HeaderMap) -> bool {
+        let Some(origin) = headers.get(header::ORIGIN) else {
+            return !headers
+                .get("sec-fetch-site")
+                .and_then(|v| v.to_str().ok())
+                .is_some_and(|v| {
+                    v.eq_ignore_ascii_case("cross-site") || v.eq_ignore_ascii_case("same-site")
+                });
+        };
+        let Some(origins) = &self.origins else {
+            return true;
+        };
+        let Ok(origin) = origin.to_str() else {
+            return false;
+        };
+        let origin = origin.trim_end_matches('/').to_ascii_lowercase();
+        if origins.iter().any(|o| *o == origin) {
+            return true;
+        }
+        let host = headers
+            .get(header::HOST)
+            .and_then(|h| h.to_str().ok())
+            .map(str::to_ascii_lowercase);
+        match (origin_authority(&origin), host) {
+            (Some((scheme, authority)), Some(host)) => {
+                without_default_port(scheme, authority) == without_default_port(scheme, &host)
+            }
+            _ => false,
+        }
+    }
+}
+
+/// The token of an `Authorization` value with the `Bearer` scheme, in any case (RFC 7235).
+fn bearer(value: &str) -> Option<&str> {
+    let (scheme, token) = value.trim().split_once(' ')?;
+    scheme
+        .eq_ignore_ascii_case("bearer")
+        .then(|| token.trim())
+        .filter(|t| !t.is_empty())
+}
+
+/// `http://host:port` → `("http", "host:port")`; `None` for other schemes (`null`, `file:`).
+fn origin_authority(origin: &str) -> Option<(&str, &str)> {
+    let (scheme, rest) = origin.split_once("://")?;
+    if scheme != "http" && scheme != "https" {
+        return None;
+    }
+    (!rest.is_empty() && !rest.contains('/')).then_some((scheme, rest))
+}
+
+fn without_default_port<'a>(scheme: &str, authority: &'a str) -> &'a str {
+    let default = if scheme == "https" { ":443" } else { ":80" };
+    authority.strip_suffix(default).unwrap_or(authority)
+}
+
+/// Decodes `%XX` escapes (and `+` as a space) of a query value; `None` if malformed.
+fn percent_decode(value: &str) -> Option<Vec<u8>> {
+    let bytes = value.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        match bytes[i] {
+            b'%' => {
+                let hex = std::str::from_utf8(bytes.get(i + 1..i + 3)?).ok()?;
+                out.push(u8::from_str_radix(hex, 16).ok()?);
+                i += 3;
+            }
+            b'+' => {
+                out.push(b' ');
+                i += 1;
+            }
+            b => {
+                out.push(b);
+                i += 1;
+            }
+        }
+    }
+    Some(out)
 }
 
 /// Compares two byte strings in time independent of where they differ.
@@ -121,9 +274,45 @@ fn same(a: &[u8], b: &[u8]) -> bool {
     a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
+fn is_websocket_upgrade(headers: &HeaderMap) -> bool {
+    headers
+        .get(header::UPGRADE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| {
+            v.split(',')
+                .any(|p| p.trim().eq_ignore_ascii_case("websocket"))
+        })
+}
+
+/// Whether the `Content-Type` names a charset other than UTF-8.
+fn foreign_charset(headers: &HeaderMap) -> Option<String> {
+    let value = headers.get(header::CONTENT_TYPE)?.to_str().ok()?;
+    value.split(';').skip(1).find_map(|param| {
+        let (name, v) = param.split_once('=')?;
+        if !name.trim().eq_ignore_ascii_case("charset") {
+            return None;
+        }
+        let v = v.trim().trim_matches('"');
+        (!v.eq_ignore_ascii_case("utf-8") && !v.eq_ignore_ascii_case("utf8"))
+            .then(|| v.chars().take(32).collect())
+    })
+}
+
 async fn enforce(State(policy): State<AccessPolicy>, mut req: Request, next: Next) -> Response {
     let path = req.uri().path().to_owned();
-    if policy.needs_token(req.method(), &path) && !policy.authorized(&req) {
+    let method = req.method().clone();
+    let upgrade = is_websocket_upgrade(req.headers());
+    let state_changing =
+        !(method == Method::GET || method == Method::HEAD || method == Method::OPTIONS);
+    if (state_changing || upgrade) && !policy.origin_allowed(req.headers()) {
+        return ApiError::new(
+            StatusCode::FORBIDDEN,
+            "cross_origin",
+            "requests from another site's page are refused: the Origin is neither this server nor in [auth] cors_origins",
+        )
+        .into_response();
+    }
+    if policy.needs_token(&method, &path) && !policy.authorized(&req) {
         let mut response = ApiError::new(
             StatusCode::UNAUTHORIZED,
             "unauthorized",
@@ -135,21 +324,26 @@ async fn enforce(State(policy): State<AccessPolicy>, mut req: Request, next: Nex
             .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
         return response;
     }
-    if path == TELEMETRY_PATH && req.method() == Method::GET {
-        match policy.ws_slots.clone().try_acquire_owned() {
-            Ok(permit) => {
-                req.extensions_mut().insert(WsSlot(Arc::new(permit)));
-            }
-            Err(_) => {
-                return ApiError::new(
-                    StatusCode::SERVICE_UNAVAILABLE,
-                    "too_many_clients",
-                    format!(
-                        "at most {} telemetry clients may be connected at once",
-                        policy.max_clients
-                    ),
-                )
-                .into_response();
+    if let Some(charset) = foreign_charset(req.headers()) {
+        return ApiError::new(
+            StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            "unsupported_charset",
+            format!("request bodies must be UTF-8, not {charset:?}"),
+        )
+        .into_response();
+    }
+    if method == Method::GET {
+        let slots = match path.as_str() {
+            TELEMETRY_PATH => Some(&policy.telemetry_slots),
+            CAMERA_PATH => Some(&policy.camera_slots),
+            _ => None,
+        };
+        if let Some(slots) = slots {
+            match slots.take() {
+                Ok(slot) => {
+                    req.extensions_mut().insert(slot);
+                }
+                Err(e) => return e.into_response(),
             }
         }
     }
@@ -194,8 +388,9 @@ pub fn apply(
     app: Router,
     auth: &AuthConfig,
     telemetry: &TelemetryConfig,
+    limits: &LimitsConfig,
 ) -> Result<(Router, AccessPolicy), AccessError> {
-    let policy = AccessPolicy::new(auth, telemetry);
+    let policy = AccessPolicy::new(auth, telemetry, limits);
     let mut app = app.layer(middleware::from_fn_with_state(policy.clone(), enforce));
     if let Some(cors) = cors_layer(&auth.cors_origins)? {
         app = app.layer(cors);
@@ -215,6 +410,7 @@ mod tests {
                 cors_origins: Vec::new(),
             },
             &TelemetryConfig::default(),
+            &LimitsConfig::default(),
         )
     }
 
@@ -242,6 +438,73 @@ mod tests {
         assert!(same(b"abc", b"abc"));
         assert!(!same(b"abc", b"abd"));
         assert!(!same(b"abc", b"abcd"));
+    }
+
+    #[test]
+    fn bearer_scheme_in_any_case() {
+        assert_eq!(bearer("Bearer abc"), Some("abc"));
+        assert_eq!(bearer("bearer abc"), Some("abc"));
+        assert_eq!(bearer("BEARER   abc "), Some("abc"));
+        assert_eq!(bearer("Basic abc"), None);
+        assert_eq!(bearer("Bearer"), None);
+    }
+
+    fn headers(pairs: &[(&'static str, &str)]) -> HeaderMap {
+        let mut h = HeaderMap::new();
+        for (k, v) in pairs {
+            h.insert(*k, HeaderValue::from_str(v).unwrap());
+        }
+        h
+    }
+
+    #[test]
+    fn own_and_listed_origins_pass_others_do_not() {
+        let p = policy(None, false);
+        let host = ("host", "127.0.0.1:8080");
+        assert!(p.origin_allowed(&headers(&[host])));
+        assert!(p.origin_allowed(&headers(&[host, ("origin", "http://127.0.0.1:8080")])));
+        assert!(!p.origin_allowed(&headers(&[host, ("origin", "http://evil.example")])));
+        assert!(!p.origin_allowed(&headers(&[host, ("origin", "null")])));
+        assert!(!p.origin_allowed(&headers(&[host, ("sec-fetch-site", "cross-site")])));
+        assert!(p.origin_allowed(&headers(&[host, ("sec-fetch-site", "same-origin")])));
+        assert!(p.origin_allowed(&headers(&[
+            ("host", "ops.example"),
+            ("origin", "http://ops.example:80")
+        ])));
+        let listed = AccessPolicy::new(
+            &AuthConfig {
+                cors_origins: vec!["http://localhost:5173/".into()],
+                ..AuthConfig::default()
+            },
+            &TelemetryConfig::default(),
+            &LimitsConfig::default(),
+        );
+        assert!(listed.origin_allowed(&headers(&[host, ("origin", "http://localhost:5173")])));
+        assert!(!listed.origin_allowed(&headers(&[host, ("origin", "http://localhost:5174")])));
+    }
+
+    #[test]
+    fn charsets_other_than_utf8_are_found() {
+        let ct = |v: &str| headers(&[("content-type", v)]);
+        assert_eq!(foreign_charset(&ct("application/json")), None);
+        assert_eq!(
+            foreign_charset(&ct("application/json; charset=UTF-8")),
+            None
+        );
+        assert_eq!(
+            foreign_charset(&ct("application/json;charset=\"utf-8\"")),
+            None
+        );
+        assert_eq!(
+            foreign_charset(&ct("application/json; charset=utf-16")).as_deref(),
+            Some("utf-16")
+        );
+    }
+
+    #[test]
+    fn query_tokens_are_percent_decoded() {
+        assert_eq!(percent_decode("a%2Fb+c").as_deref(), Some(&b"a/b c"[..]));
+        assert_eq!(percent_decode("bad%2"), None);
     }
 
     #[test]

@@ -58,12 +58,22 @@ impl Drop for ViewerGuard {
 /// Upgrades to the camera WebSocket.
 #[utoipa::path(get, path = "/camera", tag = "camera",
     responses((status = 101, description = "Switching to the WebSocket protocol; each binary message is one JPEG frame of the overlaid camera image"),
-              (status = 400, description = "Not a WebSocket upgrade request", body = crate::api::error::ErrorBody)))]
-pub async fn camera(State(s): State<ApiState>, Upgrade(ws): Upgrade) -> Response {
+              (status = 400, description = "Not a WebSocket upgrade request", body = crate::api::error::ErrorBody),
+              (status = 503, description = "Too many camera clients (`[limits] max_camera_clients`)", body = crate::api::error::ErrorBody)))]
+pub async fn camera(
+    State(s): State<ApiState>,
+    slot: Option<axum::Extension<crate::api::access::WsSlot>>,
+    Upgrade(ws): Upgrade,
+) -> Response {
+    // The feed only sends: a client's messages are read (pings, close) but may not be
+    // larger than telemetry's limit; the client slot comes from `api::access`.
+    let limit = s.fleet.config().telemetry.max_message_bytes;
+    let ws = ws.max_message_size(limit).max_frame_size(limit);
     let feed = s.camera.clone();
     let cancel = s.cancel.clone();
     let tracker = s.tracker.clone();
     ws.on_upgrade(move |socket| async move {
+        let _slot = slot;
         tracker
             .track_future(stream_frames(socket, feed, cancel))
             .await;

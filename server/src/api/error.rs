@@ -52,13 +52,75 @@ impl ApiError {
     }
 }
 
+/// Longest piece of client input (a quoted value, or a run without spaces such as a path)
+/// an error message repeats, in characters; longer ones are cut and marked with `…`.
+pub const MAX_ECHO_CHARS: usize = 64;
+/// Longest error message sent, in characters.
+pub const MAX_MESSAGE_CHARS: usize = 1024;
+
+/// `message` with every quoted value (`` `…` `` or `"…"`) and every run of characters
+/// without whitespace cut to [`MAX_ECHO_CHARS`], the whole to [`MAX_MESSAGE_CHARS`]: a
+/// rejected 10 KB string is not sent back in full.
+pub fn clip_echo(message: &str) -> String {
+    // A run may hold a value cut already, with its quotes and punctuation around it.
+    const SLACK: usize = 8;
+    fn cut_to(piece: &str, max: usize, out: &mut String) {
+        if piece.chars().count() > max {
+            out.extend(piece.chars().take(max));
+            out.push('…');
+        } else {
+            out.push_str(piece);
+        }
+    }
+    let cut = |piece: &str, out: &mut String| cut_to(piece, MAX_ECHO_CHARS, out);
+    let cut_run = |piece: &str, out: &mut String| cut_to(piece, MAX_ECHO_CHARS + SLACK, out);
+    // Quoted values first (they may contain spaces).
+    let mut quoted = String::with_capacity(message.len().min(4 * MAX_MESSAGE_CHARS));
+    let mut rest = message;
+    while let Some(open) = rest.find(['`', '"']) {
+        let quote = rest[open..].chars().next().unwrap_or('"');
+        quoted.push_str(&rest[..=open]);
+        let after = &rest[open + 1..];
+        match after.find(quote) {
+            Some(close) => {
+                cut(&after[..close], &mut quoted);
+                quoted.push(quote);
+                rest = &after[close + 1..];
+            }
+            None => {
+                cut(after, &mut quoted);
+                rest = "";
+            }
+        }
+    }
+    quoted.push_str(rest);
+    // Then long unbroken runs (paths, numbers, unquoted values).
+    let mut out = String::with_capacity(quoted.len());
+    let mut word = String::new();
+    for c in quoted.chars() {
+        if c.is_whitespace() {
+            cut_run(&word, &mut out);
+            word.clear();
+            out.push(c);
+        } else {
+            word.push(c);
+        }
+    }
+    cut_run(&word, &mut out);
+    if out.chars().count() > MAX_MESSAGE_CHARS {
+        out = out.chars().take(MAX_MESSAGE_CHARS).collect();
+        out.push('…');
+    }
+    out
+}
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         (
             self.status,
             Json(ErrorBody {
                 error: self.code,
-                message: self.message,
+                message: clip_echo(&self.message),
             }),
         )
             .into_response()
@@ -147,3 +209,27 @@ impl From<PathRejection> for ApiError {
 
 /// The result type of every handler.
 pub type ApiResult<T> = Result<T, ApiError>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn long_echoes_are_cut() {
+        let long = "A".repeat(10_000);
+        let m = clip_echo(&format!(
+            "unknown variant `{long}`, expected one of `a`, `b`"
+        ));
+        assert!(m.len() < 200, "{m}");
+        assert!(m.starts_with("unknown variant `AAAA"), "{m}");
+        assert!(m.ends_with("…`, expected one of `a`, `b`"), "{m}");
+        let spaced = "word ".repeat(2000);
+        let m = clip_echo(&format!("invalid value \"{spaced}\""));
+        assert!(m.chars().count() < 100, "{m}");
+        let m = clip_echo(&format!("no endpoint at /api/v1/{long}"));
+        assert!(m.chars().count() < 100, "{m}");
+        assert!(clip_echo(&"x y ".repeat(1000)).chars().count() <= MAX_MESSAGE_CHARS + 1);
+        let short = "formation 3 is running: pause it first";
+        assert_eq!(clip_echo(short), short);
+    }
+}

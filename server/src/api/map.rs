@@ -1,11 +1,38 @@
 //! `GET /map`, `PUT /map`, `GET /maps`.
 
 use crate::api::ApiState;
-use crate::api::error::{ApiResult, ErrorBody};
+use crate::api::error::{ApiError, ApiResult, ErrorBody};
+use crate::config::LimitsConfig;
 use crate::fleet::model::{MapView, ShippedMap};
 use axum::Json;
 use axum::extract::State;
 use axum::extract::rejection::JsonRejection;
+use axum::http::StatusCode;
+
+/// Refuses a map larger than `[limits]` allows (422 `map_too_large`), before it is parsed.
+fn check_size(view: &MapView, limits: &LimitsConfig) -> Result<(), ApiError> {
+    let cells = u64::from(view.width) * u64::from(view.height);
+    let rows = view.rows.len() as u64;
+    if view.width > limits.max_map_width
+        || view.height > limits.max_map_height
+        || cells > limits.max_map_cells
+        || rows > u64::from(limits.max_map_height)
+    {
+        return Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "map_too_large",
+            format!(
+                "a {}x{} map is larger than this server accepts: at most {} columns, {} rows and {} cells",
+                view.width,
+                view.height,
+                limits.max_map_width,
+                limits.max_map_height,
+                limits.max_map_cells
+            ),
+        ));
+    }
+    Ok(())
+}
 
 /// The map in use.
 #[utoipa::path(get, path = "/map", tag = "map",
@@ -21,13 +48,14 @@ pub async fn get_map(State(s): State<ApiState>) -> Json<MapView> {
               (status = 409, description = "A formation is active", body = ErrorBody),
               (status = 413, description = "Body too large", body = ErrorBody),
               (status = 415, description = "Not JSON", body = ErrorBody),
-              (status = 422, description = "Invalid map", body = ErrorBody),
+              (status = 422, description = "Invalid map, or larger than the server's `[limits]` (`map_too_large`)", body = ErrorBody),
               (status = 503, description = "The database did not take the map (the old one stays)", body = ErrorBody)))]
 pub async fn put_map(
     State(s): State<ApiState>,
     body: Result<Json<MapView>, JsonRejection>,
 ) -> ApiResult<Json<MapView>> {
     let Json(view) = body?;
+    check_size(&view, &s.fleet.config().limits)?;
     Ok(Json(s.service.replace_map(&view).await?))
 }
 

@@ -24,14 +24,20 @@ use crate::fleet::Fleet;
 use axum::Router;
 use axum::extract::{DefaultBodyLimit, OriginalUri};
 use axum::routing::get;
+use hyper_util::rt::{TokioIo, TokioTimer};
+use hyper_util::service::TowerToHyperService;
 use registry::Registry;
 use std::path::Path;
 use std::sync::Arc;
+use std::time::Duration;
 use tokio::net::TcpListener;
+use tokio::sync::Semaphore;
 use tokio::sync::watch;
 use tokio_util::sync::CancellationToken;
 use tokio_util::task::TaskTracker;
+use tower::ServiceExt;
 use tower_http::services::{ServeDir, ServeFile};
+use tower_http::timeout::RequestBodyTimeoutLayer;
 use utoipa_axum::routes;
 
 /// What every handler can reach.
@@ -130,15 +136,99 @@ pub fn router(state: ApiState, web_dir: &Path, body_limit_bytes: usize) -> Route
         .with_state(state)
 }
 
-/// Serves `app` on `listener` until `shutdown` resolves (then stops accepting and lets
-/// in-flight requests finish; WebSocket tasks are cancelled separately through
-/// [`ApiState::cancel`]).
+/// The HTTP server's limits (from `[limits]`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ServeLimits {
+    /// Most HTTP connections open at once; one beyond is closed when accepted. An upgraded
+    /// WebSocket leaves this count (its endpoint has its own cap, `api::access`).
+    pub max_connections: usize,
+    /// Time a client has to send a request's headers.
+    pub header_read_timeout: Duration,
+    /// Longest wait for the next piece of a request body (then 408).
+    pub body_read_timeout: Duration,
+}
+
+impl ServeLimits {
+    /// The limits `[limits]` configures.
+    pub fn of(limits: &crate::config::LimitsConfig) -> Self {
+        Self {
+            max_connections: limits.max_connections,
+            header_read_timeout: Duration::from_millis(limits.header_read_timeout_ms),
+            body_read_timeout: Duration::from_millis(limits.body_read_timeout_ms),
+        }
+    }
+}
+
+/// Serves `app` on `listener` (HTTP/1.1 with upgrades) until `shutdown` resolves, then stops
+/// accepting and lets in-flight requests finish; WebSocket tasks are cancelled separately
+/// through [`ApiState::cancel`].
+///
+/// A connection that has not sent its request headers within `header_read_timeout` is
+/// closed (hyper's header timer, also between requests on a kept-alive connection); a
+/// request body that stalls for `body_read_timeout` is answered 408 (tower-http's
+/// `RequestBodyTimeoutLayer`); at most `max_connections` are served at once, so slow
+/// clients cannot take every socket and file descriptor.
 pub async fn serve(
     listener: TcpListener,
     app: Router,
+    limits: ServeLimits,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
-    axum::serve(listener, app)
-        .with_graceful_shutdown(shutdown)
-        .await
+    let app = app.layer(RequestBodyTimeoutLayer::new(limits.body_read_timeout));
+    let slots = Arc::new(Semaphore::new(limits.max_connections));
+    let closing = CancellationToken::new();
+    let connections = TaskTracker::new();
+    let mut shutdown = std::pin::pin!(shutdown);
+    loop {
+        let stream = tokio::select! {
+            _ = &mut shutdown => break,
+            accepted = listener.accept() => match accepted {
+                Ok((stream, _peer)) => stream,
+                Err(e) => {
+                    // Out of file descriptors or a connection reset before accept: wait a
+                    // little instead of spinning.
+                    tracing::debug!(error = %e, "accept failed");
+                    tokio::time::sleep(Duration::from_millis(20)).await;
+                    continue;
+                }
+            },
+        };
+        let Ok(slot) = slots.clone().try_acquire_owned() else {
+            tracing::debug!("connection limit reached: closing a new connection");
+            drop(stream);
+            continue;
+        };
+        let _ = stream.set_nodelay(true);
+        let service = TowerToHyperService::new(app.clone().map_request(
+            |req: axum::http::Request<hyper::body::Incoming>| req.map(axum::body::Body::new),
+        ));
+        let closing = closing.clone();
+        connections.spawn(async move {
+            let _slot = slot;
+            let mut builder = hyper::server::conn::http1::Builder::new();
+            builder
+                .timer(TokioTimer::new())
+                .header_read_timeout(limits.header_read_timeout);
+            let mut conn = std::pin::pin!(
+                builder
+                    .serve_connection(TokioIo::new(stream), service)
+                    .with_upgrades()
+            );
+            tokio::select! {
+                result = conn.as_mut() => {
+                    if let Err(e) = result {
+                        tracing::trace!(error = %e, "connection ended");
+                    }
+                    return;
+                }
+                _ = closing.cancelled() => conn.as_mut().graceful_shutdown(),
+            }
+            let _ = conn.await;
+        });
+    }
+    drop(listener);
+    closing.cancel();
+    connections.close();
+    connections.wait().await;
+    Ok(())
 }
