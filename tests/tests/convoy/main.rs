@@ -7,6 +7,7 @@ mod consistency;
 mod drive;
 mod formations;
 mod hardening;
+mod security;
 mod shutdown;
 mod specs;
 mod websocket;
