@@ -209,8 +209,8 @@ pub struct TelemetryConfig {
 pub struct AuthConfig {
     /// Bearer token for mutating endpoints; `None` = open.
     pub token: Option<String>,
-    /// Whether reads (GET, the telemetry WebSocket, the dashboard) need the token too
-    /// (default `false`: open). Browsers cannot set headers on a WebSocket, so there the
+    /// Whether reads under `/api` (GETs, the telemetry and camera WebSockets) need the token
+    /// too (default `false`: open); the dashboard's files stay open, it signs in. Browsers cannot set headers on a WebSocket, so there the
     /// token may also be given as `?token=…`.
     pub protect_reads: bool,
     /// Origins allowed to call the API from a browser (CORS), e.g.

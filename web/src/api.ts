@@ -3,6 +3,7 @@
 // come from the spec, so a renamed path or field fails `tsc`. Errors carry the server's
 // `{error, message}` body.
 
+import { authHeaders, signIn, token, withToken } from './auth';
 import type { components, paths } from './generated/api';
 
 /** Base of every REST and WebSocket path. */
@@ -52,12 +53,23 @@ function fill(path: string, params: Record<string, string | number> | undefined)
 /** The server's error body, when the reply has one. */
 type ErrorBody = components['schemas']['ErrorBody'];
 
+/** `fetch` with the session's token; a 401 shows the sign-in and, once a token is entered,
+ * sends the request again (the server carried nothing out). */
+export async function authedFetch(url: string, init: RequestInit = {}): Promise<Response> {
+  for (;;) {
+    const sent = token();
+    const res = await fetch(url, { ...init, headers: { ...(init.headers as Record<string, string> | undefined), ...authHeaders() } });
+    if (res.status !== 401) return res;
+    await signIn(sent !== null);
+  }
+}
+
 async function request(method: Method, path: string, args: { params?: unknown; body?: unknown } | undefined): Promise<unknown> {
   const url = API + fill(path, args?.params as Record<string, string | number> | undefined);
   const body = args?.body;
   let res: Response;
   try {
-    res = await fetch(url, {
+    res = await authedFetch(url, {
       method: method.toUpperCase(),
       headers: body === undefined ? {} : { 'content-type': 'application/json' },
       body: body === undefined ? undefined : JSON.stringify(body),
@@ -99,8 +111,9 @@ export function del<P extends PathOf<'delete'>>(path: P, ...args: ArgList<Op<Ful
   return request('delete', path, args[0]) as Promise<Reply<Op<Full<P>, 'delete'>>>;
 }
 
-/** The WebSocket URL of `path` under /api/v1, on the page's own host. */
+/** The WebSocket URL of `path` under /api/v1, on the page's own host, with the session's
+ * token (read each time: pass the function to a socket so a reconnect uses a new token). */
 export function wsUrl(path: PathOf<'get'>): string {
   const proto = location.protocol === 'https:' ? 'wss:' : 'ws:';
-  return `${proto}//${location.host}${API}${path}`;
+  return withToken(`${proto}//${location.host}${API}${path}`);
 }

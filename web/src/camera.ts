@@ -33,7 +33,7 @@ export class CameraView {
   start(): void {
     if (this.socket) return;
     this.socket = new ReconnectingSocket({
-      url: wsUrl('/camera'),
+      url: () => wsUrl('/camera'),
       binary: true,
       staleMs: 5000,
       onMessage: (d) => {
@@ -43,6 +43,11 @@ export class CameraView {
       },
       onState: (s) => this.onState(s),
     });
+  }
+
+  /** Reconnects now if the stream is waiting to retry (after a sign-in). */
+  retryNow(): void {
+    this.socket?.reconnectNow();
   }
 
   /** Closes the stream (panel off-screen or page hidden: no bandwidth for frames nobody

@@ -3,6 +3,7 @@
 
 import './style.css';
 import { ApiError, get, post, wsUrl } from './api';
+import { onSignIn } from './auth';
 import { CameraView } from './camera';
 import { EventsPanel } from './events';
 import { MapRenderer } from './mapview';
@@ -295,7 +296,7 @@ if (benchRobots > 0) {
   startBench(store, renderer, benchRobots);
 } else {
   const telemetry = new ReconnectingSocket({
-    url: wsUrl('/telemetry'),
+    url: () => wsUrl('/telemetry'),
     staleMs: 4000,
     onMessage: (d) => {
       if (typeof d !== 'string') return;
@@ -308,6 +309,12 @@ if (benchRobots > 0) {
     onState: onSocketState,
   });
   window.addEventListener('online', () => telemetry.reconnectNow());
+  // A WebSocket refused for its token cannot tell the page why: after a sign-in both retry
+  // at once, with the new token.
+  onSignIn(() => {
+    telemetry.reconnectNow();
+    camera.retryNow();
+  });
   cameraObserver.observe($('camera'));
   document.addEventListener('visibilitychange', () => {
     if (document.hidden) camera.stop();

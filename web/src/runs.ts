@@ -2,7 +2,8 @@
 // with uPlot, the server-drawn PNG plots and the CSV download.
 
 import uPlot from 'uplot';
-import { API, ApiError, get } from './api';
+import { API, ApiError, authedFetch, get } from './api';
+import { token } from './auth';
 import { parseCsv, type Table } from './csv';
 import type { RunView } from './model';
 import { CHARTS, chartOptions } from './plots';
@@ -179,7 +180,15 @@ export class RunsPage {
         a.href = `${base}/plots/${encodeURIComponent(file)}`;
         a.target = '_blank';
         const img = document.createElement('img');
-        img.src = a.href;
+        if (token()) {
+          // An <img> cannot send the Authorization header: fetch it with the token instead.
+          void authedFetch(a.href)
+            .then((r) => (r.ok ? r.blob() : Promise.reject(new Error(`HTTP ${r.status}`))))
+            .then((b) => (img.src = URL.createObjectURL(b)))
+            .catch(() => a.remove());
+        } else {
+          img.src = a.href;
+        }
         img.alt = `${name} plot of run ${run.id}`;
         img.loading = 'lazy';
         img.onerror = () => a.remove();
@@ -193,7 +202,7 @@ export class RunsPage {
     plots.dataset.testid = 'run-charts';
     this.detail.replaceChildren(head, summary, ...extras, plots);
     try {
-      const res = await fetch(`${base}/telemetry.csv`);
+      const res = await authedFetch(`${base}/telemetry.csv`);
       if (!res.ok) throw new Error(`HTTP ${res.status}`);
       const table = parseCsv(await res.text());
       const robots = seriesByRobot(table);

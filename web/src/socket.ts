@@ -9,7 +9,8 @@ export type SocketState =
 
 /** Options of a `ReconnectingSocket`. */
 export interface SocketOptions {
-  url: string;
+  /** The URL, or a function giving it at each (re)connect (e.g. with a new token). */
+  url: string | (() => string);
   binary?: boolean;
   onMessage: (data: string | ArrayBuffer) => void;
   onState?: (s: SocketState) => void;
@@ -69,7 +70,8 @@ export class ReconnectingSocket {
     this.setState({ kind: 'connecting', attempt: this.attempt });
     let ws: WebSocket;
     try {
-      ws = new WebSocket(this.opts.url);
+      const url = typeof this.opts.url === 'function' ? this.opts.url() : this.opts.url;
+      ws = new WebSocket(url);
     } catch {
       this.scheduleRetry();
       return;

@@ -484,3 +484,51 @@ test('a lost connection shows a banner and the page reconnects by itself', async
   assert.equal(await page.textContent('[data-testid=conn]'), 'live');
   await waitFor(async () => (await robots()).filter((r) => r.pose).length === 4, 10000, 'robots back');
 });
+
+test('with --token and protect_reads the dashboard signs in, drives a task and shows the camera', async () => {
+  const TOKEN = 'op-s3cret/1';
+  const secured = await startServer({ args: ['--token', TOKEN], config: '[auth]\nprotect_reads = true\n' });
+  const main = page;
+  // A new tab: its own sessionStorage, so no token yet.
+  const p = await browser.newPage();
+  const errors = [];
+  p.on('pageerror', (e) => errors.push(String(e)));
+  try {
+    await p.goto(secured.url);
+    await waitFor(() => p.isVisible('[data-testid=signin]'), 10000, 'the sign-in');
+    await screenshot(p, '14-signin');
+    await p.fill('[data-testid=signin-token]', 'wrong');
+    await p.click('[data-testid=signin-submit]');
+    await waitFor(
+      async () => (await p.isVisible('[data-testid=signin]')) && /refused/.test(await p.textContent('[data-testid=signin-note]')),
+      10000,
+      'the wrong token refused',
+    );
+    await p.fill('[data-testid=signin-token]', TOKEN);
+    await p.click('[data-testid=signin-submit]');
+    await waitFor(() => p.isHidden('[data-testid=signin]'), 5000, 'the sign-in gone');
+    await waitFor(async () => (await p.textContent('[data-testid=conn]')) === 'live', 15000, 'telemetry live with ?token=');
+    await waitFor(() => p.evaluate(() => window.convoy.store.map !== null), 10000, 'map loaded');
+    page = p;
+    await waitFor(async () => (await robots()).filter((r) => r.pose).length === 4, 10000, 'four robots with poses');
+    await p.locator('[data-testid=camera]').scrollIntoViewIfNeeded();
+    await waitFor(() => p.evaluate(() => window.convoy.cameraFrames() >= 3), 15000, 'camera frames with ?token=');
+    // A task through the UI: the POST carries the token.
+    const t = await runTask(4);
+    const res = await fetch(`${secured.url}/api/v1/tasks/${t.task}`, { headers: { authorization: `Bearer ${TOKEN}` } });
+    assert.equal(res.status, 200);
+    assert.match((await res.json()).state, /running|completed/);
+    assert.equal((await fetch(`${secured.url}/api/v1/tasks/${t.task}`)).status, 401, 'reads are protected');
+    await screenshot(p, '15-signed-in-task');
+    // The token is kept for the browser session: a reload does not ask again.
+    await p.reload();
+    await waitFor(async () => (await p.textContent('[data-testid=conn]')) === 'live', 15000, 'live after reload');
+    assert.ok(await p.isHidden('[data-testid=signin]'), 'no sign-in after a reload');
+    assert.equal(await p.evaluate(() => sessionStorage.getItem('convoy.token')), TOKEN);
+  } finally {
+    page = main;
+    await p.close();
+    await secured.stop();
+  }
+  assert.deepEqual(errors, []);
+});

@@ -3,7 +3,7 @@
 // (used by the render benchmark, which needs no backend).
 
 import { spawn } from 'node:child_process';
-import { mkdtempSync, mkdirSync, readFileSync, existsSync, statSync } from 'node:fs';
+import { mkdtempSync, mkdirSync, readFileSync, existsSync, statSync, writeFileSync } from 'node:fs';
 import { createServer } from 'node:http';
 import { createServer as netServer } from 'node:net';
 import { tmpdir } from 'node:os';
@@ -46,15 +46,20 @@ export async function waitFor(fn, ms, what) {
   throw new Error(`timed out after ${ms} ms waiting for ${what} (last: ${last instanceof Error ? last.message : JSON.stringify(last)})`);
 }
 
-/** Starts `convoy serve` (on `port`, default a free one) with a fresh database; resolves once
- * /health answers. */
-export async function startServer({ port: wanted } = {}) {
+/** Starts `convoy serve` (on `port`, default a free one) with a fresh database, extra
+ * command-line `args` and a TOML `config` (text) if given; resolves once /health answers. */
+export async function startServer({ port: wanted, args = [], config } = {}) {
   if (!existsSync(CONVOY)) throw new Error(`${CONVOY} missing: run cargo build --release --bin convoy`);
   if (!existsSync(join(WEB, 'dist', 'index.html'))) throw new Error('web/dist missing: run npm run build');
   const port = wanted ?? (await freePort());
   const dir = mkdtempSync(join(tmpdir(), 'convoy-web-'));
   const url = `http://127.0.0.1:${port}`;
-  const proc = spawn(CONVOY, ['serve', '--bind', `127.0.0.1:${port}`, '--db', join(dir, 'convoy.db')], {
+  const extra = [...args];
+  if (config !== undefined) {
+    writeFileSync(join(dir, 'convoy.toml'), config);
+    extra.push('--config', join(dir, 'convoy.toml'));
+  }
+  const proc = spawn(CONVOY, ['serve', '--bind', `127.0.0.1:${port}`, '--db', join(dir, 'convoy.db'), ...extra], {
     cwd: ROOT,
     stdio: ['ignore', 'pipe', 'pipe'],
     env: { ...process.env, RUST_LOG: process.env.RUST_LOG ?? 'warn' },

@@ -10,8 +10,9 @@
 //!   (curl, scripts, the test clients) are not browsers and pass.
 //! * With a token configured, every mutating request (any method but GET, HEAD and OPTIONS)
 //!   needs `Authorization: Bearer <token>` (the scheme in any case, RFC 7235); with
-//!   `protect_reads`, so do reads (the API's GETs, both WebSockets and the dashboard), except
-//!   `GET /api/v1/health` (liveness probes). Browsers cannot set headers on a WebSocket, so
+//!   `protect_reads`, so do reads under `/api` (the API's GETs and both WebSockets), except
+//!   `GET /api/v1/health` (liveness probes); the dashboard's files stay open (they hold no
+//!   fleet data, and the dashboard signs in with the token). Browsers cannot set headers on a WebSocket, so
 //!   the telemetry and camera upgrades also accept `?token=<token>` (percent-encoded).
 //!   Failures are 401 with the JSON error body and `WWW-Authenticate: Bearer`.
 //! * CORS: origins in the allow-list (or `*`) may call the API from a browser; preflight
@@ -155,7 +156,8 @@ impl AccessPolicy {
         if !read {
             return true;
         }
-        self.protect_reads && path != HEALTH_PATH
+        // The dashboard's files hold no fleet data and carry the sign-in: they stay open.
+        self.protect_reads && path != HEALTH_PATH && (path == "/api" || path.starts_with("/api/"))
     }
 
     fn authorized(&self, req: &Request) -> bool {
@@ -429,8 +431,12 @@ mod tests {
         assert!(!p.needs_token(&Method::OPTIONS, "/api/v1/estop"));
         let p = policy(Some("s3cret"), true);
         assert!(p.needs_token(&Method::GET, "/api/v1/robots"));
-        assert!(p.needs_token(&Method::GET, "/"));
+        assert!(p.needs_token(&Method::GET, "/api/v1/camera"));
+        assert!(p.needs_token(&Method::GET, "/api/nowhere"));
         assert!(!p.needs_token(&Method::GET, HEALTH_PATH));
+        // The dashboard's files (and its sign-in) load without the token.
+        assert!(!p.needs_token(&Method::GET, "/"));
+        assert!(!p.needs_token(&Method::GET, "/assets/index.js"));
     }
 
     #[test]
