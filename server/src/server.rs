@@ -60,6 +60,13 @@ pub enum ServerError {
     /// The database could not be opened or recovered (corrupt, foreign, newer, in use).
     #[error(transparent)]
     Store(#[from] crate::fleet::persist::PersistError),
+    /// The database's directory cannot be written (a read-only filesystem, or no
+    /// permission): SQLite needs it for its journal and WAL files.
+    #[error("database directory is read-only: {}", path.display())]
+    ReadOnlyDatabase {
+        /// The directory.
+        path: std::path::PathBuf,
+    },
     /// A worker thread could not be started.
     #[error("cannot start a thread: {0}")]
     Thread(#[from] std::io::Error),
@@ -229,6 +236,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
             (p.clone(), Some(p))
         }
     };
+    check_writable_dir(&db_path)?;
     let persist = Persist::open(&StoreOptions {
         path: db_path,
         durability: Durability::default(),
@@ -338,7 +346,8 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         .restore(recovered.tasks.clone(), &report.task_formations)
         .await;
     let recorder = Recorder::spawn(fleet.clone(), persist.clone(), registry, next_run)?;
-    let service = FleetService::new(fleet.clone(), persist.clone(), tasks.clone(), map_tx);
+    let service = FleetService::new(fleet.clone(), persist.clone(), tasks.clone(), map_tx)
+        .with_history(report.ended_formations.clone());
     control.start(
         fleet.clone(),
         Box::new(VisionFeed::new(capture.poses.clone())),
@@ -415,6 +424,40 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         recorder: Some(recorder),
         temp_db,
     })
+}
+
+/// Refuses a database whose directory cannot be written, by creating (and removing) a
+/// probe file there: SQLite would otherwise fail later with a bare "disk I/O error".
+/// A directory that does not exist is left to the store to report.
+fn check_writable_dir(db: &std::path::Path) -> Result<(), ServerError> {
+    let dir = match db.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    if !dir.is_dir() {
+        return Ok(());
+    }
+    let probe = dir.join(format!(".convoy-write-probe-{}", std::process::id()));
+    match std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&probe)
+    {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e)
+            if matches!(
+                e.raw_os_error(),
+                Some(libc::EROFS) | Some(libc::EACCES) | Some(libc::EPERM)
+            ) =>
+        {
+            Err(ServerError::ReadOnlyDatabase { path: dir })
+        }
+        // Anything else (the probe name taken, a full disk) is the store's to report.
+        Err(_) => Ok(()),
+    }
 }
 
 /// A fresh database path under the system temporary directory.

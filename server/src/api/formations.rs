@@ -36,7 +36,7 @@ pub async fn create_formation(
 #[utoipa::path(get, path = "/formations", tag = "formations",
     responses((status = 200, description = "Formations", body = Vec<FormationView>)))]
 pub async fn list_formations(State(s): State<ApiState>) -> Json<Vec<FormationView>> {
-    Json(s.fleet.formations())
+    Json(s.service.formations())
 }
 
 /// One formation: state, progress, errors.
@@ -50,7 +50,7 @@ pub async fn get_formation(
     id: Result<Path<u64>, PathRejection>,
 ) -> ApiResult<Json<FormationView>> {
     let Path(id) = id?;
-    Ok(Json(s.fleet.formation(id)?))
+    Ok(Json(s.service.formation(id)?))
 }
 
 macro_rules! action {

@@ -1,10 +1,12 @@
 //! Recovery after a restart: rebuilds the fleet from what the store recovered.
 
-use crate::fleet::model::{FormationRequest, MapView};
+use crate::fleet::guard::SafetyCounters;
+use crate::fleet::law;
+use crate::fleet::model::{FormationRequest, FormationView, MapView, MemberView};
 use crate::fleet::persist::{Persist, PersistError, grid_of, map_record, state_from_name};
 use crate::fleet::runtime::Fleet;
-use crate::fleet::telemetry::FormationState;
-use crate::store::Recovered;
+use crate::fleet::telemetry::{ErrorView, FormationState};
+use crate::store::{FormationRecord, Recovered};
 use crate::task::TaskId;
 
 /// What [`recover`] put back.
@@ -18,6 +20,49 @@ pub struct RecoveryReport {
     pub paused_tasks: Vec<TaskId>,
     /// Formations of tasks the store had (task id → formation id), not ended.
     pub task_formations: Vec<(TaskId, u64)>,
+    /// Formations that had ended (completed or aborted) before the restart, as stored: the
+    /// fleet does not take them back (their robots and routes are free), the service lists
+    /// them beside its own ([`crate::app::FleetService::with_history`]).
+    pub ended_formations: Vec<FormationView>,
+}
+
+/// The view of a formation that ended before the restart, from its stored record: its
+/// definition and final state; what only the running fleet knew (route length, progress
+/// along it, elapsed time, the abort reason, safety counters) is not kept — progress reads
+/// 1 for a completed formation and 0 for an aborted one.
+pub fn ended_view(record: &FormationRecord) -> Option<FormationView> {
+    let state = state_from_name(&record.state).filter(|s| s.is_terminal())?;
+    let req: FormationRequest = serde_json::from_value(record.spec.clone()).ok()?;
+    Some(FormationView {
+        id: record.id,
+        route_id: record.route_id.unwrap_or(req.route_id),
+        state,
+        members: req
+            .members
+            .iter()
+            .map(|m| MemberView {
+                robot_id: m.robot_id,
+                offset_m: m.offset_m,
+                gains: m.gains.unwrap_or(law::DEFAULT_GAINS),
+                error: ErrorView::default(),
+            })
+            .collect(),
+        links: req.links.clone().unwrap_or_default(),
+        coupling: req.coupling.unwrap_or(law::DEFAULT_COUPLING),
+        tolerances: req.tolerances.unwrap_or(law::DEFAULT_TOLERANCES),
+        direction: req.direction.unwrap_or_default(),
+        waypoint_index: 0,
+        waypoint_count: 0,
+        progress: if state == FormationState::Completed {
+            1.0
+        } else {
+            0.0
+        },
+        elapsed_s: 0.0,
+        reason: None,
+        safety: SafetyCounters::default(),
+        blocked: None,
+    })
 }
 
 /// Rebuilds the fleet from what the store recovered: the map in use (or stores the fleet's
@@ -64,6 +109,7 @@ pub async fn recover(
             continue;
         };
         if state.is_terminal() {
+            report.ended_formations.extend(ended_view(f));
             continue;
         }
         let req: FormationRequest =

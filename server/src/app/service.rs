@@ -52,6 +52,8 @@ struct Inner {
     tasks: TaskRunner,
     map: watch::Sender<Grid>,
     gate: Mutex<()>,
+    /// Formations that had ended before the last restart (the fleet holds only its own).
+    history: std::sync::RwLock<Vec<FormationView>>,
 }
 
 /// The application service; cheap to clone (shared state).
@@ -84,8 +86,39 @@ impl FleetService {
                 tasks,
                 map,
                 gate: Mutex::new(()),
+                history: std::sync::RwLock::new(Vec::new()),
             }),
         }
+    }
+
+    /// Lists `ended` (formations that had ended before the restart, from
+    /// [`crate::app::RecoveryReport::ended_formations`]) with the fleet's own formations.
+    pub fn with_history(self, ended: Vec<FormationView>) -> Self {
+        *self
+            .inner
+            .history
+            .write()
+            .unwrap_or_else(|p| p.into_inner()) = ended;
+        self
+    }
+
+    /// `GET /formations`: every formation by id, those of this run and those that had ended
+    /// before the last restart.
+    pub fn formations(&self) -> Vec<FormationView> {
+        let mut all = self.inner.fleet.formations();
+        let history = self.inner.history.read().unwrap_or_else(|p| p.into_inner());
+        let known: std::collections::BTreeSet<u64> = all.iter().map(|f| f.id).collect();
+        all.extend(history.iter().filter(|f| !known.contains(&f.id)).cloned());
+        all.sort_by_key(|f| f.id);
+        all
+    }
+
+    /// `GET /formations/{id}`: one formation, of this run or ended before the restart.
+    pub fn formation(&self, id: u64) -> Result<FormationView, FleetError> {
+        self.inner.fleet.formation(id).or_else(|e| {
+            let history = self.inner.history.read().unwrap_or_else(|p| p.into_inner());
+            history.iter().find(|f| f.id == id).cloned().ok_or(e)
+        })
     }
 
     /// The fleet the service changes.

@@ -431,10 +431,13 @@ impl TaskRunner {
         let mut task = entry.task.clone();
         task.apply(&TaskEvent::Cancel, now_ms())
             .map_err(|e| FleetError::conflict("invalid_state", e.to_string()))?;
-        let formation = self.stop_formation(entry.formation, entry.task.id);
-        let released = self.release_routes(&task.route_ids);
-        self.store_teardown(released, formation, task.clone())
+        // Stored first, then done: a refused commit leaves the formation and its routes as
+        // they were, so memory and database agree.
+        let record = self.preview_stop(entry.formation, entry.task.id);
+        self.store_teardown(task.route_ids.clone(), record, task.clone())
             .await?;
+        self.stop_formation(entry.formation, entry.task.id);
+        self.release_routes(&task.route_ids);
         self.park_later(&task.robots);
         entry.task = task;
         entry.formation = None;
@@ -568,6 +571,24 @@ impl TaskRunner {
         let fleet = &self.inner.fleet;
         let view = match fleet.formation(fid) {
             Ok(f) if !f.state.is_terminal() => fleet.abort_formation(fid).ok()?,
+            Ok(f) => f,
+            Err(_) => return None,
+        };
+        Some(formation_record(&view, Some(task)))
+    }
+
+    /// The record `stop_formation` will leave, without stopping anything.
+    fn preview_stop(
+        &self,
+        formation: Option<u64>,
+        task: TaskId,
+    ) -> Option<crate::store::FormationRecord> {
+        let fid = formation?;
+        let fleet = &self.inner.fleet;
+        let view = match fleet.formation(fid) {
+            Ok(f) if !f.state.is_terminal() => fleet
+                .preview_action(fid, crate::fleet::runtime::FormationAction::Abort)
+                .ok()?,
             Ok(f) => f,
             Err(_) => return None,
         };

@@ -5,6 +5,7 @@
 mod api_errors;
 mod consistency;
 mod drive;
+mod durability;
 mod formations;
 mod hardening;
 mod security;
