@@ -46,10 +46,12 @@ components:
       properties:
         c_x:
           description: C_x.
+          exclusiveMinimum: 0
           format: double
           type: number
         c_y:
           description: C_y.
+          exclusiveMinimum: 0
           format: double
           type: number
       required:
@@ -363,7 +365,8 @@ components:
     FaultRequest:
       description: A fault to inject, tagged by `kind`.
       oneOf:
-      - description: Hide a robot's marker from the camera for `duration_s` seconds.
+      - additionalProperties: false
+        description: Hide a robot's marker from the camera for `duration_s` seconds.
         properties:
           duration_s:
             description: Seconds, (0, 600].
@@ -385,7 +388,8 @@ components:
         - duration_s
         - kind
         type: object
-      - description: Black out a rectangle of the camera image for `duration_s` seconds.
+      - additionalProperties: false
+        description: Black out a rectangle of the camera image for `duration_s` seconds.
         properties:
           duration_s:
             description: Seconds, (0, 600].
@@ -429,7 +433,8 @@ components:
         - duration_s
         - kind
         type: object
-      - description: Freeze the camera (the same old image, every pose ages) for `duration_s` seconds.
+      - additionalProperties: false
+        description: Freeze the camera (the same old image, every pose ages) for `duration_s` seconds.
         properties:
           duration_s:
             description: Seconds, (0, 600].
@@ -445,7 +450,8 @@ components:
         - duration_s
         - kind
         type: object
-      - description: Cut a robot's serial link (the port vanishes); restored after `duration_s` if given.
+      - additionalProperties: false
+        description: Cut a robot's serial link (the port vanishes); restored after `duration_s` if given.
         properties:
           duration_s:
             description: Seconds until the port returns by itself, (0, 600]; absent = until `restore_link`.
@@ -468,7 +474,8 @@ components:
         - robot_id
         - kind
         type: object
-      - description: Restore a cut serial link (the port returns).
+      - additionalProperties: false
+        description: Restore a cut serial link (the port returns).
         properties:
           kind:
             enum:
@@ -483,7 +490,8 @@ components:
         - robot_id
         - kind
         type: object
-      - description: Gaussian noise on a robot's marker pose as the camera sees it, for `duration_s`.
+      - additionalProperties: false
+        description: Gaussian noise on a robot's marker pose as the camera sees it, for `duration_s`.
         properties:
           duration_s:
             description: Seconds, (0, 600].
@@ -518,7 +526,8 @@ components:
         - duration_s
         - kind
         type: object
-      - description: Push a robot by `(dx, dy)` metres in the simulated world (|dx|, |dy| ≤ 1).
+      - additionalProperties: false
+        description: Push a robot by `(dx, dy)` metres in the simulated world (|dx|, |dy| ≤ 1).
         properties:
           dx:
             description: Shift along x, metres.
@@ -547,7 +556,8 @@ components:
         - dy
         - kind
         type: object
-      - description: End every camera fault now (links stay as they are).
+      - additionalProperties: false
+        description: End every camera fault now (links stay as they are).
         properties:
           kind:
             enum:
@@ -612,6 +622,8 @@ components:
               format: int32
               minimum: 0
               type: integer
+            maxItems: 2
+            minItems: 2
             type: array
           type:
           - array
@@ -620,6 +632,7 @@ components:
           description: Members, leader first.
           items:
             $ref: '#/components/schemas/MemberRequest'
+          minItems: 1
           type: array
         route_id:
           description: The reserved route to drive.
@@ -740,14 +753,17 @@ components:
       properties:
         k_theta:
           description: k_θ.
+          exclusiveMinimum: 0
           format: double
           type: number
         k_x:
           description: k_x.
+          exclusiveMinimum: 0
           format: double
           type: number
         k_y:
           description: k_y.
+          exclusiveMinimum: 0
           format: double
           type: number
       required:
@@ -812,12 +828,14 @@ components:
       properties:
         cell_size_m:
           description: Side of one cell, metres.
+          exclusiveMinimum: 0
           format: double
           type: number
         height:
           description: Height in cells (rows).
           format: int32
-          minimum: 0
+          maximum: 1024
+          minimum: 1
           type: integer
         name:
           description: Map name.
@@ -827,6 +845,8 @@ components:
           items:
             format: double
             type: number
+          maxItems: 2
+          minItems: 2
           type: array
         parking:
           description: |-
@@ -839,6 +859,8 @@ components:
           description: One string per row, top row first; `.` free, `@` (or `T`, `O`, `W`) blocked.
           items:
             type: string
+          maxItems: 1024
+          minItems: 1
           type: array
         stations:
           additionalProperties:
@@ -854,7 +876,8 @@ components:
         width:
           description: Width in cells (columns).
           format: int32
-          minimum: 0
+          maximum: 1024
+          minimum: 1
           type: integer
       required:
       - name
@@ -933,6 +956,8 @@ components:
           format: int32
           minimum: 0
           type: integer
+        maxItems: 2
+        minItems: 2
         type: array
       - description: A station name from the map's metadata sidecar.
         type: string
@@ -1015,9 +1040,11 @@ components:
           format: int32
           minimum: 0
           type: integer
+        minItems: 1
         type: array
+        uniqueItems: true
       - description: This many free robots, chosen by the server.
-        minimum: 0
+        minimum: 1
         type: integer
     RobotRms:
       description: RMS tracking errors of one robot over a run.
@@ -1462,6 +1489,8 @@ components:
             Spacing between consecutive robots along the route, metres (default 0.25; the
             magnitude of the thesis's Δ_x offsets of (4.4)).
           format: double
+          maximum: 2
+          minimum: 0.15
           type: number
         priority:
           description: Larger starts first among queued tasks (default 0); ties go by submission order.
@@ -1635,10 +1664,12 @@ components:
           description: |-
             Radius inside which the reference heading is held at its last value, metres
             (thesis 0.10).
+          exclusiveMinimum: 0
           format: double
           type: number
         xy_m:
           description: Radius inside which a route point counts as reached, metres (thesis 0.10).
+          exclusiveMinimum: 0
           format: double
           type: number
       required:

@@ -21,6 +21,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: Too many camera clients (`[limits] max_camera_clients`)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /api/v1/estop:
     post:
       tags:
@@ -425,7 +431,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: Invalid map
+          description: Invalid map, or larger than the server's `[limits]` (`map_too_large`)
           content:
             application/json:
               schema:
@@ -1109,10 +1115,12 @@ components:
           type: number
           format: double
           description: C_x.
+          exclusiveMinimum: 0
         c_y:
           type: number
           format: double
           description: C_y.
+          exclusiveMinimum: 0
       additionalProperties: false
     Direction:
       type: string
@@ -1442,6 +1450,7 @@ components:
             format: int32
             description: Robot id.
             minimum: 0
+        additionalProperties: false
       - type: object
         description: Black out a rectangle of the camera image for `duration_s` seconds.
         required:
@@ -1486,6 +1495,7 @@ components:
             description: Top row, pixels.
             maximum: 8192
             minimum: -8192
+        additionalProperties: false
       - type: object
         description: Freeze the camera (the same old image, every pose ages) for `duration_s` seconds.
         required:
@@ -1502,6 +1512,7 @@ components:
             type: string
             enum:
             - freeze_camera
+        additionalProperties: false
       - type: object
         description: Cut a robot's serial link (the port vanishes); restored after `duration_s` if given.
         required:
@@ -1525,6 +1536,7 @@ components:
             format: int32
             description: Robot id.
             minimum: 0
+        additionalProperties: false
       - type: object
         description: Restore a cut serial link (the port returns).
         required:
@@ -1540,6 +1552,7 @@ components:
             format: int32
             description: Robot id.
             minimum: 0
+        additionalProperties: false
       - type: object
         description: Gaussian noise on a robot's marker pose as the camera sees it, for `duration_s`.
         required:
@@ -1575,6 +1588,7 @@ components:
             description: Standard deviation of the heading, radians, [0, 1]; default 0.
             maximum: 1
             minimum: 0
+        additionalProperties: false
       - type: object
         description: Push a robot by `(dx, dy)` metres in the simulated world (|dx|, |dy| ≤ 1).
         required:
@@ -1604,6 +1618,7 @@ components:
             format: int32
             description: Robot id.
             minimum: 0
+        additionalProperties: false
       - type: object
         description: End every camera fault now (links stay as they are).
         required:
@@ -1613,6 +1628,7 @@ components:
             type: string
             enum:
             - clear
+        additionalProperties: false
       description: A fault to inject, tagged by `kind`.
     FormationProgress:
       type: object
@@ -1676,12 +1692,15 @@ components:
               type: integer
               format: int32
               minimum: 0
+            maxItems: 2
+            minItems: 2
           description: 'Explicit links `[from_robot, to_robot]`: `to` listens to `from`.'
         members:
           type: array
           items:
             $ref: '#/components/schemas/MemberRequest'
           description: Members, leader first.
+          minItems: 1
         route_id:
           type: integer
           format: int64
@@ -1804,14 +1823,17 @@ components:
           type: number
           format: double
           description: k_θ.
+          exclusiveMinimum: 0
         k_x:
           type: number
           format: double
           description: k_x.
+          exclusiveMinimum: 0
         k_y:
           type: number
           format: double
           description: k_y.
+          exclusiveMinimum: 0
       additionalProperties: false
     Health:
       type: object
@@ -1878,11 +1900,13 @@ components:
           type: number
           format: double
           description: Side of one cell, metres.
+          exclusiveMinimum: 0
         height:
           type: integer
           format: int32
           description: Height in cells (rows).
-          minimum: 0
+          maximum: 1024
+          minimum: 1
         name:
           type: string
           description: Map name.
@@ -1892,6 +1916,8 @@ components:
             type: number
             format: double
           description: World position of the map's lower-left corner, metres `[x, y]`.
+          maxItems: 2
+          minItems: 2
         parking:
           type: array
           items:
@@ -1904,6 +1930,8 @@ components:
           items:
             type: string
           description: One string per row, top row first; `.` free, `@` (or `T`, `O`, `W`) blocked.
+          maxItems: 1024
+          minItems: 1
         stations:
           type: object
           description: 'Named stations: name → `[column, row]`.'
@@ -1919,7 +1947,8 @@ components:
           type: integer
           format: int32
           description: Width in cells (columns).
-          minimum: 0
+          maximum: 1024
+          minimum: 1
       additionalProperties: false
     MemberRequest:
       type: object
@@ -1988,6 +2017,8 @@ components:
           format: int32
           minimum: 0
         description: 'A cell given as `[column, row]` (MovingAI order: row 0 at the top).'
+        maxItems: 2
+        minItems: 2
       - type: string
         description: A station name from the map's metadata sidecar.
       description: |-
@@ -2069,9 +2100,11 @@ components:
           format: int32
           minimum: 0
         description: 'These robots (order not significant: the server orders them along the route).'
+        minItems: 1
+        uniqueItems: true
       - type: integer
         description: This many free robots, chosen by the server.
-        minimum: 0
+        minimum: 1
       description: |-
         Which robots do the task: named robots, or a number of free robots the server chooses
         (the free robots nearest the pickup, see [`crate::task::select_nearest`]).
@@ -2525,6 +2558,8 @@ components:
           description: |-
             Spacing between consecutive robots along the route, metres (default 0.25; the
             magnitude of the thesis's Δ_x offsets of (4.4)).
+          maximum: 2
+          minimum: 0.15
         priority:
           type: integer
           format: int32
@@ -2698,10 +2733,12 @@ components:
           description: |-
             Radius inside which the reference heading is held at its last value, metres
             (thesis 0.10).
+          exclusiveMinimum: 0
         xy_m:
           type: number
           format: double
           description: Radius inside which a route point counts as reached, metres (thesis 0.10).
+          exclusiveMinimum: 0
       additionalProperties: false
     Topology:
       type: string

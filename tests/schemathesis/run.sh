@@ -47,12 +47,13 @@ done
 curl -fsS "http://127.0.0.1:$port/api/v1/health" >/dev/null || { echo "server not healthy" >&2; exit 2; }
 
 status=0
-# The telemetry WebSocket is tested by the Rust suite (asyncapi frames), not over plain HTTP.
+# The WebSockets (telemetry, camera) are tested by the Rust suite, not over plain HTTP.
 "$venv/bin/python" -c "import sys; from schemathesis.cli import schemathesis as main; sys.argv[0] = \"st\"; main()" run api-spec/openapi.yaml \
     --url "http://127.0.0.1:$port" \
     -n "$examples" --seed "$seed" \
     --checks "$checks" \
     --exclude-path /api/v1/telemetry \
+    --exclude-path /api/v1/camera \
     --generation-database none \
     --request-timeout 10 \
     --workers 1 \

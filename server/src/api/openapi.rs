@@ -59,7 +59,134 @@ pub struct ApiDoc;
 /// The REST API's OpenAPI 3.1 document: [`ApiDoc`] with every registered endpoint under
 /// [`API_PREFIX`].
 pub fn openapi() -> utoipa::openapi::OpenApi {
-    ApiDoc::openapi().nest(API_PREFIX, endpoints().into_openapi())
+    let doc = ApiDoc::openapi().nest(API_PREFIX, endpoints().into_openapi());
+    constrained(doc)
+}
+
+/// What the server checks beyond the Rust types, as far as a schema can say it: fixed-size
+/// arrays (`[T; 2]` fields), non-empty lists, positive gains and sizes, the task offset's
+/// range, the map's size bound (the default `[limits]`), and variants that refuse unknown
+/// fields. `(schema, path inside it, keywords merged in)`.
+const CONSTRAINTS: &[(&str, &[&str], &str)] = &[
+    (
+        "FormationRequest",
+        &["properties", "links", "items"],
+        r#"{"minItems": 2, "maxItems": 2}"#,
+    ),
+    (
+        "FormationRequest",
+        &["properties", "members"],
+        r#"{"minItems": 1}"#,
+    ),
+    (
+        "MapView",
+        &["properties", "origin_m"],
+        r#"{"minItems": 2, "maxItems": 2}"#,
+    ),
+    (
+        "MapView",
+        &["properties", "cell_size_m"],
+        r#"{"exclusiveMinimum": 0}"#,
+    ),
+    (
+        "MapView",
+        &["properties", "width"],
+        r#"{"minimum": 1, "maximum": 1024}"#,
+    ),
+    (
+        "MapView",
+        &["properties", "height"],
+        r#"{"minimum": 1, "maximum": 1024}"#,
+    ),
+    (
+        "MapView",
+        &["properties", "rows"],
+        r#"{"minItems": 1, "maxItems": 1024}"#,
+    ),
+    (
+        "TaskSpec",
+        &["properties", "offset_m"],
+        r#"{"minimum": 0.15, "maximum": 2}"#,
+    ),
+    (
+        "Place",
+        &["oneOf", "0"],
+        r#"{"minItems": 2, "maxItems": 2}"#,
+    ),
+    (
+        "RobotChoice",
+        &["oneOf", "0"],
+        r#"{"minItems": 1, "uniqueItems": true}"#,
+    ),
+    ("RobotChoice", &["oneOf", "1"], r#"{"minimum": 1}"#),
+    (
+        "Coupling",
+        &["properties", "c_x"],
+        r#"{"exclusiveMinimum": 0}"#,
+    ),
+    (
+        "Coupling",
+        &["properties", "c_y"],
+        r#"{"exclusiveMinimum": 0}"#,
+    ),
+    (
+        "Gains",
+        &["properties", "k_x"],
+        r#"{"exclusiveMinimum": 0}"#,
+    ),
+    (
+        "Gains",
+        &["properties", "k_y"],
+        r#"{"exclusiveMinimum": 0}"#,
+    ),
+    (
+        "Gains",
+        &["properties", "k_theta"],
+        r#"{"exclusiveMinimum": 0}"#,
+    ),
+    (
+        "Tolerances",
+        &["properties", "xy_m"],
+        r#"{"exclusiveMinimum": 0}"#,
+    ),
+    (
+        "Tolerances",
+        &["properties", "theta_m"],
+        r#"{"exclusiveMinimum": 0}"#,
+    ),
+];
+
+fn constrained(doc: utoipa::openapi::OpenApi) -> utoipa::openapi::OpenApi {
+    let Ok(mut v) = serde_json::to_value(&doc) else {
+        return doc;
+    };
+    let schemas = &mut v["components"]["schemas"];
+    for (schema, path, keywords) in CONSTRAINTS {
+        let mut at = &mut schemas[*schema];
+        for step in *path {
+            at = match step.parse::<usize>() {
+                Ok(i) => &mut at[i],
+                Err(_) => &mut at[*step],
+            };
+        }
+        if let (Some(obj), Ok(serde_json::Value::Object(add))) =
+            (at.as_object_mut(), serde_json::from_str(keywords))
+        {
+            obj.extend(add);
+        }
+    }
+    // Fault variants refuse fields they do not name.
+    if let Some(variants) = schemas["FaultRequest"]["oneOf"].as_array_mut() {
+        for variant in variants {
+            if let Some(obj) = variant.as_object_mut() {
+                obj.insert(
+                    "additionalProperties".into(),
+                    serde_json::Value::Bool(false),
+                );
+            }
+        }
+    }
+    serde_json::from_value(v).unwrap_or(doc)
 }
 
 /// The OpenAPI document as YAML (committed as `api-spec/openapi.yaml`).
