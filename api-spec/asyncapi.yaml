@@ -556,8 +556,7 @@ components:
         - dy
         - kind
         type: object
-      - additionalProperties: false
-        description: End every camera fault now (links stay as they are).
+      - description: End every camera fault now (links stay as they are).
         properties:
           kind:
             enum:

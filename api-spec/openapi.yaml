@@ -1628,7 +1628,6 @@ components:
             type: string
             enum:
             - clear
-        additionalProperties: false
       description: A fault to inject, tagged by `kind`.
     FormationProgress:
       type: object

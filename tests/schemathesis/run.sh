@@ -18,7 +18,12 @@ venv="${ST_VENV:-$root/target/venv-st}"
 examples="${ST_EXAMPLES:-50}"
 seed="${ST_SEED:-1}"
 port="${ST_PORT:-$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')}"
-checks="${ST_CHECKS:-not_a_server_error,response_schema_conformance,status_code_conformance,content_type_conformance}"
+checks="${ST_CHECKS:-all}"
+# positive_data_acceptance ("schema-valid request rejected") cannot pass yet: JSON Schema counts
+# 1.0 as an integer but serde refuses it for an integer field (POST routes, formations,
+# sim/faults), and some checks are beyond a schema (a station name must be one of the map's,
+# every map row must be `width` cells long). ST_EXCLUDE_CHECKS= runs it too.
+exclude="${ST_EXCLUDE_CHECKS-positive_data_acceptance}"
 
 [ -x "$convoy" ] || { echo "schemathesis: $convoy missing (cargo build --release)" >&2; exit 2; }
 if ! "$venv/bin/python" -c 'import schemathesis' 2>/dev/null; then
@@ -52,6 +57,7 @@ status=0
     --url "http://127.0.0.1:$port" \
     -n "$examples" --seed "$seed" \
     --checks "$checks" \
+    ${exclude:+--exclude-checks "$exclude"} \
     --exclude-path /api/v1/telemetry \
     --exclude-path /api/v1/camera \
     --generation-database none \

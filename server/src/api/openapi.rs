@@ -175,10 +175,12 @@ fn constrained(doc: utoipa::openapi::OpenApi) -> utoipa::openapi::OpenApi {
             obj.extend(add);
         }
     }
-    // Fault variants refuse fields they do not name.
+    // Fault variants with fields refuse fields they do not name (`clear`, a unit variant,
+    // ignores them).
     if let Some(variants) = schemas["FaultRequest"]["oneOf"].as_array_mut() {
         for variant in variants {
-            if let Some(obj) = variant.as_object_mut() {
+            let fields = variant["properties"].as_object().map_or(0, |p| p.len());
+            if let Some(obj) = variant.as_object_mut().filter(|_| fields > 1) {
                 obj.insert(
                     "additionalProperties".into(),
                     serde_json::Value::Bool(false),
