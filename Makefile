@@ -6,11 +6,12 @@ SHELL := /bin/bash
 CARGO ?= cargo
 # Debian packages the build and the tests need; installed only when absent.
 APT_PACKAGES := curl pkg-config clang libclang-dev libopencv-dev libopencv-contrib-dev \
-                fonts-dejavu-core chromium
+                fonts-dejavu-core chromium \
+                gcc-avr avr-libc arduino-core-avr arduino-mk simavr libsimavr-dev
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 BIN := target/release/convoy
 
-.PHONY: run test deps build web lint bench clean
+.PHONY: run test deps build web firmware lint bench clean
 
 # The dashboard's API types are generated from the OpenAPI spec during its build (not
 # committed), so the spec is a source of the dashboard too.
@@ -39,13 +40,18 @@ web/dist/index.html: web/node_modules/.package-lock.json $(WEB_SRC)
 	cd web && npm run build
 web: deps web/dist/index.html
 
+## The robot firmware (ATmega328P, prints its flash and RAM use) and its simavr harness.
+firmware: deps
+	$(MAKE) --no-print-directory -C firmware
+
 ## Start the embedded simulated warehouse and print the dashboard URL.
 run: build web
 	$(BIN) serve $(ARGS)
 
-## Run every test: Rust unit + integration tests, schemathesis against the OpenAPI spec,
-## then the dashboard in headless Chromium.
-test: build web
+## Run every test: the firmware build, Rust unit + integration tests (the firmware in the
+## loop among them), schemathesis against the OpenAPI spec, then the dashboard in headless
+## Chromium.
+test: build web firmware
 	$(CARGO) test --release --workspace
 	tests/schemathesis/run.sh
 	cd web && npm test
