@@ -3,10 +3,12 @@
 #                 the simavr harness build/convoy-simavr
 #   make size     print flash and RAM use of the built firmware
 #   make upload   flash a board (MONITOR_PORT=/dev/ttyUSB0 for a Nano)
+#   LINK_KEY=<32 hex digits> (with any of them): the authenticated firmware, in
+#                 convoy_robot/build-uno-keyed/
 # Debian packages: gcc-avr avr-libc arduino-core-avr arduino-mk simavr libsimavr-dev.
 
 SHELL := /bin/bash
-ELF := convoy_robot/build-uno/convoy_robot.elf
+ELF := convoy_robot/build-uno$(if $(LINK_KEY),-keyed)/convoy_robot.elf
 HARNESS := build/convoy-simavr
 
 .PHONY: all firmware harness size upload clean check-toolchain

@@ -8,6 +8,16 @@ AVR_TOOLS_DIR ?= /usr
 MONITOR_PORT ?= /dev/ttyACM0
 ARDUINO_LIBS :=
 TARGET := convoy_robot
+# LINK_KEY=<32 hex digits> builds an authenticated firmware (into its own build directory).
+# A different key rebuilds everything (the directory remembers a hash of the key, never the key).
+ifneq ($(LINK_KEY),)
+CPPFLAGS += '-DLINK_KEY="$(LINK_KEY)"'
+OBJDIR = build-$(BOARD_TAG)-keyed
+KEY_STAMP := $(shell printf %s '$(LINK_KEY)' | sha256sum | cut -c1-16)
+ifneq ($(shell cat $(OBJDIR)/.key 2>/dev/null),$(KEY_STAMP))
+$(shell rm -rf $(OBJDIR) && mkdir -p $(OBJDIR) && echo $(KEY_STAMP) > $(OBJDIR)/.key)
+endif
+endif
 CFLAGS_STD = -std=gnu11
 # Debian's avr-gcc 5.4 float.h defines DECIMAL_DIG for C99 only; the Arduino core needs it in C++.
 CXXFLAGS_STD = -std=gnu++11 -DDECIMAL_DIG=__DECIMAL_DIG__

@@ -7,6 +7,8 @@
 #include "robot_config.h"
 #include "link.h"
 
+#include <avr/eeprom.h>
+
 /* A wheel: its pins, encoder count and speed PID. */
 struct Wheel {
     uint8_t pin_pwm, pin_in1, pin_in2, pin_enc_b;
@@ -26,6 +28,13 @@ static uint32_t last_pid_ms;
 
 static const float PID_PERIOD_S = PID_PERIOD_MS / 1000.0f;
 static const float RAD_PER_COUNT = 6.2831853f / ENCODER_COUNTS_PER_REV;
+
+#ifdef LINK_KEY
+/* EEPROM address of the authenticated link's counter ceiling (erased EEPROM reads 0xFF..). */
+static uint32_t *const CEILING_ADDRESS = (uint32_t *)0;
+
+static void store_ceiling(uint32_t ceiling) { eeprom_update_dword(CEILING_ADDRESS, ceiling); }
+#endif
 
 static void count_left() { left_wheel.counts += digitalRead(PIN_LEFT_ENC_B) ? 1 : -1; }
 static void count_right() { right_wheel.counts += digitalRead(PIN_RIGHT_ENC_B) ? 1 : -1; }
@@ -88,6 +97,15 @@ void setup()
     attachInterrupt(digitalPinToInterrupt(PIN_LEFT_ENC_A), count_left, RISING);
     attachInterrupt(digitalPinToInterrupt(PIN_RIGHT_ENC_A), count_right, RISING);
     link_init(&link_state);
+#ifdef LINK_KEY
+    uint32_t ceiling = eeprom_read_dword(CEILING_ADDRESS);
+    if (!link_set_key(&link_state, LINK_KEY, ceiling == 0xFFFFFFFFUL ? 0 : ceiling,
+                      store_ceiling)) {
+        /* A malformed key: never drive the motors. */
+        for (;;) {
+        }
+    }
+#endif
     Serial.begin(LINK_BAUD);
     last_pid_ms = millis();
 }

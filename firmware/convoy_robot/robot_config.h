@@ -49,12 +49,13 @@
 #define WATCHDOG_TIMEOUT_MS 500
 
 /*
- * Link authentication: define LINK_KEY as the robot's 16-byte key (the same 32 hex digits as
- * the robot's `key` in the server's config) to accept only authenticated frames. Leave it
- * undefined for an unauthenticated link (protocol version 1).
- *
- * #define LINK_KEY { 0x00, 0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07, \
- *                    0x08, 0x09, 0x0a, 0x0b, 0x0c, 0x0d, 0x0e, 0x0f }
+ * Link authentication (api-spec/serial-protocol.md, version 2): define LINK_KEY as the
+ * robot's key, the same 32 hex digits as its `key` in the server's config, to accept only
+ * authenticated frames; leave it undefined for an open link (version 1). It can also be given
+ * when building: `make -C firmware LINK_KEY=00112233445566778899aabbccddeeff`.
  */
+#ifndef LINK_KEY
+/* #define LINK_KEY "00112233445566778899aabbccddeeff" */
+#endif
 
 #endif

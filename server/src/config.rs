@@ -5,6 +5,7 @@
 //! camera at 30 fps with the thesis's C920 model, a 50 Hz control loop and 10 Hz telemetry.
 //! A TOML file overrides any part; missing keys keep these defaults.
 
+use crate::link::protocol::LinkKey;
 use crate::pose::Pose;
 use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
@@ -126,10 +127,17 @@ pub struct RobotConfig {
     /// Id of the ArUco marker on top of the robot.
     pub marker_id: u32,
     /// Serial port path; `None` with the simulated camera = a pseudo-terminal created by the
-    /// embedded simulator.
+    /// embedded simulator; `None` with a real camera = a robot that is only observed (its
+    /// marker is tracked and shown, it is never driven: without a link it is reported
+    /// offline, see [`Config::is_observed_only`]).
     pub serial: Option<PathBuf>,
     /// Serial baud rate.
     pub baud: u32,
+    /// The robot's link key, 32 hex digits (128 bits); the same as `LINK_KEY` in its
+    /// firmware's `robot_config.h`. With a key every frame on the link is authenticated
+    /// (`api-spec/serial-protocol.md`, version 2) and frames without it never move the robot.
+    #[serde(with = "link_key_hex")]
+    pub key: Option<LinkKey>,
     /// Wheel radius R, metres (thesis wheel map, §5).
     pub wheel_radius_m: f64,
     /// Distance between wheel centres L, metres.
@@ -262,6 +270,27 @@ impl Default for CameraConfig {
     }
 }
 
+/// `Option<LinkKey>` as an optional string of 32 hex digits.
+mod link_key_hex {
+    use crate::link::protocol::LinkKey;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    /// Writes the key as hex (the config file's notation).
+    pub fn serialize<S: Serializer>(key: &Option<LinkKey>, out: S) -> Result<S::Ok, S::Error> {
+        match key {
+            Some(key) => out.serialize_some(&key.to_hex()),
+            None => out.serialize_none(),
+        }
+    }
+
+    /// Reads 32 hex digits.
+    pub fn deserialize<'de, D: Deserializer<'de>>(input: D) -> Result<Option<LinkKey>, D::Error> {
+        Option::<String>::deserialize(input)?
+            .map(|hex| hex.parse().map_err(serde::de::Error::custom))
+            .transpose()
+    }
+}
+
 impl Default for RobotConfig {
     fn default() -> Self {
         Self {
@@ -269,6 +298,7 @@ impl Default for RobotConfig {
             marker_id: 0,
             serial: None,
             baud: 115_200,
+            key: None,
             wheel_radius_m: DEFAULT_WHEEL_RADIUS_M,
             wheel_base_m: DEFAULT_WHEEL_BASE_M,
             max_wheel_speed_rad_s: DEFAULT_MAX_WHEEL_SPEED_RAD_S,
@@ -423,14 +453,14 @@ impl Config {
                     return invalid(format!("robot {}: {name} = {value} must be > 0", r.id));
                 }
             }
-            if !self.is_simulated() && r.serial.is_none() {
-                return invalid(format!(
-                    "robot {}: a serial port is required with a real camera",
-                    r.id
-                ));
-            }
         }
         Ok(())
+    }
+
+    /// Whether `robot` is only observed: a real camera tracks it, but it has no serial port,
+    /// so nothing ever drives it.
+    pub fn is_observed_only(&self, robot: &RobotConfig) -> bool {
+        !self.is_simulated() && robot.serial.is_none()
     }
 
     /// The control period, seconds.
@@ -470,6 +500,20 @@ mod tests {
     }
 
     #[test]
+    fn robot_keys_are_32_hex_digits_and_round_trip() {
+        let hex = "000102030405060708090a0b0c0d0e0f";
+        let c = Config::from_toml(&format!(
+            "[[robots]]\nid = 1\nmarker_id = 1\nkey = \"{hex}\""
+        ))
+        .unwrap();
+        assert_eq!(c.robots[0].key, Some(hex.parse().unwrap()));
+        assert_eq!(Config::from_toml(&toml::to_string(&c).unwrap()).unwrap(), c);
+        assert_eq!(Config::default().robots[0].key, None);
+        let e = Config::from_toml("[[robots]]\nid = 1\nmarker_id = 1\nkey = \"0001\"").unwrap_err();
+        assert!(e.to_string().contains("32 hexadecimal digits"), "{e}");
+    }
+
+    #[test]
     fn bad_values_are_clear_errors() {
         let e = Config::from_toml("[control]\nrate_hz = 0").unwrap_err();
         assert!(e.to_string().contains("control.rate_hz"), "{e}");
@@ -480,10 +524,20 @@ mod tests {
         )
         .unwrap_err();
         assert!(e.to_string().contains("appears twice"), "{e}");
-        let e = Config::from_toml(
-            "[camera.source]\nkind = \"device\"\ndevice = \"/dev/video0\"\n[[robots]]\nid = 1",
+    }
+
+    #[test]
+    fn robots_without_a_serial_port_are_observed_only_on_hardware() {
+        let c = Config::from_toml(
+            "[camera.source]\nkind = \"device\"\ndevice = \"/dev/video0\"\n\
+             [[robots]]\nid = 1\nmarker_id = 1\nserial = \"/dev/rfcomm0\"\n\
+             [[robots]]\nid = 2\nmarker_id = 2",
         )
-        .unwrap_err();
-        assert!(e.to_string().contains("serial port is required"), "{e}");
+        .unwrap();
+        assert!(!c.is_observed_only(&c.robots[0]));
+        assert!(c.is_observed_only(&c.robots[1]));
+        // In the simulated warehouse every robot gets a simulated port.
+        let sim = Config::default();
+        assert!(sim.robots.iter().all(|r| !sim.is_observed_only(r)));
     }
 }

@@ -23,6 +23,8 @@ enum Command {
     Experiment(cli::experiment::Args),
     /// Camera tools: render a simulated frame with overlay.
     Camera(cli::camera::Args),
+    /// Printable ArUco marker sheets at an exact size (PDF, PNG).
+    Markers(cli::markers::Args),
     /// Benchmarks: vision, latency.
     Bench(cli::bench::Args),
     /// Run the whole fleet on random tasks in lockstep simulated time and report.
@@ -36,6 +38,7 @@ fn main() -> ExitCode {
         Command::Plan(args) => cli::plan::run(args),
         Command::Experiment(args) => cli::experiment::run(args),
         Command::Camera(args) => cli::camera::run(args),
+        Command::Markers(args) => cli::markers::run(args),
         Command::Bench(args) => cli::bench::run(args),
         Command::Soak(args) => cli::soak::run(args),
     };

@@ -319,10 +319,16 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
             (None, Some(w)) => w.port_path(r.id),
             (None, None) => None,
         };
-        let Some(path) = path else { continue };
+        let Some(path) = path else {
+            tracing::info!(robot = r.id, "no serial port: observed only, never driven");
+            continue;
+        };
         let handle = {
             let _runtime = control.handle().enter();
-            spawn_link(LinkConfig::new(r.id, &path, r.baud), link_cancel.clone())
+            spawn_link(
+                LinkConfig::new(r.id, &path, r.baud).with_key(r.key.clone()),
+                link_cancel.clone(),
+            )
         };
         let link = Arc::new(SerialLink::new(handle));
         links.push(link.clone());

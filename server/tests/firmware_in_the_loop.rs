@@ -13,40 +13,53 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::{Duration, Instant};
 
-use convoy::link::protocol::{self, Decoder, Frame, Message, WireWheelSpeeds};
+use convoy::link::protocol::{self, Decoder, Frame, LinkKey, Message, Seal, WireWheelSpeeds};
 use convoy::link::{LinkConfig, LinkHandle, LinkState, WatchdogState, spawn_link};
 use tokio_util::sync::CancellationToken;
 
 /// Wheel speed at full duty of the harness's motors (`MOTOR_SPEED_AT_FULL_DUTY`), rad/s.
 const MOTOR_SPEED_AT_FULL_DUTY: f64 = 11.0;
 
-/// The built firmware and harness.
+/// The link key of the authenticated firmware build these tests use.
+const TEST_KEY: &str = "8f1e2d3c4b5a69788796a5b4c3d2e1f0";
+
+/// The built firmware (open and authenticated) and harness.
 struct Build {
     elf: PathBuf,
+    keyed_elf: PathBuf,
     harness: PathBuf,
 }
 
-/// Builds the firmware and the harness once per test binary (`make -C firmware`).
+/// Runs `make -C firmware` with `args`; the error says what to install.
+fn make(dir: &Path, args: &[&str]) -> Result<(), String> {
+    let output = Command::new("make")
+        .arg("-C")
+        .arg(dir)
+        .args(args)
+        .output()
+        .map_err(|e| format!("cannot run make: {e}"))?;
+    if output.status.success() {
+        return Ok(());
+    }
+    Err(format!(
+        "building the firmware failed (the AVR toolchain and simavr are required: \
+         `make deps` installs gcc-avr avr-libc arduino-core-avr arduino-mk simavr \
+         libsimavr-dev):\n{}{}",
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr)
+    ))
+}
+
+/// Builds the firmware (open and with [`TEST_KEY`]) and the harness once per test binary.
 fn build() -> &'static Build {
     static BUILD: OnceLock<Result<Build, String>> = OnceLock::new();
     let result = BUILD.get_or_init(|| {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../firmware");
-        let output = Command::new("make")
-            .arg("-C")
-            .arg(&dir)
-            .output()
-            .map_err(|e| format!("cannot run make: {e}"))?;
-        if !output.status.success() {
-            return Err(format!(
-                "building the firmware failed (the AVR toolchain and simavr are required: \
-                 `make deps` installs gcc-avr avr-libc arduino-core-avr arduino-mk simavr \
-                 libsimavr-dev):\n{}{}",
-                String::from_utf8_lossy(&output.stdout),
-                String::from_utf8_lossy(&output.stderr)
-            ));
-        }
+        make(&dir, &[])?;
+        make(&dir, &["firmware", &format!("LINK_KEY={TEST_KEY}")])?;
         Ok(Build {
             elf: dir.join("convoy_robot/build-uno/convoy_robot.elf"),
+            keyed_elf: dir.join("convoy_robot/build-uno-keyed/convoy_robot.elf"),
             harness: dir.join("build/convoy-simavr"),
         })
     });
@@ -74,13 +87,18 @@ struct Robot {
 }
 
 impl Robot {
-    /// Starts the harness on the built firmware and waits for its pty.
+    /// Starts the harness on the open firmware and waits for its pty.
     fn start() -> Robot {
+        Self::start_elf(&build().elf)
+    }
+
+    /// Starts the harness on `elf` and waits for its pty.
+    fn start_elf(elf: &Path) -> Robot {
         let build = build();
         let dir = tempfile::tempdir().unwrap();
         let port = dir.path().join("robot");
         let mut child = Command::new(&build.harness)
-            .arg(&build.elf)
+            .arg(elf)
             .arg(&port)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
@@ -219,9 +237,14 @@ async fn eventually(timeout: Duration, mut condition: impl FnMut() -> bool) -> b
 
 /// Connects Convoy's serial link to the simulated robot and waits for its first status.
 async fn connect(robot: &Robot) -> (LinkHandle, CancellationToken) {
+    connect_with(robot, None).await
+}
+
+/// Like [`connect`], authenticated with `key`.
+async fn connect_with(robot: &Robot, key: Option<LinkKey>) -> (LinkHandle, CancellationToken) {
     let cancel = CancellationToken::new();
     let link = spawn_link(
-        LinkConfig::with_default_baud(1, &robot.port),
+        LinkConfig::with_default_baud(1, &robot.port).with_key(key),
         cancel.clone(),
     );
     assert!(
@@ -420,6 +443,82 @@ async fn firmware_rejects_and_counts_corrupted_frames_without_moving() {
         .await
     );
     assert_eq!(link.state().malformed, 0);
+    cancel.cancel();
+    link.stopped().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn keyed_firmware_obeys_only_authenticated_fresh_frames() {
+    let _serial = serial();
+    let robot = Robot::start_elf(&build().keyed_elf);
+    let key: LinkKey = TEST_KEY.parse().unwrap();
+    // An open host gets no answer at all: its frames are not authenticated.
+    {
+        let cancel = CancellationToken::new();
+        let open = spawn_link(
+            LinkConfig::with_default_baud(1, &robot.port),
+            cancel.clone(),
+        );
+        command_for(&open, 2.0, 2.0, Duration::from_millis(400)).await;
+        assert_eq!(open.state().acks_received, 0, "{:?}", open.state());
+        assert_eq!(robot.duty(), (0, 0));
+        cancel.cancel();
+        open.stopped().await;
+    }
+    // The keyed host: the firmware verifies its tags and signs its statuses.
+    let (link, cancel) = connect_with(&robot, Some(key.clone())).await;
+    command_for(&link, 2.0, -2.0, Duration::from_millis(600)).await;
+    let (left, right) = robot.duty();
+    assert!(left > 20 && right < -20, "duty {left} / {right}");
+    let status = link.state().last_robot_status.unwrap();
+    assert_eq!(status.applied, WireWheelSpeeds::from_rad_s(2.0, -2.0));
+    assert!(
+        eventually(Duration::from_secs(2), || robot.duty() == (0, 0)).await,
+        "the watchdog stops the motors"
+    );
+    let malformed_before = link.state().last_robot_status.unwrap().frames_malformed;
+
+    // Forgeries from a second writer on the port: an open frame, a frame under a guessed key,
+    // and a genuine frame replayed (a counter the robot already accepted).
+    let forged = Message::Command(WireWheelSpeeds::from_rad_s(5.0, 5.0));
+    let mut attack = protocol::encode(&Frame {
+        seq: 0xFFFF,
+        message: forged,
+    });
+    let guessed: LinkKey = "00000000000000000000000000000000".parse().unwrap();
+    let fresh = Seal {
+        counter: 0x7FFF_FFFF,
+        ack_counter: 0,
+    };
+    protocol::encode_authenticated_into(&forged, fresh, &guessed, &mut attack);
+    let replayed = Seal {
+        counter: 2,
+        ack_counter: 0,
+    };
+    protocol::encode_authenticated_into(&forged, replayed, &key, &mut attack);
+    robot.inject(&attack);
+    assert!(
+        eventually(Duration::from_secs(2), || link
+            .state()
+            .last_robot_status
+            .is_some_and(|s| s.frames_malformed == malformed_before + 3))
+        .await,
+        "{:?}",
+        link.state().last_robot_status
+    );
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert_eq!(robot.duty(), (0, 0), "a forged frame moved the robot");
+    let status = link.state().last_robot_status.unwrap();
+    assert_eq!(status.watchdog, WatchdogState::Tripped);
+    assert_eq!(status.frames_malformed, malformed_before + 3);
+    assert_eq!(link.state().malformed, 0);
+    // The genuine host still drives it.
+    command_for(&link, 1.0, 1.0, Duration::from_millis(300)).await;
+    assert!(
+        robot.duty().0 > 0 && robot.duty().1 > 0,
+        "{:?}",
+        robot.duty()
+    );
     cancel.cancel();
     link.stopped().await;
 }

@@ -1,15 +1,19 @@
-//! `convoy camera`: simulated camera tools.
+//! `convoy camera`: camera tools.
 //!
 //! `convoy camera snapshot --map FILE --out frame.png` renders a simulated 1280×720 frame of
 //! robots on the map, detects them, and draws the thesis's overlay (Fig. 4.6): grid, blocked
 //! cells, route points, detected markers with their axes.
+//!
+//! `convoy camera track --image FILE|DIR | --video FILE | --device N [--config FILE |
+//! --dictionary D --ids 1-4]` prints one JSON line per frame: each marker's id, corners in
+//! pixels, floor pose and the detect time.
 
 use anyhow::{Context, bail};
 use convoy::map::{Cell, Grid};
 use convoy::pose::{Point, Pose};
 use convoy::sim::camera::{SimCamera, SimCameraConfig, StaticTruth};
 use convoy::vision::overlay::{self, OverlayScene};
-use convoy::vision::{CameraModel, Tracker, TrackerConfig, aruco};
+use convoy::vision::{CameraModel, MarkerAssignment, TrackResult, Tracker, TrackerConfig, aruco};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
@@ -44,11 +48,24 @@ struct RecordArgs {
 #[derive(clap::Args)]
 struct TrackArgs {
     /// Video file to replay.
-    #[arg(long, conflicts_with = "device")]
+    #[arg(long, conflicts_with_all = ["device", "image"])]
     video: Option<PathBuf>,
     /// V4L2 camera index (/dev/videoN), opened at 1280×720.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "image")]
     device: Option<u32>,
+    /// A still image, or a folder of them (.png, .jpg, .jpeg, .bmp, .tif, .tiff; in name
+    /// order); each is searched whole, independently of the others.
+    #[arg(long)]
+    image: Option<PathBuf>,
+    /// Server config whose camera model, dictionary and robots' markers to use.
+    #[arg(long, conflicts_with_all = ["dictionary", "ids"])]
+    config: Option<PathBuf>,
+    /// ArUco dictionary by OpenCV name (default DICT_4X4_50).
+    #[arg(long)]
+    dictionary: Option<String>,
+    /// Marker ids to report (robot id = marker id), e.g. `0-3` or `1,5,9` (default 0-3).
+    #[arg(long)]
+    ids: Option<String>,
     /// Stop after this many frames.
     #[arg(long)]
     frames: Option<usize>,
@@ -224,16 +241,122 @@ fn record(args: RecordArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// The tracker `convoy camera track` uses: from `--config`, or `--dictionary`/`--ids` with
+/// the default camera model.
+fn track_tracker(args: &TrackArgs) -> anyhow::Result<Tracker> {
+    if let Some(path) = &args.config {
+        let config = convoy::config::Config::load(path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        return Ok(convoy::server::tracker(&config)?);
+    }
+    let mut config = TrackerConfig::default();
+    if let Some(name) = &args.dictionary {
+        config.dictionary = convoy::vision::sheet::dictionary_from_name(name)
+            .with_context(|| format!("--dictionary: unknown {name:?}"))?;
+    }
+    if let Some(ids) = &args.ids {
+        config.markers = crate::cli::markers::parse_ids(ids)?
+            .into_iter()
+            .map(|id| MarkerAssignment {
+                marker_id: id,
+                robot_id: id,
+            })
+            .collect();
+    }
+    if let Some(bad) = config
+        .markers
+        .iter()
+        .find(|m| m.marker_id >= config.dictionary.len())
+    {
+        bail!(
+            "--ids: marker {} is not in {} (0..{})",
+            bad.marker_id,
+            convoy::vision::sheet::dictionary_name(config.dictionary),
+            config.dictionary.len()
+        );
+    }
+    Ok(Tracker::new(config, CameraModel::default())?)
+}
+
+/// The still images of `path`: the file itself, or a folder's images in name order.
+fn still_images(path: &std::path::Path) -> anyhow::Result<Vec<PathBuf>> {
+    if !path.is_dir() {
+        return Ok(vec![path.to_path_buf()]);
+    }
+    let mut images: Vec<PathBuf> = std::fs::read_dir(path)
+        .with_context(|| format!("reading {}", path.display()))?
+        .filter_map(|entry| entry.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                ["png", "jpg", "jpeg", "bmp", "tif", "tiff"]
+                    .contains(&e.to_ascii_lowercase().as_str())
+            })
+        })
+        .collect();
+    images.sort();
+    if images.is_empty() {
+        bail!("no images in {}", path.display());
+    }
+    Ok(images)
+}
+
+/// One JSON line per frame: each marker's id, corners in pixels, floor pose, detect time.
+fn track_line(seq: usize, source: Option<&str>, seen: &TrackResult, detect_ms: f64) -> String {
+    let markers: Vec<serde_json::Value> = seen
+        .robots
+        .iter()
+        .map(|r| {
+            serde_json::json!({
+                "robot_id": r.robot_id,
+                "marker_id": r.marker_id,
+                "corners_px": r.corners_px,
+                "x": r.pose.x,
+                "y": r.pose.y,
+                "theta": r.pose.theta,
+            })
+        })
+        .collect();
+    let mut line = serde_json::json!({
+        "seq": seq,
+        "detect_ms": detect_ms,
+        "full_search": seen.full_search,
+        "robots": markers,
+    });
+    if let Some(source) = source {
+        line["source"] = serde_json::Value::from(source);
+    }
+    line.to_string()
+}
+
 fn track(args: TrackArgs) -> anyhow::Result<ExitCode> {
     use convoy::vision::FrameSource;
+    if let Some(path) = &args.image {
+        for (seq, image) in still_images(path)?.iter().enumerate() {
+            if args.frames.is_some_and(|n| seq >= n) {
+                break;
+            }
+            let bytes =
+                std::fs::read(image).with_context(|| format!("reading {}", image.display()))?;
+            let frame = aruco::Frame::decode_gray(&bytes)
+                .with_context(|| format!("decoding {}", image.display()))?;
+            // Stills are unrelated: a fresh tracker searches each one whole.
+            let mut tracker = track_tracker(&args)?;
+            let started = std::time::Instant::now();
+            let seen = tracker.process(&frame)?;
+            let detect_ms = started.elapsed().as_secs_f64() * 1e3;
+            let source = image.display().to_string();
+            println!("{}", track_line(seq, Some(&source), &seen, detect_ms));
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
     let mut source: Box<dyn FrameSource> = match (&args.video, args.device) {
         (Some(path), _) => Box::new(convoy::vision::VideoFileSource::open(path, false)?),
         (None, Some(index)) => {
             Box::new(convoy::vision::CameraSource::open(index, 1280, 720, 30.0)?)
         }
-        (None, None) => bail!("give --video FILE or --device N"),
+        (None, None) => bail!("give --video FILE, --device N or --image FILE|DIR"),
     };
-    let mut tracker = Tracker::new(TrackerConfig::default(), CameraModel::default())?;
+    let mut tracker = track_tracker(&args)?;
     let mut seq = 0usize;
     while let Some(captured) = source.next_frame()? {
         if args.frames.is_some_and(|n| seq >= n) {
@@ -241,26 +364,8 @@ fn track(args: TrackArgs) -> anyhow::Result<ExitCode> {
         }
         let started = std::time::Instant::now();
         let seen = tracker.process(&captured.frame)?;
-        let robots: Vec<serde_json::Value> = seen
-            .robots
-            .iter()
-            .map(|r| {
-                serde_json::json!({
-                    "robot_id": r.robot_id,
-                    "marker_id": r.marker_id,
-                    "x": r.pose.x,
-                    "y": r.pose.y,
-                    "theta": r.pose.theta,
-                })
-            })
-            .collect();
-        let line = serde_json::json!({
-            "seq": seq,
-            "detect_ms": started.elapsed().as_secs_f64() * 1e3,
-            "full_search": seen.full_search,
-            "robots": robots,
-        });
-        println!("{line}");
+        let detect_ms = started.elapsed().as_secs_f64() * 1e3;
+        println!("{}", track_line(seq, None, &seen, detect_ms));
         seq += 1;
     }
     Ok(ExitCode::SUCCESS)

@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod camera;
 pub mod experiment;
+pub mod markers;
 pub mod plan;
 pub mod serve;
 pub mod soak;

@@ -13,6 +13,11 @@
 //!
 //! The CRC and the COBS transform come from the `crc` and `cobs` crates; this module adds the
 //! frame layout, the message codecs and the bounded incremental receiver.
+//!
+//! With a per-robot [`LinkKey`], frames are *authenticated* (protocol version 2): the sequence
+//! number grows to a 32-bit replay counter and every body carries a 4-byte SipHash-2-4 tag
+//! ([`encode_authenticated_into`], [`Decoder::with_key`]); a keyed receiver drops every frame
+//! whose tag does not verify, and the robot refuses counters it has already seen.
 
 use std::time::Duration;
 
@@ -44,6 +49,22 @@ pub const HEARTBEAT_PERIOD: Duration = Duration::from_millis(200);
 /// A robot sets both wheel speeds to zero when no valid [`Message::Command`] arrived for this
 /// long (heartbeats keep the link alive but do not feed this watchdog).
 pub const WATCHDOG_TIMEOUT: Duration = Duration::from_millis(500);
+
+/// Protocol version of authenticated frames (a link with a [`LinkKey`]).
+pub const AUTH_PROTOCOL_VERSION: u8 = 2;
+
+/// Length of the truncated SipHash-2-4 tag of an authenticated frame.
+pub const TAG_LEN: usize = 4;
+
+/// Largest authenticated body: version, kind, 32-bit counter, payload (the status plus the
+/// acknowledged counter's high half), tag, CRC.
+pub const MAX_AUTH_BODY_LEN: usize = 6 + MAX_PAYLOAD_LEN + 2 + TAG_LEN + 2;
+
+/// Largest COBS-encoded authenticated body; a keyed receiver discards longer runs.
+pub const MAX_AUTH_ENCODED_LEN: usize = MAX_AUTH_BODY_LEN + MAX_AUTH_BODY_LEN / 254 + 1;
+
+/// Largest complete authenticated frame on the wire, delimiters included.
+pub const MAX_AUTH_FRAME_LEN: usize = MAX_AUTH_ENCODED_LEN + 2;
 
 /// The link speed of the thesis robots (Bluetooth serial on an ATmega328).
 pub const DEFAULT_BAUD: u32 = 115_200;
@@ -166,6 +187,10 @@ pub enum FrameError {
     /// An unknown message kind.
     #[error("unknown message kind 0x{0:02x}")]
     UnknownKind(u8),
+    /// An authenticated frame whose tag does not verify under the link's key (forged, or
+    /// sent with another key).
+    #[error("authentication tag mismatch")]
+    BadTag,
     /// The payload length does not fit the message kind.
     #[error("payload of {len} bytes for message kind 0x{kind:02x}")]
     BadLength {
@@ -213,31 +238,8 @@ pub fn encode_into(frame: &Frame, out: &mut Vec<u8>) {
     let mut body = [0u8; MAX_BODY_LEN];
     body[0] = PROTOCOL_VERSION;
     body[2..4].copy_from_slice(&frame.seq.to_le_bytes());
-    let payload_len = match frame.message {
-        Message::Command(speeds) => {
-            body[1] = KIND_COMMAND;
-            body[4..6].copy_from_slice(&speeds.left_mrad_s.to_le_bytes());
-            body[6..8].copy_from_slice(&speeds.right_mrad_s.to_le_bytes());
-            4
-        }
-        Message::Heartbeat => {
-            body[1] = KIND_HEARTBEAT;
-            0
-        }
-        Message::Status(status) => {
-            body[1] = KIND_STATUS;
-            body[4..6].copy_from_slice(&status.ack_seq.to_le_bytes());
-            body[6] = match status.watchdog {
-                WatchdogState::Running => 0,
-                WatchdogState::Tripped => 1,
-            };
-            body[7..9].copy_from_slice(&status.applied.left_mrad_s.to_le_bytes());
-            body[9..11].copy_from_slice(&status.applied.right_mrad_s.to_le_bytes());
-            body[11..13].copy_from_slice(&status.frames_ok.to_le_bytes());
-            body[13..15].copy_from_slice(&status.frames_malformed.to_le_bytes());
-            11
-        }
-    };
+    let (kind, payload_len) = put_payload(&frame.message, &mut body[4..]);
+    body[1] = kind;
     let crc_at = 4 + payload_len;
     let crc = crc16_ccitt(&body[..crc_at]);
     body[crc_at..crc_at + 2].copy_from_slice(&crc.to_le_bytes());
@@ -275,9 +277,13 @@ pub fn parse_body(body: &[u8]) -> Result<Frame, FrameError> {
     if body[0] != PROTOCOL_VERSION {
         return Err(FrameError::BadVersion(body[0]));
     }
-    let kind = body[1];
     let seq = u16_at(body, 2);
-    let payload = &body[4..crc_at];
+    let message = parse_payload(body[1], &body[4..crc_at])?;
+    Ok(Frame { seq, message })
+}
+
+/// Decodes the payload of a message `kind` (the version 1 layout).
+fn parse_payload(kind: u8, payload: &[u8]) -> Result<Message, FrameError> {
     let expected_len = match kind {
         KIND_COMMAND => 4,
         KIND_HEARTBEAT => 0,
@@ -290,7 +296,7 @@ pub fn parse_body(body: &[u8]) -> Result<Frame, FrameError> {
             len: payload.len(),
         });
     }
-    let message = match kind {
+    Ok(match kind {
         KIND_COMMAND => Message::Command(WireWheelSpeeds {
             left_mrad_s: i16_at(payload, 0),
             right_mrad_s: i16_at(payload, 2),
@@ -310,8 +316,208 @@ pub fn parse_body(body: &[u8]) -> Result<Frame, FrameError> {
             frames_ok: u16_at(payload, 7),
             frames_malformed: u16_at(payload, 9),
         }),
+    })
+}
+
+/// A robot's link key: 128 bits shared by the server's config (`key`, 32 hex digits) and the
+/// robot's firmware (`LINK_KEY` in `robot_config.h`). `Debug` never shows it.
+#[derive(Clone, PartialEq, Eq)]
+pub struct LinkKey([u8; 16]);
+
+impl std::fmt::Debug for LinkKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("LinkKey(..)")
+    }
+}
+
+/// Why a key string was refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("a link key is 32 hexadecimal digits (128 bits)")]
+pub struct BadLinkKey;
+
+impl LinkKey {
+    /// A key from its 16 bytes.
+    pub fn new(bytes: [u8; 16]) -> Self {
+        Self(bytes)
+    }
+
+    /// The key as 32 lowercase hexadecimal digits (the config's and firmware's notation).
+    pub fn to_hex(&self) -> String {
+        self.0.iter().map(|b| format!("{b:02x}")).collect()
+    }
+}
+
+impl std::str::FromStr for LinkKey {
+    type Err = BadLinkKey;
+
+    fn from_str(hex: &str) -> Result<Self, BadLinkKey> {
+        let hex = hex.as_bytes();
+        if hex.len() != 32 {
+            return Err(BadLinkKey);
+        }
+        let mut key = [0u8; 16];
+        for (byte, pair) in key.iter_mut().zip(hex.chunks(2)) {
+            let digits = std::str::from_utf8(pair).map_err(|_| BadLinkKey)?;
+            *byte = u8::from_str_radix(digits, 16).map_err(|_| BadLinkKey)?;
+        }
+        Ok(Self(key))
+    }
+}
+
+/// SipHash-2-4 of `data` under `key` (Aumasson and Bernstein, 2012), the MAC of authenticated
+/// frames; small enough for the robots' 8-bit microcontroller.
+pub fn siphash24(key: &LinkKey, data: &[u8]) -> u64 {
+    let k0 = u64::from_le_bytes(key.0[..8].try_into().unwrap_or_default());
+    let k1 = u64::from_le_bytes(key.0[8..].try_into().unwrap_or_default());
+    let mut v = [
+        k0 ^ 0x736f_6d65_7073_6575,
+        k1 ^ 0x646f_7261_6e64_6f6d,
+        k0 ^ 0x6c79_6765_6e65_7261,
+        k1 ^ 0x7465_6462_7974_6573,
+    ];
+    fn round(v: &mut [u64; 4]) {
+        v[0] = v[0].wrapping_add(v[1]);
+        v[1] = v[1].rotate_left(13) ^ v[0];
+        v[0] = v[0].rotate_left(32);
+        v[2] = v[2].wrapping_add(v[3]);
+        v[3] = v[3].rotate_left(16) ^ v[2];
+        v[0] = v[0].wrapping_add(v[3]);
+        v[3] = v[3].rotate_left(21) ^ v[0];
+        v[2] = v[2].wrapping_add(v[1]);
+        v[1] = v[1].rotate_left(17) ^ v[2];
+        v[2] = v[2].rotate_left(32);
+    }
+    let compress = |m: u64, v: &mut [u64; 4]| {
+        v[3] ^= m;
+        round(v);
+        round(v);
+        v[0] ^= m;
     };
-    Ok(Frame { seq, message })
+    let mut blocks = data.chunks_exact(8);
+    for block in &mut blocks {
+        compress(
+            u64::from_le_bytes(block.try_into().unwrap_or_default()),
+            &mut v,
+        );
+    }
+    let mut last = [0u8; 8];
+    let rest = blocks.remainder();
+    last[..rest.len()].copy_from_slice(rest);
+    last[7] = data.len() as u8;
+    compress(u64::from_le_bytes(last), &mut v);
+    v[2] ^= 0xff;
+    for _ in 0..4 {
+        round(&mut v);
+    }
+    v[0] ^ v[1] ^ v[2] ^ v[3]
+}
+
+/// The tag of an authenticated body: the low [`TAG_LEN`] bytes (little-endian) of SipHash-2-4
+/// over version, kind, counter and payload.
+fn tag(key: &LinkKey, covered: &[u8]) -> [u8; TAG_LEN] {
+    let mac = siphash24(key, covered).to_le_bytes();
+    [mac[0], mac[1], mac[2], mac[3]]
+}
+
+/// The replay counter of an authenticated frame, and for a status the full counter it
+/// acknowledges.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Seal {
+    /// The sender's 32-bit frame counter; its low half is the frame's `seq`.
+    pub counter: u32,
+    /// Status only: the highest host counter the robot accepted (its low half is the
+    /// status's `ack_seq`); 0 in host frames.
+    pub ack_counter: u32,
+}
+
+/// Writes the payload of `message` at `at`, returning its length (the version 1 layout).
+fn put_payload(message: &Message, at: &mut [u8]) -> (u8, usize) {
+    match *message {
+        Message::Command(speeds) => {
+            at[0..2].copy_from_slice(&speeds.left_mrad_s.to_le_bytes());
+            at[2..4].copy_from_slice(&speeds.right_mrad_s.to_le_bytes());
+            (KIND_COMMAND, 4)
+        }
+        Message::Heartbeat => (KIND_HEARTBEAT, 0),
+        Message::Status(status) => {
+            at[0..2].copy_from_slice(&status.ack_seq.to_le_bytes());
+            at[2] = match status.watchdog {
+                WatchdogState::Running => 0,
+                WatchdogState::Tripped => 1,
+            };
+            at[3..5].copy_from_slice(&status.applied.left_mrad_s.to_le_bytes());
+            at[5..7].copy_from_slice(&status.applied.right_mrad_s.to_le_bytes());
+            at[7..9].copy_from_slice(&status.frames_ok.to_le_bytes());
+            at[9..11].copy_from_slice(&status.frames_malformed.to_le_bytes());
+            (KIND_STATUS, 11)
+        }
+    }
+}
+
+/// Encodes an authenticated frame (version 2), delimiters included, appending to `out`:
+/// `body = 0x02 ‖ kind ‖ counter (u32 LE) ‖ payload ‖ tag (4) ‖ crc16`, where a status's
+/// payload ends with the high half of `seal.ack_counter`.
+pub fn encode_authenticated_into(message: &Message, seal: Seal, key: &LinkKey, out: &mut Vec<u8>) {
+    let mut body = [0u8; MAX_AUTH_BODY_LEN];
+    body[0] = AUTH_PROTOCOL_VERSION;
+    body[2..6].copy_from_slice(&seal.counter.to_le_bytes());
+    let (kind, mut payload_len) = put_payload(message, &mut body[6..]);
+    body[1] = kind;
+    if kind == KIND_STATUS {
+        let ack_hi = (seal.ack_counter >> 16) as u16;
+        body[6 + payload_len..8 + payload_len].copy_from_slice(&ack_hi.to_le_bytes());
+        payload_len += 2;
+    }
+    let tag_at = 6 + payload_len;
+    let tag = tag(key, &body[..tag_at]);
+    body[tag_at..tag_at + TAG_LEN].copy_from_slice(&tag);
+    let crc_at = tag_at + TAG_LEN;
+    let crc = crc16_ccitt(&body[..crc_at]);
+    body[crc_at..crc_at + 2].copy_from_slice(&crc.to_le_bytes());
+    out.push(DELIMITER);
+    cobs_encode(&body[..crc_at + 2], out);
+    out.push(DELIMITER);
+}
+
+/// Parses a decoded authenticated body (version 2) under `key`.
+pub fn parse_authenticated_body(body: &[u8], key: &LinkKey) -> Result<(Frame, Seal), FrameError> {
+    if body.len() < 6 + TAG_LEN + 2 {
+        return Err(FrameError::TooShort(body.len()));
+    }
+    let crc_at = body.len() - 2;
+    if crc16_ccitt(&body[..crc_at]) != u16_at(body, crc_at) {
+        return Err(FrameError::BadCrc);
+    }
+    if body[0] != AUTH_PROTOCOL_VERSION {
+        return Err(FrameError::BadVersion(body[0]));
+    }
+    let tag_at = crc_at - TAG_LEN;
+    if tag(key, &body[..tag_at]) != body[tag_at..crc_at] {
+        return Err(FrameError::BadTag);
+    }
+    let counter = u32::from_le_bytes([body[2], body[3], body[4], body[5]]);
+    let kind = body[1];
+    let mut payload = &body[6..tag_at];
+    let mut ack_hi = 0u16;
+    if kind == KIND_STATUS && payload.len() == 13 {
+        ack_hi = u16_at(payload, 11);
+        payload = &payload[..11];
+    }
+    let message = parse_payload(kind, payload)?;
+    let ack_counter = match message {
+        Message::Status(status) => (u32::from(ack_hi) << 16) | u32::from(status.ack_seq),
+        _ => 0,
+    };
+    Ok((
+        Frame {
+            seq: counter as u16,
+            message,
+        },
+        Seal {
+            counter,
+            ack_counter,
+        },
+    ))
 }
 
 /// Counters kept by a [`Decoder`].
@@ -327,19 +533,22 @@ pub struct DecoderCounters {
 
 /// Incremental frame decoder: feed it bytes as they arrive, in any chunking; it yields every
 /// valid frame, drops and counts everything else, and resynchronises on the next delimiter.
-/// Memory is bounded by [`MAX_ENCODED_LEN`] whatever the input, and a decoder made by
-/// [`Decoder::new`] never allocates while decoding.
+/// Memory is bounded by [`MAX_ENCODED_LEN`] ([`MAX_AUTH_ENCODED_LEN`] with a key) whatever
+/// the input, and a decoder made by [`Decoder::new`] or [`Decoder::with_key`] never allocates
+/// while decoding. A keyed decoder accepts only authenticated frames whose tag verifies.
 #[derive(Debug, Default)]
 pub struct Decoder {
     /// Bytes of the current run (since the last delimiter).
     pending: Vec<u8>,
-    /// The current run already exceeded [`MAX_ENCODED_LEN`]; skip to the next delimiter.
+    /// The current run already exceeded the longest frame; skip to the next delimiter.
     overflowed: bool,
     /// Length of the overflowed run so far.
     overflow_len: u64,
-    /// Scratch buffer for the COBS-decoded body (a run of at most [`MAX_ENCODED_LEN`] bytes
-    /// decodes to at most [`MAX_BODY_LEN`]).
-    body: [u8; MAX_BODY_LEN],
+    /// Scratch buffer for the COBS-decoded body (a run of at most [`MAX_AUTH_ENCODED_LEN`]
+    /// bytes decodes to at most [`MAX_AUTH_BODY_LEN`]).
+    body: [u8; MAX_AUTH_BODY_LEN],
+    /// The link key: `Some` accepts authenticated frames only.
+    key: Option<LinkKey>,
     /// Counters.
     counters: DecoderCounters,
 }
@@ -348,11 +557,34 @@ pub struct Decoder {
 pub type DecodeResult = Result<Frame, FrameError>;
 
 impl Decoder {
-    /// A decoder with empty state and zero counters.
+    /// A decoder of unauthenticated (version 1) frames with empty state and zero counters.
     pub fn new() -> Self {
         Self {
             pending: Vec::with_capacity(MAX_ENCODED_LEN),
             ..Self::default()
+        }
+    }
+
+    /// A decoder of authenticated (version 2) frames under `key`; `None` is [`Decoder::new`].
+    pub fn with_key(key: Option<LinkKey>) -> Self {
+        let limit = if key.is_some() {
+            MAX_AUTH_ENCODED_LEN
+        } else {
+            MAX_ENCODED_LEN
+        };
+        Self {
+            pending: Vec::with_capacity(limit),
+            key,
+            ..Self::default()
+        }
+    }
+
+    /// The longest run this decoder accepts between delimiters.
+    fn limit(&self) -> usize {
+        if self.key.is_some() {
+            MAX_AUTH_ENCODED_LEN
+        } else {
+            MAX_ENCODED_LEN
         }
     }
 
@@ -363,11 +595,22 @@ impl Decoder {
 
     /// Feeds bytes; calls `on_result` for each frame completed by them (valid or dropped).
     pub fn push(&mut self, bytes: &[u8], mut on_result: impl FnMut(DecodeResult)) {
+        self.push_sealed(bytes, |result| on_result(result.map(|(frame, _)| frame)));
+    }
+
+    /// Like [`Decoder::push`], with each valid frame's [`Seal`] (for an unauthenticated frame:
+    /// its `seq` as the counter, and a status's `ack_seq` as the acknowledged counter).
+    pub fn push_sealed(
+        &mut self,
+        bytes: &[u8],
+        mut on_result: impl FnMut(Result<(Frame, Seal), FrameError>),
+    ) {
+        let limit = self.limit();
         for &byte in bytes {
             if byte != DELIMITER {
                 if self.overflowed {
                     self.overflow_len += 1;
-                } else if self.pending.len() == MAX_ENCODED_LEN {
+                } else if self.pending.len() == limit {
                     self.overflowed = true;
                     self.overflow_len = self.pending.len() as u64 + 1;
                     self.pending.clear();
@@ -388,8 +631,26 @@ impl Decoder {
                 // Back-to-back delimiters (inter-frame fill) carry nothing.
                 continue;
             }
-            let result = cobs_decode(&self.pending, &mut self.body)
-                .and_then(|len| parse_body(&self.body[..len]));
+            let result = cobs_decode(&self.pending, &mut self.body).and_then(|len| {
+                let body = &self.body[..len];
+                match &self.key {
+                    Some(key) => parse_authenticated_body(body, key),
+                    None => parse_body(body).map(|frame| {
+                        let ack_counter = match frame.message {
+                            Message::Status(status) => u32::from(status.ack_seq),
+                            _ => 0,
+                        };
+                        let counter = u32::from(frame.seq);
+                        (
+                            frame,
+                            Seal {
+                                counter,
+                                ack_counter,
+                            },
+                        )
+                    }),
+                }
+            });
             match result {
                 Ok(_) => self.counters.frames += 1,
                 Err(_) => {
@@ -564,6 +825,158 @@ mod tests {
             decoder.push(&wire, |r| results.push(r));
             assert_eq!(results, vec![Err(expected)]);
         }
+    }
+
+    /// SipHash-2-4's reference vectors (the paper's appendix A: key 00..0f, message 00..0e;
+    /// and the empty message).
+    #[test]
+    fn siphash_matches_the_reference_vectors() {
+        let key = LinkKey::new(std::array::from_fn(|i| i as u8));
+        let message: Vec<u8> = (0..15).collect();
+        assert_eq!(siphash24(&key, &message), 0xa129_ca61_49be_45e5);
+        assert_eq!(siphash24(&key, &[]), 0x726f_db47_dd0e_0e31);
+    }
+
+    #[test]
+    fn link_keys_parse_from_32_hex_digits_and_never_print() {
+        let key: LinkKey = "000102030405060708090a0b0c0d0e0f".parse().unwrap();
+        assert_eq!(key, LinkKey::new(std::array::from_fn(|i| i as u8)));
+        assert_eq!(key.to_hex(), "000102030405060708090a0b0c0d0e0f");
+        assert_eq!(format!("{key:?}"), "LinkKey(..)");
+        for bad in [
+            "",
+            "0001",
+            "zz0102030405060708090a0b0c0d0e0f",
+            "é00102030405060708090a0b0c0d0e",
+        ] {
+            assert_eq!(bad.parse::<LinkKey>(), Err(BadLinkKey), "{bad}");
+        }
+    }
+
+    /// The authenticated example of `api-spec/serial-protocol.md`, byte for byte.
+    #[test]
+    fn authenticated_encoding_matches_the_spec_example() {
+        let key: LinkKey = "000102030405060708090a0b0c0d0e0f".parse().unwrap();
+        let mut wire = Vec::new();
+        let seal = Seal {
+            counter: 0x0001_0102,
+            ack_counter: 0,
+        };
+        let command = Message::Command(WireWheelSpeeds::from_rad_s(1.5, -0.25));
+        encode_authenticated_into(&command, seal, &key, &mut wire);
+        assert_eq!(
+            to_hex(&wire),
+            "00 06 02 01 02 01 01 0B DC 05 06 FF 79 0D A2 26 7D EE 00"
+        );
+        let mut decoder = Decoder::with_key(Some(key.clone()));
+        let mut results = Vec::new();
+        decoder.push_sealed(&wire, |r| results.push(r));
+        assert_eq!(
+            results,
+            vec![Ok((
+                Frame {
+                    seq: 0x0102,
+                    message: command
+                },
+                seal
+            ))]
+        );
+    }
+
+    #[test]
+    fn authenticated_frames_round_trip_and_sizes_fit_the_bounds() {
+        let key: LinkKey = "f0e1d2c3b4a5968778695a4b3c2d1e0f".parse().unwrap();
+        let status = Message::Status(RobotStatus {
+            ack_seq: 0xBEEF,
+            watchdog: WatchdogState::Tripped,
+            applied: WireWheelSpeeds::from_rad_s(-1.0, 2.0),
+            frames_ok: 7,
+            frames_malformed: 3,
+        });
+        let mut decoder = Decoder::with_key(Some(key.clone()));
+        for (message, wire_len, seal) in [
+            (
+                Message::Command(WireWheelSpeeds::from_rad_s(1.0, 1.0)),
+                19,
+                Seal {
+                    counter: 0xDEAD_0001,
+                    ack_counter: 0,
+                },
+            ),
+            (
+                Message::Heartbeat,
+                15,
+                Seal {
+                    counter: 5,
+                    ack_counter: 0,
+                },
+            ),
+            (
+                status,
+                28,
+                Seal {
+                    counter: 9,
+                    ack_counter: 0x1234_BEEF,
+                },
+            ),
+        ] {
+            let mut wire = Vec::new();
+            encode_authenticated_into(&message, seal, &key, &mut wire);
+            assert_eq!(wire.len(), wire_len);
+            assert!(wire.len() <= MAX_AUTH_FRAME_LEN);
+            let mut got = Vec::new();
+            decoder.push_sealed(&wire, |r| got.push(r));
+            assert_eq!(
+                got,
+                vec![Ok((
+                    Frame {
+                        seq: seal.counter as u16,
+                        message
+                    },
+                    seal
+                ))]
+            );
+        }
+        assert_eq!(MAX_AUTH_FRAME_LEN, 28);
+    }
+
+    #[test]
+    fn forged_and_cross_version_frames_are_rejected() {
+        let key: LinkKey = "000102030405060708090a0b0c0d0e0f".parse().unwrap();
+        let other: LinkKey = "100102030405060708090a0b0c0d0e0f".parse().unwrap();
+        let command = Message::Command(WireWheelSpeeds::from_rad_s(4.0, 4.0));
+        let seal = Seal {
+            counter: 77,
+            ack_counter: 0,
+        };
+        // Signed with another key: the CRC is right, the tag is not.
+        let mut forged = Vec::new();
+        encode_authenticated_into(&command, seal, &other, &mut forged);
+        let mut keyed = Decoder::with_key(Some(key.clone()));
+        let mut results = Vec::new();
+        keyed.push(&forged, |r| results.push(r));
+        // An unauthenticated frame on a keyed link, an authenticated one on an open link.
+        keyed.push(
+            &encode(&Frame {
+                seq: 77,
+                message: command,
+            }),
+            |r| results.push(r),
+        );
+        let mut open = Decoder::new();
+        let mut genuine = Vec::new();
+        encode_authenticated_into(&command, seal, &key, &mut genuine);
+        open.push(&genuine, |r| results.push(r));
+        assert_eq!(
+            results,
+            vec![
+                Err(FrameError::BadTag),
+                // A version 1 command body (10 bytes) is shorter than any authenticated body.
+                Err(FrameError::TooShort(10)),
+                Err(FrameError::BadVersion(AUTH_PROTOCOL_VERSION)),
+            ]
+        );
+        assert_eq!(keyed.counters().malformed, 2);
     }
 
     /// The bitwise CRC-16/CCITT-FALSE definition (the oracle for the table-driven crate).

@@ -19,8 +19,8 @@ use tokio_serial::{SerialPortBuilderExt, SerialStream};
 use tokio_util::sync::CancellationToken;
 
 use super::protocol::{
-    self, DEFAULT_BAUD, Decoder, Frame, HEARTBEAT_PERIOD, MAX_FRAME_LEN, Message, RobotStatus,
-    WireWheelSpeeds,
+    self, DEFAULT_BAUD, Decoder, Frame, HEARTBEAT_PERIOD, LinkKey, MAX_AUTH_FRAME_LEN, Message,
+    RobotStatus, Seal, WireWheelSpeeds,
 };
 
 /// How to reach one robot.
@@ -40,6 +40,9 @@ pub struct LinkConfig {
     /// frame is dropped and counted, and after [`MAX_CONSECUTIVE_WRITE_TIMEOUTS`] in a row the
     /// port is treated as hung up.
     pub write_timeout: Duration,
+    /// The robot's link key: `Some` authenticates every frame (protocol version 2) and drops
+    /// status frames whose tag does not verify.
+    pub key: Option<LinkKey>,
 }
 
 /// Consecutive write timeouts after which the port is considered gone.
@@ -55,7 +58,14 @@ impl LinkConfig {
             heartbeat_period: HEARTBEAT_PERIOD,
             retry_period: Duration::from_millis(200),
             write_timeout: Duration::from_millis(20),
+            key: None,
         }
+    }
+
+    /// The same link, authenticated with `key` (or not, with `None`).
+    pub fn with_key(mut self, key: Option<LinkKey>) -> Self {
+        self.key = key;
+        self
     }
 
     /// A configuration at the default baud rate (115200).
@@ -233,13 +243,15 @@ pub fn spawn_link(cfg: LinkConfig, cancel: CancellationToken) -> LinkHandle {
     let (writes, _) = broadcast::channel(WRITE_RECORD_CAPACITY);
     let (status_tx, status) = watch::channel(LinkStatus::new(cfg.robot_id));
     let shared = Arc::new(Shared { commands, writes });
+    // A robot with a key has accepted no counter before 1; an open link starts at seq 0.
+    let counter = u32::from(cfg.key.is_some());
     let task = LinkTask {
         cfg,
         cancel,
         commands: commands_rx,
         writes: shared.writes.clone(),
         status: status_tx,
-        seq: 0,
+        counter,
         sent: [None; SENT_RING],
     };
     tokio::spawn(task.run());
@@ -269,8 +281,9 @@ struct LinkTask {
     writes: broadcast::Sender<WriteRecord>,
     /// Status snapshots.
     status: watch::Sender<LinkStatus>,
-    /// Next frame sequence number.
-    seq: u16,
+    /// Next frame counter: its low half is the frame's sequence number; authenticated frames
+    /// carry all 32 bits, and it never goes back (a robot refuses counters it has seen).
+    counter: u32,
     /// Recently written frames `(seq, written)` indexed by `seq % SENT_RING`.
     sent: [Option<(u16, Instant)>; SENT_RING],
 }
@@ -344,9 +357,9 @@ impl LinkTask {
 
     /// Serves an open port until it hangs up or the task is stopped.
     async fn session(&mut self, port: &mut SerialStream) -> SessionEnd {
-        let mut decoder = Decoder::new();
+        let mut decoder = Decoder::with_key(self.cfg.key.clone());
         let mut read_buf = [0u8; 256];
-        let mut frame_buf = Vec::with_capacity(MAX_FRAME_LEN);
+        let mut frame_buf = Vec::with_capacity(MAX_AUTH_FRAME_LEN);
         let mut timeouts_in_a_row = 0u32;
         // A command issued while offline is stale: the first command written is a new one.
         self.commands.borrow_and_update();
@@ -378,9 +391,7 @@ impl LinkTask {
                 }
                 () = &mut heartbeat => (Message::Heartbeat, None),
             };
-            let seq = self.next_seq();
-            frame_buf.clear();
-            protocol::encode_into(&Frame { seq, message }, &mut frame_buf);
+            let seq = self.encode(message, &mut frame_buf);
             match write_frame(port, &frame_buf, self.cfg.write_timeout).await {
                 Ok(written) => {
                     timeouts_in_a_row = 0;
@@ -425,15 +436,7 @@ impl LinkTask {
     /// Best effort on shutdown: command zero wheel speeds so the robot stops now rather than
     /// after its watchdog timeout.
     async fn stop_robot(&mut self, port: &mut SerialStream, frame_buf: &mut Vec<u8>) {
-        let seq = self.next_seq();
-        frame_buf.clear();
-        protocol::encode_into(
-            &Frame {
-                seq,
-                message: Message::Command(WireWheelSpeeds::default()),
-            },
-            frame_buf,
-        );
+        self.encode(Message::Command(WireWheelSpeeds::default()), frame_buf);
         if write_frame(port, frame_buf, self.cfg.write_timeout)
             .await
             .is_ok()
@@ -446,16 +449,26 @@ impl LinkTask {
     fn on_bytes(&mut self, decoder: &mut Decoder, bytes: &[u8]) {
         let now = Instant::now();
         let mut acks = Vec::new();
+        let mut acked_counter = 0u32;
         let before = decoder.counters();
-        decoder.push(bytes, |result| {
-            if let Ok(Frame {
-                message: Message::Status(status),
-                ..
-            }) = result
+        decoder.push_sealed(bytes, |result| {
+            if let Ok((
+                Frame {
+                    message: Message::Status(status),
+                    ..
+                },
+                seal,
+            )) = result
             {
                 acks.push(status);
+                acked_counter = acked_counter.max(seal.ack_counter);
             }
         });
+        if self.cfg.key.is_some() {
+            // A robot refuses counters it has already accepted (and says which was the last):
+            // after a restart of the host, continue above it.
+            self.counter = self.counter.max(acked_counter.saturating_add(1));
+        }
         let after = decoder.counters();
         let malformed = after.malformed - before.malformed;
         let discarded = after.discarded_bytes - before.discarded_bytes;
@@ -486,10 +499,23 @@ impl LinkTask {
         });
     }
 
-    /// The next sequence number (wrapping).
-    fn next_seq(&mut self) -> u16 {
-        let seq = self.seq;
-        self.seq = self.seq.wrapping_add(1);
+    /// Encodes `message` as the next frame into `frame_buf` (authenticated with the link's
+    /// key, if any) and returns its sequence number.
+    fn encode(&mut self, message: Message, frame_buf: &mut Vec<u8>) -> u16 {
+        let counter = self.counter;
+        self.counter = self.counter.wrapping_add(1);
+        let seq = counter as u16;
+        frame_buf.clear();
+        match &self.cfg.key {
+            Some(key) => {
+                let seal = Seal {
+                    counter,
+                    ack_counter: 0,
+                };
+                protocol::encode_authenticated_into(&message, seal, key, frame_buf);
+            }
+            None => protocol::encode_into(&Frame { seq, message }, frame_buf),
+        }
         seq
     }
 }
@@ -773,6 +799,171 @@ mod tests {
                 == 0.0)
             .await
         );
+    }
+
+    fn test_key() -> LinkKey {
+        "8f1e2d3c4b5a69788796a5b4c3d2e1f0".parse().unwrap()
+    }
+
+    /// Writes `bytes` to the robot's port through a second descriptor (anyone with access to
+    /// the port can).
+    fn inject(robot: &SimRobot, bytes: &[u8]) {
+        use std::io::Write;
+        let mut port = std::fs::OpenOptions::new()
+            .write(true)
+            .open(robot.port_path())
+            .unwrap();
+        port.write_all(bytes).unwrap();
+    }
+
+    #[tokio::test]
+    async fn forged_and_replayed_frames_do_not_move_a_keyed_robot() {
+        let robot = SimRobot::spawn_with_key(11, Some(test_key())).unwrap();
+        let cancel = CancellationToken::new();
+        let link = spawn_link(
+            LinkConfig::with_default_baud(11, robot.port_path()).with_key(Some(test_key())),
+            cancel.clone(),
+        );
+        assert!(eventually(Duration::from_secs(2), || link.state().acks_received > 0).await);
+        link.send(1.0, 1.0, Instant::now());
+        assert!(eventually(Duration::from_secs(1), || robot.wheel_command().left == 1.0).await);
+        let mut wheels = robot.subscribe();
+        wheels.borrow_and_update();
+        let before = robot.counters();
+
+        let forged = Message::Command(WireWheelSpeeds::from_rad_s(5.0, -5.0));
+        let mut attack = Vec::new();
+        // Without the key: a well-formed unauthenticated frame with a valid CRC...
+        protocol::encode_into(
+            &Frame {
+                seq: 0xFFFF,
+                message: forged,
+            },
+            &mut attack,
+        );
+        // ...an authenticated frame under a guessed key...
+        let guessed: LinkKey = "00000000000000000000000000000000".parse().unwrap();
+        let fresh = Seal {
+            counter: 0x7FFF_FFFF,
+            ack_counter: 0,
+        };
+        protocol::encode_authenticated_into(&forged, fresh, &guessed, &mut attack);
+        // ...and a genuine frame replayed (an old counter recorded from the wire).
+        let old = Seal {
+            counter: 1,
+            ack_counter: 0,
+        };
+        protocol::encode_authenticated_into(&forged, old, &test_key(), &mut attack);
+        inject(&robot, &attack);
+
+        assert!(
+            eventually(Duration::from_secs(1), || robot.counters().malformed
+                >= before.malformed + 3)
+            .await,
+            "{:?}",
+            robot.counters()
+        );
+        let after = robot.counters();
+        assert_eq!(after.malformed, before.malformed + 3);
+        assert_eq!(after.replays_refused, before.replays_refused + 1);
+        assert_eq!(after.commands, before.commands);
+        // The wheels never took the forged speeds: they kept 1.0 until the watchdog.
+        while wheels.has_changed().unwrap_or(false) {
+            let seen = *wheels.borrow_and_update();
+            assert_ne!(seen.left, 5.0, "a forged frame moved the robot");
+        }
+        assert_eq!(robot.wheel_command().left, 1.0);
+        // The genuine host still drives it, and the robot's statuses verify on the host.
+        link.send(-1.5, 1.5, Instant::now());
+        assert!(
+            eventually(Duration::from_secs(1), || robot.wheel_command().left
+                == -1.5)
+            .await
+        );
+        assert!(
+            eventually(Duration::from_secs(1), || link
+                .state()
+                .last_robot_status
+                .is_some_and(
+                    |s| s.applied == WireWheelSpeeds::from_rad_s(-1.5, 1.5)
+                ))
+            .await
+        );
+        assert_eq!(link.state().malformed, 0);
+        cancel.cancel();
+        link.stopped().await;
+    }
+
+    #[tokio::test]
+    async fn a_restarted_host_continues_above_the_robots_last_counter() {
+        let robot = SimRobot::spawn_with_key(12, Some(test_key())).unwrap();
+        let keyed =
+            || LinkConfig::with_default_baud(12, robot.port_path()).with_key(Some(test_key()));
+        let cancel = CancellationToken::new();
+        let first = spawn_link(keyed(), cancel.clone());
+        assert!(eventually(Duration::from_secs(2), || first.state().acks_received > 0).await);
+        for i in 0..20 {
+            first.send(f64::from(i) / 10.0, 0.5, Instant::now());
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        assert!(eventually(Duration::from_secs(1), || robot.wheel_command().left == 1.9).await);
+        cancel.cancel();
+        first.stopped().await;
+        assert_eq!(robot.counters().replays_refused, 0);
+        // Drain the status that answered the first host's last frame, so that the second host
+        // learns the robot's counter from a refusal rather than from that leftover.
+        {
+            let mut port = tokio_serial::new(robot.port_path().to_string_lossy(), 115_200)
+                .exclusive(false)
+                .open_native_async()
+                .unwrap();
+            let mut buf = [0u8; 256];
+            while let Ok(Ok(n)) =
+                tokio::time::timeout(Duration::from_millis(100), port.read(&mut buf)).await
+            {
+                if n == 0 {
+                    break;
+                }
+            }
+        }
+
+        // A new host process starts counting at 1 again: its first frame is refused as a replay
+        // but answered, and the host continues above the robot's last counter.
+        let cancel = CancellationToken::new();
+        let second = spawn_link(keyed(), cancel.clone());
+        assert!(eventually(Duration::from_secs(2), || second.state().acks_received > 0).await);
+        assert!(
+            eventually(Duration::from_secs(1), || robot.counters().replays_refused
+                == 1)
+            .await
+        );
+        second.send(0.25, 0.75, Instant::now());
+        assert!(
+            eventually(Duration::from_secs(1), || robot.wheel_command().left
+                == 0.25)
+            .await,
+            "{:?} {:?}",
+            robot.wheel_command(),
+            robot.counters()
+        );
+        assert_eq!(robot.wheel_command().watchdog, WatchdogState::Running);
+        cancel.cancel();
+        second.stopped().await;
+    }
+
+    #[tokio::test]
+    async fn an_open_host_cannot_drive_a_keyed_robot() {
+        let robot = SimRobot::spawn_with_key(13, Some(test_key())).unwrap();
+        let (link, cancel) = connect(&robot);
+        link.send(2.0, 2.0, Instant::now());
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        assert_eq!(link.state().acks_received, 0);
+        let wheels = robot.wheel_command();
+        assert_eq!((wheels.left, wheels.right), (0.0, 0.0));
+        assert_eq!(wheels.watchdog, WatchdogState::Tripped);
+        assert!(robot.counters().malformed >= 2);
+        cancel.cancel();
+        link.stopped().await;
     }
 
     #[test]

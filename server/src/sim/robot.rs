@@ -7,6 +7,11 @@
 //! with a status frame, and publishes the wheel speeds it applies for the simulated world
 //! ([`SimRobot::wheel_command`] / [`SimRobot::subscribe`]).
 //!
+//! With a [`LinkKey`] ([`SimRobot::spawn_with_key`]) it accepts only authenticated frames
+//! whose tag verifies and whose counter is above every counter it accepted before (a replayed
+//! frame is refused, counted as malformed, and answered with a status so that a restarted host
+//! learns where to continue), and signs its statuses.
+//!
 //! Fault hooks: [`SimRobot::cut`] closes the pty and removes the symlink (the port vanishes:
 //! the host's reads and writes fail and reopening fails); [`SimRobot::restore`] creates a new
 //! pty behind the same symlink path (the port returns); [`SimRobot::inject_garbage`] writes raw
@@ -22,8 +27,8 @@ use tokio_serial::SerialStream;
 use tokio_util::sync::CancellationToken;
 
 use crate::link::protocol::{
-    self, Decoder, Frame, MAX_FRAME_LEN, Message, RobotStatus, WATCHDOG_TIMEOUT, WatchdogState,
-    WireWheelSpeeds,
+    self, Decoder, Frame, LinkKey, MAX_AUTH_FRAME_LEN, Message, RobotStatus, Seal,
+    WATCHDOG_TIMEOUT, WatchdogState, WireWheelSpeeds,
 };
 
 /// The wheel speeds a simulated robot applies, read by the world each physics step.
@@ -55,8 +60,10 @@ pub struct SimRobotCounters {
     pub commands: u64,
     /// Valid heartbeat frames received.
     pub heartbeats: u64,
-    /// Malformed frames dropped.
+    /// Malformed frames dropped (replayed authenticated frames included).
     pub malformed: u64,
+    /// Authenticated frames refused because their counter was not above the last accepted.
+    pub replays_refused: u64,
     /// Times the watchdog stopped the wheels.
     pub watchdog_trips: u64,
     /// Status frames written to the host.
@@ -164,8 +171,15 @@ fn open_pty(link: &Path) -> Result<Pty, SimRobotError> {
 }
 
 impl SimRobot {
-    /// Creates the pty and symlink and spawns the robot's task on the current tokio runtime.
+    /// Creates the pty and symlink and spawns the robot's task on the current tokio runtime
+    /// (an unauthenticated link).
     pub fn spawn(id: u32) -> Result<SimRobot, SimRobotError> {
+        Self::spawn_with_key(id, None)
+    }
+
+    /// Like [`SimRobot::spawn`]; with `Some(key)` the robot accepts only frames authenticated
+    /// with `key` and never a counter twice.
+    pub fn spawn_with_key(id: u32, key: Option<LinkKey>) -> Result<SimRobot, SimRobotError> {
         let runtime =
             tokio::runtime::Handle::try_current().map_err(|_| SimRobotError::NoRuntime)?;
         let n = NEXT_DIR.fetch_add(1, Ordering::Relaxed);
@@ -193,7 +207,10 @@ impl SimRobot {
             counters: counters_tx,
             control: control_rx,
             cancel: cancel.clone(),
-            decoder: Decoder::new(),
+            decoder: Decoder::with_key(key.clone()),
+            key,
+            last_counter: 0,
+            replays_refused: 0,
             last_ack_seq: 0,
             frames_ok: 0,
             seq: 0,
@@ -293,12 +310,18 @@ struct RobotTask {
     cancel: CancellationToken,
     /// Frame decoder (persists across cuts, like firmware state).
     decoder: Decoder,
+    /// The link key, if the link is authenticated.
+    key: Option<LinkKey>,
+    /// Authenticated links: the highest host counter accepted (0 before the first).
+    last_counter: u32,
+    /// Authenticated frames refused as replays.
+    replays_refused: u64,
     /// Sequence number of the last valid host frame.
     last_ack_seq: u16,
     /// Valid host frames (wrapping, as reported on the wire).
     frames_ok: u16,
     /// Next status sequence number.
-    seq: u16,
+    seq: u32,
     /// Wheel speeds applied.
     applied: WireWheelSpeeds,
     /// Watchdog state.
@@ -408,13 +431,25 @@ impl RobotTask {
     async fn on_bytes(&mut self, bytes: &[u8]) {
         let mut frames = Vec::new();
         let mut malformed = 0u64;
-        self.decoder.push(bytes, |result| match result {
+        self.decoder.push_sealed(bytes, |result| match result {
             Ok(frame) => frames.push(frame),
             Err(_) => malformed += 1,
         });
         let mut commands = 0u64;
         let mut heartbeats = 0u64;
-        for frame in &frames {
+        let mut replays = 0u64;
+        for (frame, seal) in &frames {
+            if matches!(frame.message, Message::Status(_)) {
+                // A status frame is robot → host only; a robot ignores it.
+                continue;
+            }
+            if self.key.is_some() {
+                if seal.counter <= self.last_counter {
+                    replays += 1;
+                    continue;
+                }
+                self.last_counter = seal.counter;
+            }
             match frame.message {
                 Message::Command(speeds) => {
                     commands += 1;
@@ -423,7 +458,6 @@ impl RobotTask {
                     self.last_command = Some(Instant::now());
                 }
                 Message::Heartbeat => heartbeats += 1,
-                // A status frame is robot → host only; a robot ignores it.
                 Message::Status(_) => continue,
             }
             self.last_ack_seq = frame.seq;
@@ -432,12 +466,14 @@ impl RobotTask {
         if commands > 0 {
             self.publish_wheels();
         }
+        self.replays_refused += replays;
         self.counters.send_modify(|c| {
             c.commands += commands;
             c.heartbeats += heartbeats;
-            c.malformed += malformed;
+            c.malformed += malformed + replays;
+            c.replays_refused += replays;
         });
-        if commands + heartbeats > 0 {
+        if commands + heartbeats + replays > 0 {
             self.send_status().await;
         }
     }
@@ -450,16 +486,26 @@ impl RobotTask {
             watchdog: self.watchdog,
             applied: self.applied,
             frames_ok: self.frames_ok,
-            frames_malformed: self.decoder.counters().malformed as u16,
+            frames_malformed: (self.decoder.counters().malformed + self.replays_refused) as u16,
         };
-        let mut out = Vec::with_capacity(MAX_FRAME_LEN);
-        protocol::encode_into(
-            &Frame {
-                seq: self.seq,
-                message: Message::Status(status),
-            },
-            &mut out,
-        );
+        let mut out = Vec::with_capacity(MAX_AUTH_FRAME_LEN);
+        let message = Message::Status(status);
+        match &self.key {
+            Some(key) => {
+                let seal = Seal {
+                    counter: self.seq,
+                    ack_counter: self.last_counter,
+                };
+                protocol::encode_authenticated_into(&message, seal, key, &mut out);
+            }
+            None => protocol::encode_into(
+                &Frame {
+                    seq: self.seq as u16,
+                    message,
+                },
+                &mut out,
+            ),
+        }
         self.seq = self.seq.wrapping_add(1);
         let write =
             tokio::time::timeout(protocol::COMMAND_PERIOD, pty.master.write_all(&out)).await;

@@ -81,8 +81,8 @@ impl Warehouse {
         let mut sims = Vec::with_capacity(robots.len());
         for r in robots {
             w.add_robot(r.id, r.sim_start, wheel_params(r))?;
-            let sim =
-                SimRobot::spawn(r.id).map_err(|error| WarehouseError::Robot { id: r.id, error })?;
+            let sim = SimRobot::spawn_with_key(r.id, r.key.clone())
+                .map_err(|error| WarehouseError::Robot { id: r.id, error })?;
             sims.push(sim);
         }
         let world = Arc::new(Mutex::new(w));

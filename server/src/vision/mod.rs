@@ -12,6 +12,7 @@
 //! - [`source`]: the [`FrameSource`] trait, camera and video-file sources.
 //! - [`capture`]: the capture thread publishing [`PoseFrame`]s on a `watch` channel.
 //! - [`overlay`]: the virtual environment (grid, blocked cells, routes, marker axes) as shapes.
+//! - [`sheet`]: printable marker sheets (PDF at exact scale, PNG).
 
 pub mod aruco;
 pub mod calibration;
@@ -20,6 +21,7 @@ pub mod capture;
 mod error;
 pub mod marker;
 pub mod overlay;
+pub mod sheet;
 pub mod source;
 pub mod tracker;
 
