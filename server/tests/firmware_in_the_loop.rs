@@ -209,9 +209,9 @@ impl Drop for Robot {
 
 /// The harness paces simulated time to the wall clock; tests run one at a time so that two
 /// simulations do not compete for the CPU.
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    static LOCK: Mutex<()> = Mutex::new(());
-    LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+async fn serial() -> tokio::sync::MutexGuard<'static, ()> {
+    static LOCK: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+    LOCK.lock().await
 }
 
 /// Frames `body` as on the wire (delimiters and COBS; the body holds no zero byte).
@@ -272,7 +272,7 @@ async fn command_for(link: &LinkHandle, left: f64, right: f64, duration: Duratio
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn firmware_answers_heartbeats_and_reports_its_watchdog_tripped_before_any_command() {
-    let _serial = serial();
+    let _serial = serial().await;
     let robot = Robot::start();
     let (link, cancel) = connect(&robot).await;
     // Only heartbeats flow (≥ 5 Hz); each one is answered with a status.
@@ -300,7 +300,7 @@ async fn firmware_answers_heartbeats_and_reports_its_watchdog_tripped_before_any
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn firmware_regulates_each_wheel_to_the_commanded_speed_and_stops_500_ms_after_the_last_command()
  {
-    let _serial = serial();
+    let _serial = serial().await;
     let robot = Robot::start();
     let (link, cancel) = connect(&robot).await;
     let (left, right) = (3.0, -2.0);
@@ -395,7 +395,7 @@ async fn firmware_regulates_each_wheel_to_the_commanded_speed_and_stops_500_ms_a
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn firmware_rejects_and_counts_corrupted_frames_without_moving() {
-    let _serial = serial();
+    let _serial = serial().await;
     let robot = Robot::start();
     let (link, cancel) = connect(&robot).await;
     // A command whose payload was corrupted in transit (CRC no longer matches).
@@ -449,7 +449,7 @@ async fn firmware_rejects_and_counts_corrupted_frames_without_moving() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn keyed_firmware_obeys_only_authenticated_fresh_frames() {
-    let _serial = serial();
+    let _serial = serial().await;
     let robot = Robot::start_elf(&build().keyed_elf);
     let key: LinkKey = TEST_KEY.parse().unwrap();
     // An open host gets no answer at all: its frames are not authenticated.

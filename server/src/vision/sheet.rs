@@ -420,9 +420,10 @@ mod tests {
             .collect()
     }
 
-    /// Splits the PDF's page content streams out of the file.
+    /// Splits the PDF's page content streams out of the file (each follows its dictionary's
+    /// `>>` and ends at `endstream`).
     fn page_streams(pdf: &str) -> Vec<&str> {
-        pdf.split("stream\n")
+        pdf.split(">>\nstream\n")
             .skip(1)
             .map(|rest| rest.split("endstream").next().unwrap())
             .collect()
