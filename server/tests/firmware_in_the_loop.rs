@@ -4,8 +4,9 @@
 //!
 //! The harness (`firmware/sim/convoy_simavr.c`) simulates the two motors and encoders on the
 //! firmware's pins and reports, in simulated time, the bytes the host wrote and each change
-//! of the signed PWM duty per wheel. A missing toolchain fails these tests (it never skips
-//! them): `make deps` installs it.
+//! of the signed PWM duty per wheel. Timings are asserted in simulated time; wall-clock waits
+//! are generous because a loaded machine slows the simulation below real time. A missing
+//! toolchain fails these tests (it never skips them): `make deps` installs it.
 
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
@@ -352,7 +353,7 @@ async fn firmware_regulates_each_wheel_to_the_commanded_speed_and_stops_500_ms_a
     // Only heartbeats now: the firmware's watchdog stops both motors 500–550 ms after the
     // last command (simulated time), and reports it.
     assert!(
-        eventually(Duration::from_secs(2), || robot.duty() == (0, 0)).await,
+        eventually(Duration::from_secs(4), || robot.duty() == (0, 0)).await,
         "motors still driven: {:?}",
         robot.duty()
     );
@@ -473,8 +474,12 @@ async fn keyed_firmware_obeys_only_authenticated_fresh_frames() {
     let status = link.state().last_robot_status.unwrap();
     assert_eq!(status.applied, WireWheelSpeeds::from_rad_s(2.0, -2.0));
     assert!(
-        eventually(Duration::from_secs(2), || robot.duty() == (0, 0)).await,
-        "the watchdog stops the motors"
+        eventually(Duration::from_secs(4), || robot.duty() == (0, 0)).await,
+        "the watchdog stops the motors: duty {:?} at {} us, last command at {:?} us, {:?}",
+        robot.duty(),
+        robot.now_us(),
+        robot.commands().last().map(|c| c.0),
+        link.state()
     );
     let malformed_before = link.state().last_robot_status.unwrap().frames_malformed;
 
