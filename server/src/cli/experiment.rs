@@ -1,7 +1,7 @@
 //! `convoy experiment`: the thesis's experiments in simulation.
 
 use anyhow::Context;
-use convoy::control::formation::CouplingLaw;
+use convoy::control::formation::{CouplingLaw, FollowerFeedforward, FollowerReference};
 use convoy::experiment::{ExperimentRun, RunOptions, StartOrderPolicy, run_named};
 use convoy::plot::{plot_paths, plot_signals, thesis_panels};
 use std::path::{Path, PathBuf};
@@ -31,6 +31,31 @@ pub struct Args {
     /// Coupling law of the formations (default: the library's default law).
     #[arg(long, value_enum)]
     pub law: Option<Law>,
+    /// Followers' feedforward in regulation mode: `parent` (default, the parent is a moving
+    /// reference) or `none` (the law as written: the parent treated as a fixed point).
+    #[arg(long, value_enum, default_value_t = Feedforward::Parent)]
+    pub feedforward: Feedforward,
+    /// What followers steer to in regulation mode: `parent` (default) or `trail`.
+    #[arg(long, value_enum, default_value_t = Reference::Parent)]
+    pub reference: Reference,
+}
+
+/// `--reference` values.
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum Reference {
+    /// The parent's position (`FollowerReference::Parent`).
+    Parent,
+    /// The parent's trail along the route (`FollowerReference::Trail`).
+    Trail,
+}
+
+/// `--feedforward` values.
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum Feedforward {
+    /// No feedforward (`FollowerFeedforward::None`).
+    None,
+    /// The parent's velocity (`FollowerFeedforward::ParentVelocity`).
+    Parent,
 }
 
 /// `--law` values.
@@ -170,6 +195,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         None => CouplingLaw::default(),
         Some(Law::Relative) => CouplingLaw::RelativePosition,
         Some(Law::Literal) => CouplingLaw::ErrorDifference,
+    };
+    options.feedforward = match args.feedforward {
+        Feedforward::None => FollowerFeedforward::None,
+        Feedforward::Parent => FollowerFeedforward::ParentVelocity,
+    };
+    options.follower_reference = match args.reference {
+        Reference::Parent => FollowerReference::Parent,
+        Reference::Trail => FollowerReference::Trail,
     };
     let names: Vec<String> = if args.which == "all" {
         (1..=6).map(|n| n.to_string()).collect()

@@ -114,6 +114,22 @@ pub enum FollowerReference {
     Trail,
 }
 
+/// Whether a follower's longitudinal command carries its parent's velocity (see the
+/// module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FollowerFeedforward {
+    /// Point regulation as written (default of [`Formation`]): the parent is treated as a
+    /// fixed reference (the thesis's `f(t, ξ^r) ≡ 0`), so a follower of a parent moving at
+    /// `v` lags by `v / C_x` (17.5 cm at 0.21 m/s with `C_x = 1.2`).
+    #[default]
+    None,
+    /// The parent is a moving reference (§2.4, `ξ̇^r = f(t, ξ^r)`): the follower adds the
+    /// parent's velocity along its own heading, `v_p cos(θ_p − θ_i)`, to `C_x (ε_x + Δ)`, so
+    /// its spacing error decays at rate `C_x` instead of settling at the lag.
+    ParentVelocity,
+}
+
 /// Formation-wide coupling gains `C_x`, `C_y` of (4.4); both positive.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Coupling {
@@ -289,6 +305,10 @@ pub struct Formation {
     complete: bool,
     law: CouplingLaw,
     follower_reference: FollowerReference,
+    feedforward: FollowerFeedforward,
+    /// Each member's applied `v` at the last tick (the velocity a parent sends its
+    /// followers under [`FollowerFeedforward::ParentVelocity`]).
+    last_v: Vec<f64>,
 }
 
 impl Formation {
@@ -378,6 +398,8 @@ impl Formation {
             complete: false,
             law: CouplingLaw::default(),
             follower_reference: FollowerReference::default(),
+            feedforward: FollowerFeedforward::default(),
+            last_v: vec![0.0; n],
         })
     }
 
@@ -401,6 +423,17 @@ impl Formation {
     pub fn with_follower_reference(mut self, reference: FollowerReference) -> Self {
         self.follower_reference = reference;
         self
+    }
+
+    /// The same formation with followers' feedforward `feedforward`.
+    pub fn with_feedforward(mut self, feedforward: FollowerFeedforward) -> Self {
+        self.feedforward = feedforward;
+        self
+    }
+
+    /// Whether followers feed their parent's velocity forward.
+    pub fn feedforward(&self) -> FollowerFeedforward {
+        self.feedforward
     }
 
     /// What the followers steer towards.
@@ -573,6 +606,9 @@ impl Formation {
             }
             let mut u_x = 0.0;
             let mut u_y = 0.0;
+            // The part of u_x by which neighbours that are not i's reference hold it back
+            // (zero with them in their slots; negative when they lag).
+            let mut wait_x = 0.0;
             // Robot i's own error ē_i of (4.1): the leader's to its route point, a follower's
             // spacing error to its parent (zero in formation).
             let (own_error_x, own_error_y) = match self.parent[i] {
@@ -585,6 +621,7 @@ impl Formation {
                     // e_ji: neighbour j's error (3.14) against robot i's pose, what j sends.
                     let (e_x_ji, e_y_ji) = robot_from_world(&poses[j], pose.point());
                     u_x += own_error_x - e_x_ji + delta;
+                    wait_x += delta - e_x_ji;
                     u_y += own_error_y - e_y_ji;
                 } else {
                     // d_ij: neighbour j's position in robot i's frame, (3.14)'s position part
@@ -598,22 +635,62 @@ impl Formation {
                         robot_from_world(pose, poses[j].point())
                     };
                     u_x += d_x + delta;
+                    if self.parent[i] != Some(j) {
+                        wait_x += d_x + delta;
+                    }
                     if self.members[j].offset_m > member.offset_m {
                         u_y += d_y;
                     }
                 }
             }
+            let feedforward = match (self.feedforward, self.parent[i]) {
+                (FollowerFeedforward::ParentVelocity, Some(p)) => {
+                    // The parent's applied velocity: this tick's when it has been computed.
+                    let v_p = if p < i { out[p].v } else { self.last_v[p] };
+                    // Its component along the line of sight from the follower to its
+                    // reference: the rate at which the parent opens the gap.
+                    let (target, _) = reference[i];
+                    let sight = (target.y - pose.y).atan2(target.x - pose.x);
+                    let v = v_p * (poses[p].theta - sight).cos();
+                    if v.is_finite() { v } else { 0.0 }
+                }
+                _ => 0.0,
+            };
             let cmd = if parked {
                 Velocity::default()
             } else {
                 Velocity {
-                    v: own_v + self.coupling.c_x * u_x,
+                    v: feedforward + own_v + self.coupling.c_x * u_x,
                     omega: sinc(error.theta) * (own_y + self.coupling.c_y * u_y)
                         + member.gains.k_theta * error.theta,
                 }
             };
-            let (wheels, saturated) = member.wheel.saturated_wheels(cmd);
-            let applied = crate::control::wheels::unicycle_from_wheels(&member.wheel, wheels);
+            let (mut wheels, mut saturated) = member.wheel.saturated_wheels(cmd);
+            let mut applied = crate::control::wheels::unicycle_from_wheels(&member.wheel, wheels);
+            if self.feedforward == FollowerFeedforward::ParentVelocity
+                && wait_x < 0.0
+                && saturated
+                && applied.v > 0.0
+            {
+                // A lagging neighbour slows robot i even when the rest of its command is
+                // beyond the wheel limit: the wait term acts on the saturated speed
+                // (the curvature ω/v is kept).
+                let drive = Velocity {
+                    v: cmd.v - self.coupling.c_x * wait_x,
+                    omega: cmd.omega,
+                };
+                let (w, _) = member.wheel.saturated_wheels(drive);
+                let top = crate::control::wheels::unicycle_from_wheels(&member.wheel, w);
+                let v = (top.v + self.coupling.c_x * wait_x).max(0.0);
+                if top.v > 0.0 && v < applied.v {
+                    let slowed = Velocity {
+                        v,
+                        omega: top.omega * v / top.v,
+                    };
+                    (wheels, saturated) = member.wheel.saturated_wheels(slowed);
+                    applied = crate::control::wheels::unicycle_from_wheels(&member.wheel, wheels);
+                }
+            }
             out[i] = MemberCommand {
                 v: applied.v,
                 omega: applied.omega,
@@ -628,6 +705,9 @@ impl Formation {
                 wheels,
                 saturated,
             };
+        }
+        for (last, c) in self.last_v.iter_mut().zip(out.iter()) {
+            *last = c.v;
         }
         if route_finished && settled {
             self.complete = true;
@@ -675,6 +755,7 @@ impl Formation {
         self.sequencer.restart();
         self.held_theta.fill(None);
         self.trail.fill(0);
+        self.last_v.fill(0.0);
         self.complete = false;
     }
 }

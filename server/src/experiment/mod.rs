@@ -10,7 +10,7 @@
 pub mod single;
 pub mod thesis;
 
-use crate::control::formation::CouplingLaw;
+use crate::control::formation::{CouplingLaw, FollowerFeedforward, FollowerReference};
 use crate::control::{
     Formation, FormationError, MemberCommand, StartOrderError, check_start_order, order_along_route,
 };
@@ -95,6 +95,11 @@ pub struct RunOptions {
     pub trim_m: f64,
     /// The coupling law every formation uses (default [`CouplingLaw::default`]).
     pub law: CouplingLaw,
+    /// The followers' feedforward (default [`FollowerFeedforward::ParentVelocity`]: the
+    /// followers arrive; [`FollowerFeedforward::None`] reruns the law as written).
+    pub feedforward: FollowerFeedforward,
+    /// What followers steer to in regulation mode (default [`FollowerReference::Parent`]).
+    pub follower_reference: FollowerReference,
 }
 
 impl Default for RunOptions {
@@ -108,6 +113,8 @@ impl Default for RunOptions {
             start_order: StartOrderPolicy::Refuse,
             trim_m: DEFAULT_TRIM_M,
             law: CouplingLaw::default(),
+            feedforward: FollowerFeedforward::ParentVelocity,
+            follower_reference: FollowerReference::Parent,
         }
     }
 }
@@ -131,6 +138,8 @@ pub struct RobotResult {
     pub max_wheel_rad_s: f64,
     /// Largest |v|, m/s.
     pub max_abs_v_m_s: f64,
+    /// Time its wheel command was saturated (some wheel at the limit `a`), seconds.
+    pub time_saturated_s: f64,
     /// Distance from its goal slot at the end, metres (leader: the goal; follower: the goal
     /// moved back along the last route segment by its offset from the leader).
     pub goal_distance_m: f64,
@@ -161,6 +170,12 @@ pub struct ExperimentResult {
     pub formation_spacing_rms_m: Option<f64>,
     /// Route lengths (trimmed waypoints), metres.
     pub route_lengths_m: Vec<f64>,
+    /// The drive-time bound: the longest route at the top speed the wheel limit allows
+    /// (`a · R`), seconds.
+    pub drive_time_bound_s: Option<f64>,
+    /// The followers' feedforward (`none` or `parent_velocity`); `null` where there are no
+    /// followers to feed.
+    pub feedforward: Option<FollowerFeedforward>,
     /// Start-order check outcome: `ok`, `reordered: ...`, `ignored: ...`.
     pub start_order: String,
     /// The formations' coupling law (`relative_position` or `error_difference`); `null`
@@ -245,6 +260,18 @@ fn distance_to_route(route: &[Point], p: Point) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// The longest route at the top speed the slowest member's wheel limit allows
+/// (`a · R`), seconds.
+fn drive_time_bound(route_lengths: &[f64], formations: &[Formation]) -> Option<f64> {
+    let top = formations
+        .iter()
+        .flat_map(|f| f.members())
+        .map(|m| m.wheel.max_wheel_rad_s * m.wheel.radius_m)
+        .fold(f64::INFINITY, f64::min);
+    let longest = route_lengths.iter().copied().fold(0.0, f64::max);
+    (top.is_finite() && top > 0.0).then(|| longest / top)
+}
+
 /// Runs a thesis experiment. `name` labels the result (`"4"`, `"4-original"`).
 pub fn run(
     experiment: &ThesisExperiment,
@@ -318,7 +345,9 @@ pub fn run(
                     formation: k,
                     reason,
                 })?
-                .with_law(options.law),
+                .with_law(options.law)
+                .with_feedforward(options.feedforward)
+                .with_follower_reference(options.follower_reference),
         );
     }
     let total = id as usize;
@@ -328,6 +357,7 @@ pub fn run(
     let mut sums = vec![[0.0f64; 4]; total];
     let mut max_wheel = vec![0.0f64; total];
     let mut max_v = vec![0.0f64; total];
+    let mut saturated_s = vec![0.0f64; total];
     let mut spacing_sq = 0.0;
     let mut spacing_n = 0usize;
     let mut samples = 0usize;
@@ -384,6 +414,9 @@ pub fn run(
                 .max(c.wheels.left.abs())
                 .max(c.wheels.right.abs());
             max_v[i] = max_v[i].max(c.v.abs());
+            if c.saturated {
+                saturated_s[i] += options.control_period_s;
+            }
         }
         samples += 1;
         recording.push(t, &row)?;
@@ -427,6 +460,7 @@ pub fn run(
                 rms_route_deviation_m: rms(sums[i][3], samples),
                 max_wheel_rad_s: max_wheel[i],
                 max_abs_v_m_s: max_v[i],
+                time_saturated_s: saturated_s[i],
                 goal_distance_m: dist,
                 reached_goal: dist < (depth_in_tree(f.parents(), k) + 1) as f64 * tol,
             });
@@ -434,6 +468,10 @@ pub fn run(
         base += f.len();
     }
     let min_d = world.min_distance_m();
+    let route_lengths: Vec<f64> = routes
+        .iter()
+        .map(|r| r.windows(2).map(|w| w[0].distance(w[1])).sum())
+        .collect();
     let result = ExperimentResult {
         experiment: name.to_string(),
         description: experiment.description.to_string(),
@@ -443,10 +481,9 @@ pub fn run(
         min_pair_distance_m: min_d.is_finite().then_some(min_d),
         collisions: world.contact_events(),
         formation_spacing_rms_m: (spacing_n > 0).then(|| rms(spacing_sq, spacing_n)),
-        route_lengths_m: routes
-            .iter()
-            .map(|r| r.windows(2).map(|w| w[0].distance(w[1])).sum())
-            .collect(),
+        route_lengths_m: route_lengths.clone(),
+        drive_time_bound_s: drive_time_bound(&route_lengths, &formations),
+        feedforward: Some(options.feedforward),
         start_order: if order_notes.is_empty() {
             "ok".into()
         } else {
