@@ -2,6 +2,7 @@
 
 use anyhow::Context;
 use convoy::control::formation::{CouplingLaw, FollowerFeedforward, FollowerReference};
+use convoy::control::trajectory::ControlMode;
 use convoy::experiment::{ExperimentRun, RunOptions, StartOrderPolicy, run_named};
 use convoy::plot::{plot_paths, plot_signals, thesis_panels};
 use std::path::{Path, PathBuf};
@@ -38,6 +39,19 @@ pub struct Args {
     /// What followers steer to in regulation mode: `parent` (default) or `trail`.
     #[arg(long, value_enum, default_value_t = Reference::Parent)]
     pub reference: Reference,
+    /// Control mode: `regulation` (the thesis's point regulation, default) or `trajectory`
+    /// (consensus tracking of a virtual leader along the smoothed route).
+    #[arg(long, value_enum, default_value_t = Mode::Regulation)]
+    pub mode: Mode,
+}
+
+/// `--mode` values.
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum Mode {
+    /// `ControlMode::Regulation`.
+    Regulation,
+    /// `ControlMode::Trajectory`.
+    Trajectory,
 }
 
 /// `--reference` values.
@@ -91,10 +105,17 @@ fn write_outputs(run: &ExperimentRun, dir: &Path) -> anyhow::Result<()> {
         "Experiment {}: {}",
         run.result.experiment, run.result.description
     );
+    // Routes first, then (trajectory mode) the smoothed reference paths.
+    let lines: Vec<_> = run
+        .routes
+        .iter()
+        .chain(&run.reference_paths)
+        .cloned()
+        .collect();
     plot_paths(
         &run.recording,
         &run.grid,
-        &run.routes,
+        &lines,
         &title,
         &dir.join("paths.png"),
     )?;
@@ -203,6 +224,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     options.follower_reference = match args.reference {
         Reference::Parent => FollowerReference::Parent,
         Reference::Trail => FollowerReference::Trail,
+    };
+    options.mode = match args.mode {
+        Mode::Regulation => ControlMode::Regulation,
+        Mode::Trajectory => ControlMode::Trajectory,
     };
     let names: Vec<String> = if args.which == "all" {
         (1..=6).map(|n| n.to_string()).collect()

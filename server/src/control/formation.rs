@@ -526,6 +526,14 @@ impl Formation {
         self.sequencer.waypoints()
     }
 
+    /// The members whose pose member `i` receives (its in-neighbours).
+    pub fn neighbours_of(&self, i: usize) -> &[usize] {
+        match (self.start.get(i), self.start.get(i + 1)) {
+            (Some(&a), Some(&b)) => &self.neighbours[a..b],
+            _ => &[],
+        }
+    }
+
     /// Each member's parent (the in-neighbour nearest the leader); `None` for the leader.
     pub fn parents(&self) -> &[Option<usize>] {
         &self.parent

@@ -11,6 +11,9 @@ pub mod single;
 pub mod thesis;
 
 use crate::control::formation::{CouplingLaw, FollowerFeedforward, FollowerReference};
+use crate::control::trajectory::{
+    ControlMode, TrajectoryError, TrajectoryFormation, TrajectoryParams,
+};
 use crate::control::{
     Formation, FormationError, MemberCommand, StartOrderError, check_start_order, order_along_route,
 };
@@ -51,6 +54,14 @@ pub enum ExperimentError {
         formation: usize,
         /// What is wrong.
         reason: StartOrderError,
+    },
+    /// The trajectory could not be built.
+    #[error("formation {formation}: {reason}")]
+    Trajectory {
+        /// Formation index.
+        formation: usize,
+        /// What is wrong.
+        reason: TrajectoryError,
     },
     /// The formation spec is invalid.
     #[error("formation {formation}: {reason}")]
@@ -100,6 +111,10 @@ pub struct RunOptions {
     pub feedforward: FollowerFeedforward,
     /// What followers steer to in regulation mode (default [`FollowerReference::Parent`]).
     pub follower_reference: FollowerReference,
+    /// Point regulation (the thesis) or trajectory tracking.
+    pub mode: ControlMode,
+    /// Trajectory mode's settings.
+    pub trajectory: TrajectoryParams,
 }
 
 impl Default for RunOptions {
@@ -115,6 +130,8 @@ impl Default for RunOptions {
             law: CouplingLaw::default(),
             feedforward: FollowerFeedforward::ParentVelocity,
             follower_reference: FollowerReference::Parent,
+            mode: ControlMode::Regulation,
+            trajectory: TrajectoryParams::default(),
         }
     }
 }
@@ -134,6 +151,8 @@ pub struct RobotResult {
     pub rms_e_theta_rad: f64,
     /// RMS distance to the (trimmed) route polyline, metres: how well it tracks the route.
     pub rms_route_deviation_m: f64,
+    /// Largest distance to the (trimmed) route polyline, metres.
+    pub max_route_deviation_m: f64,
     /// Largest commanded wheel speed, rad/s.
     pub max_wheel_rad_s: f64,
     /// Largest |v|, m/s.
@@ -173,9 +192,11 @@ pub struct ExperimentResult {
     /// The drive-time bound: the longest route at the top speed the wheel limit allows
     /// (`a · R`), seconds.
     pub drive_time_bound_s: Option<f64>,
-    /// The followers' feedforward (`none` or `parent_velocity`); `null` where there are no
-    /// followers to feed.
+    /// The followers' feedforward in regulation mode (`none` or `parent_velocity`); `null`
+    /// for the single-robot runs and in trajectory mode.
     pub feedforward: Option<FollowerFeedforward>,
+    /// `regulation` or `trajectory`; `null` for the single-robot runs.
+    pub mode: Option<ControlMode>,
     /// Start-order check outcome: `ok`, `reordered: ...`, `ignored: ...`.
     pub start_order: String,
     /// The formations' coupling law (`relative_position` or `error_difference`); `null`
@@ -196,6 +217,42 @@ pub struct ExperimentRun {
     pub grid: Grid,
     /// The routes' waypoints.
     pub routes: Vec<Vec<Point>>,
+    /// Trajectory mode: each formation's smoothed path (the reference trajectory).
+    pub reference_paths: Vec<Vec<Point>>,
+}
+
+/// A formation under either control mode.
+enum Driver {
+    Regulation(Formation),
+    Trajectory(TrajectoryFormation),
+}
+
+impl Driver {
+    fn graph(&self) -> &Formation {
+        match self {
+            Self::Regulation(f) => f,
+            Self::Trajectory(t) => t.graph(),
+        }
+    }
+
+    fn is_complete(&self) -> bool {
+        match self {
+            Self::Regulation(f) => f.is_complete(),
+            Self::Trajectory(t) => t.is_complete(),
+        }
+    }
+
+    fn step_into(
+        &mut self,
+        poses: &[Pose],
+        dt: f64,
+        out: &mut [MemberCommand],
+    ) -> Result<(), FormationError> {
+        match self {
+            Self::Regulation(f) => f.step_into(poses, out),
+            Self::Trajectory(t) => t.step_into(poses, dt, out),
+        }
+    }
 }
 
 /// The embedded environment map with its sidecar applied.
@@ -262,9 +319,11 @@ fn distance_to_route(route: &[Point], p: Point) -> f64 {
 
 /// The longest route at the top speed the slowest member's wheel limit allows
 /// (`a · R`), seconds.
-fn drive_time_bound(route_lengths: &[f64], formations: &[Formation]) -> Option<f64> {
+fn drive_time_bound<'a>(
+    route_lengths: &[f64],
+    formations: impl Iterator<Item = &'a Formation>,
+) -> Option<f64> {
     let top = formations
-        .iter()
         .flat_map(|f| f.members())
         .map(|m| m.wheel.max_wheel_rad_s * m.wheel.radius_m)
         .fold(f64::INFINITY, f64::min);
@@ -339,16 +398,25 @@ pub fn run(
             id += 1;
         }
         labels.extend(setup.labels.iter().cloned());
-        formations.push(
-            Formation::new(setup.spec.clone(), route.clone())
-                .map_err(|reason| ExperimentError::Formation {
-                    formation: k,
-                    reason,
-                })?
-                .with_law(options.law)
-                .with_feedforward(options.feedforward)
-                .with_follower_reference(options.follower_reference),
-        );
+        formations.push(match options.mode {
+            ControlMode::Regulation => Driver::Regulation(
+                Formation::new(setup.spec.clone(), route.clone())
+                    .map_err(|reason| ExperimentError::Formation {
+                        formation: k,
+                        reason,
+                    })?
+                    .with_law(options.law)
+                    .with_feedforward(options.feedforward)
+                    .with_follower_reference(options.follower_reference),
+            ),
+            ControlMode::Trajectory => Driver::Trajectory(
+                TrajectoryFormation::new(setup.spec.clone(), route.clone(), options.trajectory)
+                    .map_err(|reason| ExperimentError::Trajectory {
+                        formation: k,
+                        reason,
+                    })?,
+            ),
+        });
     }
     let total = id as usize;
     let mut recording = Recording::new(labels.clone());
@@ -358,6 +426,7 @@ pub fn run(
     let mut max_wheel = vec![0.0f64; total];
     let mut max_v = vec![0.0f64; total];
     let mut saturated_s = vec![0.0f64; total];
+    let mut max_dev = vec![0.0f64; total];
     let mut spacing_sq = 0.0;
     let mut spacing_n = 0usize;
     let mut samples = 0usize;
@@ -371,13 +440,19 @@ pub fn run(
     while t <= options.time_limit_s {
         let poses: Vec<Pose> = world.observe().into_iter().map(|(_, p)| p).collect();
         let mut base = 0;
-        for f in formations.iter_mut() {
-            let n = f.len();
-            f.step_into(&poses[base..base + n], &mut commands[base..base + n])
+        for (index, driver) in formations.iter_mut().enumerate() {
+            let n = driver.graph().len();
+            driver
+                .step_into(
+                    &poses[base..base + n],
+                    options.control_period_s,
+                    &mut commands[base..base + n],
+                )
                 .map_err(|reason| ExperimentError::Formation {
-                    formation: 0,
+                    formation: index,
                     reason,
                 })?;
+            let f = driver.graph();
             for (k, f_parent) in f.parents().iter().enumerate() {
                 if let Some(p) = f_parent {
                     let gap = poses[base + k].point().distance(poses[base + p].point());
@@ -410,6 +485,7 @@ pub fn run(
             s[1] += c.error.y.powi(2);
             s[2] += c.error.theta.powi(2);
             s[3] += dev * dev;
+            max_dev[i] = max_dev[i].max(dev);
             max_wheel[i] = max_wheel[i]
                 .max(c.wheels.left.abs())
                 .max(c.wheels.right.abs());
@@ -420,7 +496,7 @@ pub fn run(
         }
         samples += 1;
         recording.push(t, &row)?;
-        if formations.iter().all(Formation::is_complete) {
+        if formations.iter().all(Driver::is_complete) {
             completion = Some(t);
             break;
         }
@@ -431,7 +507,8 @@ pub fn run(
     let finals: Vec<Pose> = world.poses().into_iter().map(|(_, p)| p).collect();
     let mut robots = Vec::with_capacity(total);
     let mut base = 0;
-    for (f, route) in formations.iter().zip(&routes) {
+    for (driver, route) in formations.iter().zip(&routes) {
+        let f = driver.graph();
         let goal = route.last().copied().unwrap_or_default();
         let before = if route.len() >= 2 {
             route[route.len() - 2]
@@ -458,6 +535,7 @@ pub fn run(
                 rms_e_y_m: rms(sums[i][1], samples),
                 rms_e_theta_rad: rms(sums[i][2], samples),
                 rms_route_deviation_m: rms(sums[i][3], samples),
+                max_route_deviation_m: max_dev[i],
                 max_wheel_rad_s: max_wheel[i],
                 max_abs_v_m_s: max_v[i],
                 time_saturated_s: saturated_s[i],
@@ -482,8 +560,9 @@ pub fn run(
         collisions: world.contact_events(),
         formation_spacing_rms_m: (spacing_n > 0).then(|| rms(spacing_sq, spacing_n)),
         route_lengths_m: route_lengths.clone(),
-        drive_time_bound_s: drive_time_bound(&route_lengths, &formations),
-        feedforward: Some(options.feedforward),
+        drive_time_bound_s: drive_time_bound(&route_lengths, formations.iter().map(Driver::graph)),
+        feedforward: (options.mode == ControlMode::Regulation).then_some(options.feedforward),
+        mode: Some(options.mode),
         start_order: if order_notes.is_empty() {
             "ok".into()
         } else {
@@ -492,11 +571,19 @@ pub fn run(
         coupling_law: Some(options.law),
         robots,
     };
+    let reference_paths = formations
+        .iter()
+        .filter_map(|d| match d {
+            Driver::Trajectory(t) => Some(t.path().samples().iter().map(|p| p.point).collect()),
+            Driver::Regulation(_) => None,
+        })
+        .collect();
     Ok(ExperimentRun {
         result,
         recording,
         grid,
         routes,
+        reference_paths,
     })
 }
 

@@ -48,6 +48,7 @@ fn robot_result(
         rms_e_y_m: rms(sums[1], n),
         rms_e_theta_rad: rms(sums[2], n),
         rms_route_deviation_m: 0.0,
+        max_route_deviation_m: 0.0,
         max_wheel_rad_s: 0.0,
         max_abs_v_m_s: max_v,
         time_saturated_s: 0.0,
@@ -101,11 +102,13 @@ pub fn regulation() -> Result<ExperimentRun, ExperimentError> {
             coupling_law: None,
             drive_time_bound_s: None,
             feedforward: None,
+            mode: None,
             robots: vec![robot_result("r1", sums, steps + 1, max_v, dist, converged)],
         },
         recording: rec,
         grid,
         routes: vec![vec![reference.point()]],
+        reference_paths: vec![],
     })
 }
 
@@ -183,10 +186,12 @@ pub fn single(options: &RunOptions) -> Result<ExperimentRun, ExperimentError> {
             coupling_law: None,
             drive_time_bound_s: None,
             feedforward: None,
+            mode: None,
             robots: vec![robot],
         },
         recording: rec,
         grid,
         routes: vec![route],
+        reference_paths: vec![],
     })
 }
