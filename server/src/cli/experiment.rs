@@ -11,7 +11,8 @@ use std::process::ExitCode;
 /// Arguments of `convoy experiment`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// Which: 1..6, all (the six), 4-original (experiment 4 with the thesis's original start
+    /// Which: 1..6, all (the six), benchmark (the six in both modes as a Markdown table,
+    /// `docs/benchmark.md`), 4-original (experiment 4 with the thesis's original start
     /// order: refused unless --start-order ignore|reorder), regulation or single.
     pub which: String,
     /// Print JSON (one object; an array for `all`) instead of a table.
@@ -229,6 +230,9 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Mode::Regulation => ControlMode::Regulation,
         Mode::Trajectory => ControlMode::Trajectory,
     };
+    if args.which == "benchmark" {
+        return benchmark(options);
+    }
     let names: Vec<String> = if args.which == "all" {
         (1..=6).map(|n| n.to_string()).collect()
     } else {
@@ -254,6 +258,70 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         print_table(&runs);
     }
     Ok(if runs.iter().all(|r| r.result.completed) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+/// `convoy experiment benchmark`: experiments 1–6 in regulation and trajectory mode with
+/// the other settings as given, one Markdown row per experiment and mode.
+fn benchmark(options: RunOptions) -> anyhow::Result<ExitCode> {
+    println!(
+        "| exp | mode | completed | time s | thesis s | drive-time bound s | time / bound | \
+         spacing RMS m | leader route dev RMS / max m | peak wheel rad/s | time saturated s \
+         (most saturated robot) | min pair distance m | contacts | arrived |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let mut all = true;
+    for n in 1..=6 {
+        for mode in [ControlMode::Regulation, ControlMode::Trajectory] {
+            let name = n.to_string();
+            let opts = RunOptions { mode, ..options };
+            let r = run_named(&name, &opts)
+                .with_context(|| format!("experiment {name} ({mode:?})"))?
+                .result;
+            all &= r.completed;
+            let lead = r.robots.first();
+            let peak = r
+                .robots
+                .iter()
+                .map(|x| x.max_wheel_rad_s)
+                .fold(0.0, f64::max);
+            let sat = r
+                .robots
+                .iter()
+                .map(|x| x.time_saturated_s)
+                .fold(0.0, f64::max);
+            let ratio = r
+                .completion_time_s
+                .zip(r.drive_time_bound_s)
+                .map(|(t, b)| t / b);
+            println!(
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} / {} | {:.2} | {:.1} | {} | {} | {}/{} |",
+                r.experiment,
+                match mode {
+                    ControlMode::Regulation => "regulation",
+                    ControlMode::Trajectory => "trajectory",
+                },
+                r.completed,
+                fmt_opt(r.completion_time_s, 2),
+                fmt_opt(r.thesis_time_s, 2),
+                fmt_opt(r.drive_time_bound_s, 2),
+                fmt_opt(ratio, 2),
+                fmt_opt(r.formation_spacing_rms_m, 4),
+                fmt_opt(lead.map(|l| l.rms_route_deviation_m), 3),
+                fmt_opt(lead.map(|l| l.max_route_deviation_m), 3),
+                peak,
+                sat,
+                fmt_opt(r.min_pair_distance_m, 3),
+                r.collisions,
+                r.robots.iter().filter(|x| x.reached_goal).count(),
+                r.robots.len(),
+            );
+        }
+    }
+    Ok(if all {
         ExitCode::SUCCESS
     } else {
         ExitCode::from(1)

@@ -342,14 +342,37 @@ impl SmoothPath {
         }
     }
 
-    /// Arc length of the sample nearest `p` within `window` of `near`.
+    /// Arc length of the point of the path nearest `p` within `window` of `near` (the
+    /// nearest sample, refined on the chords to its neighbours).
     pub fn project(&self, p: Point, near: f64, window: f64) -> f64 {
         let lo = self.samples.partition_point(|q| q.s < near - window);
         let hi = self.samples.partition_point(|q| q.s <= near + window);
-        self.samples[lo..hi.max(lo)]
-            .iter()
-            .min_by(|a, b| a.point.distance(p).total_cmp(&b.point.distance(p)))
-            .map_or(near, |q| q.s)
+        let Some(k) = (lo..hi.max(lo)).min_by(|&a, &b| {
+            self.samples[a]
+                .point
+                .distance(p)
+                .total_cmp(&self.samples[b].point.distance(p))
+        }) else {
+            return near;
+        };
+        let mut best = (self.samples[k].point.distance(p), self.samples[k].s);
+        for (a, b) in [(k.wrapping_sub(1), k), (k, k + 1)] {
+            let (Some(a), Some(b)) = (self.samples.get(a), self.samples.get(b)) else {
+                continue;
+            };
+            let (dx, dy) = (b.point.x - a.point.x, b.point.y - a.point.y);
+            let len2 = dx * dx + dy * dy;
+            if len2 <= 0.0 {
+                continue;
+            }
+            let t = (((p.x - a.point.x) * dx + (p.y - a.point.y) * dy) / len2).clamp(0.0, 1.0);
+            let q = Point::new(a.point.x + t * dx, a.point.y + t * dy);
+            let d = q.distance(p);
+            if d < best.0 {
+                best = (d, a.s + t * (b.s - a.s));
+            }
+        }
+        best.1
     }
 }
 
@@ -694,5 +717,248 @@ impl TrajectoryFormation {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::formation::{Coupling, MemberSpec};
+    use crate::control::regulation::Gains;
+
+    /// A one-cell corridor with two right-angle corners, trimmed as Algorithm 3 does
+    /// (`des` = 0.1 m on 0.353 m cells).
+    fn route() -> Vec<Point> {
+        vec![
+            Point::new(0.0, 0.0),
+            Point::new(0.0, -0.959),
+            Point::new(0.1, -1.059),
+            Point::new(0.959, -1.059),
+            Point::new(1.059, -0.959),
+            Point::new(1.059, 0.0),
+        ]
+    }
+
+    fn distance_to_polyline(line: &[Point], p: Point) -> f64 {
+        line.windows(2)
+            .map(|w| {
+                let (a, b) = (w[0], w[1]);
+                let (dx, dy) = (b.x - a.x, b.y - a.y);
+                let t =
+                    (((p.x - a.x) * dx + (p.y - a.y) * dy) / (dx * dx + dy * dy)).clamp(0.0, 1.0);
+                p.distance(Point::new(a.x + t * dx, a.y + t * dy))
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn the_path_passes_through_both_ends_keeps_near_the_route_and_has_continuous_curvature() {
+        let r = route();
+        let path = SmoothPath::through(&r, 0.35, 0.5).unwrap();
+        let start = path.at(path.route_start_s());
+        let end = path.at(path.route_end_s());
+        assert!(start.point.distance(r[0]) < 1e-3, "{start:?}");
+        assert!(end.point.distance(r[5]) < 1e-3, "{end:?}");
+        // Straight back from the start for the members behind it.
+        assert!(path.route_start_s() > 0.5);
+        let mut worst: f64 = 0.0;
+        let mut jump: f64 = 0.0;
+        for w in path.samples().windows(2) {
+            if w[0].s >= path.route_start_s() && w[0].s <= path.route_end_s() {
+                worst = worst.max(distance_to_polyline(&r, w[0].point));
+            }
+            jump = jump.max((w[1].kappa - w[0].kappa).abs());
+        }
+        // It only rounds the trimmed corners (less than 3 cm off them) and its curvature
+        // changes by small steps between 2 cm samples (C²: no jump at the joints; measured
+        // 0.82 1/m against a peak of several 1/m).
+        assert!(worst < 0.03, "off the route by {worst}");
+        assert!(jump < 1.2, "curvature jumps by {jump} 1/m");
+        let peak = path
+            .samples()
+            .iter()
+            .map(|p| p.kappa.abs())
+            .fold(0.0, f64::max);
+        assert!(peak > 1.0 && peak < 10.0, "peak curvature {peak}");
+    }
+
+    #[test]
+    fn the_profile_keeps_every_member_within_the_wheel_limit_and_the_lateral_bound() {
+        let path = SmoothPath::through(&route(), 0.35, 0.5).unwrap();
+        let params = TrajectoryParams::default();
+        let wheel = WheelParams::default();
+        let members = [(0.0, wheel), (-0.25, wheel)];
+        let start = path.route_start_s();
+        let end = path.route_end_s();
+        let profile = SpeedProfile::plan(&path, start, end, &members, &params);
+        let top = wheel.max_speed_m_s();
+        assert!((profile.peak_speed_m_s() - top).abs() < 1e-3);
+        assert_eq!(profile.at_time(0.0), (start, 0.0));
+        let duration = profile.duration_s();
+        assert!(duration > (end - start) / top, "{duration}");
+        let (last, rest) = profile.at_time(duration);
+        assert!((last - end).abs() < 1e-6 && rest.abs() < 1e-6);
+        let mut t = 0.0;
+        while t < duration {
+            let (sigma, v) = profile.at_time(t);
+            for (offset, wheel) in &members {
+                let kappa = path.at(sigma + offset).kappa.abs();
+                let outer = v * (1.0 + kappa * wheel.track_m / 2.0) / wheel.radius_m;
+                assert!(
+                    outer <= wheel.max_wheel_rad_s + 0.05,
+                    "t {t}: {outer} rad/s"
+                );
+                assert!(v * v * kappa <= params.lateral_accel_m_s2 + 0.02, "t {t}");
+            }
+            t += 0.05;
+        }
+    }
+
+    fn spec(offsets: &[f64], links: Vec<(usize, usize)>) -> FormationSpec {
+        FormationSpec {
+            members: offsets
+                .iter()
+                .map(|o| MemberSpec {
+                    gains: Gains::new(1.0, 0.0001, 1.0).unwrap(),
+                    offset_m: *o,
+                    wheel: WheelParams::default(),
+                })
+                .collect(),
+            links,
+            coupling: Coupling {
+                c_x: 1.2,
+                c_y: 0.00001,
+            },
+            tolerances: Tolerances::default(),
+        }
+    }
+
+    /// Ideal kinematics at 30 Hz until complete: final poses, time, smallest pair distance
+    /// and largest spacing error along the way.
+    fn drive(f: &mut TrajectoryFormation, mut poses: Vec<Pose>) -> (Vec<Pose>, f64, f64) {
+        let dt = 1.0 / 30.0;
+        let mut t = 0.0;
+        let mut out = vec![MemberCommand::default(); poses.len()];
+        let mut gap = f64::INFINITY;
+        while t < 120.0 && !f.is_complete() {
+            f.step_into(&poses, dt, &mut out).unwrap();
+            for (p, c) in poses.iter_mut().zip(&out) {
+                *p = Pose::new(
+                    p.x + c.v * p.theta.cos() * dt,
+                    p.y + c.v * p.theta.sin() * dt,
+                    p.theta + c.omega * dt,
+                );
+            }
+            for a in 0..poses.len() {
+                for b in a + 1..poses.len() {
+                    gap = gap.min(poses[a].point().distance(poses[b].point()));
+                }
+            }
+            t += dt;
+        }
+        (poses, t, gap)
+    }
+
+    #[test]
+    fn unidirectional_and_bidirectional_chains_arrive_in_their_slots_without_contact() {
+        let h = -std::f64::consts::FRAC_PI_2;
+        for links in [
+            FormationSpec::chain_links(3),
+            FormationSpec::bidirectional_chain_links(3),
+        ] {
+            let mut f = TrajectoryFormation::new(
+                spec(&[0.0, -0.25, -0.5], links.clone()),
+                route(),
+                TrajectoryParams::default(),
+            )
+            .unwrap();
+            let start = (0..3).map(|k| Pose::new(0.0, 0.25 * k as f64, h)).collect();
+            let (poses, t, gap) = drive(&mut f, start);
+            assert!(
+                f.is_complete(),
+                "{links:?}: not complete after {t} s: {poses:?}"
+            );
+            assert!(gap > 0.2, "{links:?}: robots came within {gap} m");
+            let goal = *route().last().unwrap();
+            assert!(poses[0].point().distance(goal) < 0.03, "{poses:?}");
+            // The followers stand behind the goal along the last (straight) stretch.
+            for (k, p) in poses.iter().enumerate() {
+                let slot = Point::new(goal.x, goal.y - 0.25 * k as f64);
+                assert!(p.point().distance(slot) < 0.03, "{k}: {p:?}");
+            }
+            // The clocks agree at the end.
+            assert!(f.clocks().windows(2).all(|w| (w[0] - w[1]).abs() < 1e-9));
+        }
+    }
+
+    #[test]
+    fn a_bidirectional_leader_waits_for_a_follower_held_back_but_a_unidirectional_one_does_not() {
+        let h = -std::f64::consts::FRAC_PI_2;
+        let run = |links: Vec<(usize, usize)>| {
+            let mut f = TrajectoryFormation::new(
+                spec(&[0.0, -0.25], links),
+                route(),
+                TrajectoryParams::default(),
+            )
+            .unwrap();
+            let mut poses = vec![Pose::new(0.0, 0.0, h), Pose::new(0.0, 0.25, h)];
+            let mut out = vec![MemberCommand::default(); 2];
+            let dt = 1.0 / 30.0;
+            // The follower is held in place for 3 s; the leader drives.
+            for _ in 0..90 {
+                f.step_into(&poses, dt, &mut out).unwrap();
+                let (p, c) = (&mut poses[0], out[0]);
+                *p = Pose::new(
+                    p.x + c.v * p.theta.cos() * dt,
+                    p.y + c.v * p.theta.sin() * dt,
+                    p.theta + c.omega * dt,
+                );
+            }
+            poses[0].point().distance(poses[1].point())
+        };
+        let cu = run(FormationSpec::chain_links(2));
+        let cb = run(FormationSpec::bidirectional_chain_links(2));
+        assert!(cu > 0.6, "CU leader drove on: gap {cu}");
+        assert!(cb < 0.25 + 0.15, "CB leader waited: gap {cb}");
+    }
+
+    #[test]
+    fn bad_settings_and_routes_are_rejected() {
+        let p = TrajectoryParams {
+            speed_fraction: 1.5,
+            ..TrajectoryParams::default()
+        };
+        assert!(matches!(
+            TrajectoryFormation::new(spec(&[0.0], vec![]), route(), p),
+            Err(TrajectoryError::Setting {
+                name: "speed_fraction",
+                ..
+            })
+        ));
+        let p = TrajectoryParams {
+            lateral_accel_m_s2: 0.0,
+            ..TrajectoryParams::default()
+        };
+        assert!(TrajectoryFormation::new(spec(&[0.0], vec![]), route(), p).is_err());
+        assert_eq!(
+            SmoothPath::through(&[Point::new(1.0, 1.0)], 0.35, 0.0).unwrap_err(),
+            TrajectoryError::TooShort
+        );
+        assert_eq!(
+            SmoothPath::through(
+                &[Point::new(0.0, 0.0), Point::new(f64::NAN, 1.0)],
+                0.35,
+                0.0
+            )
+            .unwrap_err(),
+            TrajectoryError::NonFinite(1)
+        );
+        let mut f =
+            TrajectoryFormation::new(spec(&[0.0], vec![]), route(), TrajectoryParams::default())
+                .unwrap();
+        assert!(matches!(
+            f.step_into(&[], 0.1, &mut []),
+            Err(FormationError::Arity { expected: 1, .. })
+        ));
     }
 }

@@ -223,8 +223,8 @@ pub struct ExperimentRun {
 
 /// A formation under either control mode.
 enum Driver {
-    Regulation(Formation),
-    Trajectory(TrajectoryFormation),
+    Regulation(Box<Formation>),
+    Trajectory(Box<TrajectoryFormation>),
 }
 
 impl Driver {
@@ -399,7 +399,7 @@ pub fn run(
         }
         labels.extend(setup.labels.iter().cloned());
         formations.push(match options.mode {
-            ControlMode::Regulation => Driver::Regulation(
+            ControlMode::Regulation => Driver::Regulation(Box::new(
                 Formation::new(setup.spec.clone(), route.clone())
                     .map_err(|reason| ExperimentError::Formation {
                         formation: k,
@@ -408,14 +408,14 @@ pub fn run(
                     .with_law(options.law)
                     .with_feedforward(options.feedforward)
                     .with_follower_reference(options.follower_reference),
-            ),
-            ControlMode::Trajectory => Driver::Trajectory(
+            )),
+            ControlMode::Trajectory => Driver::Trajectory(Box::new(
                 TrajectoryFormation::new(setup.spec.clone(), route.clone(), options.trajectory)
                     .map_err(|reason| ExperimentError::Trajectory {
                         formation: k,
                         reason,
                     })?,
-            ),
+            )),
         });
     }
     let total = id as usize;

@@ -2,20 +2,26 @@
 //! comparison as measured, the start-order check, regulation and the single-robot route.
 
 use super::*;
-use crate::control::formation::CouplingLaw;
+use crate::control::formation::{CouplingLaw, FollowerFeedforward};
+use crate::control::trajectory::ControlMode;
+
+/// The law as written (no feedforward): what the tests below were written for.
+fn written() -> RunOptions {
+    RunOptions {
+        feedforward: FollowerFeedforward::None,
+        ..RunOptions::default()
+    }
+}
 
 fn result(which: &str) -> ExperimentResult {
-    match run_named(which, &RunOptions::default()) {
+    match run_named(which, &written()) {
         Ok(r) => r.result,
         Err(e) => panic!("experiment {which}: {e}"),
     }
 }
 
 fn result_with(which: &str, law: CouplingLaw) -> ExperimentResult {
-    let opts = RunOptions {
-        law,
-        ..RunOptions::default()
-    };
+    let opts = RunOptions { law, ..written() };
     match run_named(which, &opts) {
         Ok(r) => r.result,
         Err(e) => panic!("experiment {which} ({law:?}): {e}"),
@@ -76,7 +82,7 @@ fn bidirectional_links_track_the_route_better_than_unidirectional_ones() {
     }
 }
 
-/// The default (literal (4.1)) law, thesis gains untouched: every CB leader tracks the
+/// The default (literal (4.1)) law as written (no feedforward), thesis gains untouched: every CB leader tracks the
 /// route better than its CU counterpart (RMS e_y, e_θ, distance to the route), and every
 /// CB run finishes nearer the thesis's time than under the relative law.
 #[test]
@@ -185,4 +191,67 @@ fn unknown_experiments_are_an_error() {
         run_named("7", &RunOptions::default()),
         Err(ExperimentError::Unknown(_))
     ));
+}
+
+fn result_in(which: &str, mode: ControlMode) -> ExperimentResult {
+    let opts = RunOptions {
+        mode,
+        ..RunOptions::default()
+    };
+    match run_named(which, &opts) {
+        Ok(r) => r.result,
+        Err(e) => panic!("experiment {which} ({mode:?}): {e}"),
+    }
+}
+
+/// Regulation with the parent as a moving reference (the default): every unidirectional
+/// follower arrives in its slot and holds its spacing within 5 cm RMS, against 12–14 cm
+/// with the law as written.
+#[test]
+fn regulation_followers_with_feedforward_arrive_and_hold_their_spacing_in_cu() {
+    assert_eq!(
+        RunOptions::default().feedforward,
+        FollowerFeedforward::ParentVelocity
+    );
+    let written = written();
+    for n in ["1", "3", "5"] {
+        let r = run_named(n, &RunOptions::default()).unwrap().result;
+        assert!(r.completed && r.collisions == 0, "{n}: {r:?}");
+        assert!(r.robots.iter().all(|x| x.reached_goal), "{n}: {r:?}");
+        let spacing = r.formation_spacing_rms_m.unwrap();
+        assert!(spacing <= 0.05, "{n}: spacing RMS {spacing}");
+        let before = run_named(n, &written).unwrap().result;
+        assert!(
+            spacing < before.formation_spacing_rms_m.unwrap() / 2.0,
+            "{n}"
+        );
+        let thesis = r.thesis_time_s.unwrap();
+        let t = r.completion_time_s.unwrap();
+        assert!((t / thesis - 1.0).abs() <= 0.10, "{n}: {t} s vs {thesis} s");
+    }
+}
+
+/// Trajectory mode on all six experiments: every robot arrives, no contact, the spacing
+/// within 1 cm RMS in environment 1 (2.5 cm in environment 2, where followers start 90°
+/// off their leaders and join the path), the leader within 3 cm of the trimmed route, and
+/// every run finishes sooner than in regulation and within 1.25 × the drive-time bound.
+#[test]
+fn trajectory_mode_arrives_holds_spacing_and_beats_regulation_on_every_experiment() {
+    for n in ["1", "2", "3", "4", "5", "6"] {
+        let r = result_in(n, ControlMode::Trajectory);
+        assert_eq!(r.mode, Some(ControlMode::Trajectory));
+        assert!(r.completed, "{n}: {r:?}");
+        assert_eq!(r.collisions, 0, "{n}");
+        assert!(r.min_pair_distance_m.unwrap() > 0.15, "{n}: {r:?}");
+        assert!(r.robots.iter().all(|x| x.reached_goal), "{n}: {r:?}");
+        let spacing = r.formation_spacing_rms_m.unwrap();
+        let bound = if ["5", "6"].contains(&n) { 0.025 } else { 0.01 };
+        assert!(spacing < bound, "{n}: spacing RMS {spacing}");
+        assert!(leader(&r).max_route_deviation_m < 0.03, "{n}: {r:?}");
+        let t = r.completion_time_s.unwrap();
+        let reg = result_in(n, ControlMode::Regulation);
+        assert!(t < reg.completion_time_s.unwrap(), "{n}: {t} s vs {reg:?}");
+        let drive = r.drive_time_bound_s.unwrap();
+        assert!(t < 1.25 * drive, "{n}: {t} s vs bound {drive} s");
+    }
 }
