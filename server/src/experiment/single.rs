@@ -48,8 +48,10 @@ fn robot_result(
         rms_e_y_m: rms(sums[1], n),
         rms_e_theta_rad: rms(sums[2], n),
         rms_route_deviation_m: 0.0,
+        max_route_deviation_m: 0.0,
         max_wheel_rad_s: 0.0,
         max_abs_v_m_s: max_v,
+        time_saturated_s: 0.0,
         goal_distance_m,
         reached_goal: reached,
     }
@@ -98,11 +100,15 @@ pub fn regulation() -> Result<ExperimentRun, ExperimentError> {
             route_lengths_m: vec![],
             start_order: "ok".into(),
             coupling_law: None,
+            drive_time_bound_s: None,
+            feedforward: None,
+            mode: None,
             robots: vec![robot_result("r1", sums, steps + 1, max_v, dist, converged)],
         },
         recording: rec,
         grid,
         routes: vec![vec![reference.point()]],
+        reference_paths: vec![],
     })
 }
 
@@ -178,10 +184,14 @@ pub fn single(options: &RunOptions) -> Result<ExperimentRun, ExperimentError> {
             route_lengths_m: vec![length],
             start_order: "ok".into(),
             coupling_law: None,
+            drive_time_bound_s: None,
+            feedforward: None,
+            mode: None,
             robots: vec![robot],
         },
         recording: rec,
         grid,
         routes: vec![route],
+        reference_paths: vec![],
     })
 }
