@@ -204,7 +204,7 @@ impl AccessPolicy {
             return false;
         };
         let origin = origin.trim_end_matches('/').to_ascii_lowercase();
-        if origins.iter().any(|o| *o == origin) {
+        if origins.contains(&origin) {
             return true;
         }
         let host = headers
