@@ -2,10 +2,10 @@
 
 use crate::fleet::guard::SafetyCounters;
 use crate::fleet::law;
-use crate::fleet::model::{FormationRequest, FormationView, MapView, MemberView};
+use crate::fleet::model::{FormationRequest, FormationView, MapView};
 use crate::fleet::persist::{Persist, PersistError, grid_of, map_record, state_from_name};
 use crate::fleet::runtime::Fleet;
-use crate::fleet::telemetry::{ErrorView, FormationState};
+use crate::fleet::telemetry::FormationState;
 use crate::store::{FormationRecord, Recovered};
 use crate::task::TaskId;
 
@@ -37,16 +37,7 @@ pub fn ended_view(record: &FormationRecord) -> Option<FormationView> {
         id: record.id,
         route_id: record.route_id.unwrap_or(req.route_id),
         state,
-        members: req
-            .members
-            .iter()
-            .map(|m| MemberView {
-                robot_id: m.robot_id,
-                offset_m: m.offset_m,
-                gains: m.gains.unwrap_or(law::DEFAULT_GAINS),
-                error: ErrorView::default(),
-            })
-            .collect(),
+        members: req.members.iter().map(law::requested_member).collect(),
         links: req.links.clone().unwrap_or_default(),
         coupling: req.coupling.unwrap_or(law::DEFAULT_COUPLING),
         tolerances: req.tolerances.unwrap_or(law::DEFAULT_TOLERANCES),

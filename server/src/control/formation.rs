@@ -935,15 +935,7 @@ mod tests {
 
     /// Distance from `p` to the polyline `line`.
     fn off_line(p: Point, line: &[Point]) -> f64 {
-        line.windows(2)
-            .map(|w| {
-                let (a, b) = (w[0], w[1]);
-                let (dx, dy) = (b.x - a.x, b.y - a.y);
-                let t =
-                    (((p.x - a.x) * dx + (p.y - a.y) * dy) / (dx * dx + dy * dy)).clamp(0.0, 1.0);
-                p.distance(Point::new(a.x + t * dx, a.y + t * dy))
-            })
-            .fold(f64::INFINITY, f64::min)
+        crate::task::arc_position(line, p).map_or(f64::INFINITY, |(_, d)| d)
     }
 
     /// A three-robot chain round a right-angle corner of a one-cell corridor (35.3 cm

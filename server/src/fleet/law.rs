@@ -130,3 +130,14 @@ impl FormationLaw for ConsensusLaw {
         self.formation.is_complete()
     }
 }
+
+/// A member as requested, before the law has run: the default gains where none were given,
+/// zero errors.
+pub fn requested_member(m: &crate::fleet::model::MemberRequest) -> MemberView {
+    MemberView {
+        robot_id: m.robot_id,
+        offset_m: m.offset_m,
+        gains: m.gains.unwrap_or(DEFAULT_GAINS),
+        error: ErrorView::default(),
+    }
+}

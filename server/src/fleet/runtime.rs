@@ -17,7 +17,7 @@ use crate::fleet::model::{
 use crate::fleet::ports::{FormationLaw, MemberStep, ObservedPoses, RobotLink};
 use crate::fleet::routing::{self, StandingRobot};
 use crate::fleet::telemetry::{
-    ErrorView, Event, EventKind, FormationProgress, FormationState, LinkStateView, RobotTelemetry,
+    Event, EventKind, FormationProgress, FormationState, LinkStateView, RobotTelemetry,
     TelemetryFrame,
 };
 use crate::fleet::watchdog::ProgressWatch;
@@ -864,16 +864,7 @@ impl Fleet {
         let skipped = all - waypoints.len();
         let coupling = req.coupling.unwrap_or(law::DEFAULT_COUPLING);
         let tolerances = req.tolerances.unwrap_or(law::DEFAULT_TOLERANCES);
-        let members: Vec<MemberView> = req
-            .members
-            .iter()
-            .map(|m| MemberView {
-                robot_id: m.robot_id,
-                offset_m: m.offset_m,
-                gains: m.gains.unwrap_or(law::DEFAULT_GAINS),
-                error: ErrorView::default(),
-            })
-            .collect();
+        let members: Vec<MemberView> = req.members.iter().map(law::requested_member).collect();
         let wheels = req
             .members
             .iter()

@@ -567,14 +567,7 @@ impl TaskRunner {
         formation: Option<u64>,
         task: TaskId,
     ) -> Option<crate::store::FormationRecord> {
-        let fid = formation?;
-        let fleet = &self.inner.fleet;
-        let view = match fleet.formation(fid) {
-            Ok(f) if !f.state.is_terminal() => fleet.abort_formation(fid).ok()?,
-            Ok(f) => f,
-            Err(_) => return None,
-        };
-        Some(formation_record(&view, Some(task)))
+        self.formation_end(formation, task, true)
     }
 
     /// The record `stop_formation` will leave, without stopping anything.
@@ -583,12 +576,26 @@ impl TaskRunner {
         formation: Option<u64>,
         task: TaskId,
     ) -> Option<crate::store::FormationRecord> {
+        self.formation_end(formation, task, false)
+    }
+
+    /// The record of the formation once ended: aborted now (`abort`), or as an abort would
+    /// leave it; as it is if it has already ended.
+    fn formation_end(
+        &self,
+        formation: Option<u64>,
+        task: TaskId,
+        abort: bool,
+    ) -> Option<crate::store::FormationRecord> {
         let fid = formation?;
         let fleet = &self.inner.fleet;
         let view = match fleet.formation(fid) {
-            Ok(f) if !f.state.is_terminal() => fleet
-                .preview_action(fid, crate::fleet::runtime::FormationAction::Abort)
-                .ok()?,
+            Ok(f) if !f.state.is_terminal() => if abort {
+                fleet.abort_formation(fid)
+            } else {
+                fleet.preview_action(fid, crate::fleet::runtime::FormationAction::Abort)
+            }
+            .ok()?,
             Ok(f) => f,
             Err(_) => return None,
         };

@@ -15,7 +15,7 @@ use std::time::Duration;
 use tokio_tungstenite::tungstenite::Message;
 
 /// The simulated warehouse on a database file that outlives the server.
-fn config_on(db: &Path) -> Config {
+pub(crate) fn config_on(db: &Path) -> Config {
     Config {
         db: Some(db.to_path_buf()),
         ..sim_config()
@@ -23,7 +23,7 @@ fn config_on(db: &Path) -> Config {
 }
 
 /// Starts on `db`, waiting for a server that just shut down to let go of the file.
-async fn start_on(db: &Path) -> anyhow::Result<TestServer> {
+pub(crate) async fn start_on(db: &Path) -> anyhow::Result<TestServer> {
     let mut tries = 0;
     loop {
         match TestServer::start(config_on(db)).await {

@@ -1,33 +1,12 @@
 //! Memory and database agree: a cancel the store refuses changes nothing, formations that
 //! ended are listed after a restart, a read-only database directory is named at start-up.
 
-use convoy::config::Config;
-use convoy_tests::{TestServer, sim_config};
+use convoy_tests::TestServer;
 use serde_json::{Value, json};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-fn config_on(db: &Path) -> Config {
-    Config {
-        db: Some(db.to_path_buf()),
-        ..sim_config()
-    }
-}
-
-/// Starts on `db`, waiting for a server that just shut down to let go of the file.
-async fn start_on(db: &Path) -> anyhow::Result<TestServer> {
-    let mut tries = 0;
-    loop {
-        match TestServer::start(config_on(db)).await {
-            Ok(s) => return Ok(s),
-            Err(e) if tries < 50 && e.to_string().contains("in use") => {
-                tries += 1;
-                tokio::time::sleep(Duration::from_millis(100)).await;
-            }
-            Err(e) => return Err(e),
-        }
-    }
-}
+use super::consistency::{config_on, start_on};
 
 async fn wait_task(s: &TestServer, id: u64, state: &str) -> anyhow::Result<Value> {
     let deadline = Instant::now() + Duration::from_secs(20);
