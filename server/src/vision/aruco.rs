@@ -6,6 +6,8 @@
 //! (`objdetect::ArucoDetector`) touches this file only.
 
 use super::VisionError;
+use super::board::{BoardCalibration, CharucoBoard, CharucoCorner};
+use super::camera_model::LensDistortion;
 use super::marker::{Dictionary, MarkerCorners, PixelRect};
 use super::overlay::{Colour, Shape};
 use crate::pose::Point;
@@ -420,6 +422,190 @@ pub fn warp_into(dst: &mut Frame, src: &Frame, quad: &[Point; 4]) -> Result<()> 
     let mut target = Mat::roi_mut(&mut dst.mat, rect)?;
     patch.copy_to(&mut target)?;
     Ok(())
+}
+
+fn charuco_board_ptr(board: &CharucoBoard) -> Result<core::Ptr<aruco::CharucoBoard>> {
+    board.validate()?;
+    Ok(aruco::CharucoBoard::create(
+        board.squares_x as i32,
+        board.squares_y as i32,
+        board.square_m as f32,
+        board.marker_m as f32,
+        &dictionary_ptr(board.dictionary)?,
+    )?)
+}
+
+/// Renders a ChArUco board as a grayscale image: `px_per_square` pixels per chessboard
+/// square and a white margin of `margin_px` pixels around the squares. The image is
+/// `(squares_x · px_per_square + 2·margin_px) × (squares_y · px_per_square + 2·margin_px)`.
+pub fn render_charuco_board(
+    board: &CharucoBoard,
+    px_per_square: u32,
+    margin_px: u32,
+) -> Result<Frame> {
+    if !(8..=512).contains(&px_per_square) || margin_px > 4096 {
+        return Err(VisionError::InvalidConfig(format!(
+            "ChArUco rendering {px_per_square} px per square, {margin_px} px margin"
+        )));
+    }
+    let mut ptr = charuco_board_ptr(board)?;
+    let size = Size::new(
+        (board.squares_x * px_per_square + 2 * margin_px) as i32,
+        (board.squares_y * px_per_square + 2 * margin_px) as i32,
+    );
+    let mut mat = Mat::default();
+    ptr.draw(size, &mut mat, margin_px as i32, 1)?;
+    Ok(Frame { mat })
+}
+
+/// Finds a ChArUco board's inner chessboard corners in images: its ArUco markers first
+/// (OpenCV's default detector parameters, whole image), then the corners between them,
+/// interpolated and refined to sub-pixel positions.
+pub struct CharucoDetector {
+    board: core::Ptr<aruco::CharucoBoard>,
+    dictionary: core::Ptr<aruco::Dictionary>,
+    params: core::Ptr<aruco::DetectorParameters>,
+}
+
+impl CharucoDetector {
+    /// A detector for `board` (checked first).
+    pub fn new(board: &CharucoBoard) -> Result<Self> {
+        Ok(Self {
+            board: charuco_board_ptr(board)?,
+            dictionary: dictionary_ptr(board.dictionary)?,
+            params: aruco::DetectorParameters::create()?,
+        })
+    }
+
+    /// The board's corners seen in `frame` (none when no marker of the board is found).
+    pub fn detect(&mut self, frame: &Frame) -> Result<Vec<CharucoCorner>> {
+        let gray = frame.gray_mat()?;
+        let mut corners = Vector::<Vector<Point2f>>::new();
+        let mut ids = Vector::<i32>::new();
+        let mut rejected = Vector::<Vector<Point2f>>::new();
+        aruco::detect_markers(
+            &*gray,
+            &self.dictionary,
+            &mut corners,
+            &mut ids,
+            &self.params,
+            &mut rejected,
+        )?;
+        if ids.is_empty() {
+            return Ok(Vec::new());
+        }
+        let mut board_corners = Vector::<Point2f>::new();
+        let mut board_ids = Vector::<i32>::new();
+        aruco::interpolate_corners_charuco_def(
+            &corners,
+            &ids,
+            &*gray,
+            &self.board,
+            &mut board_corners,
+            &mut board_ids,
+        )?;
+        Ok(board_ids
+            .iter()
+            .zip(board_corners.iter())
+            .filter(|(id, _)| *id >= 0)
+            .map(|(id, p)| CharucoCorner {
+                id: id as u32,
+                pixel: Point::new(p.x as f64, p.y as f64),
+            })
+            .collect())
+    }
+}
+
+/// Fits the camera matrix and `k1 k2 p1 p2 k3` to views of `board` in images of
+/// `width_px` × `height_px` (OpenCV's `calibrateCameraCharuco`). Every view needs at least
+/// 4 corners (views with fewer are the caller's to leave out); at least 3 views are needed.
+pub fn calibrate_charuco(
+    board: &CharucoBoard,
+    views: &[Vec<CharucoCorner>],
+    width_px: u32,
+    height_px: u32,
+) -> Result<BoardCalibration> {
+    if views.len() < 3 {
+        return Err(VisionError::InvalidConfig(format!(
+            "calibration needs at least 3 views of the board, got {}",
+            views.len()
+        )));
+    }
+    if let Some(n) = views.iter().map(Vec::len).find(|n| *n < 4) {
+        return Err(VisionError::InvalidConfig(format!(
+            "every calibration view needs at least 4 board corners, one has {n}"
+        )));
+    }
+    if width_px == 0 || height_px == 0 {
+        return Err(VisionError::BadFrame(format!("size {width_px}x{height_px}")));
+    }
+    let ptr = charuco_board_ptr(board)?;
+    let corners: Vector<Vector<Point2f>> = views
+        .iter()
+        .map(|v| {
+            v.iter()
+                .map(|c| Point2f::new(c.pixel.x as f32, c.pixel.y as f32))
+                .collect()
+        })
+        .collect();
+    let ids: Vector<Vector<i32>> = views
+        .iter()
+        .map(|v| v.iter().map(|c| c.id as i32).collect())
+        .collect();
+    let mut camera_matrix = Mat::default();
+    let mut dist_coeffs = Mat::default();
+    let mut rvecs = Vector::<Mat>::new();
+    let mut tvecs = Vector::<Mat>::new();
+    let mut std_intrinsics = Mat::default();
+    let mut std_extrinsics = Mat::default();
+    let mut per_view = Mat::default();
+    let criteria = core::TermCriteria {
+        typ: core::TermCriteria_Type::COUNT as i32 + core::TermCriteria_Type::EPS as i32,
+        max_count: 100,
+        epsilon: f64::EPSILON,
+    };
+    let rms_px = aruco::calibrate_camera_charuco_extended(
+        &corners,
+        &ids,
+        &ptr,
+        Size::new(width_px as i32, height_px as i32),
+        &mut camera_matrix,
+        &mut dist_coeffs,
+        &mut rvecs,
+        &mut tvecs,
+        &mut std_intrinsics,
+        &mut std_extrinsics,
+        &mut per_view,
+        0,
+        criteria,
+    )?;
+    let k = |r: i32, c: i32| -> Result<f64> { Ok(*camera_matrix.at_2d::<f64>(r, c)?) };
+    let dist: Vec<f64> = (0..dist_coeffs.total() as i32)
+        .map(|i| dist_coeffs.at::<f64>(i).copied())
+        .collect::<std::result::Result<_, _>>()?;
+    let coefficient = |i: usize| dist.get(i).copied().unwrap_or(0.0);
+    let view_rms_px = (0..per_view.total() as i32)
+        .map(|i| per_view.at::<f64>(i).copied())
+        .collect::<std::result::Result<_, _>>()?;
+    let lens = LensDistortion {
+        f_x: k(0, 0)?,
+        f_y: k(1, 1)?,
+        c_x: k(0, 2)?,
+        c_y: k(1, 2)?,
+        k1: coefficient(0),
+        k2: coefficient(1),
+        p1: coefficient(2),
+        p2: coefficient(3),
+        k3: coefficient(4),
+    };
+    Ok(BoardCalibration {
+        width_px,
+        height_px,
+        lens,
+        rms_px,
+        view_rms_px,
+        corners: views.iter().map(Vec::len).sum(),
+    })
 }
 
 /// A camera or video file opened through OpenCV's videoio.

@@ -1,7 +1,11 @@
-//! Fitting the floor homography to reference markers at known floor positions.
+//! Calibration: the camera's intrinsics and lens distortion from views of a ChArUco board,
+//! and the floor homography from reference markers at known floor positions.
 
 use super::VisionError;
-use super::aruco::{DetectorTuning, Frame, MarkerDetector};
+use super::aruco::{
+    CharucoDetector, DetectorTuning, Frame, MarkerDetector, calibrate_charuco, warp_into,
+};
+use super::board::{BoardCalibration, CharucoBoard, CharucoCorner};
 use super::camera_model::{CameraModel, FloorHomography, LensDistortion, PinholeScaling};
 use super::marker::{DEFAULT_MARKER_SIDE_M, Dictionary, MarkerCorners, floor_corners};
 use crate::pose::{Point, Pose};
@@ -57,6 +61,189 @@ pub fn calibrate(
     let detections = detector.detect(frame, None)?;
     let h = fit_floor_homography(&detections, references, distortion.as_ref())?;
     Ok(CameraModel::homography(h).with_distortion(distortion))
+}
+
+/// Fewest board corners a view must show to be used for the intrinsics.
+pub const MIN_VIEW_CORNERS: usize = 6;
+
+/// Collects views of a ChArUco board and fits the camera's intrinsics and distortion to
+/// them. Every frame must have the same size.
+pub struct IntrinsicsCalibration {
+    board: CharucoBoard,
+    detector: CharucoDetector,
+    views: Vec<Vec<CharucoCorner>>,
+    size: Option<(u32, u32)>,
+}
+
+impl IntrinsicsCalibration {
+    /// An empty calibration for `board` (checked first).
+    pub fn new(board: CharucoBoard) -> Result<Self, VisionError> {
+        Ok(Self {
+            detector: CharucoDetector::new(&board)?,
+            board,
+            views: Vec::new(),
+            size: None,
+        })
+    }
+
+    /// Detects the board in `frame` and keeps the view when it shows at least
+    /// [`MIN_VIEW_CORNERS`] corners; returns the corners found (kept or not).
+    pub fn add(&mut self, frame: &Frame) -> Result<usize, VisionError> {
+        let size = (frame.width(), frame.height());
+        if let Some(first) = self.size
+            && first != size
+        {
+            return Err(VisionError::BadFrame(format!(
+                "calibration frames must have one size: {}x{} after {}x{}",
+                size.0, size.1, first.0, first.1
+            )));
+        }
+        self.size = Some(size);
+        let corners = self.detector.detect(frame)?;
+        let found = corners.len();
+        if found >= MIN_VIEW_CORNERS {
+            self.views.push(corners);
+        }
+        Ok(found)
+    }
+
+    /// Views kept so far.
+    pub fn views(&self) -> usize {
+        self.views.len()
+    }
+
+    /// Fits the camera matrix and distortion to the views kept (at least 3).
+    pub fn finish(&self) -> Result<BoardCalibration, VisionError> {
+        let Some((width, height)) = self.size else {
+            return Err(VisionError::InvalidConfig(
+                "no calibration frames were given".into(),
+            ));
+        };
+        calibrate_charuco(&self.board, &self.views, width, height)
+    }
+}
+
+/// A view of a ChArUco board through an ideal camera: `board_image` (from
+/// [`super::aruco::render_charuco_board`] with `px_per_square` and `margin_px`) placed in
+/// the board plane, projected with the camera matrix of `lens` (its distortion
+/// coefficients are not applied) from the pose `camera_from_board` (board frame: origin
+/// at the first square's outer corner, x along the squares' columns, y along its rows,
+/// metres) into a `width` × `height` frame of gray `background`. The board must lie in
+/// front of the camera.
+pub fn render_board_view(
+    board: &CharucoBoard,
+    board_image: &Frame,
+    px_per_square: u32,
+    margin_px: u32,
+    lens: &LensDistortion,
+    camera_from_board: &nalgebra::Isometry3<f64>,
+    (width, height): (u32, u32),
+    background: u8,
+) -> Result<Frame, VisionError> {
+    let metres_per_px = board.square_m / px_per_square as f64;
+    let (w, h) = (board_image.width() as f64, board_image.height() as f64);
+    let margin = margin_px as f64;
+    let mut quad = [Point::new(0.0, 0.0); 4];
+    for (q, (ex, ey)) in quad.iter_mut().zip([(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)]) {
+        let on_board =
+            nalgebra::Point3::new((ex - margin) * metres_per_px, (ey - margin) * metres_per_px, 0.0);
+        let in_camera = camera_from_board * on_board;
+        if in_camera.z <= 1e-6 {
+            return Err(VisionError::InvalidConfig(
+                "the board is not in front of the camera".into(),
+            ));
+        }
+        *q = Point::new(
+            lens.c_x + lens.f_x * in_camera.x / in_camera.z,
+            lens.c_y + lens.f_y * in_camera.y / in_camera.z,
+        );
+    }
+    let mut frame = Frame::filled(width, height, background)?;
+    warp_into(&mut frame, board_image, &quad)?;
+    Ok(frame)
+}
+
+/// Twelve poses from which a camera sees the whole of `board` at about `distance_m`: the
+/// board tilted up to 30° about its x and y axes, turned up to 20° in its plane and moved
+/// off the optical axis (varied tilts are what fix the focal length). For synthetic views.
+pub fn synthetic_view_poses(board: &CharucoBoard, distance_m: f64) -> Vec<nalgebra::Isometry3<f64>> {
+    let (w, h) = board.size_m();
+    let centre = nalgebra::Translation3::new(-w / 2.0, -h / 2.0, 0.0);
+    let deg = f64::to_radians;
+    // (tilt about x, tilt about y, turn in plane) in degrees, offset in board widths.
+    let views: [(f64, f64, f64, f64, f64); 12] = [
+        (0.0, 0.0, 0.0, 0.0, 0.0),
+        (30.0, 0.0, 5.0, 0.05, 0.0),
+        (-30.0, 0.0, -5.0, -0.05, 0.0),
+        (0.0, 30.0, 10.0, 0.0, 0.05),
+        (0.0, -30.0, -10.0, 0.0, -0.05),
+        (20.0, 20.0, 15.0, 0.1, 0.05),
+        (-20.0, 20.0, -15.0, -0.1, 0.05),
+        (20.0, -20.0, 20.0, 0.1, -0.05),
+        (-20.0, -20.0, -20.0, -0.1, -0.05),
+        (10.0, -25.0, 0.0, 0.15, 0.0),
+        (-25.0, 10.0, 0.0, -0.15, 0.1),
+        (15.0, 15.0, -5.0, 0.0, -0.1),
+    ];
+    views
+        .iter()
+        .map(|&(about_x, about_y, turn, dx, dy)| {
+            let rotation = nalgebra::UnitQuaternion::from_euler_angles(
+                deg(about_x),
+                deg(about_y),
+                deg(turn),
+            );
+            let placed = nalgebra::Translation3::new(dx * w, dy * w, distance_m);
+            placed * rotation * centre
+        })
+        .collect()
+}
+
+/// How far one reference marker lies from where a camera model puts it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReferenceResidual {
+    /// The reference marker's id.
+    pub marker_id: u32,
+    /// Its centre on the floor through the model (mean of its four corners), metres.
+    pub seen: Point,
+    /// Distance from its measured centre, metres.
+    pub residual_m: f64,
+}
+
+/// The residual of every reference marker under `model`: its detected corners mapped to
+/// the floor, their mean compared with the measured centre. Every reference must be in
+/// `detections`.
+pub fn reference_residuals(
+    model: &CameraModel,
+    detections: &[MarkerCorners],
+    references: &[ReferenceMarker],
+) -> Result<Vec<ReferenceResidual>, VisionError> {
+    references
+        .iter()
+        .map(|r| {
+            let d = detections
+                .iter()
+                .find(|d| d.id == r.marker_id)
+                .ok_or(VisionError::ReferenceMarkerNotSeen(r.marker_id))?;
+            let mut sum = Point::new(0.0, 0.0);
+            for c in &d.corners_px {
+                let p = model
+                    .floor_from_image(Point::new(c[0] as f64, c[1] as f64))
+                    .ok_or_else(|| {
+                        VisionError::DegenerateReference(format!(
+                            "marker {} maps past the horizon",
+                            r.marker_id
+                        ))
+                    })?;
+                sum = Point::new(sum.x + p.x / 4.0, sum.y + p.y / 4.0);
+            }
+            Ok(ReferenceResidual {
+                marker_id: r.marker_id,
+                seen: sum,
+                residual_m: (sum.x - r.pose.x).hypot(sum.y - r.pose.y),
+            })
+        })
+        .collect()
 }
 
 /// The camera model as configured (TOML): either the thesis's pinhole scaling, or a floor
@@ -131,6 +318,92 @@ impl CameraModelConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::vision::aruco::render_charuco_board;
+
+    fn ideal_camera() -> LensDistortion {
+        LensDistortion {
+            f_x: 1000.0,
+            f_y: 1000.0,
+            c_x: 640.0,
+            c_y: 360.0,
+            k1: 0.0,
+            k2: 0.0,
+            p1: 0.0,
+            p2: 0.0,
+            k3: 0.0,
+        }
+    }
+
+    #[test]
+    fn charuco_views_of_a_known_camera_give_back_its_intrinsics() {
+        let board = CharucoBoard {
+            squares_x: 7,
+            squares_y: 5,
+            square_m: 0.04,
+            marker_m: 0.03,
+            dictionary: Dictionary::Dict4x4_50,
+        };
+        let (px_per_square, margin_px) = (100, 40);
+        let image = render_charuco_board(&board, px_per_square, margin_px).unwrap();
+        assert_eq!((image.width(), image.height()), (780, 580));
+        let truth = ideal_camera();
+        let mut calibration = IntrinsicsCalibration::new(board).unwrap();
+        for pose in synthetic_view_poses(&board, 0.5) {
+            let mut frame = render_board_view(
+                &board,
+                &image,
+                px_per_square,
+                margin_px,
+                &truth,
+                &pose,
+                (1280, 720),
+                128,
+            )
+            .unwrap();
+            frame.blur(0.6).unwrap();
+            let found = calibration.add(&frame).unwrap();
+            assert!(found as u32 >= board.corner_count() - 2, "{found} corners");
+        }
+        assert_eq!(calibration.views(), 12);
+        let fit = calibration.finish().unwrap();
+        let f_error = |f: f64| (f - 1000.0).abs() / 1000.0;
+        assert!(
+            f_error(fit.lens.f_x) < 0.01 && f_error(fit.lens.f_y) < 0.01,
+            "{fit:?}"
+        );
+        assert!((fit.lens.c_x - 640.0).abs() < 10.0 && (fit.lens.c_y - 360.0).abs() < 10.0);
+        assert!(fit.rms_px < 0.5, "RMS {} px", fit.rms_px);
+        assert_eq!(fit.view_rms_px.len(), 12);
+        assert!(fit.corners >= 12 * 22);
+    }
+
+    #[test]
+    fn too_few_views_or_mixed_sizes_are_typed_errors() {
+        let board = CharucoBoard {
+            squares_x: 5,
+            squares_y: 4,
+            square_m: 0.04,
+            marker_m: 0.03,
+            dictionary: Dictionary::Dict5x5_50,
+        };
+        let mut calibration = IntrinsicsCalibration::new(board).unwrap();
+        assert!(matches!(
+            calibration.finish(),
+            Err(VisionError::InvalidConfig(_))
+        ));
+        let blank = Frame::filled(640, 480, 200).unwrap();
+        assert_eq!(calibration.add(&blank).unwrap(), 0);
+        assert_eq!(calibration.views(), 0);
+        assert!(matches!(
+            calibration.finish(),
+            Err(VisionError::InvalidConfig(_))
+        ));
+        let other = Frame::filled(320, 240, 200).unwrap();
+        assert!(matches!(
+            calibration.add(&other),
+            Err(VisionError::BadFrame(_))
+        ));
+    }
 
     #[test]
     fn camera_model_config_parses_from_toml() {

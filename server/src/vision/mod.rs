@@ -6,6 +6,7 @@
 //! - [`marker`]: dictionaries, detected corners, pose from corners — pure.
 //! - [`aruco`]: the only OpenCV code (frames, detection, rendering, warping, video I/O,
 //!   overlay drawing, JPEG/PNG encoding).
+//! - [`board`]: ChArUco calibration boards, their corners and the intrinsics fitted to them.
 //! - [`tracker`]: search windows around predicted poses, coasting lost tracks, a tile sweep to
 //!   re-acquire missing markers.
 //! - [`calibration`]: homography from reference markers.
@@ -15,6 +16,7 @@
 //! - [`sheet`]: printable marker sheets (PDF at exact scale, PNG).
 
 pub mod aruco;
+pub mod board;
 pub mod calibration;
 pub mod camera_model;
 pub mod capture;
