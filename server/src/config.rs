@@ -114,10 +114,60 @@ pub struct CameraConfig {
     pub marker_side_m: f64,
     /// ArUco dictionary (OpenCV predefined name), e.g. `DICT_4X4_50`.
     pub dictionary: crate::vision::Dictionary,
+    /// Lens distortion of the camera (camera matrix and `k1 k2 p1 p2 k3`, as
+    /// `convoy camera calibrate` prints it), removed from every pixel before the floor
+    /// model; `None` = an ideal lens.
+    pub distortion: Option<crate::vision::LensDistortion>,
+    /// Floor homography, `image_from_floor` row-major (floor metres → undistorted pixels,
+    /// as `convoy camera calibrate --reference` prints it); replaces the pinhole scaling
+    /// (4.18) of `fx_px`, `fy_px` and the heights. `None` = the pinhole scaling.
+    pub image_from_floor: Option<crate::vision::camera_model::Matrix3>,
     /// Encode an overlay JPEG for the dashboard's camera view every this many frames
     /// (0 = never; default 2, i.e. 15 fps at 30 fps). The capture thread publishes a
     /// frame's poses before it encodes the JPEG, so the control loop never waits for it.
     pub jpeg_every: u32,
+}
+
+impl CameraConfig {
+    /// The camera model: the floor homography when `image_from_floor` is given, else the
+    /// thesis's pinhole scaling (4.18) with `d = height_m − marker_height_m` and the world
+    /// origin at the image's lower-left corner; then the lens distortion, if any. Refuses
+    /// non-finite or non-positive focal lengths, non-finite coefficients and a singular
+    /// homography.
+    pub fn model(&self) -> Result<crate::vision::CameraModel, ConfigError> {
+        use crate::vision::{CameraModel, FloorHomography, PinholeScaling};
+        let invalid = |m: String| ConfigError::Invalid(format!("camera: {m}"));
+        if let Some(d) = &self.distortion {
+            let values = [d.f_x, d.f_y, d.c_x, d.c_y, d.k1, d.k2, d.p1, d.p2, d.k3];
+            if !values.iter().all(|v| v.is_finite()) || d.f_x <= 0.0 || d.f_y <= 0.0 {
+                return Err(invalid(format!(
+                    "distortion needs finite values and positive f_x, f_y: {d:?}"
+                )));
+            }
+        }
+        let model = match &self.image_from_floor {
+            Some(m) => {
+                if !m.iter().flatten().all(|v| v.is_finite()) {
+                    return Err(invalid("image_from_floor has a non-finite entry".into()));
+                }
+                let h = FloorHomography::from_image_from_floor(*m)
+                    .map_err(|e| invalid(format!("image_from_floor: {e}")))?;
+                CameraModel::homography(h)
+            }
+            None => {
+                let scaling = PinholeScaling {
+                    distance_cm: (self.height_m - self.marker_height_m) * 100.0,
+                    f_x: self.fx_px,
+                    f_y: self.fy_px,
+                    co_x: 0.0,
+                    co_y: self.height_px as f64,
+                };
+                scaling.validate().map_err(|e| invalid(e.to_string()))?;
+                CameraModel::pinhole(scaling)
+            }
+        };
+        Ok(model.with_distortion(self.distortion))
+    }
 }
 
 /// One robot of the fleet.
@@ -306,6 +356,8 @@ impl Default for CameraConfig {
             marker_height_m: 0.128,
             marker_side_m: crate::vision::DEFAULT_MARKER_SIDE_M,
             dictionary: crate::vision::Dictionary::default(),
+            distortion: None,
+            image_from_floor: None,
             jpeg_every: 2,
         }
     }
@@ -459,6 +511,7 @@ impl Config {
                 self.camera.height_m, self.camera.marker_height_m
             ));
         }
+        self.camera.model()?;
         self.safety
             .validate()
             .map_err(|e| ConfigError::Invalid(format!("safety: {e}")))?;
@@ -591,5 +644,35 @@ mod tests {
         // In the simulated warehouse every robot gets a simulated port.
         let sim = Config::default();
         assert!(sim.robots.iter().all(|r| !sim.is_observed_only(r)));
+    }
+
+    #[test]
+    fn camera_distortion_and_floor_homography_build_the_model() {
+        let c = Config::from_toml(
+            "[camera]\nfx_px = 1000.0\nfy_px = 1000.0\n\
+             image_from_floor = [[300.0, 0.0, 40.0], [0.0, -300.0, 700.0], [0.0, 0.0, 1.0]]\n\
+             [camera.distortion]\nf_x = 1000.0\nf_y = 1000.0\nc_x = 640.0\nc_y = 360.0\n\
+             k1 = -0.1\nk2 = 0.01\np1 = 0.0\np2 = 0.0\nk3 = 0.0\n",
+        )
+        .unwrap();
+        let model = c.camera.model().unwrap();
+        assert!(model.distortion.is_some());
+        let floor = crate::pose::Point::new(1.0, 1.0);
+        let pixel = model.image_from_floor(floor).unwrap();
+        let back = model.floor_from_image(pixel).unwrap();
+        assert!((back.x - 1.0).abs() < 1e-6 && (back.y - 1.0).abs() < 1e-6);
+        assert!(matches!(
+            model.floor,
+            crate::vision::camera_model::FloorModel::Homography(_)
+        ));
+        for bad in [
+            "[camera.distortion]\nf_x = 0.0\nf_y = 1000.0\nc_x = 640.0\nc_y = 360.0\n\
+             k1 = 0.0\nk2 = 0.0\np1 = 0.0\np2 = 0.0\n",
+            "[camera]\nimage_from_floor = [[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.0, 0.0, 1.0]]\n",
+            "[camera]\nfx_px = -3.0\n",
+        ] {
+            let err = Config::from_toml(bad).unwrap_err();
+            assert!(err.to_string().contains("camera"), "{bad}: {err}");
+        }
     }
 }

@@ -108,6 +108,11 @@ impl RunningServer {
         &self.fleet
     }
 
+    /// The capture thread's per-frame detect times (p50/p99/max over the newest frames).
+    pub fn detect_times(&self) -> &crate::vision::DetectTimes {
+        &self.capture.detect_times
+    }
+
     /// The embedded simulated warehouse, when the config runs it.
     pub fn warehouse(&self) -> Option<&Warehouse> {
         self.warehouse.as_deref()
@@ -193,15 +198,20 @@ impl RunningServer {
     }
 }
 
-/// The thesis's camera model (4.18) from the config.
+/// The camera model the config describes ([`crate::config::CameraConfig::model`]: the
+/// pinhole scaling (4.18) or a floor homography, with lens distortion). A config that
+/// [`Config::validate`] accepts always has one; for one it refuses, the thesis's scaling
+/// without distortion of the configured focal lengths stands in.
 pub fn camera_model(config: &Config) -> CameraModel {
     let c = &config.camera;
-    CameraModel::pinhole(PinholeScaling {
-        distance_cm: (c.height_m - c.marker_height_m) * 100.0,
-        f_x: c.fx_px,
-        f_y: c.fy_px,
-        co_x: 0.0,
-        co_y: c.height_px as f64,
+    c.model().unwrap_or_else(|_| {
+        CameraModel::pinhole(PinholeScaling {
+            distance_cm: (c.height_m - c.marker_height_m) * 100.0,
+            f_x: c.fx_px,
+            f_y: c.fy_px,
+            co_x: 0.0,
+            co_y: c.height_px as f64,
+        })
     })
 }
 

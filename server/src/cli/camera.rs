@@ -4,6 +4,9 @@
 //! robots on the map, detects them, and draws the thesis's overlay (Fig. 4.6): grid, blocked
 //! cells, route points, detected markers with their axes.
 //!
+//! `convoy camera calibrate --images DIR --squares-x 7 --squares-y 5 --square-mm 40
+//! --marker-mm 30` fits the intrinsics to views of a ChArUco board (`cli/calibrate.rs`).
+//!
 //! `convoy camera track --image FILE|DIR | --video FILE | --device N [--config FILE |
 //! --dictionary D --ids 1-4]` prints one JSON line per frame: each marker's id, corners in
 //! pixels, floor pose and the detect time.
@@ -33,6 +36,10 @@ enum CameraCommand {
     Record(RecordArgs),
     /// Track the markers of a video file (or camera) and print one JSON line per frame.
     Track(TrackArgs),
+    /// Fit the camera's intrinsics and lens distortion to images or a video of a ChArUco
+    /// board and print the `[camera]` config section (with `--reference`: the floor
+    /// homography and each reference marker's residual).
+    Calibrate(crate::cli::calibrate::CalibrateArgs),
 }
 
 #[derive(clap::Args)]
@@ -97,6 +104,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         CameraCommand::Snapshot(a) => snapshot(a),
         CameraCommand::Record(a) => record(a),
         CameraCommand::Track(a) => track(a),
+        CameraCommand::Calibrate(a) => crate::cli::calibrate::run(a),
     }
 }
 
@@ -279,7 +287,7 @@ fn track_tracker(args: &TrackArgs) -> anyhow::Result<Tracker> {
 }
 
 /// The still images of `path`: the file itself, or a folder's images in name order.
-fn still_images(path: &std::path::Path) -> anyhow::Result<Vec<PathBuf>> {
+pub fn still_images(path: &std::path::Path) -> anyhow::Result<Vec<PathBuf>> {
     if !path.is_dir() {
         return Ok(vec![path.to_path_buf()]);
     }

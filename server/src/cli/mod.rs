@@ -2,6 +2,7 @@
 //! they parse arguments, call the library and print; `anyhow` is allowed here only.
 
 pub mod bench;
+pub mod calibrate;
 pub mod camera;
 pub mod experiment;
 pub mod markers;

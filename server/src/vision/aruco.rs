@@ -516,14 +516,17 @@ impl CharucoDetector {
     }
 }
 
-/// Fits the camera matrix and `k1 k2 p1 p2 k3` to views of `board` in images of
-/// `width_px` × `height_px` (OpenCV's `calibrateCameraCharuco`). Every view needs at least
+/// Fits the camera matrix and `k1 k2 p1 p2` (and `k3` when `estimate_k3`; otherwise it
+/// stays 0, as OpenCV advises for lenses that are not wide-angle: from views that do not
+/// reach the frame's corners a free `k3` bends the image edges) to views of `board` in
+/// images of `width_px` × `height_px` (OpenCV's `calibrateCameraCharuco`). Every view needs at least
 /// 4 corners (views with fewer are the caller's to leave out); at least 3 views are needed.
 pub fn calibrate_charuco(
     board: &CharucoBoard,
     views: &[Vec<CharucoCorner>],
     width_px: u32,
     height_px: u32,
+    estimate_k3: bool,
 ) -> Result<BoardCalibration> {
     if views.len() < 3 {
         return Err(VisionError::InvalidConfig(format!(
@@ -537,7 +540,9 @@ pub fn calibrate_charuco(
         )));
     }
     if width_px == 0 || height_px == 0 {
-        return Err(VisionError::BadFrame(format!("size {width_px}x{height_px}")));
+        return Err(VisionError::BadFrame(format!(
+            "size {width_px}x{height_px}"
+        )));
     }
     let ptr = charuco_board_ptr(board)?;
     let corners: Vector<Vector<Point2f>> = views
@@ -576,7 +581,11 @@ pub fn calibrate_charuco(
         &mut std_intrinsics,
         &mut std_extrinsics,
         &mut per_view,
-        0,
+        if estimate_k3 {
+            0
+        } else {
+            opencv::calib3d::CALIB_FIX_K3
+        },
         criteria,
     )?;
     let k = |r: i32, c: i32| -> Result<f64> { Ok(*camera_matrix.at_2d::<f64>(r, c)?) };

@@ -37,8 +37,7 @@ impl CharucoBoard {
         if !(self.square_m.is_finite() && self.square_m > 0.0) {
             return bad(format!("square length {} m must be > 0", self.square_m));
         }
-        if !(self.marker_m.is_finite() && self.marker_m > 0.0 && self.marker_m < self.square_m)
-        {
+        if !(self.marker_m.is_finite() && self.marker_m > 0.0 && self.marker_m < self.square_m) {
             return bad(format!(
                 "marker length {} m must be > 0 and less than the square length {} m",
                 self.marker_m, self.square_m

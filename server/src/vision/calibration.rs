@@ -112,41 +112,72 @@ impl IntrinsicsCalibration {
         self.views.len()
     }
 
-    /// Fits the camera matrix and distortion to the views kept (at least 3).
-    pub fn finish(&self) -> Result<BoardCalibration, VisionError> {
+    /// Fits the camera matrix and distortion to the views kept (at least 3); `k3` only
+    /// when `estimate_k3` (wide-angle lenses, views reaching the frame's corners).
+    pub fn finish(&self, estimate_k3: bool) -> Result<BoardCalibration, VisionError> {
         let Some((width, height)) = self.size else {
             return Err(VisionError::InvalidConfig(
                 "no calibration frames were given".into(),
             ));
         };
-        calibrate_charuco(&self.board, &self.views, width, height)
+        calibrate_charuco(&self.board, &self.views, width, height, estimate_k3)
     }
 }
 
-/// A view of a ChArUco board through an ideal camera: `board_image` (from
-/// [`super::aruco::render_charuco_board`] with `px_per_square` and `margin_px`) placed in
-/// the board plane, projected with the camera matrix of `lens` (its distortion
-/// coefficients are not applied) from the pose `camera_from_board` (board frame: origin
-/// at the first square's outer corner, x along the squares' columns, y along its rows,
-/// metres) into a `width` × `height` frame of gray `background`. The board must lie in
-/// front of the camera.
+/// A rendered ChArUco board image and its scale, the source of synthetic views.
+pub struct BoardImage {
+    /// The board as [`super::aruco::render_charuco_board`] draws it.
+    pub frame: Frame,
+    /// Pixels per chessboard square.
+    pub px_per_square: u32,
+    /// White margin around the squares, pixels.
+    pub margin_px: u32,
+}
+
+impl BoardImage {
+    /// Renders `board` at `px_per_square` with a margin of `margin_px`.
+    pub fn render(
+        board: &CharucoBoard,
+        px_per_square: u32,
+        margin_px: u32,
+    ) -> Result<Self, VisionError> {
+        Ok(Self {
+            frame: super::aruco::render_charuco_board(board, px_per_square, margin_px)?,
+            px_per_square,
+            margin_px,
+        })
+    }
+}
+
+/// A view of a ChArUco board through an ideal camera: `image` placed in the board plane,
+/// projected with the camera matrix of `lens` (its distortion coefficients are not
+/// applied) from the pose `camera_from_board` (board frame: origin at the first square's
+/// outer corner, x along the squares' columns, y along its rows, metres) into a
+/// `width` × `height` frame of gray `background`. The board must lie in front of the
+/// camera.
 pub fn render_board_view(
     board: &CharucoBoard,
-    board_image: &Frame,
-    px_per_square: u32,
-    margin_px: u32,
+    image: &BoardImage,
     lens: &LensDistortion,
     camera_from_board: &nalgebra::Isometry3<f64>,
     (width, height): (u32, u32),
     background: u8,
 ) -> Result<Frame, VisionError> {
+    let (board_image, px_per_square, margin_px) =
+        (&image.frame, image.px_per_square, image.margin_px);
     let metres_per_px = board.square_m / px_per_square as f64;
     let (w, h) = (board_image.width() as f64, board_image.height() as f64);
     let margin = margin_px as f64;
     let mut quad = [Point::new(0.0, 0.0); 4];
-    for (q, (ex, ey)) in quad.iter_mut().zip([(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)]) {
-        let on_board =
-            nalgebra::Point3::new((ex - margin) * metres_per_px, (ey - margin) * metres_per_px, 0.0);
+    for (q, (ex, ey)) in quad
+        .iter_mut()
+        .zip([(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)])
+    {
+        let on_board = nalgebra::Point3::new(
+            (ex - margin) * metres_per_px,
+            (ey - margin) * metres_per_px,
+            0.0,
+        );
         let in_camera = camera_from_board * on_board;
         if in_camera.z <= 1e-6 {
             return Err(VisionError::InvalidConfig(
@@ -165,34 +196,34 @@ pub fn render_board_view(
 
 /// Twelve poses from which a camera sees the whole of `board` at about `distance_m`: the
 /// board tilted up to 30° about its x and y axes, turned up to 20° in its plane and moved
-/// off the optical axis (varied tilts are what fix the focal length). For synthetic views.
-pub fn synthetic_view_poses(board: &CharucoBoard, distance_m: f64) -> Vec<nalgebra::Isometry3<f64>> {
+/// towards the frame's edges and corners (varied tilts are what fix the focal length). For synthetic views.
+pub fn synthetic_view_poses(
+    board: &CharucoBoard,
+    distance_m: f64,
+) -> Vec<nalgebra::Isometry3<f64>> {
     let (w, h) = board.size_m();
     let centre = nalgebra::Translation3::new(-w / 2.0, -h / 2.0, 0.0);
     let deg = f64::to_radians;
     // (tilt about x, tilt about y, turn in plane) in degrees, offset in board widths.
     let views: [(f64, f64, f64, f64, f64); 12] = [
         (0.0, 0.0, 0.0, 0.0, 0.0),
-        (30.0, 0.0, 5.0, 0.05, 0.0),
-        (-30.0, 0.0, -5.0, -0.05, 0.0),
-        (0.0, 30.0, 10.0, 0.0, 0.05),
-        (0.0, -30.0, -10.0, 0.0, -0.05),
-        (20.0, 20.0, 15.0, 0.1, 0.05),
-        (-20.0, 20.0, -15.0, -0.1, 0.05),
-        (20.0, -20.0, 20.0, 0.1, -0.05),
-        (-20.0, -20.0, -20.0, -0.1, -0.05),
-        (10.0, -25.0, 0.0, 0.15, 0.0),
-        (-25.0, 10.0, 0.0, -0.15, 0.1),
-        (15.0, 15.0, -5.0, 0.0, -0.1),
+        (30.0, 0.0, 5.0, 0.1, 0.0),
+        (-30.0, 0.0, -5.0, -0.1, 0.0),
+        (0.0, 30.0, 10.0, 0.0, 0.1),
+        (0.0, -30.0, -10.0, 0.0, -0.1),
+        (20.0, 20.0, 15.0, 0.4, 0.2),
+        (-20.0, 20.0, -15.0, -0.4, 0.2),
+        (20.0, -20.0, 20.0, 0.4, -0.2),
+        (-20.0, -20.0, -20.0, -0.4, -0.2),
+        (10.0, -25.0, 0.0, 0.45, 0.0),
+        (-25.0, 10.0, 0.0, -0.45, 0.05),
+        (15.0, 15.0, -5.0, 0.0, -0.2),
     ];
     views
         .iter()
         .map(|&(about_x, about_y, turn, dx, dy)| {
-            let rotation = nalgebra::UnitQuaternion::from_euler_angles(
-                deg(about_x),
-                deg(about_y),
-                deg(turn),
-            );
+            let rotation =
+                nalgebra::UnitQuaternion::from_euler_angles(deg(about_x), deg(about_y), deg(turn));
             let placed = nalgebra::Translation3::new(dx * w, dy * w, distance_m);
             placed * rotation * centre
         })
@@ -318,7 +349,6 @@ impl CameraModelConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::vision::aruco::render_charuco_board;
 
     fn ideal_camera() -> LensDistortion {
         LensDistortion {
@@ -343,29 +373,19 @@ mod tests {
             marker_m: 0.03,
             dictionary: Dictionary::Dict4x4_50,
         };
-        let (px_per_square, margin_px) = (100, 40);
-        let image = render_charuco_board(&board, px_per_square, margin_px).unwrap();
-        assert_eq!((image.width(), image.height()), (780, 580));
+        let image = BoardImage::render(&board, 100, 40).unwrap();
+        assert_eq!((image.frame.width(), image.frame.height()), (780, 580));
         let truth = ideal_camera();
         let mut calibration = IntrinsicsCalibration::new(board).unwrap();
         for pose in synthetic_view_poses(&board, 0.5) {
-            let mut frame = render_board_view(
-                &board,
-                &image,
-                px_per_square,
-                margin_px,
-                &truth,
-                &pose,
-                (1280, 720),
-                128,
-            )
-            .unwrap();
+            let mut frame =
+                render_board_view(&board, &image, &truth, &pose, (1280, 720), 128).unwrap();
             frame.blur(0.6).unwrap();
             let found = calibration.add(&frame).unwrap();
             assert!(found as u32 >= board.corner_count() - 2, "{found} corners");
         }
         assert_eq!(calibration.views(), 12);
-        let fit = calibration.finish().unwrap();
+        let fit = calibration.finish(false).unwrap();
         let f_error = |f: f64| (f - 1000.0).abs() / 1000.0;
         assert!(
             f_error(fit.lens.f_x) < 0.01 && f_error(fit.lens.f_y) < 0.01,
@@ -388,14 +408,14 @@ mod tests {
         };
         let mut calibration = IntrinsicsCalibration::new(board).unwrap();
         assert!(matches!(
-            calibration.finish(),
+            calibration.finish(false),
             Err(VisionError::InvalidConfig(_))
         ));
         let blank = Frame::filled(640, 480, 200).unwrap();
         assert_eq!(calibration.add(&blank).unwrap(), 0);
         assert_eq!(calibration.views(), 0);
         assert!(matches!(
-            calibration.finish(),
+            calibration.finish(false),
             Err(VisionError::InvalidConfig(_))
         ));
         let other = Frame::filled(320, 240, 200).unwrap();

@@ -10,9 +10,9 @@ use super::source::FrameSource;
 use super::tracker::Tracker;
 use crate::map::Grid;
 use crate::pose::Point;
-use std::collections::BTreeMap;
-use std::sync::Arc;
+use std::collections::{BTreeMap, VecDeque};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 use tokio::sync::watch;
@@ -77,6 +77,56 @@ pub enum CaptureStatus {
     Failed(String),
 }
 
+/// Frames whose detect time [`DetectTimes`] keeps (the newest; 1000 = 33 s at 30 fps).
+pub const DETECT_WINDOW: usize = 1000;
+
+/// The capture thread's per-frame detect times (tracker time per frame, milliseconds)
+/// over the newest [`DETECT_WINDOW`] frames; cloned handles share one window.
+#[derive(Debug, Clone, Default)]
+pub struct DetectTimes {
+    window: Arc<Mutex<VecDeque<f64>>>,
+}
+
+/// Median, 99th percentile (nearest rank) and maximum detect time of the window.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct DetectSummary {
+    /// Frames in the window.
+    pub frames: usize,
+    /// Median detect time, milliseconds (`None` before the first frame).
+    pub p50_ms: Option<f64>,
+    /// 99th percentile, milliseconds.
+    pub p99_ms: Option<f64>,
+    /// Maximum, milliseconds.
+    pub max_ms: Option<f64>,
+}
+
+impl DetectTimes {
+    fn lock(&self) -> std::sync::MutexGuard<'_, VecDeque<f64>> {
+        self.window.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Adds one frame's detect time, dropping the oldest beyond the window.
+    pub fn push(&self, detect_ms: f64) {
+        let mut w = self.lock();
+        if w.len() >= DETECT_WINDOW {
+            w.pop_front();
+        }
+        w.push_back(detect_ms);
+    }
+
+    /// The window's quantiles.
+    pub fn summary(&self) -> DetectSummary {
+        let values: Vec<f64> = self.lock().iter().copied().collect();
+        let q = |q: f64| crate::stats::quantile(values.iter().copied(), q);
+        DetectSummary {
+            frames: values.len(),
+            p50_ms: q(0.5),
+            p99_ms: q(0.99),
+            max_ms: values.iter().copied().reduce(f64::max),
+        }
+    }
+}
+
 /// Options of the capture thread.
 #[derive(Debug, Clone)]
 pub struct CaptureOptions {
@@ -122,6 +172,8 @@ pub struct CaptureHandle {
     pub status: watch::Receiver<CaptureStatus>,
     /// Whether the thread runs at the real-time priority it asked for.
     pub realtime: bool,
+    /// Per-frame detect times of the newest frames.
+    pub detect_times: DetectTimes,
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
 }
@@ -154,8 +206,12 @@ pub fn spawn_capture(
     let stop = Arc::new(AtomicBool::new(false));
     let stop_flag = Arc::clone(&stop);
     let priority = options.realtime_priority;
+    let detect_times = DetectTimes::default();
+    let window = detect_times.clone();
     let (thread, realtime) = crate::realtime::spawn("convoy-capture", priority, move || {
-        let outcome = capture_loop(source, tracker, options, &stop_flag, &pose_tx, &jpeg_tx);
+        let outcome = capture_loop(
+            source, tracker, options, &stop_flag, &pose_tx, &jpeg_tx, &window,
+        );
         let _ = status_tx.send(match outcome {
             Ok(()) => CaptureStatus::Stopped,
             Err(e) => CaptureStatus::Failed(e.to_string()),
@@ -167,6 +223,7 @@ pub fn spawn_capture(
         jpeg,
         status,
         realtime,
+        detect_times,
         stop,
         thread: Some(thread),
     })
@@ -179,6 +236,7 @@ fn capture_loop(
     stop: &AtomicBool,
     pose_tx: &watch::Sender<PoseFrame>,
     jpeg_tx: &watch::Sender<Option<Arc<Vec<u8>>>>,
+    detect_times: &DetectTimes,
 ) -> Result<(), VisionError> {
     let mut seq = 0u64;
     let mut last_seen = BTreeMap::new();
@@ -189,6 +247,7 @@ fn capture_loop(
         let started = Instant::now();
         let result = tracker.process(&captured.frame)?;
         let detect_ms = started.elapsed().as_secs_f64() * 1e3;
+        detect_times.push(detect_ms);
         seq += 1;
         for r in &result.robots {
             last_seen.insert(r.robot_id, captured.captured_at);
@@ -274,6 +333,46 @@ mod tests {
             assert!(Instant::now() < deadline, "timed out; last frame {f:?}");
             std::thread::sleep(Duration::from_millis(5));
         }
+    }
+
+    #[test]
+    fn capture_thread_keeps_a_window_of_per_frame_detect_times() {
+        let truth = Arc::new(MovableTruth(Mutex::new(vec![
+            (0, Pose::new(1.0, 1.0, 0.5)),
+            (1, Pose::new(2.5, 1.2, -2.0)),
+        ])));
+        let config = SimCameraConfig {
+            fps: 100.0,
+            ..SimCameraConfig::default()
+        };
+        let model = config.model;
+        let camera = SimCamera::new(config, truth).unwrap();
+        let tracker = Tracker::new(TrackerConfig::default(), model).unwrap();
+        let handle = spawn_capture(Box::new(camera), tracker, CaptureOptions::default()).unwrap();
+        let mut poses = handle.poses.clone();
+        wait_for(&mut poses, |f| f.seq >= 20);
+        let summary = handle.detect_times.summary();
+        handle.stop();
+        assert!(summary.frames >= 20, "{summary:?}");
+        let (p50, p99, max) = (
+            summary.p50_ms.unwrap(),
+            summary.p99_ms.unwrap(),
+            summary.max_ms.unwrap(),
+        );
+        // A 1280×720 frame with two markers: well above zero, well below a frame period
+        // (the first frames search the whole frame, ≈ 1.5 ms on the reference machine).
+        assert!(p50 > 0.0 && p50 <= p99 && p99 <= max, "{summary:?}");
+        assert!(max < 200.0, "{summary:?}");
+
+        let times = DetectTimes::default();
+        assert_eq!(times.summary().p50_ms, None);
+        for k in 0..(DETECT_WINDOW + 10) {
+            times.push(k as f64);
+        }
+        let s = times.summary();
+        assert_eq!(s.frames, DETECT_WINDOW);
+        assert_eq!(s.max_ms, Some((DETECT_WINDOW + 9) as f64));
+        assert_eq!(s.p50_ms, Some((DETECT_WINDOW / 2 + 9) as f64));
     }
 
     #[test]

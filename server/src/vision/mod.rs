@@ -30,7 +30,10 @@ pub mod tracker;
 pub use aruco::{DetectorTuning, Frame, MarkerDetector};
 pub use calibration::{ReferenceMarker, calibrate, fit_floor_homography};
 pub use camera_model::{CameraModel, FloorHomography, FloorModel, LensDistortion, PinholeScaling};
-pub use capture::{CaptureHandle, CaptureOptions, CaptureStatus, PoseFrame, spawn_capture};
+pub use capture::{
+    CaptureHandle, CaptureOptions, CaptureStatus, DetectSummary, DetectTimes, PoseFrame,
+    spawn_capture,
+};
 pub use error::VisionError;
 pub use marker::{DEFAULT_MARKER_SIDE_M, Dictionary, MarkerCorners, PixelRect, RobotObservation};
 pub use source::{CameraSource, CapturedFrame, FrameSource, VideoFileSource};
