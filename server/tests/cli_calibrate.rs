@@ -145,6 +145,7 @@ fn calibrate_prints_a_camera_section_with_the_rendering_cameras_focal_length() {
     let lens = camera.distortion.expect("[camera.distortion]");
     assert!((lens.c_x - TRUTH.c_x).abs() < 10.0 && (lens.c_y - TRUTH.c_y).abs() < 10.0);
     assert!(camera.image_from_floor.is_none());
+    eprintln!("{stdout}");
     let rms = rms_px(&stdout);
     assert!(rms < 0.5, "RMS {rms} px");
     assert!(stdout.contains("12 of 12 images used"), "{stdout}");
@@ -185,6 +186,7 @@ fn calibrate_with_reference_markers_fits_the_floor_and_prints_residuals() {
             mm.trim_end_matches(" mm").parse().unwrap()
         })
         .collect();
+    eprintln!("{stdout}");
     assert_eq!(residuals.len(), 4, "{stdout}");
     assert!(residuals.iter().all(|r| *r < 1.0), "{stdout}");
     // The printed model maps every reference marker's centre pixel to its floor centre.

@@ -62,6 +62,69 @@ pub struct CalibrateArgs {
     reference_dictionary: String,
 }
 
+/// Arguments of `convoy camera board`.
+#[derive(clap::Args)]
+pub struct BoardArgs {
+    /// Output image (.png).
+    #[arg(long)]
+    out: PathBuf,
+    /// Chessboard squares along the board's x axis.
+    #[arg(long, default_value_t = 7)]
+    squares_x: u32,
+    /// Chessboard squares along the board's y axis.
+    #[arg(long, default_value_t = 5)]
+    squares_y: u32,
+    /// Side of a chessboard square, millimetres (at `--dpi`).
+    #[arg(long, default_value_t = 40.0)]
+    square_mm: f64,
+    /// Side of a marker, millimetres.
+    #[arg(long, default_value_t = 30.0)]
+    marker_mm: f64,
+    /// The board's ArUco dictionary by OpenCV name.
+    #[arg(long, default_value = "DICT_4X4_50")]
+    dictionary: String,
+    /// Print resolution, dots per inch.
+    #[arg(long, default_value_t = 300.0)]
+    dpi: f64,
+}
+
+/// Runs `convoy camera board`: a ChArUco board image to print (then measure a square).
+pub fn board(args: BoardArgs) -> anyhow::Result<ExitCode> {
+    anyhow::ensure!(
+        args.dpi.is_finite() && args.dpi > 0.0 && args.square_mm.is_finite(),
+        "--dpi and --square-mm must be positive"
+    );
+    let board = CharucoBoard {
+        squares_x: args.squares_x,
+        squares_y: args.squares_y,
+        square_m: args.square_mm / 1000.0,
+        marker_m: args.marker_mm / 1000.0,
+        dictionary: dictionary(&args.dictionary, "--dictionary")?,
+    };
+    let px_per_square = (args.square_mm / 25.4 * args.dpi).round();
+    anyhow::ensure!(
+        (8.0..=512.0).contains(&px_per_square),
+        "{px_per_square} px per square at {} dpi: choose --dpi so a square is 8-512 px",
+        args.dpi
+    );
+    let image = convoy::vision::calibration::BoardImage::render(
+        &board,
+        px_per_square as u32,
+        px_per_square as u32 / 2,
+    )?;
+    image.frame.write(&args.out)?;
+    println!(
+        "wrote {} ({}x{} px, {px_per_square} px per square = {:.2} mm at {} dpi): print at \
+         100 %, measure a square and pass that to `convoy camera calibrate --square-mm`",
+        args.out.display(),
+        image.frame.width(),
+        image.frame.height(),
+        px_per_square / args.dpi * 25.4,
+        args.dpi
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
 /// The `--reference` file.
 #[derive(serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -164,6 +227,13 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
     );
     for s in &skipped {
         println!("# skipped: {s}");
+    }
+    if fit.rms_px > 1.0 {
+        println!(
+            "# warning: an RMS above 1 px means views the model does not explain (a wrong \
+             --square-mm/--marker-mm, a board that is not flat, motion blur, or too few \
+             distinct tilts); the values below are not to be trusted"
+        );
     }
     if let Some((_, residuals)) = &floor {
         for r in residuals {

@@ -40,6 +40,8 @@ enum CameraCommand {
     /// board and print the `[camera]` config section (with `--reference`: the floor
     /// homography and each reference marker's residual).
     Calibrate(crate::cli::calibrate::CalibrateArgs),
+    /// Write a ChArUco board image to print for `camera calibrate`.
+    Board(crate::cli::calibrate::BoardArgs),
 }
 
 #[derive(clap::Args)]
@@ -105,6 +107,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         CameraCommand::Record(a) => record(a),
         CameraCommand::Track(a) => track(a),
         CameraCommand::Calibrate(a) => crate::cli::calibrate::run(a),
+        CameraCommand::Board(a) => crate::cli::calibrate::board(a),
     }
 }
 
