@@ -821,6 +821,49 @@ components:
       - online
       - offline
       type: string
+    LoggedEvent:
+      description: One entry of the event log.
+      properties:
+        at_ms:
+          description: When it was logged, ms since the Unix epoch.
+          format: int64
+          minimum: 0
+          type: integer
+        event:
+          $ref: '#/components/schemas/EventKind'
+          description: What happened.
+        id:
+          description: |-
+            Position in the log: increasing, never reused, kept across restarts. Pass the last one
+            read as `since` to read what came after it.
+          format: int64
+          minimum: 0
+          type: integer
+        seq:
+          description: |-
+            The event's sequence number in the server run that emitted it (`seq` on the
+            WebSocket; starts again from 1 after a restart).
+          format: int64
+          minimum: 0
+          type: integer
+        t_s:
+          description: Seconds since that server run started (`t_s` on the WebSocket).
+          format: double
+          type: number
+        task_id:
+          description: 'The task concerned: named by the event, or the task of the event''s formation.'
+          format: int64
+          minimum: 0
+          type:
+          - integer
+          - 'null'
+      required:
+      - id
+      - at_ms
+      - seq
+      - t_s
+      - event
+      type: object
     MapView:
       additionalProperties: false
       description: 'A map as JSON: MovingAI-style rows (`.` free, `@` blocked) plus its metric placement.'
@@ -1212,6 +1255,51 @@ components:
       - wheel_base_m
       - max_wheel_speed_rad_s
       - safety
+      type: object
+    RoutePreview:
+      description: A route as it would be planned now, not reserved (`POST /routes/preview`).
+      properties:
+        cells:
+          description: The A* cells from start to goal (none of them reserved by the preview).
+          items:
+            items:
+              format: int32
+              minimum: 0
+              type: integer
+            type: array
+          type: array
+        cost:
+          description: Path cost (cells moved; diagonals √2).
+          format: double
+          type: number
+        goal:
+          description: Goal cell.
+          items:
+            format: int32
+            minimum: 0
+            type: integer
+          type: array
+        start:
+          description: Start cell.
+          items:
+            format: int32
+            minimum: 0
+            type: integer
+          type: array
+        waypoints_m:
+          description: Corner-trimmed route points in metres `[x, y]` (thesis Algorithm 3).
+          items:
+            items:
+              format: double
+              type: number
+            type: array
+          type: array
+      required:
+      - start
+      - goal
+      - cells
+      - waypoints_m
+      - cost
       type: object
     RouteRequest:
       additionalProperties: false

@@ -69,6 +69,79 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+  /api/v1/events:
+    get:
+      tags:
+      - telemetry
+      summary: |-
+        The event log, oldest first: the newest `limit` entries, or with `since` the first `limit`
+        after that id; filtered by `kind` and `task`. Bounded (the newest 10 000 entries are
+        kept) and kept across restarts.
+      operationId: list_events
+      parameters:
+      - name: since
+        in: query
+        description: |-
+          Only entries after this log id (the `id` of the last entry read), oldest first.
+          Without it: the newest entries.
+        required: false
+        schema:
+          type: integer
+          format: int64
+          minimum: 0
+      - name: kind
+        in: query
+        description: |-
+          Only these kinds, comma-separated (`fault,aborted`): `started`, `paused`, `resumed`,
+          `waypoint_reached`, `completed`, `aborted`, `fault`, `recovered`, `task_changed`,
+          `estop_engaged`, `estop_cleared`.
+        required: false
+        schema:
+          type: string
+      - name: task
+        in: query
+        description: Only entries concerning this task (its state changes and its formations' events).
+        required: false
+        schema:
+          type: integer
+          format: int64
+          minimum: 0
+      - name: limit
+        in: query
+        description: At most this many entries (default 100).
+        required: false
+        schema:
+          type: integer
+          format: int64
+          maximum: 1000
+          minimum: 1
+      responses:
+        '200':
+          description: Logged events, oldest first
+          content:
+            application/json:
+              schema:
+                type: array
+                items:
+                  $ref: '#/components/schemas/LoggedEvent'
+        '400':
+          description: Malformed query (`invalid_query`)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Unknown event kind (`unknown_kind`) or limit outside 1–1000 (`invalid_limit`)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The database could not be read
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
   /api/v1/formations:
     get:
       tags:
@@ -457,6 +530,21 @@ paths:
                 type: array
                 items:
                   $ref: '#/components/schemas/ShippedMap'
+  /api/v1/openapi.json:
+    get:
+      tags:
+      - system
+      summary: |-
+        This API's OpenAPI document (as committed in `api-spec/openapi.yaml`), e.g. for clients
+        that take their input limits from it.
+      operationId: openapi_document
+      responses:
+        '200':
+          description: The OpenAPI 3.1 document
+          content:
+            application/json:
+              schema:
+                type: object
   /api/v1/resume-all:
     post:
       tags:
@@ -604,6 +692,57 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '503':
           description: The database did not take the route (nothing reserved)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /api/v1/routes/preview:
+    post:
+      tags:
+      - routes
+      summary: |-
+        Plans a route as `POST /routes` would now (reserved cells of other routes are obstacles)
+        and reserves nothing: a dry run, e.g. to show the route before submitting a task.
+      operationId: preview_route
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/RouteRequest'
+        required: true
+      responses:
+        '200':
+          description: The route as it would be planned (not reserved)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RoutePreview'
+        '400':
+          description: Malformed JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: Start or goal reserved by another route
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: Body too large
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: Not JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: No path (`no_path`) or invalid cells
           content:
             application/json:
               schema:
@@ -1885,6 +2024,49 @@ components:
       enum:
       - online
       - offline
+    LoggedEvent:
+      type: object
+      description: One entry of the event log.
+      required:
+      - id
+      - at_ms
+      - seq
+      - t_s
+      - event
+      properties:
+        at_ms:
+          type: integer
+          format: int64
+          description: When it was logged, ms since the Unix epoch.
+          minimum: 0
+        event:
+          $ref: '#/components/schemas/EventKind'
+          description: What happened.
+        id:
+          type: integer
+          format: int64
+          description: |-
+            Position in the log: increasing, never reused, kept across restarts. Pass the last one
+            read as `since` to read what came after it.
+          minimum: 0
+        seq:
+          type: integer
+          format: int64
+          description: |-
+            The event's sequence number in the server run that emitted it (`seq` on the
+            WebSocket; starts again from 1 after a restart).
+          minimum: 0
+        t_s:
+          type: number
+          format: double
+          description: Seconds since that server run started (`t_s` on the WebSocket).
+        task_id:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          description: 'The task concerned: named by the event, or the task of the event''s formation.'
+          minimum: 0
     MapView:
       type: object
       description: 'A map as JSON: MovingAI-style rows (`.` free, `@` blocked) plus its metric placement.'
@@ -2277,6 +2459,51 @@ components:
         wheels:
           $ref: '#/components/schemas/WheelsView'
           description: Commanded wheel speeds, rad/s.
+    RoutePreview:
+      type: object
+      description: A route as it would be planned now, not reserved (`POST /routes/preview`).
+      required:
+      - start
+      - goal
+      - cells
+      - waypoints_m
+      - cost
+      properties:
+        cells:
+          type: array
+          items:
+            type: array
+            items:
+              type: integer
+              format: int32
+              minimum: 0
+          description: The A* cells from start to goal (none of them reserved by the preview).
+        cost:
+          type: number
+          format: double
+          description: Path cost (cells moved; diagonals √2).
+        goal:
+          type: array
+          items:
+            type: integer
+            format: int32
+            minimum: 0
+          description: Goal cell.
+        start:
+          type: array
+          items:
+            type: integer
+            format: int32
+            minimum: 0
+          description: Start cell.
+        waypoints_m:
+          type: array
+          items:
+            type: array
+            items:
+              type: number
+              format: double
+          description: Corner-trimmed route points in metres `[x, y]` (thesis Algorithm 3).
     RouteRequest:
       type: object
       description: '`POST /routes`: plan and reserve a route (thesis Algorithm 2).'
@@ -2987,7 +3214,7 @@ tags:
 - name: formations
   description: Formations driving reserved routes
 - name: telemetry
-  description: WebSocket telemetry
+  description: WebSocket telemetry and the event log
 - name: sim
   description: Fault injection (simulated mode only)
 - name: camera

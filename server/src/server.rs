@@ -344,6 +344,8 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     }
 
     let fleet = Fleet::new(config.clone(), map, by_robot, shipped_maps(&config));
+    // Subscribed before recovery and the control loop, so the log misses no event.
+    let fleet_events = fleet.subscribe_events();
     let report = app::recover(&fleet, &persist, &recovered).await?;
     let next_run = runs::recover_runs(&persist, &recovered.runs).await?;
     let registry = RunRegistry::default();
@@ -364,6 +366,8 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     let telemetry =
         api::telemetry::spawn_hub(&fleet, config.telemetry.rate_hz, cancel.clone(), &tracker);
     tracker.spawn(tasks.clone().run(cancel.clone()));
+    let events = app::EventLog::new(persist.clone());
+    tracker.spawn(events.clone().run_writer(fleet_events, cancel.clone()));
     if let Some(w) = &warehouse {
         tracker.spawn(crate::sim::poses::keep(
             w.world(),
@@ -385,6 +389,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         runs: RunArchive::new(persist.clone(), fleet.clone()),
         tasks: tasks.clone(),
         service: service.clone(),
+        events,
     };
     let warehouse = warehouse.map(Arc::new);
     let faults = warehouse

@@ -36,8 +36,10 @@ export type Reply<O> = O extends { responses: infer R }
     ? null
     : Json<R, 200> | Json<R, 201>
   : never;
-/** Path parameters and request body of an operation, as one argument (omitted when empty). */
+/** Path parameters, query parameters and request body of an operation, as one argument
+ * (omitted when empty). */
 type Args<O> = (O extends { parameters: { path: infer Q } } ? { params: Q } : { params?: never }) &
+  (O extends { parameters: { query?: infer Q } } ? { query?: Q } : { query?: never }) &
   (O extends { requestBody: { content: { 'application/json': infer B } } } ? { body: B } : { body?: never });
 type ArgList<O> = object extends Args<O> ? [args?: Args<O>] : [args: Args<O>];
 
@@ -64,8 +66,16 @@ export async function authedFetch(url: string, init: RequestInit = {}): Promise<
   }
 }
 
-async function request(method: Method, path: string, args: { params?: unknown; body?: unknown } | undefined): Promise<unknown> {
-  const url = API + fill(path, args?.params as Record<string, string | number> | undefined);
+/** `?a=1&b=x` of the defined values of `query` ('' for none). */
+function search(query: Record<string, unknown> | undefined): string {
+  const q = new URLSearchParams();
+  for (const [k, v] of Object.entries(query ?? {})) if (v !== undefined && v !== null) q.set(k, String(v));
+  const text = q.toString();
+  return text ? `?${text}` : '';
+}
+
+async function request(method: Method, path: string, args: { params?: unknown; query?: unknown; body?: unknown } | undefined): Promise<unknown> {
+  const url = API + fill(path, args?.params as Record<string, string | number> | undefined) + search(args?.query as Record<string, unknown> | undefined);
   const body = args?.body;
   let res: Response;
   try {

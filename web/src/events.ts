@@ -1,10 +1,39 @@
-// The events panel: the telemetry stream's discrete events as lines, newest first. The
-// `waypoint_reached` events of one formation that follow each other become one line
-// ("formation 3: waypoints 1–25 reached"), and problems (faults, aborts, e-stop, tasks failed
-// or blocked) can be shown alone, so routine progress never pushes a fault out of view.
+// The events panel: the server's event log (`GET /api/v1/events`, read when the page opens
+// and after every reconnect, so history survives a reload and a server restart) and the
+// telemetry stream's live events, as lines, newest first. The `waypoint_reached` events of
+// one formation that follow each other become one line ("formation 3: waypoints 1–25
+// reached"), and problems (faults, aborts, e-stop, tasks failed or blocked) can be shown
+// alone, so routine progress never pushes a fault out of view.
 
+import { get } from './api';
 import type { EventView } from './model';
 import type { Store } from './store';
+import { loggedEventView } from './wire';
+
+/** Entries read from the log when the page opens. */
+export const HISTORY_EVENTS = 300;
+/** Problem entries read besides, so faults older than the newest entries still show. */
+export const HISTORY_PROBLEMS = 100;
+
+/** Reads the server's event log into the store: on the first call the newest entries and
+ * the newest problems, later what came after the last entry read (events of a disconnect or
+ * of a server restart). Failures leave the panel as it is (the connection banner says why). */
+export async function loadEventHistory(store: Store): Promise<void> {
+  try {
+    if (store.lastLogId === null) {
+      const [recent, problems] = await Promise.all([
+        get('/events', { query: { limit: HISTORY_EVENTS } }),
+        get('/events', { query: { kind: 'fault,aborted,estop_engaged', limit: HISTORY_PROBLEMS } }),
+      ]);
+      store.mergeEvents([...recent, ...problems].map(loggedEventView));
+      if (store.lastLogId === null) store.lastLogId = 0;
+    } else {
+      store.mergeEvents((await get('/events', { query: { since: store.lastLogId, limit: 1000 } })).map(loggedEventView));
+    }
+  } catch {
+    // Unreachable or refused: the live stream still fills the panel.
+  }
+}
 
 /** One line of the panel: a single event, or a run of waypoints of one formation. */
 export interface EventLine {
@@ -102,7 +131,8 @@ export class EventsPanel {
     this.list.replaceChildren(
       ...lines.map((e) => {
         const li = document.createElement('li');
-        const time = new Date(performance.timeOrigin + e.at).toLocaleTimeString();
+        const at = new Date(performance.timeOrigin + e.at);
+        const time = at.toDateString() === new Date().toDateString() ? at.toLocaleTimeString() : at.toLocaleString();
         li.innerHTML = '<span class="muted"></span> <b></b> <span></span>';
         (li.children[0] as HTMLElement).textContent = time;
         (li.children[1] as HTMLElement).textContent = e.waypoints ? 'waypoints' : e.kind;

@@ -5,7 +5,7 @@ import './style.css';
 import { ApiError, get, post, wsUrl } from './api';
 import { onSignIn } from './auth';
 import { CameraView } from './camera';
-import { EventsPanel } from './events';
+import { EventsPanel, loadEventHistory } from './events';
 import { MapRenderer } from './mapview';
 import { LivePlots } from './plots';
 import { RobotTable } from './robots';
@@ -117,6 +117,9 @@ function onSocketState(s: SocketState): void {
 
 // ---- REST ------------------------------------------------------------------------------
 
+/** Whether the form has its limits from the server's OpenAPI document. */
+let limitsLoaded = false;
+
 async function loadStatic(): Promise<void> {
   try {
     const m = mapView(await get('/map'));
@@ -126,6 +129,15 @@ async function loadStatic(): Promise<void> {
   }
   await pollRobots();
   await tasks.refresh();
+  await loadEventHistory(store);
+  if (!limitsLoaded) {
+    try {
+      tasks.applyLimits(await get('/openapi.json'));
+      limitsLoaded = true;
+    } catch {
+      // Without the document the server still checks every field when the task is sent.
+    }
+  }
 }
 
 async function pollRobots(): Promise<void> {

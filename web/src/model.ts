@@ -113,7 +113,13 @@ export interface TaskView {
 
 /** A discrete event from the telemetry stream (started, waypoint reached, completed, fault). */
 export interface EventView {
+  /** When it happened (ms, performance clock; negative for events before the page loaded). */
   at: number;
+  /** The same event seen on the WebSocket and in the server's log has the same key
+   * (its server run's sequence number and time). */
+  key: string;
+  /** Its id in the server's event log, when it was read from there. */
+  logId: number | null;
   kind: Schemas['EventKind']['kind'];
   text: string;
   /** The formation concerned, if any. */
@@ -135,7 +141,12 @@ export interface RunView {
   id: string;
   title: string;
   startedAt: string;
+  /** Start, ms since the Unix epoch (for newest-first order). */
+  startedMs: number;
   durationS: number;
   state: string;
+  /** The task the run served, if any. */
+  taskId: string | null;
+  formationId: string;
   summary: Schemas['RunSummary'];
 }

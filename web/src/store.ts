@@ -197,16 +197,37 @@ export class Store {
     this.emit('tasks');
   }
 
-  /** Adds an event (newest first). Past the cap, the oldest routine event goes first, so a
-   * burst of `waypoint_reached` never pushes a fault out. */
+  /** Adds an event (newest first), unless the store has it already (from the server's
+   * log). Past the cap, the oldest routine event goes first, so a burst of
+   * `waypoint_reached` never pushes a fault out. */
   pushEvent(e: EventView): void {
+    if (this.events.some((x) => x.key === e.key)) return;
     this.events.unshift(e);
-    if (this.events.length > MAX_EVENTS) {
+    this.trimEvents();
+    this.emit('events');
+  }
+
+  /** Adds entries of the server's event log (any order) to the events, skipping those
+   * already here (seen live or read before), keeping newest first. */
+  mergeEvents(es: EventView[]): void {
+    const known = new Set(this.events.map((e) => e.key));
+    const fresh = es.filter((e) => !known.has(e.key) && (known.add(e.key), true));
+    for (const e of es) if (e.logId !== null) this.lastLogId = Math.max(this.lastLogId ?? 0, e.logId);
+    if (fresh.length === 0) return;
+    this.events = [...this.events, ...fresh].sort((a, b) => b.at - a.at);
+    this.trimEvents();
+    this.emit('events');
+  }
+
+  /** The newest id of the server's event log read so far (null before the first read). */
+  lastLogId: number | null = null;
+
+  private trimEvents(): void {
+    while (this.events.length > MAX_EVENTS) {
       let i = this.events.length - 1;
       while (i > 0 && (this.events[i] as EventView).problem) i--;
       this.events.splice(i > 0 ? i : this.events.length - 1, 1);
     }
-    this.emit('events');
   }
 
   /** E-stop state as telemetry reports it (respects the hold after a press). */

@@ -1,14 +1,16 @@
 // Task submission and run control: a task is one `POST /api/v1/tasks` (the server picks the
-// robots, plans, queues and runs it); the route can be previewed on the map first (a
-// reserved `POST /routes`, released again before the task is submitted). Formations and
-// tasks get their controls (start, pause, resume, abort, cancel) by state.
+// robots, plans, queues and runs it); the route can be previewed on the map first (a dry-run
+// `POST /routes/preview`, which reserves nothing). Number fields take their limits from the
+// server's OpenAPI document and flag a value outside them before anything is sent.
+// Formations and tasks get their controls (start, pause, resume, abort, cancel) by state.
 
-import { ApiError, del, get, post } from './api';
+import { ApiError, get, post } from './api';
+import { outOfBounds, schemaBounds, type Bounds } from './limits';
 import type { components } from './generated/api';
 import { formationEnded, taskEnded, type Cell, type RobotView, type RouteView } from './model';
 import { NO_DATA_MS, poseLost, robotList } from './status';
 import type { Store } from './store';
-import { formationView, routeView, taskView } from './wire';
+import { formationView, routePreview, routeView, taskView } from './wire';
 
 type TaskSpec = components['schemas']['TaskSpec'];
 type Place = components['schemas']['Place'];
@@ -39,8 +41,12 @@ export class TaskPanel {
   pickMode: PickMode = null;
   /** Called when the pick mode changes (the map shows a hint). */
   onPickMode: ((m: PickMode) => void) | null = null;
-  private previewOwned = false;
   private readonly el: Record<string, HTMLElement> = {};
+  /** Limits of the number fields, from the server's OpenAPI document (none until loaded). */
+  private readonly limits: Record<'offset' | 'count', { bounds: Bounds | null; label: string; unit: string }> = {
+    offset: { bounds: null, label: 'Offset', unit: 'm' },
+    count: { bounds: null, label: 'Robot count', unit: '' },
+  };
 
   constructor(
     private readonly root: HTMLElement,
@@ -61,6 +67,7 @@ export class TaskPanel {
   private render(): void {
     const field = (label: string, ...body: (Node | string)[]): HTMLElement =>
       h('div', { class: 'field' }, h('label', {}, label), h('div', { class: 'field-body' }, ...body));
+    const fieldError = (name: string): HTMLElement => h('div', { class: 'field-error', 'data-testid': `${name}-error`, role: 'alert', hidden: '' });
 
     const fromStation = h('select', { 'data-testid': 'from-station', 'aria-label': 'from station' });
     const toStation = h('select', { 'data-testid': 'to-station', 'aria-label': 'to station' });
@@ -71,7 +78,7 @@ export class TaskPanel {
     const goalText = h('span', { class: 'cell-text', 'data-testid': 'goal-cell' }, '—');
     const modeCount = h('input', { type: 'radio', name: 'robot-mode', value: 'count', checked: '' });
     const modePick = h('input', { type: 'radio', name: 'robot-mode', value: 'pick' });
-    const count = h('input', { type: 'number', min: '1', max: '50', value: '2', 'data-testid': 'robot-count', class: 'num' });
+    const count = h('input', { type: 'number', step: '1', value: '2', 'data-testid': 'robot-count', class: 'num', 'aria-label': 'robot count' });
     const robotBoxes = h('div', { class: 'robot-boxes', 'data-testid': 'robot-boxes' });
     const topology = h(
       'select',
@@ -79,15 +86,20 @@ export class TaskPanel {
       h('option', { value: 'unidirectional' }, 'Unidirectional (CU)'),
       h('option', { value: 'bidirectional' }, 'Bidirectional (CB)'),
     );
-    const offset = h('input', { type: 'number', step: '0.05', min: '0.05', max: '2', value: '0.25', class: 'num', 'data-testid': 'offset' });
+    const offset = h('input', { type: 'number', step: '0.05', value: '0.25', class: 'num', 'data-testid': 'offset', 'aria-label': 'offset between robots (m)' });
+    const offsetError = fieldError('offset');
+    const countError = fieldError('count');
     const ret = h('input', { type: 'checkbox', 'data-testid': 'return-trip' });
     const priority = h('input', { type: 'number', step: '1', value: '0', class: 'num', 'data-testid': 'priority', title: 'Larger starts first among queued tasks' });
     const preview = h('button', { class: 'btn', 'data-testid': 'preview', type: 'button' }, 'Preview route');
     const submit = h('button', { class: 'btn primary', 'data-testid': 'submit-task', type: 'button' }, 'Start task');
-    const clear = h('button', { class: 'btn ghost', type: 'button' }, 'Clear');
+    const clear = h('button', { class: 'btn ghost', type: 'button', 'data-testid': 'clear-task' }, 'Clear');
     const info = h('div', { class: 'route-info', 'data-testid': 'route-info' });
 
-    Object.assign(this.el, { fromStation, toStation, startText, goalText, count, robotBoxes, topology, offset, ret, priority, info, pickStart, pickGoal, modeCount, modePick, submit });
+    Object.assign(this.el, { fromStation, toStation, startText, goalText, count, robotBoxes, topology, offset, ret, priority, info, pickStart, pickGoal, modeCount, modePick, submit, offsetError, countError });
+    offset.oninput = () => this.checkField('offset');
+    count.oninput = () => this.checkField('count');
+    modeCount.onchange = modePick.onchange = () => this.checkField('count');
 
     pickStart.onclick = () => this.setPickMode(this.pickMode === 'start' ? null : 'start');
     pickGoal.onclick = () => this.setPickMode(this.pickMode === 'goal' ? null : 'goal');
@@ -105,15 +117,47 @@ export class TaskPanel {
       field(
         'Robots',
         h('div', { class: 'row' }, h('label', { class: 'inline' }, modeCount, ' Count '), count, h('label', { class: 'inline' }, modePick, ' Choose')),
+        countError,
         robotBoxes,
       ),
       field('Topology', topology),
-      field('Offset', h('div', { class: 'row' }, offset, h('span', { class: 'muted' }, 'm between robots'))),
+      field('Offset', h('div', { class: 'row' }, offset, h('span', { class: 'muted' }, 'm between robots')), offsetError),
       field('', h('label', { class: 'inline' }, ret, ' Return trip'), h('label', { class: 'inline' }, 'Priority ', priority)),
       info,
       h('div', { class: 'row actions' }, preview, submit, clear),
     );
     this.renderStations();
+  }
+
+  /** Takes the number fields' limits from the server's OpenAPI document: the task offset
+   * (`TaskSpec.offset_m`) and the robot count (the number variant of `TaskSpec.robots`). */
+  applyLimits(doc: unknown): void {
+    this.limits.offset.bounds = schemaBounds(doc, 'TaskSpec', 'offset_m');
+    this.limits.count.bounds = schemaBounds(doc, 'TaskSpec', 'robots');
+    for (const name of ['offset', 'count'] as const) {
+      const b = this.limits[name].bounds;
+      const input = this.q<HTMLInputElement>(name);
+      if (b?.min !== undefined) input.min = String(b.min);
+      if (b?.max !== undefined) input.max = String(b.max);
+      if (name === 'offset' && b?.min !== undefined) input.step = '0.05';
+      this.checkField(name);
+    }
+  }
+
+  /** Checks one number field against its limits and shows or clears its message; returns
+   * the message (null when the value fits or no limits are known). */
+  private checkField(name: 'offset' | 'count'): string | null {
+    const { bounds, label, unit } = this.limits[name];
+    const input = this.q<HTMLInputElement>(name);
+    const box = this.q<HTMLElement>(`${name}Error`);
+    const skip = name === 'count' && this.q<HTMLInputElement>('modePick').checked;
+    const why = bounds && !skip ? outOfBounds(input.value, bounds, unit) : null;
+    const msg = why ? `${label} ${why}` : null;
+    input.classList.toggle('invalid', msg !== null);
+    input.setAttribute('aria-invalid', String(msg !== null));
+    box.textContent = msg ?? '';
+    box.hidden = msg === null;
+    return msg;
   }
 
   private renderStations(): void {
@@ -279,33 +323,24 @@ export class TaskPanel {
   }
 
   private async dropPreview(): Promise<void> {
-    const p = this.store.preview;
+    // A preview reserved nothing: forgetting it is all there is to do.
     this.store.setPreview(null);
     this.q<HTMLElement>('info').textContent = '';
-    if (p && this.previewOwned) {
-      this.previewOwned = false;
-      try {
-        await del('/routes/{id}', { params: { id: Number(p.id) } });
-      } catch {
-        // Already released or in use by a formation: nothing to undo.
-      }
-      this.store.removeRoute(p.id);
-    }
   }
 
-  /** Plans (and reserves) the route from the picked start to goal and shows it. */
+  /** Plans the route from the picked start to goal as a dry run (nothing is reserved) and
+   * shows it. */
   async preview(): Promise<RouteView | null> {
     const { start, goal } = this.store.pick;
     if (!start || !goal) {
       this.toast('Pick a start and a goal first', 'error');
       return null;
     }
-    if (this.store.preview && this.previewOwned) return this.store.preview;
+    if (this.store.preview) return this.store.preview;
     try {
-      const r = routeView(await post('/routes', { body: { start: [start.x, start.y], goal: [goal.x, goal.y] } }));
-      this.previewOwned = true;
+      const r = routePreview(await post('/routes/preview', { body: { start: [start.x, start.y], goal: [goal.x, goal.y] } }));
       this.store.setPreview(r);
-      this.q<HTMLElement>('info').textContent = `Route ${r.id}: ${r.cells.length} cells, ${r.waypoints.length} waypoints, cost ${r.cost.toFixed(2)}`;
+      this.q<HTMLElement>('info').textContent = `Route preview: ${r.cells.length} cells, ${r.waypoints.length} waypoints, cost ${r.cost.toFixed(2)} (nothing reserved yet)`;
       return r;
     } catch (e) {
       const msg = e instanceof ApiError ? (e.code === 'no_path' ? 'No free path between these cells' : e.message) : String(e);
@@ -324,7 +359,13 @@ export class TaskPanel {
 
   /** Submits the form as a task. */
   async submit(): Promise<void> {
-    const spacing = Math.abs(Number(this.q<HTMLInputElement>('offset').value) || 0.25);
+    const invalid = (['offset', 'count'] as const).map((n) => [n, this.checkField(n)] as const).find(([, m]) => m !== null);
+    if (invalid) {
+      this.q<HTMLInputElement>(invalid[0]).focus();
+      this.toast(invalid[1] ?? 'Check the form', 'error');
+      return;
+    }
+    const spacing = Number(this.q<HTMLInputElement>('offset').value) || 0.25;
     const topology = this.q<HTMLSelectElement>('topology').value as Topology;
     const btn = this.q<HTMLButtonElement>('submit');
     btn.disabled = true;
@@ -361,7 +402,7 @@ export class TaskPanel {
   async refresh(): Promise<void> {
     try {
       const [routes, formations, tasks] = await Promise.all([get('/routes'), get('/formations'), get('/tasks')]);
-      this.store.setRoutes(routes.map(routeView).filter((r) => r.id !== this.store.preview?.id));
+      this.store.setRoutes(routes.map(routeView));
       this.store.setFormations(formations.map(formationView));
       this.store.setTasks(tasks.map(taskView));
     } catch {

@@ -63,6 +63,11 @@ export function routeView(r: WireRoute): RouteView {
   return { id: String(r.id), cells: r.cells.map(cell), waypoints: r.waypoints_m.map(point), cost: r.cost };
 }
 
+/** A dry-run plan from `POST /routes/preview` (no route id: nothing is reserved). */
+export function routePreview(r: Schemas['RoutePreview']): RouteView {
+  return { id: 'preview', cells: r.cells.map(cell), waypoints: r.waypoints_m.map(point), cost: r.cost };
+}
+
 /** A robot from `GET /robots` or one robot of a telemetry frame (same fields where they overlap). */
 export function robotView(r: WireRobot | WireRobotTelemetry): RobotView {
   return {
@@ -135,8 +140,11 @@ export function runView(r: WireRun): RunView {
     id: String(r.id),
     title: [`Run ${r.id}`, task, `robots ${r.robots.join(', ')}`].filter(Boolean).join(' · '),
     startedAt: new Date(r.started_ms).toLocaleTimeString(),
+    startedMs: r.started_ms,
     durationS: r.duration_s,
     state: r.state,
+    taskId: r.task_id === undefined || r.task_id === null ? null : String(r.task_id),
+    formationId: String(r.formation_id),
     summary: r,
   };
 }
@@ -172,12 +180,22 @@ function eventText(e: Schemas['EventKind']): string[] {
 
 /** A discrete event of the telemetry stream, stamped with the dashboard's clock `now` (ms). */
 export function eventView(e: WireEvent, now: number): EventView {
-  const k = e.event;
+  return eventOf(e.event, now, `${e.seq}@${e.t_s}`, null);
+}
+
+/** An entry of the server's event log (`GET /events`), on the dashboard's clock. */
+export function loggedEventView(e: Schemas['LoggedEvent']): EventView {
+  return eventOf(e.event, e.at_ms - performance.timeOrigin, `${e.seq}@${e.t_s}`, e.id);
+}
+
+function eventOf(k: Schemas['EventKind'], at: number, key: string, logId: number | null): EventView {
   const formation = 'formation_id' in k && k.formation_id !== undefined && k.formation_id !== null ? String(k.formation_id) : null;
   const problem =
     k.kind === 'fault' || k.kind === 'aborted' || k.kind === 'estop_engaged' || (k.kind === 'task_changed' && (k.state === 'failed' || k.state === 'blocked'));
   return {
-    at: now,
+    at,
+    key,
+    logId,
     kind: k.kind,
     text: eventText(k).join(' · '),
     formationId: formation,

@@ -263,6 +263,10 @@ test('a task submitted through the UI previews its route, runs and completes; ro
   const preview = await page.evaluate(() => window.convoy.store.preview);
   assert.ok(preview.cells.length >= 7, 'a route of at least 7 cells');
   assert.deepEqual(preview.cells[preview.cells.length - 1], goal);
+  // The preview is a dry run: no route holds its cells.
+  const reserved = await (await fetch(`${server.url}/api/v1/routes`)).json();
+  const key = (cells) => JSON.stringify(cells.map((c) => (Array.isArray(c) ? c : [c.x, c.y])));
+  assert.ok(!reserved.some((r) => key(r.cells) === key(preview.cells)), 'the previewed route is not reserved');
   await screenshot(page, '02-task-preview');
   await page.fill('[data-testid=robot-count]', '2');
   await page.click('[data-testid=submit-task]');
@@ -430,6 +434,57 @@ test('the events panel groups waypoints per formation and keeps faults in view',
   assert.ok(problems.some((l) => /pose_stale/.test(l.text)));
   await screenshot(page, '13-events-problems');
   await page.click('[data-testid=events-filter] [data-filter=all]');
+});
+
+test('after a reload the events panel shows the history again, faults and waypoint runs included', async () => {
+  const lines = () =>
+    page.$$eval('[data-testid=events] li', (lis) => lis.map((li) => ({ kind: li.dataset.kind, text: li.textContent })));
+  const before = await lines();
+  assert.ok(before.some((l) => l.kind === 'fault' && /pose_stale/.test(l.text)), 'a fault before the reload');
+  await page.reload();
+  await waitFor(() => page.evaluate(() => window.convoy.store.frames > 0), 15000, 'telemetry after the reload');
+  const after = await waitFor(async () => {
+    const ls = await lines();
+    return ls.some((l) => l.kind === 'fault') && ls.some((l) => l.kind === 'waypoint_reached') ? ls : null;
+  }, 10000, 'the event history after the reload');
+  assert.ok(after.some((l) => l.kind === 'fault' && /pose_stale/.test(l.text)), 'the pose_stale fault is back');
+  assert.ok(after.some((l) => l.kind === 'completed'), 'a completed formation is back');
+  for (const l of after.filter((x) => x.kind === 'waypoint_reached')) assert.match(l.text, /formation \d+: waypoints? \d+(–\d+)? of \d+ reached/);
+  assert.ok(after.some((l) => /waypoints \d+–\d+/.test(l.text)), 'waypoint runs on one line each');
+  // Read from the server's log (with its ids), each event once.
+  const events = await page.evaluate(() => window.convoy.store.events.map((e) => ({ key: e.key, logId: e.logId })));
+  assert.ok(events.filter((e) => e.logId !== null).length > 10, 'events from the log');
+  assert.equal(new Set(events.map((e) => e.key)).size, events.length, 'no event twice');
+  // Under Problems the fault stays in view.
+  await page.click('[data-testid=events-filter] [data-filter=problems]');
+  assert.ok((await lines()).some((l) => /pose_stale/.test(l.text)));
+  await page.click('[data-testid=events-filter] [data-filter=all]');
+  await screenshot(page, '13-events-after-reload');
+});
+
+test('an offset outside the range the OpenAPI document states is flagged before submitting', async () => {
+  const offset = '[data-testid=offset]';
+  await waitFor(async () => (await page.getAttribute(offset, 'min')) === '0.15', 10000, 'the offset limits from the OpenAPI document');
+  assert.equal(await page.getAttribute(offset, 'max'), '2');
+  const posts = [];
+  const onRequest = (r) => {
+    if (r.method() === 'POST' && new URL(r.url()).pathname === '/api/v1/tasks') posts.push(r.url());
+  };
+  page.on('request', onRequest);
+  await pickTask(6);
+  await page.fill(offset, '0.05');
+  assert.equal(await page.getAttribute(offset, 'aria-invalid'), 'true');
+  assert.ok(await page.isVisible('[data-testid=offset-error]'), 'the message is shown while typing');
+  assert.match(await page.textContent('[data-testid=offset-error]'), /Offset must be between 0\.15 and 2 m/);
+  await page.click('[data-testid=submit-task]');
+  await sleep(500);
+  assert.deepEqual(posts, [], 'nothing was submitted');
+  await screenshot(page, '14-offset-flagged');
+  await page.fill(offset, '0.3');
+  assert.equal(await page.getAttribute(offset, 'aria-invalid'), 'false');
+  assert.ok(!(await page.isVisible('[data-testid=offset-error]')), 'the message goes once the value fits');
+  page.off('request', onRequest);
+  await page.click('[data-testid=clear-task]');
 });
 
 test('the camera view shows frames', async () => {

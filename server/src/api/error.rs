@@ -1,12 +1,12 @@
 //! API errors: every failure is a JSON `{"error": code, "message": text}` with a 4xx status
 //! chosen by what went wrong — never a 500 for anything a client sent.
 
-use crate::app::ServiceError;
+use crate::app::{EventQueryError, ServiceError};
 use crate::fleet::FleetError;
 use crate::fleet::persist::PersistError;
 use crate::fleet::tasks::TaskCommandError;
 use axum::Json;
-use axum::extract::rejection::{JsonRejection, PathRejection};
+use axum::extract::rejection::{JsonRejection, PathRejection, QueryRejection};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
@@ -223,6 +223,37 @@ impl From<axum::extract::ws::rejection::WebSocketUpgradeRejection> for ApiError 
 impl From<PathRejection> for ApiError {
     fn from(r: PathRejection) -> Self {
         Self::new(StatusCode::BAD_REQUEST, "invalid_path", r.body_text())
+    }
+}
+
+/// 400 `invalid_query`: a parameter that is not a number where one is expected, or one the
+/// endpoint does not take.
+impl From<QueryRejection> for ApiError {
+    fn from(r: QueryRejection) -> Self {
+        let detail = r.body_text();
+        let detail = detail
+            .strip_prefix("Failed to deserialize query string: ")
+            .unwrap_or(&detail);
+        Self::new(
+            StatusCode::BAD_REQUEST,
+            "invalid_query",
+            format!("bad query: {detail}"),
+        )
+    }
+}
+
+impl From<EventQueryError> for ApiError {
+    fn from(e: EventQueryError) -> Self {
+        let message = e.to_string();
+        match e {
+            EventQueryError::UnknownKind { .. } => {
+                ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "unknown_kind", message)
+            }
+            EventQueryError::BadLimit { .. } => {
+                ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_limit", message)
+            }
+            EventQueryError::Persist(p) => p.into(),
+        }
     }
 }
 

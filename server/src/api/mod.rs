@@ -7,6 +7,7 @@
 pub mod access;
 pub mod camera;
 pub mod error;
+pub mod events;
 pub mod faults;
 pub mod formations;
 pub mod map;
@@ -59,6 +60,8 @@ pub struct ApiState {
     pub tasks: crate::fleet::tasks::TaskRunner,
     /// Every command that changes the fleet: decide, commit to the store, apply.
     pub service: crate::app::FleetService,
+    /// The persisted event log (`/events`).
+    pub events: crate::app::EventLog,
 }
 
 /// The prefix of every endpoint; the registry's paths are relative to it.
@@ -69,12 +72,14 @@ pub const API_PREFIX: &str = "/api/v1";
 pub fn endpoints() -> Registry<ApiState> {
     Registry::new()
         .routes(routes!(system::health))
+        .routes(routes!(system::openapi_document))
         .routes(routes!(system::estop))
         .routes(routes!(system::estop_clear))
         .routes(routes!(system::resume_all))
         .routes(routes!(map::get_map, map::put_map))
         .routes(routes!(map::list_maps))
         .routes(routes!(routes::list_routes, routes::create_route))
+        .routes(routes!(routes::preview_route))
         .routes(routes!(routes::get_route, routes::delete_route))
         .routes(routes!(robots::list_robots))
         .routes(routes!(robots::get_robot))
@@ -88,6 +93,7 @@ pub fn endpoints() -> Registry<ApiState> {
         .routes(routes!(formations::resume_formation))
         .routes(routes!(formations::abort_formation))
         .routes(routes!(telemetry::telemetry))
+        .routes(routes!(events::list_events))
         .routes(routes!(faults::inject_fault))
         .routes(routes!(camera::camera))
         .routes(routes!(tasks::list_tasks, tasks::submit_task))

@@ -9,7 +9,7 @@ use crate::api::error::ErrorBody;
 use crate::api::telemetry::{LaggedStream, WsMessage};
 use crate::api::{API_PREFIX, endpoints};
 use crate::app::faults::{FaultAck, FaultRequest};
-use crate::app::{EstopStatus, ResumeAll};
+use crate::app::{EstopStatus, LoggedEvent, ResumeAll};
 use crate::fleet::guard::SafetyCounters;
 use crate::fleet::model::*;
 use crate::fleet::runs::{RobotRms, RunSummary};
@@ -39,7 +39,7 @@ use utoipa::OpenApi;
         EventKind, PoseView, ErrorView, WheelsView, LinkStateView, WsMessage, LaggedStream,
         SafetyCounters, FaultRequest, FaultAck,
         TaskSpec, TaskView, Place, RobotChoice, TaskState, PauseCause, Progress, Phase,
-        TaskTimes, WaitReason, RunSummary, RobotRms,
+        TaskTimes, WaitReason, RunSummary, RobotRms, LoggedEvent,
     )),
     tags(
         (name = "system", description = "Health and emergency stop"),
@@ -47,7 +47,7 @@ use utoipa::OpenApi;
         (name = "routes", description = "Reserved routes (A* with reservations, trimmed corners)"),
         (name = "robots", description = "Robot state"),
         (name = "formations", description = "Formations driving reserved routes"),
-        (name = "telemetry", description = "WebSocket telemetry"),
+        (name = "telemetry", description = "WebSocket telemetry and the event log"),
         (name = "sim", description = "Fault injection (simulated mode only)"),
         (name = "camera", description = "WebSocket camera view: overlaid JPEG frames"),
         (name = "tasks", description = "Delivery tasks: queue, formation, reserved routes, return trip"),

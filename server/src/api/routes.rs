@@ -1,4 +1,5 @@
-//! `POST /routes`, `GET /routes`, `GET /routes/{id}`, `DELETE /routes/{id}`.
+//! `POST /routes`, `POST /routes/preview`, `GET /routes`, `GET /routes/{id}`,
+//! `DELETE /routes/{id}`.
 
 use crate::api::ApiState;
 use crate::api::error::{ApiResult, ErrorBody};
@@ -7,6 +8,35 @@ use axum::Json;
 use axum::extract::rejection::{JsonRejection, PathRejection};
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+/// A route as it would be planned now, not reserved (`POST /routes/preview`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct RoutePreview {
+    /// Start cell.
+    pub start: [u32; 2],
+    /// Goal cell.
+    pub goal: [u32; 2],
+    /// The A* cells from start to goal (none of them reserved by the preview).
+    pub cells: Vec<[u32; 2]>,
+    /// Corner-trimmed route points in metres `[x, y]` (thesis Algorithm 3).
+    pub waypoints_m: Vec<[f64; 2]>,
+    /// Path cost (cells moved; diagonals √2).
+    pub cost: f64,
+}
+
+impl From<RouteView> for RoutePreview {
+    fn from(r: RouteView) -> Self {
+        Self {
+            start: r.start,
+            goal: r.goal,
+            cells: r.cells,
+            waypoints_m: r.waypoints_m,
+            cost: r.cost,
+        }
+    }
+}
 
 /// Plans and reserves a route (reserved cells of other routes are obstacles).
 #[utoipa::path(post, path = "/routes", tag = "routes", request_body = RouteRequest,
@@ -26,6 +56,23 @@ pub async fn create_route(
         StatusCode::CREATED,
         Json(s.service.create_route(&req).await?),
     ))
+}
+
+/// Plans a route as `POST /routes` would now (reserved cells of other routes are obstacles)
+/// and reserves nothing: a dry run, e.g. to show the route before submitting a task.
+#[utoipa::path(post, path = "/routes/preview", tag = "routes", request_body = RouteRequest,
+    responses((status = 200, description = "The route as it would be planned (not reserved)", body = RoutePreview),
+              (status = 400, description = "Malformed JSON", body = ErrorBody),
+              (status = 409, description = "Start or goal reserved by another route", body = ErrorBody),
+              (status = 413, description = "Body too large", body = ErrorBody),
+              (status = 415, description = "Not JSON", body = ErrorBody),
+              (status = 422, description = "No path (`no_path`) or invalid cells", body = ErrorBody)))]
+pub async fn preview_route(
+    State(s): State<ApiState>,
+    body: Result<Json<RouteRequest>, JsonRejection>,
+) -> ApiResult<Json<RoutePreview>> {
+    let Json(req) = body?;
+    Ok(Json(s.fleet.preview_route(&req)?.into()))
 }
 
 /// Every reserved route.

@@ -1,4 +1,5 @@
-//! `GET /health`, `POST /estop`, `POST /estop/clear`, `POST /resume-all`.
+//! `GET /health`, `GET /openapi.json`, `POST /estop`, `POST /estop/clear`,
+//! `POST /resume-all`.
 
 use crate::api::ApiState;
 use crate::api::error::{ApiResult, ErrorBody};
@@ -6,12 +7,22 @@ use crate::app::{EstopStatus, ResumeAll};
 use crate::fleet::model::Health;
 use axum::Json;
 use axum::extract::State;
+use std::sync::LazyLock;
 
 /// Liveness and a few counters.
 #[utoipa::path(get, path = "/health", tag = "system",
     responses((status = 200, description = "The server is running", body = Health)))]
 pub async fn health(State(s): State<ApiState>) -> Json<Health> {
     Json(s.fleet.health())
+}
+
+/// This API's OpenAPI document (as committed in `api-spec/openapi.yaml`), e.g. for clients
+/// that take their input limits from it.
+#[utoipa::path(get, path = "/openapi.json", tag = "system",
+    responses((status = 200, description = "The OpenAPI 3.1 document", body = Object)))]
+pub async fn openapi_document() -> Json<serde_json::Value> {
+    static DOC: LazyLock<serde_json::Value> = LazyLock::new(crate::api::openapi::openapi_json);
+    Json(DOC.clone())
 }
 
 /// Emergency stop: every robot commanded to zero now; running formations paused. They stay

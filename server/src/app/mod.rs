@@ -15,15 +15,21 @@
 //! anyway).
 //!
 //! Beside it: [`recover`] rebuilds the fleet from the store after a restart, and
-//! [`RunArchive`] reads recorded runs (summaries, CSV, plots on each run's own map), and
-//! [`faults`] checks and applies fault injections into the simulated warehouse.
+//! [`RunArchive`] reads recorded runs (summaries, CSV, plots on each run's own map),
+//! [`EventLog`] keeps the fleet's events in the store and reads them back, and [`faults`]
+//! checks and applies fault injections into the simulated warehouse.
 
+mod events;
 pub mod faults;
 mod recorder;
 mod recovery;
 mod runs;
 mod service;
 
+pub use events::{
+    DEFAULT_EVENT_LIMIT, EVENT_KINDS, EVENT_LOG_ROWS, EventLog, EventQueryError, LoggedEvent,
+    MAX_EVENT_LIMIT,
+};
 pub use recovery::{RecoveryReport, recover};
 pub use runs::{RunArchive, RunQueryError};
 pub use service::{EstopStatus, FleetService, ResumeAll, ServiceError};

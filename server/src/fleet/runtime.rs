@@ -551,10 +551,28 @@ impl Fleet {
     /// reserves nothing yet: [`Fleet::reserve_prepared`] does, once the route is stored.
     pub fn prepare_route(&self, req: &RouteRequest) -> Result<PreparedRoute, FleetError> {
         let mut s = self.lock();
+        let mut record = Self::plan_request(&s, req)?;
+        record.id = s.next_route_id;
+        s.next_route_id += 1;
+        let view = Self::route_view(&s, &record);
+        Ok(PreparedRoute { view, record })
+    }
+
+    /// Plans a route as [`Fleet::create_route`] would now, and changes nothing: no cell is
+    /// reserved and no route id is taken (the view's `id` is 0).
+    pub fn preview_route(&self, req: &RouteRequest) -> Result<RouteView, FleetError> {
+        let s = self.lock();
+        let record = Self::plan_request(&s, req)?;
+        Ok(Self::route_view(&s, &record))
+    }
+
+    /// The route `req` asks for on the current state (id 0): reserved cells are obstacles,
+    /// standing robots are avoided when a way around them exists.
+    fn plan_request(s: &State, req: &RouteRequest) -> Result<RouteRecord, FleetError> {
         let start = Cell::new(req.start[0], req.start[1]);
         let goal = Cell::new(req.goal[0], req.goal[1]);
         let reserved: Vec<Vec<Cell>> = s.routes.values().map(|r| r.cells.clone()).collect();
-        let robots = standing_robots(&s, |r| r.formation.is_none());
+        let robots = standing_robots(s, |r| r.formation.is_none());
         let connectivity = req.connectivity.unwrap_or_default();
         let planned = match routing::plan_route_around(
             &s.map,
@@ -570,18 +588,14 @@ impl Fleet {
             }
             other => other?,
         };
-        let id = s.next_route_id;
-        s.next_route_id += 1;
-        let record = RouteRecord {
-            id,
+        Ok(RouteRecord {
+            id: 0,
             start,
             goal,
             cells: planned.cells,
             waypoints: planned.waypoints,
             cost: planned.cost,
-        };
-        let view = Self::route_view(&s, &record);
-        Ok(PreparedRoute { view, record })
+        })
     }
 
     /// Reserves a prepared route; refused (`route_conflict`) if another route reserved one of

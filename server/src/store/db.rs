@@ -3,8 +3,8 @@
 
 use super::error::StoreError;
 use super::records::{
-    FORMATION_PAUSED, FORMATION_RUNNING, FormationRecord, MapRecord, Recovered, RouteRecord,
-    RunRecord,
+    EventQuery, EventRecord, FORMATION_PAUSED, FORMATION_RUNNING, FormationRecord, MapRecord,
+    Recovered, RouteRecord, RunRecord,
 };
 use super::schema::{APPLICATION_ID, latest_version, migrate_to, user_version};
 use crate::pose::Pose;
@@ -434,6 +434,84 @@ fn read_recording(conn: &Connection, run_id: u64) -> Result<Option<String>, Stor
     Ok(Some(chunks.concat()))
 }
 
+type EventRow = (
+    i64,
+    i64,
+    i64,
+    f64,
+    String,
+    Option<i64>,
+    Option<i64>,
+    Option<i64>,
+    String,
+);
+
+fn read_events(conn: &Connection, q: &EventQuery) -> Result<Vec<EventRecord>, StoreError> {
+    let mut filter = Vec::new();
+    let mut params: Vec<Box<dyn rusqlite::ToSql>> = Vec::new();
+    if let Some(since) = q.since {
+        params.push(Box::new(int("event id", since)?));
+        filter.push(format!("id > ?{}", params.len()));
+    }
+    if let Some(task) = q.task_id {
+        params.push(Box::new(int("task id", task)?));
+        filter.push(format!("task_id = ?{}", params.len()));
+    }
+    if !q.kinds.is_empty() {
+        let mut marks = Vec::new();
+        for kind in &q.kinds {
+            params.push(Box::new(kind.clone()));
+            marks.push(format!("?{}", params.len()));
+        }
+        filter.push(format!("kind IN ({})", marks.join(", ")));
+    }
+    let filter = if filter.is_empty() {
+        String::new()
+    } else {
+        format!("WHERE {}", filter.join(" AND "))
+    };
+    // After a cursor the oldest entries past it; without one the newest.
+    let order = if q.since.is_some() { "ASC" } else { "DESC" };
+    params.push(Box::new(i64::try_from(q.limit).unwrap_or(i64::MAX)));
+    let sql = format!(
+        "SELECT id, at_ms, seq, t_s, kind, task_id, formation_id, robot_id, body FROM events \
+         {filter} ORDER BY id {order} LIMIT ?{}",
+        params.len()
+    );
+    let refs: Vec<&dyn rusqlite::ToSql> = params.iter().map(|p| p.as_ref()).collect();
+    let mut rows = select_rows::<EventRow>(conn, &sql, &refs)?
+        .into_iter()
+        .map(
+            |(id, at, seq, t_s, kind, task_id, formation_id, robot_id, body)| {
+                let id = uint("event id", id)?;
+                let w = |col: &str| format!("event {id} column {col}");
+                Ok(EventRecord {
+                    id,
+                    at_ms: uint(&w("at_ms"), at)?,
+                    seq: uint(&w("seq"), seq)?,
+                    t_s,
+                    kind,
+                    task_id: opt_uint(&w("task_id"), task_id)?,
+                    formation_id: opt_uint(&w("formation_id"), formation_id)?,
+                    robot_id: robot_id
+                        .map(|r| {
+                            u32::try_from(r).map_err(|_| StoreError::Decode {
+                                what: w("robot_id"),
+                                detail: format!("{r} is not a robot id"),
+                            })
+                        })
+                        .transpose()?,
+                    event: from_json(&w("body"), &body)?,
+                })
+            },
+        )
+        .collect::<Result<Vec<_>, StoreError>>()?;
+    if q.since.is_none() {
+        rows.reverse();
+    }
+    Ok(rows)
+}
+
 // ---- store ----------------------------------------------------------------------------
 
 impl Store {
@@ -611,6 +689,12 @@ impl Store {
         read_recording(&self.conn, run_id)
     }
 
+    /// Entries of the event log, oldest first: after `q.since` the first `q.limit` past it,
+    /// without it the newest `q.limit`; filtered by kind and task.
+    pub fn events(&self, q: &EventQuery) -> Result<Vec<EventRecord>, StoreError> {
+        read_events(&self.conn, q)
+    }
+
     /// Where the embedded simulator's robots stood when last saved (robot id, pose), by id.
     pub fn sim_poses(&self) -> Result<Vec<(u32, Pose)>, StoreError> {
         let mut stmt = self.conn.prepare(
@@ -664,6 +748,20 @@ impl Store {
     /// Stores the map in use (replacing the previous one).
     pub fn put_map(&mut self, map: &MapRecord) -> Result<(), StoreError> {
         self.write(|w| w.put_map(map))
+    }
+
+    /// Appends events to the log in one transaction, then drops the oldest entries beyond
+    /// the newest `keep`; returns the id of the last one appended (0 for none). An event
+    /// without a task takes the task of its stored formation (or of that formation's run).
+    pub fn append_events(&mut self, events: &[EventRecord], keep: u64) -> Result<u64, StoreError> {
+        self.write(|w| {
+            let mut last = 0;
+            for e in events {
+                last = w.append_event(e)?;
+            }
+            w.trim_events(keep)?;
+            Ok(last)
+        })
     }
 
     /// Inserts or replaces a route.
@@ -803,6 +901,39 @@ impl Writer<'_> {
             ],
         )?;
         Ok(())
+    }
+
+    /// Appends one event to the log (see [`Store::append_events`]); returns its id.
+    pub fn append_event(&mut self, e: &EventRecord) -> Result<u64, StoreError> {
+        let formation = opt_int("formation id", e.formation_id)?;
+        self.tx.execute(
+            "INSERT INTO events (at_ms, seq, t_s, kind, task_id, formation_id, robot_id, body) \
+             VALUES (?1, ?2, ?3, ?4, COALESCE(?5, \
+                 (SELECT task_id FROM formations WHERE id = ?6), \
+                 (SELECT task_id FROM runs WHERE formation_id = ?6 AND task_id IS NOT NULL \
+                  ORDER BY id DESC LIMIT 1)), \
+             ?6, ?7, ?8)",
+            rusqlite::params![
+                int("event at_ms", e.at_ms)?,
+                int("event seq", e.seq)?,
+                e.t_s,
+                e.kind,
+                opt_int("task id", e.task_id)?,
+                formation,
+                e.robot_id,
+                to_json(&format!("event {}", e.seq), &e.event)?
+            ],
+        )?;
+        uint("event id", self.tx.last_insert_rowid())
+    }
+
+    /// Drops the oldest log entries beyond the newest `keep`; returns how many went.
+    pub fn trim_events(&mut self, keep: u64) -> Result<u64, StoreError> {
+        let removed = self.tx.execute(
+            "DELETE FROM events WHERE id <= (SELECT MAX(id) FROM events) - ?1",
+            [int("events kept", keep)?],
+        )?;
+        Ok(removed as u64)
     }
 
     /// Deletes a route; `false` if there was none.

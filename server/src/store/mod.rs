@@ -2,9 +2,10 @@
 //!
 //! One file (default [`DEFAULT_PATH`], `./data/convoy.db`) in WAL mode holds what the server
 //! must not lose: the map in use, routes and their reservations, formations, tasks, run
-//! summaries and run recordings (CSV chunks). The schema evolves by the numbered steps in
-//! [`MIGRATIONS`], tracked by `PRAGMA user_version`. Opening refuses, without writing, a file
-//! that is not SQLite, is corrupt, belongs to another application or comes from a newer
+//! summaries, run recordings (CSV chunks) and a bounded log of fleet events. The schema
+//! evolves by the numbered steps in [`MIGRATIONS`], tracked by `PRAGMA user_version`.
+//! Opening refuses, without writing, a file that is not SQLite, is corrupt, belongs to
+//! another application or comes from a newer
 //! Convoy. The fleet runtime commits every accepted command here *before* acknowledging it,
 //! and calls [`Store::recover`] at start-up.
 
@@ -16,8 +17,8 @@ mod schema;
 pub use db::{DEFAULT_PATH, Durability, Store, StoreOptions, Writer};
 pub use error::StoreError;
 pub use records::{
-    FORMATION_PAUSED, FORMATION_RUNNING, FormationRecord, MapRecord, Recovered, RouteRecord,
-    RunRecord,
+    EventQuery, EventRecord, FORMATION_PAUSED, FORMATION_RUNNING, FormationRecord, MapRecord,
+    Recovered, RouteRecord, RunRecord,
 };
 pub use schema::{APPLICATION_ID, MIGRATIONS, Migration, latest_version, migrate_to};
 

@@ -83,6 +83,46 @@ pub struct RunRecord {
     pub summary: serde_json::Value,
 }
 
+/// One entry of the event log: a fleet event as it was sent on the WebSocket, with the
+/// columns the log is searched by. The event itself is kept as JSON so the store does not
+/// depend on the fleet's event types.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EventRecord {
+    /// Position in the log, increasing and never reused (also after old entries are
+    /// dropped); assigned by [`crate::store::Store::append_events`], ignored there.
+    pub id: u64,
+    /// When it was logged, ms since the Unix epoch.
+    pub at_ms: u64,
+    /// The event's sequence number in the server run that emitted it.
+    pub seq: u64,
+    /// Seconds since that server run started.
+    pub t_s: f64,
+    /// The event's kind as on the wire (`"fault"`, `"waypoint_reached"`, …).
+    pub kind: String,
+    /// The task concerned. When appending, `None` is filled in from the stored formation
+    /// (or run) of `formation_id`, if that names a task.
+    pub task_id: Option<TaskId>,
+    /// The formation concerned, if any.
+    pub formation_id: Option<u64>,
+    /// The robot concerned, if any.
+    pub robot_id: Option<u32>,
+    /// The event's JSON.
+    pub event: serde_json::Value,
+}
+
+/// Which entries of the event log to read ([`crate::store::Store::events`]).
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct EventQuery {
+    /// Only entries after this id (exclusive), oldest first; `None`: the newest entries.
+    pub since: Option<u64>,
+    /// Only these kinds (empty: every kind).
+    pub kinds: Vec<String>,
+    /// Only entries concerning this task.
+    pub task_id: Option<TaskId>,
+    /// At most this many entries.
+    pub limit: usize,
+}
+
 /// Everything needed to rebuild the runtime after a restart.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Recovered {

@@ -116,6 +116,25 @@ CREATE TABLE sim_robot_poses (
 );
 "#,
     },
+    Migration {
+        version: 5,
+        description: "the event log",
+        sql: r#"
+CREATE TABLE events (
+    id           INTEGER PRIMARY KEY AUTOINCREMENT,  -- never reused, also after trimming
+    at_ms        INTEGER NOT NULL,  -- when it was logged, ms since the Unix epoch
+    seq          INTEGER NOT NULL,  -- the emitting server run's event number
+    t_s          REAL NOT NULL,     -- seconds since that server run started
+    kind         TEXT NOT NULL,     -- the event's wire kind ("fault", "waypoint_reached", ...)
+    task_id      INTEGER,
+    formation_id INTEGER,
+    robot_id     INTEGER,
+    body         TEXT NOT NULL      -- JSON, the event as sent on the WebSocket
+);
+CREATE INDEX events_by_kind ON events (kind, id);
+CREATE INDEX events_by_task ON events (task_id, id);
+"#,
+    },
 ];
 
 /// The schema version this build reads and writes.

@@ -64,7 +64,7 @@ fn open_creates_the_directory_and_sets_wal_and_latest_schema() {
     assert!(path.exists());
     assert_eq!(store.path(), path);
     assert_eq!(store.schema_version().unwrap(), latest_version());
-    assert_eq!(latest_version(), 4);
+    assert_eq!(latest_version(), 5);
     drop(store);
     let conn = Connection::open(&path).unwrap();
     let mode: String = conn
@@ -763,5 +763,110 @@ fn simulated_robot_poses_are_replaced_per_robot_and_survive_reopening() {
             (1, Pose::new(0.1, 0.2, -1.0)),
             (2, Pose::new(1.5, 0.75, 3.0))
         ]
+    );
+}
+
+fn event(seq: u64, kind: &str, formation_id: Option<u64>, task_id: Option<u64>) -> EventRecord {
+    EventRecord {
+        id: 0,
+        at_ms: 1_700_000_000_000 + seq,
+        seq,
+        t_s: seq as f64 * 0.5,
+        kind: kind.into(),
+        task_id,
+        formation_id,
+        robot_id: (kind == "fault").then_some(3),
+        event: json!({"kind": kind, "n": seq}),
+    }
+}
+
+#[test]
+fn the_event_log_filters_pages_and_survives_reopening() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("convoy.db");
+    let mut s = Store::open(&path).unwrap();
+    // Formation 7 serves task 1 (see `formation`).
+    s.put_formation(&formation(7, "running")).unwrap();
+    let batch = [
+        event(1, "started", Some(7), None),
+        event(2, "waypoint_reached", Some(7), None),
+        event(3, "fault", None, None),
+        event(4, "task_changed", None, Some(2)),
+        event(5, "waypoint_reached", Some(9), None),
+    ];
+    assert_eq!(s.append_events(&batch, 100).unwrap(), 5);
+    drop(s);
+    let s = Store::open(&path).unwrap();
+    let all = s
+        .events(&EventQuery {
+            limit: 10,
+            ..EventQuery::default()
+        })
+        .unwrap();
+    assert_eq!(
+        all.iter().map(|e| e.id).collect::<Vec<_>>(),
+        [1, 2, 3, 4, 5]
+    );
+    assert_eq!(all[2].robot_id, Some(3));
+    assert_eq!(all[2].event, json!({"kind": "fault", "n": 3}));
+    // The formation's task is filled in; an explicit task is kept; no task stays none.
+    let tasks: Vec<Option<u64>> = all.iter().map(|e| e.task_id).collect();
+    assert_eq!(tasks, [Some(1), Some(1), None, Some(2), None]);
+    let ids = |q: EventQuery| -> Vec<u64> { s.events(&q).unwrap().iter().map(|e| e.id).collect() };
+    // Newest first page without a cursor (oldest first within it), forward after one.
+    let q = |since, limit| EventQuery {
+        since,
+        limit,
+        ..EventQuery::default()
+    };
+    assert_eq!(ids(q(None, 2)), [4, 5]);
+    assert_eq!(ids(q(Some(1), 2)), [2, 3]);
+    assert_eq!(ids(q(Some(5), 2)), Vec::<u64>::new());
+    let by_kind = EventQuery {
+        kinds: vec!["waypoint_reached".into(), "fault".into()],
+        limit: 10,
+        ..EventQuery::default()
+    };
+    assert_eq!(ids(by_kind), [2, 3, 5]);
+    let by_task = EventQuery {
+        task_id: Some(1),
+        limit: 10,
+        ..EventQuery::default()
+    };
+    assert_eq!(ids(by_task), [1, 2]);
+}
+
+#[test]
+fn the_event_log_keeps_the_newest_entries_and_never_reuses_an_id() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = Store::open(dir.path().join("convoy.db")).unwrap();
+    for seq in 1..=25 {
+        s.append_events(&[event(seq, "started", None, None)], 10)
+            .unwrap();
+    }
+    let kept = s
+        .events(&EventQuery {
+            limit: 100,
+            ..EventQuery::default()
+        })
+        .unwrap();
+    assert_eq!(
+        kept.iter().map(|e| e.id).collect::<Vec<_>>(),
+        (16..=25).collect::<Vec<_>>()
+    );
+    // Even with every entry gone, the next id continues.
+    s.append_events(&[], 0).unwrap();
+    assert!(
+        s.events(&EventQuery {
+            limit: 100,
+            ..EventQuery::default()
+        })
+        .unwrap()
+        .is_empty()
+    );
+    assert_eq!(
+        s.append_events(&[event(26, "paused", None, None)], 10)
+            .unwrap(),
+        26
     );
 }
