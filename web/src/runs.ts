@@ -1,5 +1,8 @@
-// The runs page: recorded formation runs with their summary, the recorded signals plotted
-// with uPlot, the server-drawn PNG plots and the CSV download.
+// The runs page: recorded formation runs, newest first, the runs of one task grouped under
+// it, each saying how and why it ended; its summary with labels and units, the recorded
+// signals plotted with uPlot, the server-drawn PNG plots (click to enlarge) and the CSV
+// download. Why a run was aborted comes from the server's event log (`aborted` events carry
+// the reason) and a failed task's failure.
 
 import uPlot from 'uplot';
 import { API, ApiError, authedFetch, get } from './api';
@@ -61,21 +64,126 @@ export function seriesByRobot(t: Table): Map<string, Record<string, number[]>> {
   return out;
 }
 
+/** Runs of one task (newest first), or a run that served no task. */
+export interface RunGroup {
+  taskId: string | null;
+  runs: RunView[];
+}
+
+/** Runs newest first, those of one task together under it; groups ordered by their newest
+ * run. */
+export function groupRuns(runs: RunView[]): RunGroup[] {
+  const newest = [...runs].sort((a, b) => b.startedMs - a.startedMs || Number(b.id) - Number(a.id));
+  const groups: RunGroup[] = [];
+  const byTask = new Map<string, RunGroup>();
+  for (const r of newest) {
+    if (r.taskId === null) {
+      groups.push({ taskId: null, runs: [r] });
+      continue;
+    }
+    let g = byTask.get(r.taskId);
+    if (!g) {
+      g = { taskId: r.taskId, runs: [] };
+      byTask.set(r.taskId, g);
+      groups.push(g);
+    }
+    g.runs.push(r);
+  }
+  return groups;
+}
+
+/** A run's state in words. */
+export function stateLabel(state: string): string {
+  switch (state) {
+    case 'completed':
+      return 'Completed';
+    case 'aborted':
+      return 'Aborted';
+    case 'interrupted':
+      return 'Interrupted';
+    case 'recording':
+      return 'Recording';
+    default:
+      return state;
+  }
+}
+
+/** What is known about why runs ended: abort reasons by formation, failures by task. */
+export interface EndCauses {
+  aborts: Map<string, string>;
+  failures: Map<string, string>;
+}
+
+/** Why a run ended, as a sentence. */
+export function endReason(run: RunView, causes: EndCauses): string {
+  switch (run.state) {
+    case 'completed':
+      return 'The leader reached the end of the route.';
+    case 'aborted': {
+      const why = causes.aborts.get(run.formationId) ?? (run.taskId !== null ? causes.failures.get(run.taskId) : undefined);
+      if (!why) return 'Aborted (the reason is no longer in the event log).';
+      const sentence = /^aborted\b/i.test(why) ? why.charAt(0).toUpperCase() + why.slice(1) : `Aborted: ${why}`;
+      return /[.!]$/.test(sentence) ? sentence : `${sentence}.`;
+    }
+    case 'interrupted':
+      return 'The server stopped during the run.';
+    case 'recording':
+      return 'Still running: recording.';
+    default:
+      return run.state;
+  }
+}
+
+const dash = '—';
+const when = (ms: number | null | undefined): string => (ms === null || ms === undefined ? dash : new Date(ms).toLocaleString());
+
+/** The summary as labelled values with units. */
+export function summaryRows(run: RunView, causes: EndCauses): [string, string][] {
+  const s = run.summary;
+  return [
+    ['Outcome', stateLabel(run.state)],
+    ['Why it ended', endReason(run, causes)],
+    ['Task', run.taskId ?? 'none'],
+    ['Formation', run.formationId],
+    ['Robots (leader first)', s.robots.join(' → ')],
+    ['Started', when(s.started_ms)],
+    ['Finished', when(s.finished_ms)],
+    ['Duration', `${s.duration_s.toFixed(1)} s`],
+    ['Min. pair distance', s.min_pair_distance_m === null || s.min_pair_distance_m === undefined ? dash : `${s.min_pair_distance_m.toFixed(3)} m`],
+    ['Samples', String(s.samples)],
+    ['Dropped samples', String(s.dropped_samples)],
+    ['Guard trips', String(s.safety?.guard_trips ?? 0)],
+    ['Safety-filter interventions', String(s.safety?.filter_interventions ?? 0)],
+    ['Map', s.map ?? dash],
+  ];
+}
+
 /** The runs page. */
 export class RunsPage {
   private charts: uPlot[] = [];
   private selected: string | null = null;
+  private causes: EndCauses = { aborts: new Map(), failures: new Map() };
 
   constructor(
     private readonly listRoot: HTMLElement,
     private readonly detail: HTMLElement,
   ) {}
 
-  /** Loads the run list. */
+  /** Loads the run list (and what says why runs ended). */
   async load(): Promise<void> {
     let runs: RunView[];
     try {
-      runs = (await get('/runs')).map(runView);
+      const [list, aborted, tasks] = await Promise.all([
+        get('/runs'),
+        get('/events', { query: { kind: 'aborted', limit: 1000 } }).catch(() => []),
+        get('/tasks').catch(() => []),
+      ]);
+      runs = list.map(runView);
+      const aborts = new Map<string, string>();
+      for (const e of aborted) if (e.event.kind === 'aborted') aborts.set(String(e.event.formation_id), e.event.reason);
+      const failures = new Map<string, string>();
+      for (const t of tasks) if (t.failure) failures.set(String(t.id), t.failure);
+      this.causes = { aborts, failures };
     } catch (e) {
       this.listRoot.replaceChildren(this.empty(`Could not load runs: ${e instanceof ApiError ? e.message : String(e)}`));
       return;
@@ -84,20 +192,40 @@ export class RunsPage {
       this.listRoot.replaceChildren(this.empty('No runs recorded yet. Start a task on the live page.'));
       return;
     }
+    const groups = groupRuns(runs);
     this.listRoot.replaceChildren(
-      ...runs.map((r) => {
-        const b = document.createElement('button');
-        b.className = 'run-item';
-        b.dataset.run = r.id;
-        b.innerHTML = '<b></b><span class="muted"></span>';
-        (b.children[0] as HTMLElement).textContent = r.title;
-        (b.children[1] as HTMLElement).textContent = [r.state, `${r.durationS.toFixed(2)} s`, r.startedAt].filter(Boolean).join(' · ');
-        b.onclick = () => void this.show(r);
-        return b;
+      ...groups.map((g) => {
+        const box = document.createElement('div');
+        box.className = 'run-group';
+        box.dataset.task = g.taskId ?? '';
+        if (g.taskId !== null) {
+          const h = document.createElement('div');
+          h.className = 'run-group-head';
+          h.textContent = `Task ${g.taskId}${g.runs.length > 1 ? ` · ${g.runs.length} runs` : ''}`;
+          box.appendChild(h);
+        }
+        box.append(...g.runs.map((r) => this.item(r, g.taskId !== null)));
+        return box;
       }),
     );
-    const first = runs.find((r) => r.id === this.selected) ?? runs[0];
+    const newest = groups[0]?.runs[0];
+    const first = runs.find((r) => r.id === this.selected) ?? newest;
     if (first) await this.show(first);
+  }
+
+  private item(r: RunView, inTask: boolean): HTMLButtonElement {
+    const b = document.createElement('button');
+    b.className = `run-item${inTask ? ' in-task' : ''}`;
+    b.dataset.run = r.id;
+    b.dataset.state = r.state;
+    b.innerHTML = '<b></b><span class="muted"></span><span class="run-why small"></span>';
+    (b.children[0] as HTMLElement).textContent = inTask ? `Run ${r.id} · formation ${r.formationId}` : `Run ${r.id} · formation ${r.formationId} · no task`;
+    (b.children[1] as HTMLElement).textContent = [stateLabel(r.state), `${r.durationS.toFixed(1)} s`, r.startedAt].join(' · ');
+    const why = b.children[2] as HTMLElement;
+    why.textContent = endReason(r, this.causes);
+    why.classList.toggle('bad', r.state === 'aborted' || r.state === 'interrupted');
+    b.onclick = () => void this.show(r);
+    return b;
   }
 
   private empty(text: string): HTMLElement {
@@ -105,6 +233,31 @@ export class RunsPage {
     d.className = 'empty';
     d.textContent = text;
     return d;
+  }
+
+  /** Shows a plot over the page (Esc, a click or Close returns). */
+  private enlarge(src: string, alt: string): void {
+    const overlay = document.createElement('div');
+    overlay.className = 'plot-overlay';
+    overlay.dataset.testid = 'plot-overlay';
+    const img = document.createElement('img');
+    img.src = src;
+    img.alt = alt;
+    const close = document.createElement('button');
+    close.className = 'btn small';
+    close.type = 'button';
+    close.textContent = 'Close';
+    overlay.append(close, img);
+    const done = (): void => {
+      overlay.remove();
+      document.removeEventListener('keydown', onKey);
+    };
+    const onKey = (e: KeyboardEvent): void => {
+      if (e.key === 'Escape') done();
+    };
+    overlay.onclick = done;
+    document.addEventListener('keydown', onKey);
+    document.body.appendChild(overlay);
   }
 
   private async show(run: RunView): Promise<void> {
@@ -126,33 +279,27 @@ export class RunsPage {
     head.append(title, csv);
     const summary = document.createElement('dl');
     summary.className = 'summary';
-    for (const [k, v] of Object.entries(run.summary)) {
-      if (typeof v === 'object' && v !== null) continue;
-      if (/_ms$/.test(k) && typeof v === 'number' && v > 1e11) {
-        // Wall-clock milliseconds: show as a date.
-        const dt = document.createElement('dt');
-        dt.textContent = k.replace(/_ms$/, '').replace(/_/g, ' ');
-        const dd = document.createElement('dd');
-        dd.textContent = new Date(v).toLocaleString();
-        summary.append(dt, dd);
-        continue;
-      }
+    summary.dataset.testid = 'run-summary';
+    for (const [label, value] of summaryRows(run, this.causes)) {
+      const item = document.createElement('div');
       const dt = document.createElement('dt');
-      dt.textContent = k.replace(/_/g, ' ');
+      dt.textContent = label;
       const dd = document.createElement('dd');
-      dd.textContent = typeof v === 'number' ? (Number.isInteger(v) ? String(v) : v.toFixed(4)) : String(v);
-      summary.append(dt, dd);
+      dd.textContent = value;
+      if (label === 'Why it ended') item.className = 'wide';
+      item.append(dt, dd);
+      summary.append(item);
     }
     const extras: HTMLElement[] = [];
     const rms = run.summary.rms;
     if (rms.length > 0) {
       const table = document.createElement('table');
       table.className = 'robots rms';
-      table.innerHTML = '<thead><tr><th>Robot</th><th>RMS e_x [m]</th><th>RMS e_y [m]</th><th>RMS e_θ [rad]</th></tr></thead>';
+      table.innerHTML = '<thead><tr><th>Robot</th><th>RMS e_x (m)</th><th>RMS e_y (m)</th><th>RMS e_θ (rad)</th></tr></thead>';
       const body = document.createElement('tbody');
       for (const r of rms) {
         const tr = document.createElement('tr');
-        for (const text of [String(r.robot_id), r.e_x.toFixed(4), r.e_y.toFixed(4), r.e_theta.toFixed(4)]) {
+        for (const text of [String(r.robot_id), r.e_x.toFixed(3), r.e_y.toFixed(3), r.e_theta.toFixed(3)]) {
           const td = document.createElement('td');
           td.textContent = text;
           tr.appendChild(td);
@@ -166,7 +313,14 @@ export class RunsPage {
     if (faults.length > 0) {
       const f = document.createElement('div');
       f.className = 'bad small';
-      f.textContent = `Faults: ${faults.join('; ')}`;
+      f.dataset.testid = 'run-faults';
+      const ul = document.createElement('ul');
+      for (const text of faults) {
+        const li = document.createElement('li');
+        li.textContent = text;
+        ul.appendChild(li);
+      }
+      f.append(`Faults during the run (${faults.length}):`, ul);
       extras.push(f);
     }
     const pngNames = run.summary.plots;
@@ -178,7 +332,7 @@ export class RunsPage {
         const a = document.createElement('a');
         const file = name.endsWith('.png') ? name : `${name}.png`;
         a.href = `${base}/plots/${encodeURIComponent(file)}`;
-        a.target = '_blank';
+        a.title = 'Click to enlarge';
         const img = document.createElement('img');
         if (token()) {
           // An <img> cannot send the Authorization header: fetch it with the token instead.
@@ -192,7 +346,14 @@ export class RunsPage {
         img.alt = `${name} plot of run ${run.id}`;
         img.loading = 'lazy';
         img.onerror = () => a.remove();
-        a.appendChild(img);
+        a.onclick = (e) => {
+          e.preventDefault();
+          this.enlarge(img.src, img.alt);
+        };
+        const caption = document.createElement('span');
+        caption.className = 'muted small';
+        caption.textContent = name;
+        a.append(img, caption);
         gallery.appendChild(a);
       }
       extras.push(gallery);

@@ -527,6 +527,81 @@ test('the runs page lists runs or explains why there are none', async () => {
   await page.goto(`${server.url}/#/`);
 });
 
+test('the runs page: newest first, runs of a task under it, labels with units, why each run ended', async () => {
+  // One run aborted on purpose, so there is a reason to show.
+  await page.goto(`${server.url}/#/`);
+  await waitFor(() => page.evaluate(() => window.convoy.store.frames > 0), 15000, 'telemetry');
+  const { start, goal } = await pickTask(3);
+  await page.click('[data-testid=clear-task]');
+  const route = await api('/routes', { start: [start.x, start.y], goal: [goal.x, goal.y] });
+  const map = await page.evaluate(() => ({ ...window.convoy.store.map, blocked: [] }));
+  const standing = (await robots()).find((r) => r.pose && (({ x, y }) => x === start.x && y === start.y)(cellOf(map, r.pose)));
+  assert.ok(standing, 'the robot on the start cell');
+  const f = await api('/formations', { route_id: route.id, members: [{ robot_id: Number(standing.id) }] });
+  await api(`/formations/${f.id}/start`);
+  await sleep(1500);
+  await api(`/formations/${f.id}/abort`);
+  await sleep(800);
+
+  await page.goto(`${server.url}/#/runs`);
+  await waitFor(async () => (await page.$$('[data-testid=runs] .run-item')).length > 0, 10000, 'the run list');
+  const runs = await (await fetch(`${server.url}/api/v1/runs`)).json();
+  const started = new Map(runs.map((r) => [String(r.id), r.started_ms]));
+  const groups = await page.$$eval('[data-testid=runs] .run-group', (gs) =>
+    gs.map((g) => ({
+      task: g.dataset.task,
+      head: g.querySelector('.run-group-head')?.textContent ?? '',
+      runs: [...g.querySelectorAll('.run-item')].map((b) => ({ id: b.dataset.run, state: b.dataset.state, text: b.textContent, why: b.querySelector('.run-why').textContent })),
+    })),
+  );
+  assert.equal(groups.reduce((n, g) => n + g.runs.length, 0), runs.length, 'every run listed once');
+  // Newest first: inside each group, and groups by their newest run.
+  const newestOf = (g) => started.get(g.runs[0].id);
+  for (let i = 1; i < groups.length; i++) assert.ok(newestOf(groups[i - 1]) >= newestOf(groups[i]), 'groups newest first');
+  for (const g of groups) {
+    for (let i = 1; i < g.runs.length; i++) assert.ok(started.get(g.runs[i - 1].id) >= started.get(g.runs[i].id), `runs of task ${g.task} newest first`);
+    // Runs of one task are all in its group.
+    if (g.task) {
+      assert.equal(g.head.split(' ·')[0], `Task ${g.task}`);
+      const ofTask = runs.filter((r) => String(r.task_id) === g.task).map((r) => String(r.id)).sort();
+      assert.deepEqual(g.runs.map((r) => r.id).sort(), ofTask, `the runs of task ${g.task} together`);
+    }
+    for (const r of g.runs) assert.ok(r.why.length > 5, `run ${r.id} says why it ended: ${r.text}`);
+  }
+  const all = groups.flatMap((g) => g.runs);
+  const done = all.find((r) => r.state === 'completed');
+  assert.ok(done, 'a completed run');
+  assert.match(done.why, /reached the end of the route/);
+  const mine = runs.find((r) => r.formation_id === f.id);
+  assert.ok(mine, `a run of formation ${f.id}`);
+  const item = all.find((r) => r.id === String(mine.id));
+  assert.equal(item.state, 'aborted');
+  assert.match(item.why, /^Aborted by request\.$/);
+
+  // Its summary: labels in words, values with units.
+  await page.click(`[data-testid=runs] .run-item[data-run="${mine.id}"]`);
+  await waitFor(async () => (await page.textContent('[data-testid=run-detail] h2')).startsWith(`Run ${mine.id}`), 5000, 'the run shown');
+  const rows = Object.fromEntries(
+    await page.$$eval('[data-testid=run-summary] > div', (ds) => ds.map((d) => [d.querySelector('dt').textContent, d.querySelector('dd').textContent])),
+  );
+  assert.equal(rows['Outcome'], 'Aborted');
+  assert.equal(rows['Why it ended'], 'Aborted by request.');
+  assert.match(rows['Duration'], /^\d+\.\d s$/);
+  assert.match(rows['Min. pair distance'], /^(\d+\.\d{3} m|—)$/);
+  assert.equal(rows['Formation'], String(f.id));
+  for (const raw of Object.keys(rows)) assert.doesNotMatch(raw, /_/, `a label in words: ${raw}`);
+  await screenshot(page, '07-runs-grouped');
+  // A plot enlarges on a click and closes with Esc.
+  const png = await page.$('[data-testid=run-pngs] a');
+  if (png) {
+    await png.click();
+    await waitFor(() => page.isVisible('[data-testid=plot-overlay] img'), 3000, 'the enlarged plot');
+    await page.keyboard.press('Escape');
+    await waitFor(async () => !(await page.$('[data-testid=plot-overlay]')), 3000, 'the plot closed');
+  }
+  await page.goto(`${server.url}/#/`);
+});
+
 test('a lost connection shows a banner and the page reconnects by itself', async () => {
   await waitFor(async () => (await page.textContent('[data-testid=conn]')) === 'live', 10000, 'live again');
   const url = server.url;
