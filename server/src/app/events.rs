@@ -3,8 +3,8 @@
 //! connected or before the server restarted (`GET /api/v1/events`).
 //!
 //! A writer task ([`EventLog::run_writer`]) subscribes to the fleet's event broadcast and
-//! commits whatever has arrived in one transaction; the control loop never waits for it. At
-//! shutdown it writes what is still queued before it ends.
+//! commits what arrives within 100 ms of an event in one transaction; the control loop never
+//! waits for it. At shutdown it writes what is still queued before it ends.
 
 use crate::fleet::persist::{Persist, PersistError};
 use crate::fleet::telemetry::{Event, EventKind};
@@ -20,6 +20,11 @@ pub const EVENT_LOG_ROWS: u64 = 10_000;
 
 /// Most events committed in one transaction.
 const BATCH: usize = 512;
+
+/// How long the writer gathers events after the first one before it commits them: at most
+/// one commit (one fsync) per period however fast events come, so the log does not crowd
+/// the store thread that every command and run recording also commits on.
+const GATHER: std::time::Duration = std::time::Duration::from_millis(100);
 
 /// Entries one read returns when the request names no limit.
 pub const DEFAULT_EVENT_LIMIT: usize = 100;
@@ -125,6 +130,10 @@ impl EventLog {
                     tracing::warn!(skipped = n, "event log fell behind: events not logged");
                 }
                 Err(RecvError::Closed) => break,
+            }
+            tokio::select! {
+                _ = tokio::time::sleep(GATHER) => {}
+                _ = cancel.cancelled() => {}
             }
             let open = drain(&mut events, &mut batch);
             self.write(batch).await;
