@@ -700,6 +700,13 @@ components:
           items:
             $ref: '#/components/schemas/MemberView'
           type: array
+        paused_for:
+          description: |-
+            Why the fleet paused it by itself, while it stays paused: a member unseen by the
+            camera or with its link offline (`control.resume_when_seen = false`).
+          type:
+          - string
+          - 'null'
         progress:
           description: Fraction of route points reached, 0..1.
           format: double
@@ -979,6 +986,7 @@ components:
       - operator
       - estop
       - restart
+      - member_lost
       type: string
     Phase:
       description: One leg of a task's trip.

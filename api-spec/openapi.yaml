@@ -1918,6 +1918,13 @@ components:
           items:
             $ref: '#/components/schemas/MemberView'
           description: Members, leader first.
+        paused_for:
+          type:
+          - string
+          - 'null'
+          description: |-
+            Why the fleet paused it by itself, while it stays paused: a member unseen by the
+            camera or with its link offline (`control.resume_when_seen = false`).
         progress:
           type: number
           format: double
@@ -2183,6 +2190,7 @@ components:
       - operator
       - estop
       - restart
+      - member_lost
     Phase:
       type: string
       description: One leg of a task's trip.

@@ -113,6 +113,7 @@ const PAUSE_TEXT: Record<Schemas['PauseCause'], string> = {
   operator: 'an operator',
   estop: 'the e-stop',
   restart: 'a server restart',
+  member_lost: 'a lost robot (unseen by the camera or offline)',
 };
 
 /** A task from `GET /tasks`. */

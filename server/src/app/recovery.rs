@@ -53,6 +53,7 @@ pub fn ended_view(record: &FormationRecord) -> Option<FormationView> {
         reason: None,
         safety: SafetyCounters::default(),
         blocked: None,
+        paused_for: None,
     })
 }
 

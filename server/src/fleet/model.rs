@@ -330,6 +330,9 @@ pub struct FormationView {
     /// Why it makes no progress: the progress watchdog fired (its members gained no distance
     /// along the route for the stall timeout), or the collision guard paused it.
     pub blocked: Option<String>,
+    /// Why the fleet paused it by itself, while it stays paused: a member unseen by the
+    /// camera or with its link offline (`control.resume_when_seen = false`).
+    pub paused_for: Option<String>,
 }
 
 /// A robot's state.

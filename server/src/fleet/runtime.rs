@@ -168,6 +168,8 @@ struct FormationRecord {
     watch: ProgressWatch,
     /// Why it makes no progress, while the watchdog says so.
     blocked: Option<String>,
+    /// Why the fleet paused it by itself (a member unseen or offline), until it runs again.
+    paused_for: Option<String>,
     /// Each member's safety-filter interventions when the leader last gained ground.
     filter_mark: Vec<u64>,
     /// The leader's waypoint index when the watchdog last saw it advance.
@@ -794,6 +796,7 @@ impl Fleet {
             reason: f.reason.clone(),
             safety: f.safety,
             blocked: f.blocked.clone(),
+            paused_for: f.paused_for.clone(),
         }
     }
 
@@ -925,6 +928,7 @@ impl Fleet {
             path,
             watch: ProgressWatch::new(self.now()),
             blocked: None,
+            paused_for: None,
         };
         let view = self.formation_view(&record, self.now());
         Ok(PreparedFormation {
@@ -1043,6 +1047,7 @@ impl Fleet {
             f.watch.restart(now);
             f.blocked = None;
         }
+        f.paused_for = None;
         let event = match to {
             FormationState::Running if f.started_at.is_none() => {
                 f.started_at = Some(now);
@@ -1298,6 +1303,7 @@ impl Fleet {
             }
             let mut poses = Vec::with_capacity(f.members.len());
             let mut all_fresh = true;
+            let mut missing: Vec<String> = Vec::new();
             for m in &f.members {
                 match robots.iter().find(|r| r.config.id == m.robot_id) {
                     Some(r)
@@ -1313,7 +1319,17 @@ impl Fleet {
                             ages.push(ms(now.saturating_duration_since(t)));
                         }
                     }
-                    _ => all_fresh = false,
+                    other => {
+                        all_fresh = false;
+                        missing.push(match other {
+                            Some(r)
+                                if r.link.is_some() && r.link_state != LinkStateView::Online =>
+                            {
+                                format!("the link to robot {} is offline", m.robot_id)
+                            }
+                            _ => format!("robot {} is not seen by the camera", m.robot_id),
+                        });
+                    }
                 }
             }
             if !all_fresh {
@@ -1321,6 +1337,7 @@ impl Fleet {
                 // itself when all are back, unless configured to pause for an operator.
                 if !self.config.control.resume_when_seen {
                     f.state = FormationState::Paused;
+                    f.paused_for = Some(missing.join(", "));
                     events.push(EventKind::Paused { formation_id: f.id });
                 }
                 continue;

@@ -1400,6 +1400,8 @@ impl TaskRunner {
             (TaskState::Running, FormationState::Paused) => {
                 let cause = if estop {
                     PauseCause::Estop
+                } else if f.paused_for.is_some() {
+                    PauseCause::MemberLost
                 } else {
                     PauseCause::Operator
                 };

@@ -122,6 +122,9 @@ pub enum PauseCause {
     /// The server restarted while the task ran; robots may have moved (see
     /// [`crate::store::Store::recover`]).
     Restart,
+    /// A member was lost: unseen by the camera or with its link offline
+    /// (`control.resume_when_seen = false`); resume once it is back.
+    MemberLost,
 }
 
 /// Something that happens to a task.

@@ -259,8 +259,11 @@ async fn with_resume_when_seen_off_an_unseen_member_pauses_the_formation() -> an
         f["state"], "paused",
         "stays paused until an operator resumes"
     );
+    // The pause says why, in the operator's words (not "paused by an operator").
+    assert_eq!(f["paused_for"], "robot 1 is not seen by the camera", "{f}");
     let (st, f) = s.post_empty(&format!("/formations/{fid}/resume")).await?;
     assert_eq!((st, f["state"].as_str()), (200, Some("running")));
+    assert!(f["paused_for"].is_null(), "cleared on resume: {f}");
     no_contact(&s);
     s.server.shutdown().await;
     Ok(())
