@@ -29,6 +29,16 @@ pub fn sim_config() -> Config {
     }
 }
 
+/// The tests' HTTP client. It drops a pooled connection after 2 s idle, below the server's
+/// keep-alive limit (`limits.header_read_timeout_ms`, 5 s): a request never goes out on a
+/// connection the server is closing at that moment (which answers "connection reset").
+pub fn http_client() -> reqwest::Client {
+    reqwest::Client::builder()
+        .pool_idle_timeout(std::time::Duration::from_secs(2))
+        .build()
+        .unwrap_or_default()
+}
+
 impl TestServer {
     /// Starts `config` (use [`sim_config`] for the simulated warehouse).
     pub async fn start(config: Config) -> anyhow::Result<Self> {
@@ -37,7 +47,7 @@ impl TestServer {
         Ok(Self {
             server,
             api,
-            http: reqwest::Client::new(),
+            http: http_client(),
         })
     }
 

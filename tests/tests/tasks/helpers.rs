@@ -26,7 +26,7 @@ impl Api {
     pub fn new(addr: SocketAddr) -> Self {
         Self {
             base: format!("http://{addr}/api/v1"),
-            http: reqwest::Client::new(),
+            http: convoy_tests::http_client(),
         }
     }
 
