@@ -131,7 +131,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: Unknown event kind (`unknown_kind`) or limit outside 1–1000 (`invalid_limit`)
+          description: Unknown event kind (`unknown_kind`) limit outside 1–1000 (`invalid_limit`), or a `task`/`since` id above 2^63 − 1 (`invalid_id`)
           content:
             application/json:
               schema:

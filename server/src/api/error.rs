@@ -252,6 +252,9 @@ impl From<EventQueryError> for ApiError {
             EventQueryError::BadLimit { .. } => {
                 ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_limit", message)
             }
+            EventQueryError::BadId { .. } => {
+                ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_id", message)
+            }
             EventQueryError::Persist(p) => p.into(),
         }
     }

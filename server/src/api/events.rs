@@ -47,7 +47,7 @@ impl EventParams {
 #[utoipa::path(get, path = "/events", tag = "telemetry", params(EventParams),
     responses((status = 200, description = "Logged events, oldest first", body = Vec<LoggedEvent>),
               (status = 400, description = "Malformed query (`invalid_query`)", body = ErrorBody),
-              (status = 422, description = "Unknown event kind (`unknown_kind`) or limit outside 1–1000 (`invalid_limit`)", body = ErrorBody),
+              (status = 422, description = "Unknown event kind (`unknown_kind`) limit outside 1–1000 (`invalid_limit`), or a `task`/`since` id above 2^63 − 1 (`invalid_id`)", body = ErrorBody),
               (status = 503, description = "The database could not be read", body = ErrorBody)))]
 pub async fn list_events(
     State(s): State<ApiState>,

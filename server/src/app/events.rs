@@ -81,6 +81,14 @@ pub enum EventQueryError {
         /// The limit asked for.
         limit: u64,
     },
+    /// A `task` or `since` id beyond the largest id the store holds (2^63 − 1).
+    #[error("{name} must be at most {}, got {value}", i64::MAX)]
+    BadId {
+        /// The parameter (`task` or `since`).
+        name: &'static str,
+        /// The value asked for.
+        value: u64,
+    },
     /// The database could not be read.
     #[error(transparent)]
     Persist(#[from] PersistError),
@@ -178,6 +186,12 @@ impl EventLog {
             Some(l) if (1..=MAX_EVENT_LIMIT as u64).contains(&l) => l as usize,
             Some(limit) => return Err(EventQueryError::BadLimit { limit }),
         };
+        // Ids are stored as signed 64-bit integers.
+        for (name, v) in [("task", task_id), ("since", since)] {
+            if let Some(value) = v.filter(|v| i64::try_from(*v).is_err()) {
+                return Err(EventQueryError::BadId { name, value });
+            }
+        }
         let q = EventQuery {
             since,
             kinds,

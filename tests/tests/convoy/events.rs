@@ -146,6 +146,19 @@ async fn events_survive_a_restart_and_filter_by_cursor_kind_and_task() -> anyhow
         ("?kind=explosion", 422, "unknown_kind", "waypoint_reached"),
         ("?limit=0", 422, "invalid_limit", "between 1 and 1000"),
         ("?limit=5000", 422, "invalid_limit", "5000"),
+        // Ids beyond what the store holds (2^63 and up): a 422, not a 5xx.
+        (
+            "?task=9223372036854775808",
+            422,
+            "invalid_id",
+            "task must be at most",
+        ),
+        (
+            "?since=18446744073709551615",
+            422,
+            "invalid_id",
+            "since must be at most",
+        ),
     ] {
         let (st, b) = s.get(&format!("/events{query}")).await?;
         assert_eq!(
