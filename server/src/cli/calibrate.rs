@@ -88,19 +88,36 @@ pub struct BoardArgs {
     dpi: f64,
 }
 
+/// The board the flags describe (sides in millimetres, the dictionary by OpenCV name).
+fn charuco_board(
+    squares_x: u32,
+    squares_y: u32,
+    square_mm: f64,
+    marker_mm: f64,
+    dictionary_name: &str,
+) -> anyhow::Result<CharucoBoard> {
+    Ok(CharucoBoard {
+        squares_x,
+        squares_y,
+        square_m: square_mm / 1000.0,
+        marker_m: marker_mm / 1000.0,
+        dictionary: dictionary(dictionary_name, "--dictionary")?,
+    })
+}
+
 /// Runs `convoy camera board`: a ChArUco board image to print (then measure a square).
 pub fn board(args: BoardArgs) -> anyhow::Result<ExitCode> {
     anyhow::ensure!(
         args.dpi.is_finite() && args.dpi > 0.0 && args.square_mm.is_finite(),
         "--dpi and --square-mm must be positive"
     );
-    let board = CharucoBoard {
-        squares_x: args.squares_x,
-        squares_y: args.squares_y,
-        square_m: args.square_mm / 1000.0,
-        marker_m: args.marker_mm / 1000.0,
-        dictionary: dictionary(&args.dictionary, "--dictionary")?,
-    };
+    let board = charuco_board(
+        args.squares_x,
+        args.squares_y,
+        args.square_mm,
+        args.marker_mm,
+        &args.dictionary,
+    )?;
     let px_per_square = (args.square_mm / 25.4 * args.dpi).round();
     anyhow::ensure!(
         (8.0..=512.0).contains(&px_per_square),
@@ -148,13 +165,13 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<ExitCode> {
         args.square_mm.is_finite() && args.marker_mm.is_finite(),
         "--square-mm and --marker-mm must be finite"
     );
-    let board = CharucoBoard {
-        squares_x: args.squares_x,
-        squares_y: args.squares_y,
-        square_m: args.square_mm / 1000.0,
-        marker_m: args.marker_mm / 1000.0,
-        dictionary: dictionary(&args.dictionary, "--dictionary")?,
-    };
+    let board = charuco_board(
+        args.squares_x,
+        args.squares_y,
+        args.square_mm,
+        args.marker_mm,
+        &args.dictionary,
+    )?;
     let mut calibration = IntrinsicsCalibration::new(board)?;
     let mut inputs = 0usize;
     let mut skipped = Vec::new();
