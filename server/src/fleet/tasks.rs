@@ -1282,6 +1282,10 @@ impl TaskRunner {
                 continue;
             };
             match QueueEntry::from_task(&entry.task, &grid, &fleet_ids) {
+                // A task whose last start found its way blocked retries after
+                // [`BLOCKED_RETRY`]; until then it claims no robots or cells in the queue
+                // policy, so tasks behind it are not held by a start that will not happen.
+                Ok(_) if entry.retry_at.is_some_and(|t| fleet.now() < t) => {}
                 Ok(q) => entries.push(q),
                 Err(e) => self.fail(entry, e.to_string()).await,
             }
