@@ -28,10 +28,9 @@ fn forty_random_tasks_on_environment_1_are_accounted_for_without_contact() {
     let n = |k: &str| r[k].as_u64().unwrap_or_else(|| panic!("{k} missing: {r}"));
     assert_eq!(n("tasks_submitted") + n("rejected"), 40, "{r}");
     // Every task is accounted for: completed, failed with a reason, or counted stuck (and
-    // listed). "Every task ends" (stuck = 0) and "no robot centre off the free cells" do not
-    // hold yet on this seed (stuck 29, 7 episodes off the free cells, 2026-12-15): formation
-    // followers cut into the inside of corners; see docs/soak.md. They are reported, not
-    // asserted, until that is fixed.
+    // listed) — and none is stuck, and no robot's centre or body leaves the free cells.
+    // Completion is reported, not asserted: 22 of 40 on this seed (2026-12-17), against the
+    // 95 % the product aims at; see docs/soak.md.
     assert_eq!(
         n("completed") + n("failed") + n("stuck"),
         n("tasks_submitted"),
@@ -41,6 +40,15 @@ fn forty_random_tasks_on_environment_1_are_accounted_for_without_contact() {
         r["stuck_tasks"].as_array().map(Vec::len),
         Some(n("stuck") as usize),
         "{r}"
+    );
+    assert_eq!(n("stuck"), 0, "every task ends: {r}");
+    assert_eq!(n("robots_outside_free_cells"), 0, "{r}");
+    assert_eq!(n("wall_overlaps"), 0, "{r}");
+    eprintln!(
+        "soak: {} completed, {} failed of {}",
+        n("completed"),
+        n("failed"),
+        n("tasks_submitted")
     );
     assert!(n("completed") > 0, "{r}");
     assert_eq!(n("collisions"), 0, "{r}");
@@ -56,9 +64,8 @@ fn a_soak_with_random_faults_on_environment_1_accounts_for_every_task_without_co
     let r = soak(&["--tasks", "30", "--seed", "7", "--faults", "--json"]);
     let n = |k: &str| r[k].as_u64().unwrap_or_else(|| panic!("{k} missing: {r}"));
     assert_eq!(n("tasks_submitted") + n("rejected"), 30, "{r}");
-    // Hidden markers, frozen camera, cut links and pushes: every task still ends completed,
-    // failed with a reason, or counted stuck (and listed); `stuck` = 0 does not hold yet on
-    // environment 1 (see docs/soak.md), so it is reported, not asserted.
+    // Hidden markers, frozen camera, cut links and pushes: every task still ends, completed
+    // or failed with a reason (20 and 10 on this seed, 2026-12-17).
     assert_eq!(
         n("completed") + n("failed") + n("stuck"),
         n("tasks_submitted"),
@@ -69,6 +76,7 @@ fn a_soak_with_random_faults_on_environment_1_accounts_for_every_task_without_co
         Some(n("stuck") as usize),
         "{r}"
     );
+    assert_eq!(n("stuck"), 0, "every task ends, faults or not: {r}");
     assert_eq!(n("collisions"), 0, "{r}");
     assert!(r["min_pair_distance_m"].as_f64() > Some(0.15), "{r}");
     for (reason, count) in r["failure_reasons"].as_object().expect("reasons") {
