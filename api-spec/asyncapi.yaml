@@ -980,6 +980,27 @@ components:
       - gains
       - error
       type: object
+    MetricsView:
+      description: '`GET /metrics`: the control loop''s and the camera''s timing over their newest samples.'
+      properties:
+        detect:
+          $ref: '#/components/schemas/TimingView'
+          description: The capture thread's ArUco detection time per frame (the newest 1000 frames).
+        pose_age_at_use:
+          $ref: '#/components/schemas/TimingView'
+          description: 'Age of each pose the controllers used: tick start − the frame''s capture instant.'
+        tick_period:
+          $ref: '#/components/schemas/TimingView'
+          description: Time between consecutive control tick starts (the configured period when on time).
+        tick_to_write:
+          $ref: '#/components/schemas/TimingView'
+          description: Tick start → last byte of that tick's wheel commands written (max over robots).
+      required:
+      - tick_period
+      - pose_age_at_use
+      - tick_to_write
+      - detect
+      type: object
     PauseCause:
       description: Why a running task was paused.
       enum:
@@ -1750,6 +1771,36 @@ components:
       - estop
       - robots
       - formations
+      type: object
+    TimingView:
+      description: |-
+        Count, median, 99th percentile and maximum of one timing window, milliseconds (`None`
+        before the first sample).
+      properties:
+        count:
+          description: Samples in the window.
+          minimum: 0
+          type: integer
+        max_ms:
+          description: Maximum, ms.
+          format: double
+          type:
+          - number
+          - 'null'
+        p50_ms:
+          description: Median, ms.
+          format: double
+          type:
+          - number
+          - 'null'
+        p99_ms:
+          description: 99th percentile (nearest rank), ms.
+          format: double
+          type:
+          - number
+          - 'null'
+      required:
+      - count
       type: object
     Tolerances:
       additionalProperties: false

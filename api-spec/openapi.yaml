@@ -530,6 +530,22 @@ paths:
                 type: array
                 items:
                   $ref: '#/components/schemas/ShippedMap'
+  /api/v1/metrics:
+    get:
+      tags:
+      - system
+      summary: |-
+        Timing of the control loop (tick period, pose age at use, tick to serial write) and of
+        the camera (ArUco detection per frame): count, p50, p99 and maximum over the newest
+        samples.
+      operationId: metrics
+      responses:
+        '200':
+          description: Loop and camera timing
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/MetricsView'
   /api/v1/openapi.json:
     get:
       tags:
@@ -2183,6 +2199,27 @@ components:
           format: int32
           description: Robot id.
           minimum: 0
+    MetricsView:
+      type: object
+      description: '`GET /metrics`: the control loop''s and the camera''s timing over their newest samples.'
+      required:
+      - tick_period
+      - pose_age_at_use
+      - tick_to_write
+      - detect
+      properties:
+        detect:
+          $ref: '#/components/schemas/TimingView'
+          description: The capture thread's ArUco detection time per frame (the newest 1000 frames).
+        pose_age_at_use:
+          $ref: '#/components/schemas/TimingView'
+          description: 'Age of each pose the controllers used: tick start − the frame''s capture instant.'
+        tick_period:
+          $ref: '#/components/schemas/TimingView'
+          description: Time between consecutive control tick starts (the configured period when on time).
+        tick_to_write:
+          $ref: '#/components/schemas/TimingView'
+          description: Tick start → last byte of that tick's wheel commands written (max over robots).
     PauseCause:
       type: string
       description: Why a running task was paused.
@@ -2954,6 +2991,36 @@ components:
           format: int64
           description: Control tick that produced the frame.
           minimum: 0
+    TimingView:
+      type: object
+      description: |-
+        Count, median, 99th percentile and maximum of one timing window, milliseconds (`None`
+        before the first sample).
+      required:
+      - count
+      properties:
+        count:
+          type: integer
+          description: Samples in the window.
+          minimum: 0
+        max_ms:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: Maximum, ms.
+        p50_ms:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: Median, ms.
+        p99_ms:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: 99th percentile (nearest rank), ms.
     Tolerances:
       type: object
       description: Waypoint tolerances (the thesis's cota_xy and cota_θ).

@@ -400,6 +400,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
         tasks: tasks.clone(),
         service: service.clone(),
         events,
+        detect_times: capture.detect_times.clone(),
     };
     let warehouse = warehouse.map(Arc::new);
     let faults = warehouse

@@ -62,6 +62,8 @@ pub struct ApiState {
     pub service: crate::app::FleetService,
     /// The persisted event log (`/events`).
     pub events: crate::app::EventLog,
+    /// The capture thread's per-frame detect times (`/metrics`).
+    pub detect_times: crate::vision::DetectTimes,
 }
 
 /// The prefix of every endpoint; the registry's paths are relative to it.
@@ -72,6 +74,7 @@ pub const API_PREFIX: &str = "/api/v1";
 pub fn endpoints() -> Registry<ApiState> {
     Registry::new()
         .routes(routes!(system::health))
+        .routes(routes!(system::metrics))
         .routes(routes!(system::openapi_document))
         .routes(routes!(system::estop))
         .routes(routes!(system::estop_clear))

@@ -4,7 +4,7 @@
 use crate::api::ApiState;
 use crate::api::error::{ApiResult, ErrorBody};
 use crate::app::{EstopStatus, ResumeAll};
-use crate::fleet::model::Health;
+use crate::fleet::model::{Health, MetricsView};
 use axum::Json;
 use axum::extract::State;
 use std::sync::LazyLock;
@@ -14,6 +14,21 @@ use std::sync::LazyLock;
     responses((status = 200, description = "The server is running", body = Health)))]
 pub async fn health(State(s): State<ApiState>) -> Json<Health> {
     Json(s.fleet.health())
+}
+
+/// Timing of the control loop (tick period, pose age at use, tick to serial write) and of
+/// the camera (ArUco detection per frame): count, p50, p99 and maximum over the newest
+/// samples.
+#[utoipa::path(get, path = "/metrics", tag = "system",
+    responses((status = 200, description = "Loop and camera timing", body = MetricsView)))]
+pub async fn metrics(State(s): State<ApiState>) -> Json<MetricsView> {
+    let m = s.fleet.metrics();
+    Json(MetricsView {
+        tick_period: m.tick_period_ms.summary().into(),
+        pose_age_at_use: m.pose_age_at_use_ms.summary().into(),
+        tick_to_write: m.tick_to_write_ms.summary().into(),
+        detect: s.detect_times.summary().into(),
+    })
 }
 
 /// This API's OpenAPI document (as committed in `api-spec/openapi.yaml`), e.g. for clients

@@ -120,6 +120,17 @@ impl Samples {
     }
 }
 
+impl From<SampleSummary> for crate::fleet::model::TimingView {
+    fn from(s: SampleSummary) -> Self {
+        Self {
+            count: s.count,
+            p50_ms: s.p50,
+            p99_ms: s.p99,
+            max_ms: s.max,
+        }
+    }
+}
+
 /// The `q` quantile of a non-empty histogram, milliseconds.
 fn quantile_ms(histogram: &Histogram<u32>, q: f64) -> f64 {
     let q = if q.is_nan() { 0.0 } else { q.clamp(0.0, 1.0) };

@@ -387,6 +387,33 @@ pub struct Health {
     pub estop: bool,
 }
 
+/// Count, median, 99th percentile and maximum of one timing window, milliseconds (`None`
+/// before the first sample).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct TimingView {
+    /// Samples in the window.
+    pub count: usize,
+    /// Median, ms.
+    pub p50_ms: Option<f64>,
+    /// 99th percentile (nearest rank), ms.
+    pub p99_ms: Option<f64>,
+    /// Maximum, ms.
+    pub max_ms: Option<f64>,
+}
+
+/// `GET /metrics`: the control loop's and the camera's timing over their newest samples.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct MetricsView {
+    /// Time between consecutive control tick starts (the configured period when on time).
+    pub tick_period: TimingView,
+    /// Age of each pose the controllers used: tick start − the frame's capture instant.
+    pub pose_age_at_use: TimingView,
+    /// Tick start → last byte of that tick's wheel commands written (max over robots).
+    pub tick_to_write: TimingView,
+    /// The capture thread's ArUco detection time per frame (the newest 1000 frames).
+    pub detect: TimingView,
+}
+
 /// `POST /estop`, `POST /estop/clear`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct EstopView {

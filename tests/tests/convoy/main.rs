@@ -9,6 +9,7 @@ mod durability;
 mod events;
 mod formations;
 mod hardening;
+mod metrics;
 mod preview;
 mod security;
 mod shutdown;
