@@ -26,10 +26,11 @@ async fn metrics_report_the_tick_period_and_the_per_frame_detect_time() -> anyho
             .as_f64()
             .unwrap_or_else(|| panic!("{k}.{q} missing: {m}"))
     };
-    // The loop runs at its configured rate: the median period within 20 % of it.
+    // The loop runs at its configured rate: the median period within half a period of it
+    // (late ticks are skipped, so a loaded machine shows whole multiples, not a drift).
     let p50 = timing("tick_period", "p50_ms");
     assert!(
-        (p50 - period_ms).abs() < 0.2 * period_ms,
+        (p50 - period_ms).abs() < 0.5 * period_ms,
         "tick period p50 {p50} ms, configured {period_ms} ms: {m}"
     );
     // The tracker took a positive, bounded time per rendered frame, and the quantiles order.
