@@ -376,6 +376,7 @@ pub async fn start(config: Config) -> Result<RunningServer, ServerError> {
     let telemetry =
         api::telemetry::spawn_hub(&fleet, config.telemetry.rate_hz, cancel.clone(), &tracker);
     tracker.spawn(tasks.clone().run(cancel.clone()));
+    tracker.spawn(service.clone().publish_duties(cancel.clone()));
     let events = app::EventLog::new(persist.clone());
     tracker.spawn(events.clone().run_writer(fleet_events, cancel.clone()));
     if let Some(w) = &warehouse {

@@ -121,6 +121,24 @@ impl FleetService {
         })
     }
 
+    /// Tells the fleet what the task runner does with robots (for each robot's status), every
+    /// [`crate::fleet::tasks::PASS_PERIOD`] until `cancel`.
+    pub async fn publish_duties(self, cancel: tokio_util::sync::CancellationToken) {
+        let mut interval = tokio::time::interval(crate::fleet::tasks::PASS_PERIOD);
+        interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        loop {
+            tokio::select! {
+                _ = cancel.cancelled() => break,
+                _ = interval.tick() => {}
+            }
+            let duties = tokio::select! {
+                _ = cancel.cancelled() => break,
+                d = self.inner.tasks.duties() => d,
+            };
+            self.inner.fleet.set_duties(duties);
+        }
+    }
+
     /// The fleet the service changes.
     pub fn fleet(&self) -> &Arc<Fleet> {
         &self.inner.fleet

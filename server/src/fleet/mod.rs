@@ -17,6 +17,7 @@ pub mod ports;
 pub mod routing;
 pub mod runs;
 pub mod runtime;
+pub mod status;
 pub mod tasks;
 pub mod telemetry;
 pub mod watchdog;

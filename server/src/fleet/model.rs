@@ -4,7 +4,7 @@
 //! positions are metres in the world frame of [`crate::pose`].
 
 use crate::fleet::telemetry::{
-    ErrorView, FormationState, LinkStateView, PoseView, TelemetryFrame, WheelsView,
+    ErrorView, FormationState, LinkStateView, PoseView, RobotStatus, TelemetryFrame, WheelsView,
 };
 use crate::map::{Cell, Grid};
 use serde::{Deserialize, Serialize};
@@ -368,6 +368,11 @@ pub struct RobotView {
     pub max_wheel_speed_rad_s: f64,
     /// Collision-guard trips and safety-filter interventions.
     pub safety: crate::fleet::guard::SafetyCounters,
+    /// What the robot is doing, or what keeps it from doing it.
+    pub status: RobotStatus,
+    /// Why it has that status, in the operator's words ("pose 5.0 s old", "link offline",
+    /// "moving out of the way of task 7"); absent for `idle`.
+    pub status_reason: Option<String>,
 }
 
 /// `GET /health`.

@@ -16,6 +16,7 @@ use crate::fleet::model::{
 };
 use crate::fleet::ports::{FormationLaw, MemberStep, ObservedPoses, RobotLink};
 use crate::fleet::routing::{self, StandingRobot};
+use crate::fleet::status::{Duties, FleetFacts, FormationFacts, RobotFacts, StatusReport};
 use crate::fleet::telemetry::{
     Event, EventKind, FormationProgress, FormationState, LinkStateView, RobotTelemetry,
     TelemetryFrame,
@@ -199,6 +200,8 @@ struct State {
     body_radius_m: f64,
     /// The map's walls and edge, for the safety stage.
     walls: crate::safety::Walls,
+    /// What the task runner does with robots, as it last told (for their status).
+    duties: Duties,
 }
 
 /// The fleet: state, event channel and telemetry watch. Shared as `Arc<Fleet>`.
@@ -279,11 +282,13 @@ impl Fleet {
             estop_paused: Vec::new(),
             body_radius_m: config.safety.robot_diameter_m / 2.0 + BODY_MARGIN_M,
             walls,
+            duties: Duties::default(),
             safety: SafetyStage::new(config.safety)
                 .inspect_err(|e| tracing::error!("invalid safety parameters ({e}): robots held"))
                 .ok(),
         };
-        let first = Arc::new(telemetry_frame(&state, started, started));
+        let pose_limit_ms = config.control.pose_timeout_ms as f64;
+        let first = Arc::new(telemetry_frame(&state, started, started, pose_limit_ms));
         let (telemetry, _) = watch::channel(first);
         Arc::new(Self {
             state: Mutex::new(state),
@@ -688,7 +693,7 @@ impl Fleet {
         Ok(())
     }
 
-    fn robot_view(&self, r: &RobotRecord, now: Instant) -> RobotView {
+    fn robot_view(&self, r: &RobotRecord, now: Instant, status: StatusReport) -> RobotView {
         RobotView {
             id: r.config.id,
             marker_id: r.config.marker_id,
@@ -705,6 +710,8 @@ impl Fleet {
             wheel_base_m: r.config.wheel_base_m,
             max_wheel_speed_rad_s: r.config.max_wheel_speed_rad_s,
             safety: r.safety,
+            status: status.status,
+            status_reason: status.reason,
         }
     }
 
@@ -764,18 +771,36 @@ impl Fleet {
     pub fn robots(&self) -> Vec<RobotView> {
         let now = self.now();
         let s = self.lock();
-        s.robots.iter().map(|r| self.robot_view(r, now)).collect()
+        let statuses = robot_statuses(&s, now, self.pose_limit_ms());
+        s.robots
+            .iter()
+            .zip(statuses)
+            .map(|(r, status)| self.robot_view(r, now, status))
+            .collect()
     }
 
     /// One robot.
     pub fn robot(&self, id: u32) -> Result<RobotView, FleetError> {
         let now = self.now();
         let s = self.lock();
+        let statuses = robot_statuses(&s, now, self.pose_limit_ms());
         s.robots
             .iter()
-            .find(|r| r.config.id == id)
-            .map(|r| self.robot_view(r, now))
+            .zip(statuses)
+            .find(|(r, _)| r.config.id == id)
+            .map(|(r, status)| self.robot_view(r, now, status))
             .ok_or_else(|| FleetError::not_found("robot", id))
+    }
+
+    /// Takes what the task runner does with robots (its moves, the robots its tasks hold,
+    /// its blocked tasks): each robot's status reads it from now on.
+    pub fn set_duties(&self, duties: Duties) {
+        self.lock().duties = duties;
+    }
+
+    /// A pose older than this makes a robot lost, ms (`control.pose_timeout_ms`).
+    fn pose_limit_ms(&self) -> f64 {
+        self.config.control.pose_timeout_ms as f64
     }
 
     fn formation_view(&self, f: &FormationRecord, now: Instant) -> FormationView {
@@ -1400,7 +1425,7 @@ impl Fleet {
                 right: r.command.wheels.right,
             })
             .collect();
-        let frame = telemetry_frame(&s, self.started, now);
+        let frame = telemetry_frame(&s, self.started, now, self.pose_limit_ms());
         drop(s);
         self.telemetry.send_replace(Arc::new(frame));
         if let Some(sink) = sink {
@@ -1867,7 +1892,46 @@ fn elapsed_s(f: &FormationRecord, now: Instant) -> f64 {
     }
 }
 
-fn telemetry_frame(s: &State, started: Instant, now: Instant) -> TelemetryFrame {
+/// Every robot's status at `now` ([`crate::fleet::status`]), in the order of `s.robots`.
+fn robot_statuses(s: &State, now: Instant, pose_limit_ms: f64) -> Vec<StatusReport> {
+    let robots: Vec<RobotFacts> = s
+        .robots
+        .iter()
+        .map(|r| RobotFacts {
+            id: r.config.id,
+            link: r.link_state,
+            pose_age_ms: r.seen_at.map(|t| ms(now.saturating_duration_since(t))),
+            formation: r.formation,
+        })
+        .collect();
+    let formations: Vec<FormationFacts<'_>> = s
+        .formations
+        .values()
+        .filter(|f| !f.state.is_terminal())
+        .map(|f| FormationFacts {
+            id: f.id,
+            state: f.state,
+            members: f.members.iter().map(|m| m.robot_id).collect(),
+            blocked: f.blocked.as_deref(),
+            paused_for: f.paused_for.as_deref(),
+        })
+        .collect();
+    crate::fleet::status::robot_statuses(&FleetFacts {
+        estop: s.estop,
+        pose_limit_ms,
+        robots: &robots,
+        formations: &formations,
+        duties: &s.duties,
+    })
+}
+
+fn telemetry_frame(
+    s: &State,
+    started: Instant,
+    now: Instant,
+    pose_limit_ms: f64,
+) -> TelemetryFrame {
+    let statuses = robot_statuses(s, now, pose_limit_ms);
     TelemetryFrame {
         tick: s.tick,
         t_s: now.saturating_duration_since(started).as_secs_f64(),
@@ -1875,7 +1939,8 @@ fn telemetry_frame(s: &State, started: Instant, now: Instant) -> TelemetryFrame 
         robots: s
             .robots
             .iter()
-            .map(|r| RobotTelemetry {
+            .zip(statuses)
+            .map(|(r, status)| RobotTelemetry {
                 id: r.config.id,
                 marker_id: r.config.marker_id,
                 link: r.link_state,
@@ -1887,6 +1952,8 @@ fn telemetry_frame(s: &State, started: Instant, now: Instant) -> TelemetryFrame 
                 wheels: r.command.wheels,
                 saturated: r.command.saturated,
                 formation_id: r.formation,
+                status: status.status,
+                status_reason: status.reason,
             })
             .collect(),
         formations: s

@@ -1491,6 +1491,31 @@ impl TaskRunner {
         entry.formation = None;
         self.changed(&entry.view());
     }
+
+    /// What the runner does with robots, for their status: its own moves, the robots its
+    /// started tasks hold, and the tasks not ended that wait for their way, with why.
+    pub async fn duties(&self) -> crate::fleet::status::Duties {
+        use crate::fleet::status::{Duties, MovePurpose, RunnerMove, TaskBlock};
+        let tasks = self.inner.tasks.lock().await;
+        let moves = self.lock_moves();
+        let active = moves.active.iter().map(|(r, m)| {
+            let purpose = match m.kind {
+                MoveKind::Yield => MovePurpose::Yield,
+                MoveKind::Park => MovePurpose::Park,
+            };
+            (
+                *r,
+                RunnerMove::new(purpose, m.formation, [m.target.x, m.target.y]),
+            )
+        });
+        let waiting = tasks.values().filter(|e| !e.task.state.is_terminal());
+        let blocked = waiting.filter_map(|e| {
+            let started = e.task.state == TaskState::Blocked;
+            Some((e.task.id, TaskBlock::new(started, entry_block_reason(e)?)))
+        });
+        let held = held_robots(&tasks);
+        Duties::new(active.collect(), held, blocked.collect())
+    }
 }
 
 /// The reason a blocked task gave, if it is blocked.

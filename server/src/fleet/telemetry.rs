@@ -57,6 +57,58 @@ pub enum LinkStateView {
     Offline,
 }
 
+/// What a robot is doing, or what keeps it from doing it: one status per robot. When several
+/// hold, the first in this order wins (see [`crate::fleet::status`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum RobotStatus {
+    /// The emergency stop is engaged: every robot is held at zero wheel speed.
+    Estopped,
+    /// Its serial link is not online (or it has none): commands do not reach it.
+    Offline,
+    /// Its pose is older than the pose limit (`control.pose_timeout_ms`), or the camera has
+    /// never seen it: it is held at zero wheel speed.
+    Lost,
+    /// Its formation or task makes no progress (the progress watchdog fired, the task is
+    /// blocked, or another member is lost or offline).
+    Blocked,
+    /// The task runner is moving it out of a task's way.
+    Yielding,
+    /// The task runner is driving it to a parking station.
+    Parking,
+    /// In a running formation.
+    Driving,
+    /// Held by a task, or in a formation that is not running (created or paused).
+    Assigned,
+    /// In no task and no formation.
+    Idle,
+}
+
+impl RobotStatus {
+    /// The status's name as in JSON (`"idle"`, …).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Estopped => "estopped",
+            Self::Offline => "offline",
+            Self::Lost => "lost",
+            Self::Blocked => "blocked",
+            Self::Yielding => "yielding",
+            Self::Parking => "parking",
+            Self::Driving => "driving",
+            Self::Assigned => "assigned",
+            Self::Idle => "idle",
+        }
+    }
+
+    /// Whether the status needs a person: e-stopped, offline, lost or blocked.
+    pub fn needs_operator(self) -> bool {
+        matches!(
+            self,
+            Self::Estopped | Self::Offline | Self::Lost | Self::Blocked
+        )
+    }
+}
+
 /// Life cycle of a formation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case")]
@@ -105,6 +157,11 @@ pub struct RobotTelemetry {
     pub saturated: bool,
     /// The formation the robot belongs to, if any.
     pub formation_id: Option<u64>,
+    /// What the robot is doing, or what keeps it from doing it.
+    pub status: RobotStatus,
+    /// Why it has that status, in the operator's words ("pose 5.0 s old", "link offline",
+    /// "moving out of the way of task 7"); absent for `idle`.
+    pub status_reason: Option<String>,
 }
 
 /// Progress of a formation in a telemetry frame.

@@ -13,4 +13,5 @@ mod preview;
 mod security;
 mod shutdown;
 mod specs;
+mod status;
 mod websocket;
