@@ -1122,6 +1122,21 @@ components:
       - e_y
       - e_theta
       type: object
+    RobotStatus:
+      description: |-
+        What a robot is doing, or what keeps it from doing it: one status per robot. When several
+        hold, the first in this order wins (see [`crate::fleet::status`]).
+      enum:
+      - estopped
+      - offline
+      - lost
+      - blocked
+      - yielding
+      - parking
+      - driving
+      - assigned
+      - idle
+      type: string
     RobotTelemetry:
       description: One robot in a telemetry frame.
       properties:
@@ -1166,6 +1181,16 @@ components:
         saturated:
           description: Whether a wheel speed was clamped to the saturation limit this tick.
           type: boolean
+        status:
+          $ref: '#/components/schemas/RobotStatus'
+          description: What the robot is doing, or what keeps it from doing it.
+        status_reason:
+          description: |-
+            Why it has that status, in the operator's words ("pose 5.0 s old", "link offline",
+            "moving out of the way of task 7"); absent for `idle`.
+          type:
+          - string
+          - 'null'
         v:
           description: Commanded linear speed v, m/s (after saturation).
           format: double
@@ -1182,6 +1207,7 @@ components:
       - error
       - wheels
       - saturated
+      - status
       type: object
     RobotView:
       description: A robot's state.
@@ -1236,6 +1262,16 @@ components:
           type:
           - string
           - 'null'
+        status:
+          $ref: '#/components/schemas/RobotStatus'
+          description: What the robot is doing, or what keeps it from doing it.
+        status_reason:
+          description: |-
+            Why it has that status, in the operator's words ("pose 5.0 s old", "link offline",
+            "moving out of the way of task 7"); absent for `idle`.
+          type:
+          - string
+          - 'null'
         v:
           description: Commanded v, m/s.
           format: double
@@ -1263,6 +1299,7 @@ components:
       - wheel_base_m
       - max_wheel_speed_rad_s
       - safety
+      - status
       type: object
     RoutePreview:
       description: A route as it would be planned now, not reserved (`POST /routes/preview`).

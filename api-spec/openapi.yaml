@@ -582,7 +582,10 @@ paths:
     get:
       tags:
       - robots
-      summary: 'Every robot: link state, pose, pose age, v, ω, wheel speeds, formation.'
+      summary: |-
+        Every robot: link state, pose, pose age, v, ω, wheel speeds, formation, and its status
+        (`estopped` > `offline` > `lost` > `blocked` > `yielding` / `parking` > `driving` >
+        `assigned` > `idle`: the first that holds) with the reason.
       operationId: list_robots
       responses:
         '200':
@@ -597,7 +600,7 @@ paths:
     get:
       tags:
       - robots
-      summary: One robot.
+      summary: One robot, with its status and the reason.
       operationId: get_robot
       parameters:
       - name: id
@@ -2325,6 +2328,21 @@ components:
           format: int32
           description: Robot id.
           minimum: 0
+    RobotStatus:
+      type: string
+      description: |-
+        What a robot is doing, or what keeps it from doing it: one status per robot. When several
+        hold, the first in this order wins (see [`crate::fleet::status`]).
+      enum:
+      - estopped
+      - offline
+      - lost
+      - blocked
+      - yielding
+      - parking
+      - driving
+      - assigned
+      - idle
     RobotTelemetry:
       type: object
       description: One robot in a telemetry frame.
@@ -2337,6 +2355,7 @@ components:
       - error
       - wheels
       - saturated
+      - status
       properties:
         error:
           $ref: '#/components/schemas/ErrorView'
@@ -2379,6 +2398,16 @@ components:
         saturated:
           type: boolean
           description: Whether a wheel speed was clamped to the saturation limit this tick.
+        status:
+          $ref: '#/components/schemas/RobotStatus'
+          description: What the robot is doing, or what keeps it from doing it.
+        status_reason:
+          type:
+          - string
+          - 'null'
+          description: |-
+            Why it has that status, in the operator's words ("pose 5.0 s old", "link offline",
+            "moving out of the way of task 7"); absent for `idle`.
         v:
           type: number
           format: double
@@ -2401,6 +2430,7 @@ components:
       - wheel_base_m
       - max_wheel_speed_rad_s
       - safety
+      - status
       properties:
         error:
           $ref: '#/components/schemas/ErrorView'
@@ -2452,6 +2482,16 @@ components:
           - string
           - 'null'
           description: Serial port path, when known.
+        status:
+          $ref: '#/components/schemas/RobotStatus'
+          description: What the robot is doing, or what keeps it from doing it.
+        status_reason:
+          type:
+          - string
+          - 'null'
+          description: |-
+            Why it has that status, in the operator's words ("pose 5.0 s old", "link offline",
+            "moving out of the way of task 7"); absent for `idle`.
         v:
           type: number
           format: double
