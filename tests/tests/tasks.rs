@@ -13,4 +13,5 @@ mod tasks {
     pub mod input;
     pub mod readme;
     pub mod restart;
+    pub mod status;
 }

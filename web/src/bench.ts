@@ -52,6 +52,8 @@ export function startBench(store: Store, renderer: MapRenderer, n: number): void
         error: { x: 0.01 * Math.sin(t), y: 0.005, theta: 0.02 },
         wheels: { left: 3, right: 3.2 },
         formationId: `f${k}`,
+        status: "driving",
+        statusReason: null,
       };
       store.updateRobot(robot, now);
     }

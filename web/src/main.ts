@@ -193,6 +193,8 @@ function renderAlerts(): void {
   alertsKey = key;
   const estopLine = $('estop-banner');
   estopLine.hidden = !store.estop.active;
+  const estopAlert = list.find((a) => a.kind === 'estop');
+  if (estopAlert) estopLine.textContent = estopAlert.text;
   const items = list
     .filter((a) => a.kind !== 'estop')
     .map((a) => {

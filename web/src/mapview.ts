@@ -5,7 +5,16 @@
 // interpolated between telemetry samples.
 
 import { formationEnded, type Cell, type MapView, type Pose, type RouteView } from './model';
-import { NO_DATA_MS, poseLost } from './status';
+import { BAD_STATUS, NO_DATA_MS, type RobotStatus } from './status';
+
+/** The tag drawn under a robot whose status the map marks. */
+const STATUS_TAG: Partial<Record<RobotStatus, string>> = {
+  offline: 'OFFLINE',
+  lost: 'LOST',
+  blocked: 'BLOCKED',
+  yielding: 'YIELDING',
+  parking: 'PARKING',
+};
 import type { PoseSample, Store } from './store';
 
 /** Colour of route `i` (and of its formation's robots). */
@@ -137,8 +146,9 @@ export class MapRenderer {
   private lastArrival = 0;
   private periodEma = 100;
   readonly stats: RenderStats = { frames: 0, drawMs: [], intervalMs: [] };
-  /** How each robot was drawn in the last frame: `lost`, `offline` or `ok` (browser tests). */
-  readonly marks = new Map<string, 'lost' | 'offline' | 'ok'>();
+  /** How each robot was drawn in the last frame (browser tests): its status where the map
+   * marks it (`estopped`, `offline`, `lost`, `blocked`, `yielding`, `parking`), else `ok`. */
+  readonly marks = new Map<string, RobotStatus | 'ok'>();
   /** Called with the clicked cell and the robot under the pointer (if any). */
   onClick: ((cell: Cell | null, robot: string | null) => void) | null = null;
   /** Cursor hint shown while the task form picks cells. */
@@ -570,10 +580,13 @@ export class MapRenderer {
       const r = this.store.robots.get(id);
       const c = vp.canvasFromWorld(p.x, p.y);
       const since = now - (this.store.seenAt.get(id) ?? 0);
-      // Only the two statuses the map draws (the full `robotStatus` looks at tasks too).
-      const trouble = !r || since > NO_DATA_MS ? null : !r.online ? 'offline' : poseLost(r) ? 'lost' : null;
-      this.marks.set(id, trouble ?? 'ok');
-      const stale = !r || trouble !== null || (r.poseAgeMs ?? 0) + since > 250 + this.delayMs * 2;
+      // The server's status: those that need a person get a red ring and a tag, the runner's
+      // own moves an amber tag; driving, assigned and idle robots are drawn plain.
+      const status = !r || since > NO_DATA_MS ? null : r.status;
+      const trouble = status && BAD_STATUS.has(status) ? status : null;
+      const moving = status === 'yielding' || status === 'parking' ? status : null;
+      this.marks.set(id, trouble ?? moving ?? 'ok');
+      const stale = !r || trouble === 'lost' || trouble === 'offline' || (r.poseAgeMs ?? 0) + since > 250 + this.delayMs * 2;
       const colour = trouble === 'offline' ? '#475569' : stale ? '#9ca3af' : (colourOf.get(id) ?? '#4b5563');
       if (this.store.selectedRobot === id) {
         g.strokeStyle = '#111827';
@@ -602,7 +615,8 @@ export class MapRenderer {
       g.lineTo(c.x + hx * rad * 1.45, c.y + hy * rad * 1.45);
       g.stroke();
       if (trouble) {
-        // Lost: the last known pose, ringed in dashed red; offline: a slate body, red ring.
+        // Lost: the last known pose, ringed in dashed red; offline: a slate body, red ring;
+        // blocked or e-stopped: its own colour, red ring.
         g.strokeStyle = '#dc2626';
         g.lineWidth = 2;
         g.setLineDash(trouble === 'lost' ? [4, 3] : []);
@@ -614,11 +628,12 @@ export class MapRenderer {
       const label = r ? String(r.markerId) : id;
       g.fillStyle = '#111827';
       g.fillText(label, c.x, c.y - rad - 8);
-      if (trouble) {
-        const tag = trouble === 'lost' ? 'LOST' : 'OFFLINE';
+      // The e-stop is drawn once, as the red frame round the map, not as a tag per robot.
+      const tag = trouble && trouble !== 'estopped' ? STATUS_TAG[trouble] : moving ? STATUS_TAG[moving] : null;
+      if (tag) {
         const w = g.measureText(tag).width + 8;
         const y = c.y + rad + 10;
-        g.fillStyle = '#dc2626';
+        g.fillStyle = trouble ? '#dc2626' : '#b45309';
         g.fillRect(c.x - w / 2, y - 7, w, 14);
         g.fillStyle = '#fff';
         g.fillText(tag, c.x, y + 0.5);

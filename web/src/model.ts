@@ -48,6 +48,9 @@ export interface RouteView {
 
 /** Link health of a robot's serial connection. */
 export type LinkState = Schemas['LinkStateView'];
+/** A robot's status as the server states it (`estopped` > `offline` > `lost` > `blocked` >
+ * `yielding` / `parking` > `driving` > `assigned` > `idle`: the first that holds). */
+export type ServerRobotStatus = Schemas['RobotStatus'];
 /** Life cycle of a formation. */
 export type FormationState = Schemas['FormationState'];
 /** Life cycle of a task. */
@@ -75,6 +78,10 @@ export interface RobotView {
   /** Wheel speeds ω_l, ω_r in rad/s. */
   wheels: { left: number; right: number };
   formationId: string | null;
+  /** The server's status of the robot. */
+  status: ServerRobotStatus;
+  /** Why it has that status, in the operator's words (`null` for idle). */
+  statusReason: string | null;
 }
 
 /** A formation: members (leader first), links and run state. */

@@ -1,8 +1,8 @@
-// The robot table: link state, status (idle, driving, lost, offline, …), pose age, pose,
-// velocities and current task.
+// The robot table: link state, the server's status (idle, driving, lost, offline, …) and
+// why, pose age, pose, velocities and current task.
 
 import type { Store } from './store';
-import { BAD_STATUS, NO_DATA_MS, POSE_LIMIT_MS, liveTaskOf, robotStatus } from './status';
+import { BAD_STATUS, NO_DATA_MS, POSE_LIMIT_MS, liveTaskOf, robotStatus, statusReason } from './status';
 
 const fmt = (v: number | null | undefined, digits = 2): string =>
   v === null || v === undefined || !Number.isFinite(v) ? '—' : v.toFixed(digits);
@@ -20,7 +20,7 @@ export class RobotTable {
     if (ids.length === 0) {
       const tr = document.createElement('tr');
       const td = document.createElement('td');
-      td.colSpan = 9;
+      td.colSpan = 10;
       td.className = 'empty';
       td.textContent = 'No robots reported yet.';
       tr.appendChild(td);
@@ -51,7 +51,8 @@ export class RobotTable {
         [id, 'id'],
         [String(r.markerId), ''],
         [noData ? 'no data' : r.link, noData ? 'muted' : `link link-${r.link}`],
-        [status, noData ? 'muted status' : BAD_STATUS.has(status) ? 'bad status' : 'status'],
+        [status, noData ? 'muted status' : `${BAD_STATUS.has(status) ? 'bad ' : ''}status status-${status.replace(' ', '-')}`],
+        [statusReason(this.store, id, now) ?? '—', BAD_STATUS.has(status) ? 'why bad' : 'why muted'],
         [age === null ? '—' : age < 10000 ? `${Math.round(age)} ms` : `${(age / 1000).toFixed(0)} s`, stale ? 'bad' : ''],
         [r.pose ? `${fmt(r.pose.x)}, ${fmt(r.pose.y)}, ${fmt(r.pose.theta)}` : '—', 'mono'],
         [fmt(r.v), 'mono'],

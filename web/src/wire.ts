@@ -82,6 +82,8 @@ export function robotView(r: WireRobot | WireRobotTelemetry): RobotView {
     error: { x: r.error.x, y: r.error.y, theta: r.error.theta },
     wheels: { left: r.wheels.left, right: r.wheels.right },
     formationId: r.formation_id === undefined || r.formation_id === null ? null : String(r.formation_id),
+    status: r.status,
+    statusReason: r.status_reason ?? null,
   };
 }
 

@@ -186,6 +186,38 @@ test('four robots appear in the table and on the map', async () => {
   await waitFor(async () => (await page.$$('[data-testid=plots] .uplot')).length === 3, 5000, 'three charts');
 });
 
+test('a hidden marker makes an idle robot read lost with its pose age; the banner names it and goes when it is seen again; the e-stop reads estopped', async () => {
+  const row = (id) => `[data-testid=robots] tr[data-robot="${id}"]`;
+  await waitFor(async () => {
+    for (const r of await robots()) if ((await statusOf(r.id)) !== 'idle') return false;
+    return true;
+  }, 10000, 'every robot idle');
+  assert.equal(await alertsText(), '', 'no banner while nothing is wrong');
+  const id = (await robots())[0].id;
+  await api('/sim/faults', { kind: 'hide_marker', robot_id: Number(id), duration_s: 4 });
+  await waitFor(async () => (await statusOf(id)) === 'lost', 3000, `robot ${id} reading lost in the table`);
+  assert.match(await page.textContent(`${row(id)} td.why`), /^pose \d+\.\d s old$/, 'the table says how old its pose is');
+  await waitFor(() => page.evaluate((r) => window.convoy.robotMarks()[r] === 'lost', id), 3000, `robot ${id} drawn as lost on the map`);
+  const lostLine = '[data-testid=alerts-list] li[data-kind=lost]';
+  await waitFor(async () => (await page.isVisible(lostLine)) && new RegExp(`^Robot ${id} lost: the camera does not see its marker`).test((await page.textContent(lostLine)).trim()), 3000, 'the banner naming the lost robot');
+  for (const r of await robots()) if (r.id !== id) assert.equal(await statusOf(r.id), 'idle', `robot ${r.id} still idle`);
+  await screenshot(page, '02-idle-robot-lost');
+  // Seen again: idle, and the banner is gone (nothing else needs a person).
+  await waitFor(async () => (await statusOf(id)) === 'idle', 10000, `robot ${id} idle again`);
+  await waitFor(() => page.isHidden('[data-testid=alerts]'), 3000, 'the banner gone');
+  assert.equal(await page.textContent(`${row(id)} td.why`), '—');
+  // The e-stop holds every robot: each reads estopped and the banner names them.
+  await page.click('[data-testid=estop]');
+  await waitFor(async () => {
+    for (const r of await robots()) if ((await statusOf(r.id)) !== 'estopped') return false;
+    return true;
+  }, 3000, 'every robot estopped');
+  await waitFor(async () => /Emergency stop active — robots 1, 2, 3 and 4 are held at zero wheel speed/.test(await alertsText()), 3000, 'the e-stop line naming the robots');
+  await page.click('[data-testid=estop-clear]');
+  await waitFor(async () => (await statusOf(id)) === 'idle', 3000, 'idle after the clear');
+  await waitFor(() => page.isHidden('[data-testid=alerts]'), 3000, 'the banner gone after the clear');
+});
+
 test('phone, tablet and desktop widths: no sideways scroll, E-STOP on screen, map name on one line', async () => {
   const p = await browser.newPage();
   try {

@@ -61,8 +61,7 @@ fn status(r: &Value) -> &str {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_hidden_marker_reads_lost_then_idle_and_the_estop_reads_estopped() -> anyhow::Result<()>
-{
+async fn a_hidden_marker_reads_lost_then_idle_and_the_estop_reads_estopped() -> anyhow::Result<()> {
     let s = TestServer::start(sim_config()).await?;
     s.wait_ready(Duration::from_secs(15)).await?;
     let validator = ws_message_validator()?;
@@ -71,7 +70,10 @@ async fn a_hidden_marker_reads_lost_then_idle_and_the_estop_reads_estopped() -> 
         status(r) == "idle"
     })
     .await?;
-    assert!(idle["status_reason"].is_null(), "idle has no reason: {idle}");
+    assert!(
+        idle["status_reason"].is_null(),
+        "idle has no reason: {idle}"
+    );
 
     let (st, ack) = s
         .post(
