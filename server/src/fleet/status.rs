@@ -51,7 +51,7 @@ impl RunnerMove {
     }
 }
 
-/// A task that waits for its way, with why.
+/// A task that waits (queued, or blocked after it started), with why.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct TaskBlock {
     /// Whether the task had started (state `blocked`, keeping its robots); otherwise it waits
@@ -75,7 +75,7 @@ pub struct Duties {
     pub moves: BTreeMap<u32, RunnerMove>,
     /// Robots held by tasks that have started and not ended: robot → task.
     pub held: BTreeMap<u32, u64>,
-    /// Tasks not ended that wait for their way, by task id.
+    /// Tasks that wait (queued or blocked), by task id.
     pub blocked: BTreeMap<u64, TaskBlock>,
 }
 
@@ -305,14 +305,20 @@ fn troubled_member(
 }
 
 /// The task whose way robot `id` is moving out of: the lowest-numbered waiting task whose
-/// reason names the robot (`robot 1 at (0,3) stands on the route: moving robot 1 out of the
-/// way`).
+/// reason says it moves the robot (`robot 1 at (0,3) stands on the route: moving robot 1 out
+/// of the way`), else the only task that waits (while the robot moves, its move's route may be what
+/// the task waits for: "the pickup lies in reserved route 5").
 fn yield_requester(duties: &Duties, id: u32) -> Option<u64> {
-    duties
+    let named = duties
         .blocked
         .iter()
-        .find(|(_, b)| names_robot(&b.reason, id))
-        .map(|(t, _)| *t)
+        .find(|(_, b)| b.reason.contains("out of the way") && names_robot(&b.reason, id))
+        .map(|(t, _)| *t);
+    let mut waiting = duties.blocked.keys();
+    named.or_else(|| match (waiting.next(), waiting.next()) {
+        (Some(t), None) => Some(*t),
+        _ => None,
+    })
 }
 
 /// Whether `text` names robot `id`: `robot 1`, `robots 1, 2 and 3`.
@@ -537,7 +543,7 @@ mod tests {
             6,
             TaskBlock {
                 started: false,
-                reason: "robots 3 and 4 stand on the route".into(),
+                reason: "robot 1 busy".into(),
             },
         );
         d.blocked.insert(
@@ -554,7 +560,20 @@ mod tests {
             s[0].reason.as_deref(),
             Some("moving out of the way of task 7")
         );
-        d.blocked.clear();
+        // No reason names it: the only waiting task is the one, two leave it open.
+        d.blocked.remove(&7);
+        let s = statuses(false, &[r], std::slice::from_ref(&f), &d);
+        assert_eq!(
+            s[0].reason.as_deref(),
+            Some("moving out of the way of task 6")
+        );
+        d.blocked.insert(
+            8,
+            TaskBlock {
+                started: false,
+                reason: "no route avoids the reserved cells".into(),
+            },
+        );
         let s = statuses(false, &[r], std::slice::from_ref(&f), &d);
         assert_eq!(
             s[0].reason.as_deref(),
@@ -648,6 +667,17 @@ mod tests {
         assert!(names_robot("safety filter holding robots 2, 3 and 4", 4));
         assert!(names_robot("moving robot 2, 5 out of the way", 5));
         assert!(!names_robot("formation 5 is blocked", 5));
+    }
+
+    #[test]
+    fn status_names_are_the_json_names() {
+        use RobotStatus::*;
+        for s in [
+            Estopped, Offline, Lost, Blocked, Yielding, Parking, Driving, Assigned, Idle,
+        ] {
+            let json = serde_json::to_value(s).expect("serialises");
+            assert_eq!(json, serde_json::Value::from(s.as_str()));
+        }
     }
 
     #[test]

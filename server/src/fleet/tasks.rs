@@ -1493,7 +1493,7 @@ impl TaskRunner {
     }
 
     /// What the runner does with robots, for their status: its own moves, the robots its
-    /// started tasks hold, and the tasks not ended that wait for their way, with why.
+    /// started tasks hold, and the tasks that wait (queued or blocked), with why.
     pub async fn duties(&self) -> crate::fleet::status::Duties {
         use crate::fleet::status::{Duties, MovePurpose, RunnerMove, TaskBlock};
         let tasks = self.inner.tasks.lock().await;
@@ -1508,10 +1508,12 @@ impl TaskRunner {
                 RunnerMove::new(purpose, m.formation, [m.target.x, m.target.y]),
             )
         });
-        let waiting = tasks.values().filter(|e| !e.task.state.is_terminal());
+        let waiting = (tasks.values())
+            .filter(|e| matches!(e.task.state, TaskState::Queued | TaskState::Blocked));
         let blocked = waiting.filter_map(|e| {
             let started = e.task.state == TaskState::Blocked;
-            Some((e.task.id, TaskBlock::new(started, entry_block_reason(e)?)))
+            let why = e.task.wait_reason.as_ref()?.to_string();
+            Some((e.task.id, TaskBlock::new(started, why)))
         });
         let held = held_robots(&tasks);
         Duties::new(active.collect(), held, blocked.collect())

@@ -47,8 +47,17 @@ async fn a_robot_in_a_tasks_way_reads_yielding_and_the_tasks_robot_driving() {
     );
     api.wait_task(id, Duration::from_secs(30), state_is("running"))
         .await;
-    let driving = robot_until(&api, 2, Duration::from_secs(10), |r| {
+    robot_until(&api, 2, Duration::from_secs(10), |r| {
         r["status"] == "driving"
+    })
+    .await;
+    // The runner's duties reach the fleet every pass period (100 ms): within a second of
+    // driving, the reason names the task too.
+    let driving = robot_until(&api, 2, Duration::from_secs(1), |r| {
+        r["status"] == "driving"
+            && r["status_reason"]
+                .as_str()
+                .is_some_and(|s| s.ends_with(&format!(" for task {id}")))
     })
     .await;
     let fid = driving["formation_id"].as_u64().expect("in a formation");
