@@ -1495,6 +1495,33 @@ impl TaskRunner {
         entry.formation = None;
         self.changed(&entry.view());
     }
+
+    /// What the runner does with robots, for their status: its own moves, the robots its
+    /// started tasks hold, and the tasks that wait (queued or blocked), with why.
+    pub async fn duties(&self) -> crate::fleet::status::Duties {
+        use crate::fleet::status::{Duties, MovePurpose, RunnerMove, TaskBlock};
+        let tasks = self.inner.tasks.lock().await;
+        let moves = self.lock_moves();
+        let active = moves.active.iter().map(|(r, m)| {
+            let purpose = match m.kind {
+                MoveKind::Yield => MovePurpose::Yield,
+                MoveKind::Park => MovePurpose::Park,
+            };
+            (
+                *r,
+                RunnerMove::new(purpose, m.formation, [m.target.x, m.target.y]),
+            )
+        });
+        let waiting = (tasks.values())
+            .filter(|e| matches!(e.task.state, TaskState::Queued | TaskState::Blocked));
+        let blocked = waiting.filter_map(|e| {
+            let started = e.task.state == TaskState::Blocked;
+            let why = e.task.wait_reason.as_ref()?.to_string();
+            Some((e.task.id, TaskBlock::new(started, why)))
+        });
+        let held = held_robots(&tasks);
+        Duties::new(active.collect(), held, blocked.collect())
+    }
 }
 
 /// The reason a blocked task gave, if it is blocked.

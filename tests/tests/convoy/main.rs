@@ -14,4 +14,5 @@ mod preview;
 mod security;
 mod shutdown;
 mod specs;
+mod status;
 mod websocket;
