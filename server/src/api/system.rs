@@ -27,8 +27,17 @@ pub async fn metrics(State(s): State<ApiState>) -> Json<MetricsView> {
         tick_period: m.tick_period_ms.summary().into(),
         pose_age_at_use: m.pose_age_at_use_ms.summary().into(),
         tick_to_write: m.tick_to_write_ms.summary().into(),
-        detect: s.detect_times.summary().into(),
+        detect: detect_timing(s.detect_times.summary()),
     })
+}
+
+fn detect_timing(d: crate::vision::DetectSummary) -> crate::fleet::model::TimingView {
+    crate::fleet::model::TimingView {
+        count: d.frames,
+        p50_ms: d.p50_ms,
+        p99_ms: d.p99_ms,
+        max_ms: d.max_ms,
+    }
 }
 
 /// This API's OpenAPI document (as committed in `api-spec/openapi.yaml`), e.g. for clients

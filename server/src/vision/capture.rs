@@ -127,17 +127,6 @@ impl DetectTimes {
     }
 }
 
-impl From<DetectSummary> for crate::fleet::model::TimingView {
-    fn from(s: DetectSummary) -> Self {
-        Self {
-            count: s.frames,
-            p50_ms: s.p50_ms,
-            p99_ms: s.p99_ms,
-            max_ms: s.max_ms,
-        }
-    }
-}
-
 /// Options of the capture thread.
 #[derive(Debug, Clone)]
 pub struct CaptureOptions {
