@@ -274,21 +274,13 @@ impl MarkerDetector {
         window: Option<PixelRect>,
     ) -> Result<Vec<MarkerCorners>> {
         let gray = frame.gray_mat()?;
-        let mut corners = Vector::<Vector<Point2f>>::new();
-        let mut ids = Vector::<i32>::new();
-        let mut rejected = Vector::<Vector<Point2f>>::new();
-        let (dx, dy) = match window {
+        let ((corners, ids), (dx, dy)) = match window {
             None => {
                 self.scale_min_perimeter(frame.width() as i32, frame.height() as i32);
-                aruco::detect_markers(
-                    &*gray,
-                    &self.dictionary,
-                    &mut corners,
-                    &mut ids,
-                    &self.params,
-                    &mut rejected,
-                )?;
-                (0.0, 0.0)
+                (
+                    detect_quads(&*gray, &self.dictionary, &self.params)?,
+                    (0.0, 0.0),
+                )
             }
             Some(w) => {
                 let Some(r) = w.clamped(frame.width(), frame.height()) else {
@@ -296,15 +288,10 @@ impl MarkerDetector {
                 };
                 let roi = Mat::roi(&*gray, Rect::new(r.x, r.y, r.width, r.height))?;
                 self.scale_min_perimeter(r.width, r.height);
-                aruco::detect_markers(
-                    &roi,
-                    &self.dictionary,
-                    &mut corners,
-                    &mut ids,
-                    &self.params,
-                    &mut rejected,
-                )?;
-                (r.x as f32, r.y as f32)
+                (
+                    detect_quads(&roi, &self.dictionary, &self.params)?,
+                    (r.x as f32, r.y as f32),
+                )
             }
         };
         let mut out = Vec::with_capacity(ids.len());
@@ -467,6 +454,27 @@ pub struct CharucoDetector {
     params: core::Ptr<aruco::DetectorParameters>,
 }
 
+/// OpenCV's `detectMarkers` on `image`: the quads found (corners in `image`'s pixels) and
+/// their ids, rejected candidates dropped.
+fn detect_quads(
+    image: &impl core::ToInputArray,
+    dictionary: &core::Ptr<aruco::Dictionary>,
+    params: &core::Ptr<aruco::DetectorParameters>,
+) -> Result<(Vector<Vector<Point2f>>, Vector<i32>)> {
+    let mut corners = Vector::<Vector<Point2f>>::new();
+    let mut ids = Vector::<i32>::new();
+    let mut rejected = Vector::<Vector<Point2f>>::new();
+    aruco::detect_markers(
+        image,
+        dictionary,
+        &mut corners,
+        &mut ids,
+        params,
+        &mut rejected,
+    )?;
+    Ok((corners, ids))
+}
+
 impl CharucoDetector {
     /// A detector for `board` (checked first).
     pub fn new(board: &CharucoBoard) -> Result<Self> {
@@ -480,17 +488,7 @@ impl CharucoDetector {
     /// The board's corners seen in `frame` (none when no marker of the board is found).
     pub fn detect(&mut self, frame: &Frame) -> Result<Vec<CharucoCorner>> {
         let gray = frame.gray_mat()?;
-        let mut corners = Vector::<Vector<Point2f>>::new();
-        let mut ids = Vector::<i32>::new();
-        let mut rejected = Vector::<Vector<Point2f>>::new();
-        aruco::detect_markers(
-            &*gray,
-            &self.dictionary,
-            &mut corners,
-            &mut ids,
-            &self.params,
-            &mut rejected,
-        )?;
+        let (corners, ids) = detect_quads(&*gray, &self.dictionary, &self.params)?;
         if ids.is_empty() {
             return Ok(Vec::new());
         }
