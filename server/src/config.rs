@@ -237,6 +237,10 @@ pub struct TasksConfig {
     /// A blocked task that has not recovered after this long fails with the reason, seconds
     /// (default 30).
     pub recovery_limit_s: f64,
+    /// A task blocked only because other formations that are driving hold the way (their
+    /// reserved routes) waits for them as long as they drive, up to this long in all,
+    /// seconds (default 300).
+    pub traffic_limit_s: f64,
 }
 
 impl Default for TasksConfig {
@@ -244,6 +248,7 @@ impl Default for TasksConfig {
         Self {
             idle: IdlePolicy::Park,
             recovery_limit_s: 30.0,
+            traffic_limit_s: 300.0,
         }
     }
 }
@@ -494,6 +499,12 @@ impl Config {
             return invalid(format!(
                 "tasks.recovery_limit_s = {} must be >= 0",
                 self.tasks.recovery_limit_s
+            ));
+        }
+        if !(self.tasks.traffic_limit_s.is_finite() && self.tasks.traffic_limit_s >= 0.0) {
+            return invalid(format!(
+                "tasks.traffic_limit_s = {} must be >= 0",
+                self.tasks.traffic_limit_s
             ));
         }
         if !(self.telemetry.rate_hz.is_finite() && self.telemetry.rate_hz > 0.0) {

@@ -125,6 +125,10 @@ fn print_text(r: &SoakReport) {
         );
     }
     println!(
+        "waits: at most {:.0} s queued, {:.0} s blocked at a stretch",
+        r.max_queue_wait_s, r.max_blocked_s
+    );
+    println!(
         "time: {:.0} s simulated in {:.1} s ({:.0}× real time), {:.1} tasks per hour",
         r.sim_seconds, r.wall_seconds, r.speedup, r.tasks_per_hour
     );

@@ -175,6 +175,26 @@ pub fn plan_route_around(
     })
 }
 
+/// The reserved routes in the way from `start` to `goal`: those whose cells the shortest path
+/// on the bare map (ignoring every reservation) crosses, by id. Empty when no path exists on
+/// the map at all, or when reservations are not what stops it.
+pub fn reserved_in_the_way(
+    grid: &Grid,
+    reserved: &[(u64, Vec<Cell>)],
+    start: Cell,
+    goal: Cell,
+) -> Vec<u64> {
+    let Ok(free_path) = plan_route(grid, &[], start, goal, ConnectivityParam::default(), None)
+    else {
+        return Vec::new();
+    };
+    reserved
+        .iter()
+        .filter(|(_, cells)| cells.iter().any(|c| free_path.cells.contains(c)))
+        .map(|(id, _)| *id)
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -189,6 +209,26 @@ mod tests {
             cell,
             covers: cells_covered(grid, grid.cell_center_m(cell), 0.095),
         }
+    }
+
+    #[test]
+    fn the_reserved_routes_in_the_way_are_those_the_free_path_crosses() {
+        let g = env1();
+        let steps = plan_route(
+            &g,
+            &[],
+            Cell::new(0, 2),
+            Cell::new(10, 5),
+            Default::default(),
+            None,
+        )
+        .expect("env1 is connected");
+        let crossing = steps.cells[steps.cells.len() / 2];
+        let reserved = vec![(4, vec![crossing]), (5, vec![Cell::new(0, 0)])];
+        let g0 = Cell::new(0, 2);
+        let g1 = Cell::new(10, 5);
+        assert_eq!(reserved_in_the_way(&g, &reserved, g0, g1), vec![4]);
+        assert!(reserved_in_the_way(&g, &[], g0, g1).is_empty());
     }
 
     #[test]

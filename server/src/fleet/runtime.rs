@@ -650,6 +650,15 @@ impl Fleet {
         view
     }
 
+    /// The reserved routes in the way from `start` to `goal` (see
+    /// [`routing::reserved_in_the_way`]), by id.
+    pub fn routes_in_the_way(&self, start: Cell, goal: Cell) -> Vec<u64> {
+        let s = self.lock();
+        let reserved: Vec<(u64, Vec<Cell>)> =
+            s.routes.values().map(|r| (r.id, r.cells.clone())).collect();
+        routing::reserved_in_the_way(&s.map, &reserved, start, goal)
+    }
+
     /// Every reserved route.
     pub fn routes(&self) -> Vec<RouteView> {
         let s = self.lock();

@@ -123,6 +123,17 @@ struct Entry {
     retry_at: Option<Instant>,
     /// Since when a queued task has waited for its way while nothing in the fleet drove.
     quiet_since: Option<Instant>,
+    /// A blocked task whose way only other formations' reserved routes hold.
+    traffic: Option<TrafficWait>,
+}
+
+/// A started task waiting for the reserved routes in its way to be released.
+#[derive(Debug, Clone)]
+struct TrafficWait {
+    /// The reserved routes in its way.
+    routes: Vec<u64>,
+    /// When one of their formations was last seen driving (fleet clock).
+    moving_at: Instant,
 }
 
 impl Entry {
@@ -133,6 +144,7 @@ impl Entry {
             blocked_since: None,
             retry_at: None,
             quiet_since: None,
+            traffic: None,
         }
     }
 }
@@ -1052,6 +1064,7 @@ impl TaskRunner {
                     return self.wait(entry, WaitReason::Blocked { reason }).await;
                 }
                 entry.task.progress = task.progress;
+                entry.traffic = None;
                 return self.block(entry, reason, ordered).await;
             }
             Err(FleetError::NoPath { .. }) | Err(FleetError::Conflict { .. }) => {
@@ -1072,10 +1085,20 @@ impl TaskRunner {
                     return self.wait(entry, WaitReason::NoFreeRoute).await;
                 }
                 entry.task.progress = task.progress;
+                let routes = fleet.routes_in_the_way(lead, target);
                 let reason = format!(
-                    "the way from ({},{}) to ({},{}) is reserved by other formations",
-                    lead.x, lead.y, target.x, target.y
+                    "the way from ({},{}) to ({},{}) is reserved by {}",
+                    lead.x,
+                    lead.y,
+                    target.x,
+                    target.y,
+                    self.route_holders(&routes)
                 );
+                let moving_at = match &entry.traffic {
+                    Some(t) if t.routes == routes => t.moving_at,
+                    _ => fleet.now(),
+                };
+                entry.traffic = (!routes.is_empty()).then_some(TrafficWait { routes, moving_at });
                 return self.block(entry, reason, ordered).await;
             }
             Err(e) => return self.fail(entry, e.to_string()).await,
@@ -1119,7 +1142,39 @@ impl TaskRunner {
         entry.task = task;
         entry.formation = Some(formation.id);
         entry.retry_at = None;
+        entry.traffic = None;
         self.changed(&entry.view());
+    }
+
+    /// Who holds the reserved routes `routes`, for a blocked task's reason: each route's
+    /// formation and its robots (or "other formations" when none is known).
+    fn route_holders(&self, routes: &[u64]) -> String {
+        let formations = self.inner.fleet.formations();
+        let named: Vec<String> = routes
+            .iter()
+            .filter_map(|id| {
+                let f = formations.iter().find(|f| f.route_id == *id)?;
+                let robots: Vec<String> =
+                    f.members.iter().map(|m| m.robot_id.to_string()).collect();
+                let word = if robots.len() == 1 { "robot" } else { "robots" };
+                Some(format!("formation {} ({word} {})", f.id, robots.join(", ")))
+            })
+            .collect();
+        if named.is_empty() {
+            "other formations".into()
+        } else {
+            named.join(" and ")
+        }
+    }
+
+    /// Whether a formation on one of `routes` drives (running, not blocked): the way it
+    /// holds will be released when its leg ends.
+    fn traffic_moves(&self, routes: &[u64]) -> bool {
+        self.inner.fleet.formations().iter().any(|f| {
+            routes.contains(&f.route_id)
+                && f.state == FormationState::Running
+                && f.blocked.is_none()
+        })
     }
 
     /// Creates and starts the formation of the task's current leg (its route).
@@ -1221,9 +1276,25 @@ impl TaskRunner {
     /// it was first blocked, else (at most every [`BLOCKED_RETRY`]) is planned again.
     async fn retry_blocked(&self, entry: &mut Entry) {
         let now = self.inner.fleet.now();
-        let limit = Duration::from_secs_f64(self.inner.fleet.config().tasks.recovery_limit_s);
+        let config = &self.inner.fleet.config().tasks;
+        let limit = Duration::from_secs_f64(config.recovery_limit_s);
+        let traffic_limit = Duration::from_secs_f64(config.traffic_limit_s);
         let since = *entry.blocked_since.get_or_insert(now);
-        if now.saturating_duration_since(since) >= limit {
+        let waited = now.saturating_duration_since(since);
+        // Waiting for formations that drive is traffic, not a fault: the recovery limit runs
+        // from when the last of them stopped driving, within the traffic limit in all.
+        let stalled_since = match &mut entry.traffic {
+            Some(t) if waited < traffic_limit => {
+                if self.traffic_moves(&t.routes) {
+                    t.moving_at = now;
+                }
+                t.moving_at.max(since)
+            }
+            _ => since,
+        };
+        if now.saturating_duration_since(stalled_since) >= limit
+            || waited >= traffic_limit.max(limit)
+        {
             let reason = match &entry.task.wait_reason {
                 Some(WaitReason::Blocked { reason }) => reason.clone(),
                 _ => "blocked".into(),
@@ -1231,10 +1302,7 @@ impl TaskRunner {
             return self
                 .fail(
                     entry,
-                    format!(
-                        "blocked for {:.0} s: {reason}",
-                        now.saturating_duration_since(since).as_secs_f64()
-                    ),
+                    format!("blocked for {:.0} s: {reason}", waited.as_secs_f64()),
                 )
                 .await;
         }
@@ -1398,6 +1466,7 @@ impl TaskRunner {
                 {
                     entry.task.times.updated_ms = now;
                     entry.blocked_since = None;
+                    entry.traffic = None;
                     self.store_task(&entry.task).await;
                 }
             }
@@ -1454,6 +1523,7 @@ impl TaskRunner {
             Err(e) => return self.fail(entry, e.to_string()).await,
         };
         entry.blocked_since = None;
+        entry.traffic = None;
         if next.is_none() {
             entry.task = task;
             return self.complete(entry, Some(done_record)).await;

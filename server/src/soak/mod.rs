@@ -14,8 +14,9 @@
 //! Random tasks arrive in waves (one wave = as many tasks as there are robots; the next wave
 //! comes when the last has ended). A task that is still not ended when the simulated-time
 //! limit passes, that runs for [`STALL_S`] simulated seconds without its state or progress
-//! changing, or that waits in the queue for [`QUEUE_STALL_S`], is counted `stuck` (and
-//! cancelled, so the soak can go on). Everything random
+//! changing (a blocked one: for the runner's `tasks.traffic_limit_s` more, as long as it may
+//! wait for driving formations), or that waits in the queue for [`QUEUE_STALL_S`] while no
+//! task starts or ends, is counted `stuck` (and cancelled, so the soak can go on). Everything random
 //! comes from the seed: the same seed gives the same report, but for `wall_seconds`.
 //!
 //! With [`SoakConfig::faults`], faults arrive at random on the simulated clock
@@ -56,8 +57,9 @@ use std::time::{Duration, Instant};
 /// A task whose state and progress have not changed for this long (simulated seconds) while
 /// it is not queued counts as stuck.
 pub const STALL_S: f64 = 60.0;
-/// A queued task that has waited this long (simulated seconds) without starting counts as
-/// stuck: the queue is deadlocked.
+/// A queued task that has waited this long (simulated seconds) while no task started or
+/// ended counts as stuck: the queue is deadlocked. (A queue that turns over is busy, not
+/// stuck; the longest wait is reported as [`SoakReport::max_queue_wait_s`].)
 pub const QUEUE_STALL_S: f64 = 300.0;
 
 /// Mean simulated time between two random faults with `--faults`, seconds.
@@ -151,8 +153,8 @@ pub struct SoakReport {
     pub failed: usize,
     /// Failure reasons (digits replaced by `#`) and how often each occurred.
     pub failure_reasons: BTreeMap<String, usize>,
-    /// Tasks still not ended at the time limit, or running without progress for
-    /// [`STALL_S`] simulated seconds.
+    /// Tasks still not ended at the time limit, running without progress for [`STALL_S`]
+    /// simulated seconds, or queued while no task started or ended for [`QUEUE_STALL_S`].
     pub stuck: usize,
     /// State of each stuck task when it was found stuck, with its last message.
     pub stuck_tasks: Vec<StuckTask>,
@@ -174,6 +176,11 @@ pub struct SoakReport {
     pub tasks_per_hour: f64,
     /// Faults injected, by kind (all 0 without `--faults`).
     pub faults_injected: FaultsInjected,
+    /// Longest time a task waited in the queue before it started (or ended), simulated
+    /// seconds.
+    pub max_queue_wait_s: f64,
+    /// Longest time a task stayed `blocked` at a stretch, simulated seconds.
+    pub max_blocked_s: f64,
 }
 
 /// A task counted as stuck.
@@ -416,6 +423,7 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
         ..Config::default()
     });
     let dt = 1.0 / config.control.rate_hz;
+    let traffic_limit_s = config.tasks.traffic_limit_s;
     let mut world = World::new(WorldConfig {
         seed: cfg.seed,
         pose_noise_m: cfg.pose_noise_m,
@@ -517,11 +525,18 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
         speedup: 0.0,
         tasks_per_hour: 0.0,
         faults_injected: FaultsInjected::default(),
+        max_queue_wait_s: 0.0,
+        max_blocked_s: 0.0,
     };
     let mut offered = 0usize;
     let mut wave: Vec<TaskId> = Vec::new();
     let mut watch: BTreeMap<TaskId, (String, f64)> = BTreeMap::new();
     let mut ended: BTreeMap<TaskId, TaskState> = BTreeMap::new();
+    // Submission time of the tasks still queued; when a task last started or ended; when
+    // each blocked task became blocked.
+    let mut queued_at: BTreeMap<TaskId, f64> = BTreeMap::new();
+    let mut turnover = 0.0f64;
+    let mut blocked_at: BTreeMap<TaskId, f64> = BTreeMap::new();
     let mut outside = Episodes::default();
     let mut overlaps = Episodes::default();
     let mut commands: Vec<WheelCommand> = Vec::new();
@@ -541,6 +556,7 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
                         report.tasks_submitted += 1;
                         wave.push(v.id);
                         watch.insert(v.id, (fingerprint(&v), t));
+                        queued_at.insert(v.id, t);
                     }
                     Err(_) => report.rejected += 1,
                 }
@@ -667,7 +683,20 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
                 if ended.contains_key(&v.id) {
                     continue;
                 }
+                if v.state != TaskState::Queued
+                    && let Some(at) = queued_at.remove(&v.id)
+                {
+                    report.max_queue_wait_s = report.max_queue_wait_s.max(t - at);
+                    turnover = t;
+                }
+                if v.state == TaskState::Blocked {
+                    let at = *blocked_at.entry(v.id).or_insert(t);
+                    report.max_blocked_s = report.max_blocked_s.max(t - at);
+                } else {
+                    blocked_at.remove(&v.id);
+                }
                 if v.state.is_terminal() {
+                    turnover = t;
                     ended.insert(v.id, v.state);
                     match v.state {
                         TaskState::Completed => report.completed += 1,
@@ -687,13 +716,17 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
                 let entry = watch.entry(v.id).or_insert((print.clone(), t));
                 if entry.0 != print {
                     *entry = (print, t);
-                } else if t - entry.1
-                    > if v.state == TaskState::Queued {
-                        QUEUE_STALL_S
-                    } else {
-                        STALL_S
-                    }
-                {
+                } else if t - if v.state == TaskState::Queued {
+                    entry.1.max(turnover)
+                } else {
+                    entry.1
+                } > match v.state {
+                    TaskState::Queued => QUEUE_STALL_S,
+                    // A blocked task may wait for driving formations up to the runner's
+                    // traffic limit.
+                    TaskState::Blocked => traffic_limit_s + STALL_S,
+                    _ => STALL_S,
+                } {
                     mark_stuck(&mut report, &v);
                     ended.insert(v.id, v.state);
                     // Cancelled so that its robots and reservations free the way for the rest.

@@ -9,8 +9,8 @@
 //!    many free, unheld robots (the nearest to the pickup are chosen).
 //! 3. A task that starts claims its robots and cells for the rest of the pass. A task that
 //!    waits *holds* the free robots it would use (its named robots, or the nearest free ones
-//!    for a count), so tasks behind it cannot take them and it is not starved; tasks behind it
-//!    that need other robots and other cells still start.
+//!    for a count) and its pickup and drop-off cells, so tasks behind it cannot take them and
+//!    it is not starved; tasks behind it that need other robots and other cells still start.
 //!
 //! The starts come back in pass order, which is also the priority order in which the runtime
 //! must plan their routes (the thesis's Algorithm 2: earlier routes reserve first).
@@ -146,6 +146,8 @@ pub fn plan_starts(
     let mut claimed: BTreeSet<u32> = BTreeSet::new();
     let mut held: BTreeMap<u32, TaskId> = BTreeMap::new();
     let mut claimed_cells: BTreeMap<Cell, TaskId> = BTreeMap::new();
+    // Pickup and drop-off cells of waiting tasks, kept for them against tasks behind.
+    let mut held_cells: BTreeMap<Cell, TaskId> = BTreeMap::new();
     let mut decisions = Vec::with_capacity(order.len());
 
     for entry in order {
@@ -239,12 +241,32 @@ pub fn plan_starts(
                     .collect(),
             })
         };
-        let block = reserved_block.or_else(claimed_block).or(robot_block);
+        let held_block = || {
+            let hit: Vec<(Cell, TaskId)> = ends
+                .iter()
+                .filter_map(|c| held_cells.get(c).map(|t| (*c, *t)))
+                .collect();
+            hit.first().map(|&(_, t)| WaitReason::CellsHeld {
+                task: t,
+                cells: hit
+                    .iter()
+                    .filter(|(_, o)| *o == t)
+                    .map(|(c, _)| pair(*c))
+                    .collect(),
+            })
+        };
+        let block = reserved_block
+            .or_else(claimed_block)
+            .or_else(held_block)
+            .or(robot_block);
 
         match block {
             Some(reason) => {
                 for id in wanted {
                     held.entry(id).or_insert(task);
+                }
+                for c in ends {
+                    held_cells.entry(c).or_insert(task);
                 }
                 decisions.push(Decision::Wait { task, reason });
             }
@@ -409,6 +431,39 @@ mod tests {
             task: 1,
         };
         assert_eq!(held.to_string(), "robot 1 held for task 1, queued ahead");
+    }
+
+    #[test]
+    fn a_waiting_task_keeps_its_cells_against_tasks_behind_it() {
+        let g = grid();
+        let mut f = fleet(&g);
+        // Task 1's pickup lies in a reserved route: it waits.
+        f.reserved
+            .insert(7, [Cell::new(3, 3)].into_iter().collect::<BTreeSet<_>>());
+        let entries = [
+            entry(1, 0, [3, 3], [6, 2], RobotChoice::Count(1)),
+            // Its drop-off is task 1's: kept for task 1, although robots are free.
+            entry(2, 0, [8, 4], [6, 2], RobotChoice::Count(1)),
+            // Other cells: starts.
+            entry(3, 0, [9, 4], [9, 5], RobotChoice::Count(1)),
+        ];
+        let d = plan_starts(&entries, &f, euclidean_on(&g));
+        let kept = WaitReason::CellsHeld {
+            task: 1,
+            cells: vec![[6, 2]],
+        };
+        assert_eq!(
+            d[1],
+            Decision::Wait {
+                task: 2,
+                reason: kept.clone()
+            }
+        );
+        assert!(matches!(d[2], Decision::Start { task: 3, .. }), "{d:?}");
+        assert_eq!(
+            kept.to_string(),
+            "cells [6, 2] held for task 1, queued ahead"
+        );
     }
 
     #[test]

@@ -146,6 +146,14 @@ pub enum WaitReason {
         /// The shared cells, `[column, row]`.
         cells: Vec<[u32; 2]>,
     },
+    /// The pickup or drop-off is also that of a task ahead in the queue, which waits: the
+    /// cell is kept for it (first come, first served).
+    CellsHeld {
+        /// The task ahead.
+        task: TaskId,
+        /// The shared cells, `[column, row]`.
+        cells: Vec<[u32; 2]>,
+    },
     /// Planning found no route that avoids the reserved cells (set by the runtime).
     NoFreeRoute,
     /// Robots or reservations hold the task: a started one makes no progress (state
@@ -202,6 +210,9 @@ impl fmt::Display for WaitReason {
             }
             WaitReason::CellsClaimed { task, cells: c } => {
                 write!(f, "cells {} used by task {task}, starting now", cells(c))
+            }
+            WaitReason::CellsHeld { task, cells: c } => {
+                write!(f, "cells {} held for task {task}, queued ahead", cells(c))
             }
             WaitReason::NoFreeRoute => f.write_str("no route avoids the reserved cells"),
             WaitReason::Blocked { reason } => f.write_str(reason),
