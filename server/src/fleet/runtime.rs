@@ -757,6 +757,12 @@ impl Fleet {
         .map(|(c, _)| c)
     }
 
+    /// The cells robot `id` may not drive through: reserved routes and the cells other
+    /// robots' bodies cover.
+    pub fn obstacles_for(&self, id: u32) -> std::collections::BTreeSet<Cell> {
+        obstacle_cells(&self.lock(), id)
+    }
+
     /// The nearest free parking station robot `id` can reach through free, unreserved cells
     /// no other robot covers, leaving out the cells in `taken` (targets of other moves).
     pub fn parking_target(&self, id: u32, taken: &[Cell]) -> Option<Cell> {

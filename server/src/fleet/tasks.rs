@@ -36,6 +36,7 @@ use crate::fleet::telemetry::{EventKind, FormationState, LinkStateView};
 use crate::map::{Cell, Grid};
 use crate::pose::Point;
 use crate::store::{StoreError, now_ms};
+use crate::task::assembly;
 use crate::task::{
     Decision, FleetView, PauseCause, Phase, QueueEntry, RobotStatus, Task, TaskError, TaskEvent,
     TaskId, TaskSpec, TaskState, TaskTimes, WaitReason, corridor_distance_on, plan_starts,
@@ -63,6 +64,9 @@ pub const MOVE_TOLERANCE_M: f64 = 0.04;
 pub const PUSH_DEPTH: usize = 4;
 /// Attempts to send an idle robot to parking before it is left where it stands.
 pub const PARK_ATTEMPTS: u32 = 3;
+/// Assembly moves a task's pickup leg may make per member before its formation drives from
+/// where the members stand (so that members that cannot get closer do not move for ever).
+pub const MAX_ASSEMBLY_MOVES: usize = 2;
 
 /// A task as the API returns it (`GET /api/v1/tasks/{id}`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -125,6 +129,11 @@ struct Entry {
     quiet_since: Option<Instant>,
     /// A blocked task whose way only other formations' reserved routes hold.
     traffic: Option<TrafficWait>,
+    /// The member driving alone to gather near the pickup (see [`crate::task::assembly`]).
+    assembling: Option<u32>,
+    /// Assembly moves made in this task's pickup leg (at most [`MAX_ASSEMBLY_MOVES`] per
+    /// member).
+    assembly_moves: usize,
 }
 
 /// A started task waiting for the reserved routes in its way to be released.
@@ -145,6 +154,8 @@ impl Entry {
             retry_at: None,
             quiet_since: None,
             traffic: None,
+            assembling: None,
+            assembly_moves: 0,
         }
     }
 }
@@ -1025,24 +1036,46 @@ impl TaskRunner {
             }
         }
         let mut task = entry.task.clone();
-        let (ordered, leg) = loop {
-            let Some(phase) = task.progress.phase() else {
-                // Every phase's target was where the leader stood.
-                entry.task = task;
-                return self.complete(entry, None).await;
+        let gather = match task.progress.phase() {
+            Some(Phase::ToPickup) if entry.assembly_moves < MAX_ASSEMBLY_MOVES * cells.len() => {
+                self.next_assembly_move(resolved.from, &cells, &grid)
+            }
+            _ => None,
+        };
+        let (ordered, leg) = if let Some((robot, from, to)) = gather {
+            let leg = RouteRequest {
+                start: [from.x, from.y],
+                goal: [to.x, to.y],
+                connectivity: None,
+                heuristic: None,
             };
-            match plan_leg(phase, resolved.from, resolved.to, &cells, &grid) {
-                Ok((ordered, Some(leg))) => break (ordered, leg),
-                Ok((_, None)) => {
-                    if let Err(e) = task.progress.finish_phase() {
-                        return self.fail(entry, e.to_string()).await;
+            (vec![robot], leg)
+        } else {
+            loop {
+                let Some(phase) = task.progress.phase() else {
+                    // Every phase's target was where the leader stood.
+                    entry.task = task;
+                    return self.complete(entry, None).await;
+                };
+                match plan_leg(phase, resolved.from, resolved.to, &cells, &grid) {
+                    Ok((ordered, Some(leg))) => break (ordered, leg),
+                    Ok((_, None)) => {
+                        if let Err(e) = task.progress.finish_phase() {
+                            return self.fail(entry, e.to_string()).await;
+                        }
                     }
+                    Err(m) => return self.fail(entry, m).await,
                 }
-                Err(m) => return self.fail(entry, m).await,
             }
         };
         let lead = Cell::new(leg.start[0], leg.start[1]);
         let target = Cell::new(leg.goal[0], leg.goal[1]);
+        // A blocked task keeps all its robots, in leg order (an assembly move's too).
+        let keep = if gather.is_some() {
+            robots.clone()
+        } else {
+            ordered.clone()
+        };
         let routes = match fleet.create_route_chain(std::slice::from_ref(&leg), &ordered) {
             Ok(r) => r,
             Err(FleetError::RobotsInTheWay {
@@ -1065,7 +1098,7 @@ impl TaskRunner {
                 }
                 entry.task.progress = task.progress;
                 entry.traffic = None;
-                return self.block(entry, reason, ordered).await;
+                return self.block(entry, reason, keep).await;
             }
             Err(FleetError::NoPath { .. }) | Err(FleetError::Conflict { .. }) => {
                 let steps = crate::plan::distances_to(&grid, target);
@@ -1099,13 +1132,20 @@ impl TaskRunner {
                     _ => fleet.now(),
                 };
                 entry.traffic = (!routes.is_empty()).then_some(TrafficWait { routes, moving_at });
-                return self.block(entry, reason, ordered).await;
+                return self.block(entry, reason, keep).await;
             }
             Err(e) => return self.fail(entry, e.to_string()).await,
         };
-        task.robots = ordered;
         task.route_ids = routes.iter().map(|r| r.id).collect();
-        let formation = match self.start_leg(&task) {
+        let started = match gather {
+            // One member drives alone; the task keeps all its robots.
+            Some((robot, ..)) => self.start_alone(robot, task.route_ids[0], task.id),
+            None => {
+                task.robots = ordered;
+                self.start_leg(&task)
+            }
+        };
+        let formation = match started {
             Ok(f) => f,
             Err(e) => {
                 self.release_routes(&task.route_ids);
@@ -1113,7 +1153,14 @@ impl TaskRunner {
                 return self.fail(entry, e.to_string()).await;
             }
         };
-        task.robots = formation.members.iter().map(|m| m.robot_id).collect();
+        match gather {
+            Some((robot, ..)) => {
+                task.robots = keep;
+                entry.assembling = Some(robot);
+                entry.assembly_moves += 1;
+            }
+            None => task.robots = formation.members.iter().map(|m| m.robot_id).collect(),
+        }
         if task.apply(&TaskEvent::Start, now_ms()).is_err() {
             return;
         }
@@ -1219,6 +1266,55 @@ impl TaskRunner {
                 Err(e)
             }
         }
+    }
+
+    /// Creates and starts a single-robot formation of task `task`'s member `robot` on
+    /// `route` (an assembly move).
+    fn start_alone(
+        &self,
+        robot: u32,
+        route: u64,
+        task: TaskId,
+    ) -> Result<FormationView, FleetError> {
+        let fleet = &self.inner.fleet;
+        let created = fleet.create_formation(&move_request(robot, route))?;
+        self.inner.registry.register(created.id, task);
+        fleet.start_formation(created.id).inspect_err(|_| {
+            let _ = fleet.abort_formation(created.id);
+        })
+    }
+
+    /// The next assembly move of a pickup leg whose members do not stand in a chain: the
+    /// member, its cell and where it gathers (see [`crate::task::assembly`]). `None` when
+    /// they are assembled, or none can get closer.
+    fn next_assembly_move(
+        &self,
+        pickup: Cell,
+        cells: &[(u32, Cell)],
+        grid: &Grid,
+    ) -> Option<(u32, Cell, Cell)> {
+        if cells.len() < 2 {
+            return None;
+        }
+        let (order, _) = plan_leg(Phase::ToPickup, pickup, pickup, cells, grid).ok()?;
+        let placed: Vec<(u32, Cell)> = order
+            .iter()
+            .filter_map(|id| cells.iter().find(|(r, _)| r == id).copied())
+            .collect();
+        let chain: Vec<Cell> = placed.iter().map(|(_, c)| *c).collect();
+        if assembly::is_assembled(grid, &chain) {
+            return None;
+        }
+        let mut towards = pickup;
+        for (robot, cell) in placed {
+            let obstacles = self.inner.fleet.obstacles_for(robot);
+            let target = assembly::gather_target(grid, cell, towards, &obstacles)?;
+            if target != cell {
+                return Some((robot, cell, target));
+            }
+            towards = cell;
+        }
+        None
     }
 
     /// One pass: follow running tasks and the runner's own moves, retry blocked tasks, start
@@ -1453,6 +1549,7 @@ impl TaskRunner {
                 entry.task = task;
                 entry.task.robots = robots;
                 entry.formation = None;
+                entry.assembling = None;
                 let at = self.inner.fleet.now();
                 entry.blocked_since.get_or_insert(at);
                 entry.retry_at = Some(at + BLOCKED_RETRY);
@@ -1518,9 +1615,15 @@ impl TaskRunner {
     async fn advance(&self, entry: &mut Entry, done: &FormationView) {
         let mut task = entry.task.clone();
         let done_record = formation_record(done, Some(task.id));
-        let next = match task.progress.finish_phase() {
-            Ok(n) => n,
-            Err(e) => return self.fail(entry, e.to_string()).await,
+        // An assembly move ends no phase: the pickup leg goes on with the next member.
+        let next = if entry.assembling.take().is_some() {
+            task.progress.phase()
+        } else {
+            entry.assembly_moves = 0;
+            match task.progress.finish_phase() {
+                Ok(n) => n,
+                Err(e) => return self.fail(entry, e.to_string()).await,
+            }
         };
         entry.blocked_since = None;
         entry.traffic = None;

@@ -59,7 +59,9 @@ use std::time::{Duration, Instant};
 pub const STALL_S: f64 = 60.0;
 /// A queued task that has waited this long (simulated seconds) while no task started or
 /// ended counts as stuck: the queue is deadlocked. (A queue that turns over is busy, not
-/// stuck; the longest wait is reported as [`SoakReport::max_queue_wait_s`].)
+/// stuck; the longest wait is reported as [`SoakReport::max_queue_wait_s`].) The limit is at
+/// least the runner's `tasks.traffic_limit_s` plus [`STALL_S`]: for that long a blocked task
+/// may keep its robots while it waits for driving formations.
 pub const QUEUE_STALL_S: f64 = 300.0;
 
 /// Mean simulated time between two random faults with `--faults`, seconds.
@@ -721,7 +723,8 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
                 } else {
                     entry.1
                 } > match v.state {
-                    TaskState::Queued => QUEUE_STALL_S,
+                    // The queue may stand still while a blocked task waits for traffic.
+                    TaskState::Queued => QUEUE_STALL_S.max(traffic_limit_s + STALL_S),
                     // A blocked task may wait for driving formations up to the runner's
                     // traffic limit.
                     TaskState::Blocked => traffic_limit_s + STALL_S,

@@ -6,6 +6,7 @@
 //! its [`TaskState`]s with [`Task::apply`] (persisted with
 //! [`crate::store::Store::update_task`]).
 
+pub mod assembly;
 mod progress;
 mod queue;
 mod record;
