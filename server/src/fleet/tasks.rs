@@ -67,6 +67,9 @@ pub const PARK_ATTEMPTS: u32 = 3;
 /// Assembly moves a task's pickup leg may make per member before its formation drives from
 /// where the members stand (so that members that cannot get closer do not move for ever).
 pub const MAX_ASSEMBLY_MOVES: usize = 2;
+/// Consecutive members of a standing task at most this many grid steps apart keep the cells
+/// between them free of robots moved out of other tasks' way.
+pub const GAP_STEPS: u32 = 4;
 
 /// A task as the API returns it (`GET /api/v1/tasks/{id}`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -188,6 +191,9 @@ struct Moves {
     /// Those of them whose task is blocked with no formation: they stand still, and an
     /// older task may move them out of its way (their task replans from where they end).
     standing: BTreeSet<u32>,
+    /// The corridor between consecutive standing members of each such task: no robot is
+    /// moved into it out of another task's way (it would be boxed in between them).
+    gaps: Vec<Cell>,
 }
 
 /// The robots of tasks that have started and not ended (planning, running, paused,
@@ -754,6 +760,25 @@ impl TaskRunner {
         let mut moves = self.lock_moves();
         moves.held = held_robots(tasks);
         moves.standing = standing_robots(tasks);
+        let fleet = &self.inner.fleet;
+        let grid = fleet.grid();
+        moves.gaps = tasks
+            .values()
+            .filter(|e| e.formation.is_none() && !e.task.state.is_terminal())
+            .flat_map(|e| {
+                let cells: Vec<Cell> = e
+                    .task
+                    .robots
+                    .iter()
+                    .filter_map(|r| fleet.robot_cell(*r))
+                    .collect();
+                let gaps: Vec<Cell> = cells
+                    .windows(2)
+                    .flat_map(|w| assembly::cells_between(&grid, w[0], w[1], GAP_STEPS))
+                    .collect();
+                gaps
+            })
+            .collect();
     }
 
     fn lock_moves(&self) -> std::sync::MutexGuard<'_, Moves> {
@@ -822,6 +847,7 @@ impl TaskRunner {
         let fleet = &self.inner.fleet;
         let mut avoid: Vec<Cell> = path.iter().map(|c| Cell::new(c[0], c[1])).collect();
         avoid.extend(members.iter().filter_map(|m| fleet.robot_cell(*m)));
+        avoid.extend(self.lock_moves().gaps.iter().copied());
         let mut moving = Vec::new();
         let robots: Vec<u32> = blockers.iter().map(|(r, _)| *r).collect();
         self.push_aside(requester, &robots, &mut avoid, members, 0, &mut moving);

@@ -66,6 +66,28 @@ pub fn gather_target(
     best.map(|(_, _, c)| c)
 }
 
+/// The cells on a shortest way from `a` to `b` over the map's free cells (both included),
+/// or none when they are more than `max_steps` apart (or not connected): the stretch of
+/// corridor between two members of a formation that stands.
+pub fn cells_between(grid: &Grid, a: Cell, b: Cell, max_steps: u32) -> Vec<Cell> {
+    let to_a = distances_to(grid, a);
+    let steps = |c: Cell| to_a.get(grid.index(c)).copied().flatten();
+    match steps(b) {
+        Some(d) if d <= max_steps => {}
+        _ => return Vec::new(),
+    }
+    let mut way = vec![b];
+    let mut here = b;
+    while let Some(d) = steps(here).filter(|d| *d > 0) {
+        let Some(next) = neighbours(grid, here).find(|n| steps(*n) == Some(d - 1)) else {
+            break;
+        };
+        way.push(next);
+        here = next;
+    }
+    way
+}
+
 /// The free 4-neighbours of `c`.
 fn neighbours(grid: &Grid, c: Cell) -> impl Iterator<Item = Cell> + '_ {
     let (x, y) = (i64::from(c.x), i64::from(c.y));
@@ -102,6 +124,25 @@ mod tests {
             "7 steps apart round the block"
         );
         assert!(is_assembled(&g, &[Cell::new(5, 2)]), "one robot");
+    }
+
+    #[test]
+    fn the_cells_between_two_members_follow_the_corridor() {
+        let g = aisles();
+        let way = cells_between(&g, Cell::new(2, 0), Cell::new(0, 1), 4);
+        assert_eq!(
+            way,
+            vec![
+                Cell::new(0, 1),
+                Cell::new(0, 0),
+                Cell::new(1, 0),
+                Cell::new(2, 0)
+            ]
+        );
+        assert!(
+            cells_between(&g, Cell::new(3, 0), Cell::new(3, 2), 4).is_empty(),
+            "too far"
+        );
     }
 
     #[test]
