@@ -188,8 +188,9 @@ struct Moves {
     to_park: BTreeMap<u32, u32>,
     /// Robots that started tasks keep (see [`held_robots`]), as of the last pass.
     held: BTreeMap<u32, TaskId>,
-    /// Those of them whose task is blocked with no formation: they stand still, and an
-    /// older task may move them out of its way (their task replans from where they end).
+    /// Those of them whose task is blocked with no formation, or that wait while another
+    /// member of their task drives alone to assemble: they stand still, and an older task
+    /// may move them out of its way (their task replans from where they end).
     standing: BTreeSet<u32>,
     /// The corridor between consecutive standing members of each such task: no robot is
     /// moved into it out of another task's way (it would be boxed in between them).
@@ -211,12 +212,21 @@ fn held_robots(tasks: &BTreeMap<TaskId, Entry>) -> BTreeMap<u32, TaskId> {
         .collect()
 }
 
-/// The held robots of blocked tasks without a formation (see [`Moves::standing`]).
+/// The held robots of blocked tasks without a formation, and the members of assembling
+/// tasks that wait for the one driving (see [`Moves::standing`]).
 fn standing_robots(tasks: &BTreeMap<TaskId, Entry>) -> BTreeSet<u32> {
     tasks
         .values()
-        .filter(|e| e.task.state == TaskState::Blocked && e.formation.is_none())
-        .flat_map(|e| e.task.robots.iter().copied())
+        .filter(|e| {
+            (e.task.state == TaskState::Blocked && e.formation.is_none()) || e.assembling.is_some()
+        })
+        .flat_map(|e| {
+            e.task
+                .robots
+                .iter()
+                .copied()
+                .filter(move |r| e.assembling != Some(*r))
+        })
         .collect()
 }
 
@@ -1110,6 +1120,26 @@ impl TaskRunner {
                 message,
             }) => {
                 let moving = self.request_yields(entry.task.id, &blockers, &path, &ordered);
+                if std::env::var("DBG").is_ok() {
+                    let m = self.lock_moves();
+                    eprintln!(
+                        "DBG task {} robots {:?} gather {:?} blockers {:?} held {:?} standing {:?} active {:?} form {:?} moving {:?}",
+                        entry.task.id,
+                        robots,
+                        gather.map(|g| g.0),
+                        blockers,
+                        m.held,
+                        m.standing,
+                        m.active.keys().collect::<Vec<_>>(),
+                        fleet
+                            .robots()
+                            .iter()
+                            .filter(|r| r.formation_id.is_some())
+                            .map(|r| r.id)
+                            .collect::<Vec<_>>(),
+                        moving
+                    );
+                }
                 let reason = if moving.is_empty() {
                     message
                 } else {
