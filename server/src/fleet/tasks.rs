@@ -1120,26 +1120,6 @@ impl TaskRunner {
                 message,
             }) => {
                 let moving = self.request_yields(entry.task.id, &blockers, &path, &ordered);
-                if std::env::var("DBG").is_ok() {
-                    let m = self.lock_moves();
-                    eprintln!(
-                        "DBG task {} robots {:?} gather {:?} blockers {:?} held {:?} standing {:?} active {:?} form {:?} moving {:?}",
-                        entry.task.id,
-                        robots,
-                        gather.map(|g| g.0),
-                        blockers,
-                        m.held,
-                        m.standing,
-                        m.active.keys().collect::<Vec<_>>(),
-                        fleet
-                            .robots()
-                            .iter()
-                            .filter(|r| r.formation_id.is_some())
-                            .map(|r| r.id)
-                            .collect::<Vec<_>>(),
-                        moving
-                    );
-                }
                 let reason = if moving.is_empty() {
                     message
                 } else {
