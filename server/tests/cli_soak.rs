@@ -22,15 +22,14 @@ fn soak(args: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).expect("JSON report")
 }
 
-#[test]
-fn forty_random_tasks_on_environment_1_are_accounted_for_without_contact() {
-    let r = soak(&["--tasks", "40", "--seed", "7", "--json"]);
+/// Runs a soak and asserts what every soak must show: every task accounted for (completed,
+/// failed with a reason, or counted stuck and listed), none stuck, no contact, no robot's
+/// centre or body off the free cells. Completion is reported, not asserted (see
+/// docs/soak.md for the figures against the 95 % the product aims at).
+fn assert_every_task_ends(args: &[&str], tasks: u64) -> serde_json::Value {
+    let r = soak(args);
     let n = |k: &str| r[k].as_u64().unwrap_or_else(|| panic!("{k} missing: {r}"));
-    assert_eq!(n("tasks_submitted") + n("rejected"), 40, "{r}");
-    // Every task is accounted for: completed, failed with a reason, or counted stuck (and
-    // listed) — and none is stuck, and no robot's centre or body leaves the free cells.
-    // Completion is reported, not asserted: 22 of 40 on this seed (2026-12-17), against the
-    // 95 % the product aims at; see docs/soak.md.
+    assert_eq!(n("tasks_submitted") + n("rejected"), tasks, "{r}");
     assert_eq!(
         n("completed") + n("failed") + n("stuck"),
         n("tasks_submitted"),
@@ -45,7 +44,7 @@ fn forty_random_tasks_on_environment_1_are_accounted_for_without_contact() {
     assert_eq!(n("robots_outside_free_cells"), 0, "{r}");
     assert_eq!(n("wall_overlaps"), 0, "{r}");
     eprintln!(
-        "soak: {} completed, {} failed of {}",
+        "soak {args:?}: {} completed, {} failed of {}",
         n("completed"),
         n("failed"),
         n("tasks_submitted")
@@ -57,6 +56,31 @@ fn forty_random_tasks_on_environment_1_are_accounted_for_without_contact() {
     }
     assert!(r["min_pair_distance_m"].as_f64() > Some(0.15), "{r}");
     assert!(r["speedup"].as_f64() > Some(1.0), "{r}");
+    r
+}
+
+#[test]
+fn forty_random_tasks_on_environment_1_are_accounted_for_without_contact() {
+    assert_every_task_ends(&["--tasks", "40", "--seed", "7", "--json"], 40);
+}
+
+#[test]
+fn forty_random_tasks_on_the_warehouse_with_eight_robots_all_end_without_contact() {
+    let r = assert_every_task_ends(
+        &[
+            "--map",
+            concat!(env!("CARGO_MANIFEST_DIR"), "/../maps/warehouse-36x13.map"),
+            "--robots",
+            "8",
+            "--tasks",
+            "40",
+            "--seed",
+            "7",
+            "--json",
+        ],
+        40,
+    );
+    assert_eq!(r["robots"], 8, "{r}");
 }
 
 #[test]
