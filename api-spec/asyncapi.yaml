@@ -1990,6 +1990,31 @@ components:
         - cells
         - kind
         type: object
+      - description: |-
+          The pickup or drop-off is also that of a task ahead in the queue, which waits: the
+          cell is kept for it (first come, first served).
+        properties:
+          cells:
+            description: The shared cells, `[column, row]`.
+            items:
+              items:
+                format: int32
+                minimum: 0
+                type: integer
+              type: array
+            type: array
+          kind:
+            enum:
+            - cells_held
+            type: string
+          task:
+            $ref: '#/components/schemas/u64'
+            description: The task ahead.
+        required:
+        - task
+        - cells
+        - kind
+        type: object
       - description: Planning found no route that avoids the reserved cells (set by the runtime).
         properties:
           kind:

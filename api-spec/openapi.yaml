@@ -3212,6 +3212,31 @@ components:
             $ref: '#/components/schemas/u64'
             description: The starting task.
       - type: object
+        description: |-
+          The pickup or drop-off is also that of a task ahead in the queue, which waits: the
+          cell is kept for it (first come, first served).
+        required:
+        - task
+        - cells
+        - kind
+        properties:
+          cells:
+            type: array
+            items:
+              type: array
+              items:
+                type: integer
+                format: int32
+                minimum: 0
+            description: The shared cells, `[column, row]`.
+          kind:
+            type: string
+            enum:
+            - cells_held
+          task:
+            $ref: '#/components/schemas/u64'
+            description: The task ahead.
+      - type: object
         description: Planning found no route that avoids the reserved cells (set by the runtime).
         required:
         - kind
