@@ -127,6 +127,21 @@ pub fn corridor_distance_on(grid: &Grid) -> impl FnMut(Point, &ResolvedSpec) -> 
     }
 }
 
+/// The first task in `owners` that has one of `ends`, with every one of `ends` it has.
+fn first_owner(ends: &[Cell], owners: &BTreeMap<Cell, TaskId>) -> Option<(TaskId, Vec<[u32; 2]>)> {
+    let hit: Vec<(Cell, TaskId)> = ends
+        .iter()
+        .filter_map(|c| owners.get(c).map(|t| (*c, *t)))
+        .collect();
+    let &(_, task) = hit.first()?;
+    let cells = hit
+        .iter()
+        .filter(|(_, o)| *o == task)
+        .map(|(c, _)| pair(*c))
+        .collect();
+    Some((task, cells))
+}
+
 /// One queue pass (see the module doc): a decision for every entry, in pass order.
 /// `distance(robot_position, task)` ranks free robots for count tasks (`None` = cannot
 /// reach): [`euclidean_on`] or [`corridor_distance_on`].
@@ -228,32 +243,12 @@ pub fn plan_starts(
             })
         });
         let claimed_block = || {
-            let hit: Vec<(Cell, TaskId)> = ends
-                .iter()
-                .filter_map(|c| claimed_cells.get(c).map(|t| (*c, *t)))
-                .collect();
-            hit.first().map(|&(_, t)| WaitReason::CellsClaimed {
-                task: t,
-                cells: hit
-                    .iter()
-                    .filter(|(_, o)| *o == t)
-                    .map(|(c, _)| pair(*c))
-                    .collect(),
-            })
+            first_owner(&ends, &claimed_cells)
+                .map(|(task, cells)| WaitReason::CellsClaimed { task, cells })
         };
         let held_block = || {
-            let hit: Vec<(Cell, TaskId)> = ends
-                .iter()
-                .filter_map(|c| held_cells.get(c).map(|t| (*c, *t)))
-                .collect();
-            hit.first().map(|&(_, t)| WaitReason::CellsHeld {
-                task: t,
-                cells: hit
-                    .iter()
-                    .filter(|(_, o)| *o == t)
-                    .map(|(c, _)| pair(*c))
-                    .collect(),
-            })
+            first_owner(&ends, &held_cells)
+                .map(|(task, cells)| WaitReason::CellsHeld { task, cells })
         };
         let block = reserved_block
             .or_else(claimed_block)
