@@ -16,8 +16,8 @@
 //! limit passes, that runs for [`STALL_S`] simulated seconds without its state or progress
 //! changing (a blocked one: for the runner's `tasks.traffic_limit_s` more, as long as it may
 //! wait for driving formations), or that waits in the queue for [`QUEUE_STALL_S`] while no
-//! task starts or ends, is counted `stuck` (and cancelled, so the soak can go on). Everything random
-//! comes from the seed: the same seed gives the same report, but for `wall_seconds`.
+//! task starts or ends, is counted `stuck` (and cancelled, so the soak can go on). Everything
+//! random comes from the seed: the same seed gives the same report, but for `wall_seconds`.
 //!
 //! With [`SoakConfig::faults`], faults arrive at random on the simulated clock
 //! ([`RandomFaults`]) and act where they would in the embedded warehouse: a hidden marker and
@@ -718,18 +718,21 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
                 let entry = watch.entry(v.id).or_insert((print.clone(), t));
                 if entry.0 != print {
                     *entry = (print, t);
-                } else if t - if v.state == TaskState::Queued {
-                    entry.1.max(turnover)
-                } else {
-                    entry.1
-                } > match v.state {
-                    // The queue may stand still while a blocked task waits for traffic.
-                    TaskState::Queued => QUEUE_STALL_S.max(traffic_limit_s + STALL_S),
-                    // A blocked task may wait for driving formations up to the runner's
-                    // traffic limit.
-                    TaskState::Blocked => traffic_limit_s + STALL_S,
-                    _ => STALL_S,
-                } {
+                    continue;
+                }
+                // How long it has shown no change, against how long it may.
+                let (unchanged_s, limit_s) = match v.state {
+                    // Queued: while no task started or ended; the queue may stand still while
+                    // a blocked task waits for traffic.
+                    TaskState::Queued => (
+                        t - entry.1.max(turnover),
+                        QUEUE_STALL_S.max(traffic_limit_s + STALL_S),
+                    ),
+                    // Blocked: it may wait for driving formations up to the traffic limit.
+                    TaskState::Blocked => (t - entry.1, traffic_limit_s + STALL_S),
+                    _ => (t - entry.1, STALL_S),
+                };
+                if unchanged_s > limit_s {
                     mark_stuck(&mut report, &v);
                     ended.insert(v.id, v.state);
                     // Cancelled so that its robots and reservations free the way for the rest.
