@@ -640,6 +640,11 @@ mod tests {
         )
         .unwrap_err();
         assert!(e.to_string().contains("appears twice"), "{e}");
+        let e = Config::from_toml("[tasks]\ntraffic_limit_s = -1").unwrap_err();
+        assert!(e.to_string().contains("tasks.traffic_limit_s"), "{e}");
+        let c = Config::from_toml("[tasks]\ntraffic_limit_s = 120").unwrap();
+        assert_eq!(c.tasks.traffic_limit_s, 120.0);
+        assert_eq!(Config::default().tasks.traffic_limit_s, 300.0);
     }
 
     #[test]

@@ -11,6 +11,8 @@
 //! 4. every [`TaskRunner`] pass period, one runner pass runs (awaited in place, so the
 //!    runner sees the fleet exactly when the real server's would).
 //!
+//! A line on standard error reports progress every tenth of the tasks.
+//!
 //! Random tasks arrive in waves (one wave = as many tasks as there are robots; the next wave
 //! comes when the last has ended). A task that is still not ended when the simulated-time
 //! limit passes, that runs for [`STALL_S`] simulated seconds without its state or progress
@@ -711,6 +713,19 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
                                 .or_default() += 1;
                         }
                         _ => {}
+                    }
+                    // A progress line on standard error every tenth of the tasks.
+                    let step = (cfg.tasks / 10).max(1);
+                    if ended.len().is_multiple_of(step) {
+                        eprintln!(
+                            "soak: {}/{} tasks ended ({} completed, {} failed, {} stuck), \
+                             {t:.0} s simulated",
+                            ended.len(),
+                            cfg.tasks,
+                            report.completed,
+                            report.failed,
+                            report.stuck
+                        );
                     }
                     continue;
                 }
