@@ -121,6 +121,15 @@ impl TestServer {
         Ok((r.status().as_u16(), r.json().await.unwrap_or(Value::Null)))
     }
 
+    /// Reserves a route from `start` to `goal` (`POST /routes`, which must answer 201);
+    /// returns its view.
+    pub async fn create_route(&self, start: [u32; 2], goal: [u32; 2]) -> anyhow::Result<Value> {
+        let body = serde_json::json!({"start": start, "goal": goal});
+        let (st, route) = self.post("/routes", &body).await?;
+        anyhow::ensure!(st == 201, "POST /routes {body} answered {st}: {route}");
+        Ok(route)
+    }
+
     /// Creates a formation from `body` (`POST /formations`, which must answer 201); returns
     /// its view.
     pub async fn create_formation(&self, body: &Value) -> anyhow::Result<Value> {

@@ -23,10 +23,7 @@ async fn two_hundred_websocket_clients_and_rest_traffic_keep_the_tick_period() -
 {
     let s = TestServer::start(sim_config()).await?;
     s.wait_ready(Duration::from_secs(15)).await?;
-    let (st, route) = s
-        .post("/routes", &json!({"start": [0, 3], "goal": [10, 5]}))
-        .await?;
-    assert_eq!(st, 201, "{route}");
+    let route = s.create_route([0, 3], [10, 5]).await?;
     let members = json!([{"robot_id": 1, "offset_m": 0.0}, {"robot_id": 2, "offset_m": -0.35}]);
     s.start_formation(
         &json!({"route_id": route["id"], "members": members, "topology": "unidirectional"}),

@@ -7,7 +7,7 @@ use crate::map::{Cell, Grid};
 use std::collections::VecDeque;
 
 /// The free 4-neighbours of `c` on `grid`.
-fn neighbours(grid: &Grid, c: Cell) -> impl Iterator<Item = Cell> + '_ {
+pub fn neighbours(grid: &Grid, c: Cell) -> impl Iterator<Item = Cell> + '_ {
     let (x, y) = (i64::from(c.x), i64::from(c.y));
     [(1, 0), (-1, 0), (0, 1), (0, -1)]
         .into_iter()

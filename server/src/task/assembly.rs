@@ -13,6 +13,7 @@
 
 use crate::map::{Cell, Grid};
 use crate::plan::distances_to;
+use crate::plan::flood::neighbours;
 use std::collections::{BTreeSet, VecDeque};
 
 /// Members stand in a chain when each is at most this many grid steps from the one ahead.
@@ -86,17 +87,6 @@ pub fn cells_between(grid: &Grid, a: Cell, b: Cell, max_steps: u32) -> Vec<Cell>
         here = next;
     }
     way
-}
-
-/// The free 4-neighbours of `c`.
-fn neighbours(grid: &Grid, c: Cell) -> impl Iterator<Item = Cell> + '_ {
-    let (x, y) = (i64::from(c.x), i64::from(c.y));
-    [(1, 0), (-1, 0), (0, 1), (0, -1)]
-        .into_iter()
-        .filter_map(move |(dx, dy)| {
-            let cell = Cell::new(u32::try_from(x + dx).ok()?, u32::try_from(y + dy).ok()?);
-            grid.is_free(cell).then_some(cell)
-        })
 }
 
 #[cfg(test)]

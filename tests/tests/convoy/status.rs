@@ -145,10 +145,7 @@ async fn a_hidden_marker_reads_lost_then_idle_and_the_estop_reads_estopped() -> 
 async fn a_lost_member_is_lost_and_the_member_it_holds_is_blocked() -> anyhow::Result<()> {
     let s = TestServer::start(sim_config()).await?;
     s.wait_ready(Duration::from_secs(15)).await?;
-    let (st, route) = s
-        .post("/routes", &json!({"start": [0, 3], "goal": [10, 5]}))
-        .await?;
-    assert_eq!(st, 201, "{route}");
+    let route = s.create_route([0, 3], [10, 5]).await?;
     let members = json!([{"robot_id": 1, "offset_m": 0.0}, {"robot_id": 2, "offset_m": -0.35}]);
     let created = s
         .create_formation(&json!({"route_id": route["id"], "members": members}))
