@@ -10,6 +10,7 @@ use crate::pose::Pose;
 use serde::{Deserialize, Serialize};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 /// Errors loading or checking a configuration.
 #[derive(Debug, thiserror::Error)]
@@ -208,6 +209,11 @@ pub struct ControlConfig {
     pub rate_hz: f64,
     /// A robot whose pose is older than this gets zero wheel speeds, ms (default 250).
     pub pose_timeout_ms: u64,
+    /// A robot commanded to move whose marker has not been seen for this many camera frames
+    /// (`camera.fps`) gets zero wheel speeds sooner than `pose_timeout_ms`, and its
+    /// formation is held until it is seen again (default 3; 0 = only `pose_timeout_ms`).
+    /// Robots standing still keep the longer timeout.
+    pub moving_unseen_frames: u32,
     /// A formation with a member unseen or offline is held at zero and resumes by itself
     /// when all are back (default `true`); `false` pauses it for an operator to resume.
     pub resume_when_seen: bool,
@@ -410,6 +416,7 @@ impl Default for ControlConfig {
         Self {
             rate_hz: 50.0,
             pose_timeout_ms: 250,
+            moving_unseen_frames: 3,
             resume_when_seen: true,
             stall_timeout_s: 10.0,
         }
@@ -472,6 +479,18 @@ impl Config {
         })?;
         config.validate()?;
         Ok(config)
+    }
+
+    /// How long a robot commanded to move may go unseen before its wheels are stopped:
+    /// `control.moving_unseen_frames` camera frames at `camera.fps`, never longer than
+    /// `control.pose_timeout_ms` (which is what 0 frames means).
+    pub fn moving_pose_timeout(&self) -> Duration {
+        let timeout = Duration::from_millis(self.control.pose_timeout_ms);
+        if self.control.moving_unseen_frames == 0 {
+            return timeout;
+        }
+        let frames = f64::from(self.control.moving_unseen_frames) / self.camera.fps;
+        Duration::try_from_secs_f64(frames).map_or(timeout, |d| d.min(timeout))
     }
 
     /// Whether this configuration runs the embedded simulator (simulated camera).
@@ -645,6 +664,23 @@ mod tests {
         let c = Config::from_toml("[tasks]\ntraffic_limit_s = 120").unwrap();
         assert_eq!(c.tasks.traffic_limit_s, 120.0);
         assert_eq!(Config::default().tasks.traffic_limit_s, 300.0);
+    }
+
+    #[test]
+    fn a_moving_robot_may_go_unseen_for_three_frames_capped_by_the_pose_timeout() {
+        let ms = |c: &Config| c.moving_pose_timeout().as_secs_f64() * 1000.0;
+        assert!(
+            (ms(&Config::default()) - 100.0).abs() < 1e-6,
+            "3 frames at 30 fps"
+        );
+        let slow = Config::from_toml("[camera]\nfps = 5").unwrap();
+        assert_eq!(
+            ms(&slow),
+            250.0,
+            "3 frames at 5 fps exceed the pose timeout"
+        );
+        let off = Config::from_toml("[control]\nmoving_unseen_frames = 0").unwrap();
+        assert_eq!(ms(&off), 250.0);
     }
 
     #[test]

@@ -1274,6 +1274,7 @@ impl Fleet {
     /// telemetry and emits events. `dt` is the controller's time step, seconds.
     pub fn tick(&self, now: Instant, frame: Option<&ObservedPoses>, dt: f64) -> Vec<WheelCommand> {
         let timeout = Duration::from_millis(self.config.control.pose_timeout_ms);
+        let moving_timeout = self.config.moving_pose_timeout();
         let mut events = Vec::new();
         let mut ages = Vec::new();
         let sink = self
@@ -1310,17 +1311,34 @@ impl Fleet {
             ) {
                 events.push(e);
             }
-            let fresh = r
-                .seen_at
-                .is_some_and(|t| now.saturating_duration_since(t) <= timeout);
+            // A robot driven last tick (or already stopped for it) must be seen within
+            // the shorter limit; one standing still, within the pose timeout (issue 19).
+            let moving = r.command.v != 0.0 || r.command.omega != 0.0;
+            let limit = if moving || r.stale {
+                moving_timeout
+            } else {
+                timeout
+            };
+            let age = r.seen_at.map(|t| now.saturating_duration_since(t));
+            let fresh = age.is_some_and(|a| a <= limit);
             if !fresh && !r.stale && r.seen_at.is_some() {
                 r.stale = true;
-                events.push(EventKind::Fault {
-                    code: "pose_stale".into(),
-                    message: format!(
+                let message = if limit < timeout {
+                    format!(
+                        "robot {} was driving and has not been seen for {} camera frames ({} ms): wheels stopped",
+                        r.config.id,
+                        self.config.control.moving_unseen_frames,
+                        limit.as_millis()
+                    )
+                } else {
+                    format!(
                         "robot {} has not been seen for more than {} ms: wheels stopped",
                         r.config.id, self.config.control.pose_timeout_ms
-                    ),
+                    )
+                };
+                events.push(EventKind::Fault {
+                    code: "pose_stale".into(),
+                    message,
                     robot_id: Some(r.config.id),
                     formation_id: r.formation,
                 });

@@ -16,6 +16,9 @@ use tokio_tungstenite::tungstenite::Message;
 
 /// The pose watchdog (default `control.pose_timeout_ms`), ms.
 const POSE_TIMEOUT_MS: f64 = 250.0;
+/// How long a driving robot may go unseen: `control.moving_unseen_frames` (3) frames at
+/// the camera's 30 fps, ms.
+const MOVING_UNSEEN_MS: f64 = 100.0;
 /// One control period at the default 50 Hz, ms.
 const TICK_MS: f64 = 20.0;
 /// The guard distance 1.25·D with the default D = 0.15 m.
@@ -70,6 +73,19 @@ impl Recorder {
         self.events().iter().any(|e| {
             matches!(e, EventKind::Fault { code: c, robot_id, .. }
                 if c == code && (robot.is_none() || *robot_id == robot))
+        })
+    }
+
+    /// The message of the first `code` fault about `robot`.
+    fn fault_message(&self, code: &str, robot: u32) -> Option<String> {
+        self.events().into_iter().find_map(|e| match e {
+            EventKind::Fault {
+                code: c,
+                robot_id: Some(r),
+                message,
+                ..
+            } if c == code && r == robot => Some(message),
+            _ => None,
         })
     }
 
@@ -146,26 +162,28 @@ fn no_contact(s: &TestServer) {
     );
 }
 
-/// In every frame where `id`'s pose is older than the timeout, it and every member of its
+/// In every frame where `id`'s pose is older than `limit_ms`, it and every member of its
 /// formation are commanded zero; the first such frame comes within one tick (plus one for
-/// scheduling jitter) of the timeout. Returns whether any such frame was seen.
+/// scheduling jitter) of the limit. Returns whether any such frame was seen.
 fn stale_robot_stopped_within_a_tick(
     frames: &[Arc<TelemetryFrame>],
     id: u32,
     members: &[u32],
+    limit_ms: f64,
 ) -> bool {
     let mut first = true;
     let mut any = false;
     for f in frames {
         let r = robot(f, id);
         let Some(age) = r.pose_age_ms else { continue };
-        if age <= POSE_TIMEOUT_MS {
+        if age <= limit_ms {
             continue;
         }
         any = true;
         if first {
+            println!("robot {id} first seen stale (stopped) at pose age {age:.1} ms");
             assert!(
-                age <= POSE_TIMEOUT_MS + 2.0 * TICK_MS,
+                age <= limit_ms + 2.0 * TICK_MS,
                 "first stale frame of robot {id} only at pose age {age} ms"
             );
             first = false;
@@ -217,7 +235,7 @@ async fn hidden_marker_stops_the_formation_within_a_tick_and_it_resumes() -> any
     .await;
     let frames = rec.frames_since(before);
     assert!(
-        stale_robot_stopped_within_a_tick(&frames, 2, &[1, 2]),
+        stale_robot_stopped_within_a_tick(&frames, 2, &[1, 2], MOVING_UNSEEN_MS),
         "robot 2 never went stale"
     );
     // Held, not paused: the formation stayed running and drove on by itself.
@@ -294,8 +312,27 @@ async fn frozen_camera_stops_every_robot_and_the_formation_resumes() -> anyhow::
     )
     .await;
     let frames = rec.frames_since(before);
-    assert!(stale_robot_stopped_within_a_tick(&frames, 1, &[1, 2, 3, 4]));
-    assert!(stale_robot_stopped_within_a_tick(&frames, 2, &[1, 2, 3, 4]));
+    assert!(stale_robot_stopped_within_a_tick(
+        &frames,
+        1,
+        &[1, 2, 3, 4],
+        MOVING_UNSEEN_MS
+    ));
+    assert!(stale_robot_stopped_within_a_tick(
+        &frames,
+        2,
+        &[1, 2, 3, 4],
+        MOVING_UNSEEN_MS
+    ));
+    // The driving robots were stopped after 3 frames; robot 3, standing idle, only after
+    // the pose timeout.
+    let driving = rec.fault_message("pose_stale", 1).unwrap_or_default();
+    assert!(driving.contains("3 camera frames (100 ms)"), "{driving}");
+    let standing = rec.fault_message("pose_stale", 3).unwrap_or_default();
+    assert!(
+        standing.contains(&format!("more than {POSE_TIMEOUT_MS} ms")),
+        "{standing}"
+    );
     no_contact(&s);
     s.server.shutdown().await;
     Ok(())
@@ -334,7 +371,12 @@ async fn occluding_a_robot_stops_it_and_holds_its_formation() -> anyhow::Result<
     })
     .await;
     let frames = rec.frames_since(before);
-    assert!(stale_robot_stopped_within_a_tick(&frames, 2, &[1, 2]));
+    assert!(stale_robot_stopped_within_a_tick(
+        &frames,
+        2,
+        &[1, 2],
+        MOVING_UNSEEN_MS
+    ));
     // Robot 1 was never occluded: it stayed seen throughout.
     assert!(!rec.has_fault("pose_stale", Some(1)));
     no_contact(&s);
