@@ -1149,6 +1149,7 @@ components:
         hold, the first in this order wins (see [`crate::fleet::status`]).
       enum:
       - estopped
+      - observed
       - offline
       - lost
       - blocked

@@ -2372,6 +2372,7 @@ components:
         hold, the first in this order wins (see [`crate::fleet::status`]).
       enum:
       - estopped
+      - observed
       - offline
       - lost
       - blocked

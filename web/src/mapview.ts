@@ -9,6 +9,7 @@ import { BAD_STATUS, NO_DATA_MS, type RobotStatus } from './status';
 
 /** The tag drawn under a robot whose status the map marks. */
 const STATUS_TAG: Partial<Record<RobotStatus, string>> = {
+  observed: 'OBSERVED',
   offline: 'OFFLINE',
   lost: 'LOST',
   blocked: 'BLOCKED',
@@ -147,7 +148,8 @@ export class MapRenderer {
   private periodEma = 100;
   readonly stats: RenderStats = { frames: 0, drawMs: [], intervalMs: [] };
   /** How each robot was drawn in the last frame (browser tests): its status where the map
-   * marks it (`estopped`, `offline`, `lost`, `blocked`, `yielding`, `parking`), else `ok`. */
+   * marks it (`estopped`, `observed`, `offline`, `lost`, `blocked`, `yielding`, `parking`),
+   * else `ok`. */
   readonly marks = new Map<string, RobotStatus | 'ok'>();
   /** Called with the clicked cell and the robot under the pointer (if any). */
   onClick: ((cell: Cell | null, robot: string | null) => void) | null = null;

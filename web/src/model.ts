@@ -48,7 +48,7 @@ export interface RouteView {
 
 /** Link health of a robot's serial connection. */
 export type LinkState = Schemas['LinkStateView'];
-/** A robot's status as the server states it (`estopped` > `offline` > `lost` > `blocked` >
+/** A robot's status as the server states it (`estopped` > `observed` > `offline` > `lost` > `blocked` >
  * `yielding` / `parking` > `driving` > `assigned` > `idle`: the first that holds). */
 export type ServerRobotStatus = Schemas['RobotStatus'];
 /** Life cycle of a formation. */

@@ -1,4 +1,4 @@
-// What needs an operator: the server's status of each robot (estopped, offline, lost,
+// What needs an operator: the server's status of each robot (estopped, observed, offline, lost,
 // blocked, yielding, parking, driving, assigned, idle, with its reason), "no data" when no
 // reading reaches the page, and the operator banner's list of troubles (e-stop engaged,
 // lost, offline and blocked robots, blocked tasks, formations the e-stop left paused), each

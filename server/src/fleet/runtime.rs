@@ -24,7 +24,7 @@ use crate::fleet::telemetry::{
 use crate::fleet::watchdog::ProgressWatch;
 use crate::map::{Cell, Grid};
 use crate::pose::{Point, Pose};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
@@ -142,6 +142,8 @@ struct RobotRecord {
     seen_at: Option<Instant>,
     command: MemberStep,
     formation: Option<u64>,
+    /// No serial port: tracked, never driven (`Config::is_observed_only`).
+    observed_only: bool,
     stale: bool,
     link_state: LinkStateView,
     link_lost: bool,
@@ -252,6 +254,7 @@ impl Fleet {
                     None => (None, r.serial.as_ref().map(|p| p.display().to_string())),
                 };
                 RobotRecord {
+                    observed_only: config.is_observed_only(r),
                     config: r.clone(),
                     link,
                     serial,
@@ -782,6 +785,24 @@ impl Fleet {
         .map(|(c, _)| c)
     }
 
+    /// The ids of the robots the fleet can drive: every robot but those only observed.
+    pub fn drivable_robots(&self) -> BTreeSet<u32> {
+        self.lock()
+            .robots
+            .iter()
+            .filter(|r| !r.observed_only)
+            .map(|r| r.config.id)
+            .collect()
+    }
+
+    /// Whether robot `id` is only observed (it has no serial port: tracked, never driven).
+    pub fn is_observed_only(&self, id: u32) -> bool {
+        self.lock()
+            .robots
+            .iter()
+            .any(|r| r.config.id == id && r.observed_only)
+    }
+
     /// Every robot.
     pub fn robots(&self) -> Vec<RobotView> {
         let now = self.now();
@@ -879,6 +900,15 @@ impl Fleet {
                 .iter()
                 .find(|r| r.config.id == m.robot_id)
                 .ok_or_else(|| FleetError::not_found("robot", m.robot_id))?;
+            if robot.observed_only {
+                return Err(FleetError::invalid(
+                    "robot_observed_only",
+                    format!(
+                        "robot {} is only observed: its [[robots]] entry has no serial port, so it cannot be driven",
+                        m.robot_id
+                    ),
+                ));
+            }
             if let Some(f) = robot.formation {
                 return Err(FleetError::conflict(
                     "robot_busy",
@@ -1935,6 +1965,7 @@ fn robot_statuses(s: &State, now: Instant, pose_limit_ms: f64) -> Vec<StatusRepo
             link: r.link_state,
             pose_age_ms: r.seen_at.map(|t| ms(now.saturating_duration_since(t))),
             formation: r.formation,
+            observed_only: r.observed_only,
         })
         .collect();
     let formations: Vec<FormationFacts<'_>> = s

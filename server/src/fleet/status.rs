@@ -3,17 +3,19 @@
 //! The first status that holds wins, in this order:
 //!
 //! 1. `estopped` — the emergency stop is engaged (every robot is held);
-//! 2. `offline` — its serial link is not online;
-//! 3. `lost` — its pose is older than the pose limit (`control.pose_timeout_ms`, the limit
+//! 2. `observed` — it has no serial port: the camera tracks it, the fleet never drives it
+//!    (`lost` instead while the camera does not see it);
+//! 3. `offline` — its serial link is not online;
+//! 4. `lost` — its pose is older than the pose limit (`control.pose_timeout_ms`, the limit
 //!    after which the control tick commands it zero), or the camera never saw it;
-//! 4. `blocked` — its formation is blocked (progress watchdog), paused by the fleet for a
+//! 5. `blocked` — its formation is blocked (progress watchdog), paused by the fleet for a
 //!    lost member, or held running because another member is lost or offline; or its task
 //!    is blocked;
-//! 5. `yielding` / `parking` — the task runner moves it out of a task's way / to a parking
+//! 6. `yielding` / `parking` — the task runner moves it out of a task's way / to a parking
 //!    station;
-//! 6. `driving` — in a running formation;
-//! 7. `assigned` — held by a task, or in a formation that is not running;
-//! 8. `idle`.
+//! 7. `driving` — in a running formation;
+//! 8. `assigned` — held by a task, or in a formation that is not running;
+//! 9. `idle`.
 //!
 //! Each status but `idle` comes with a reason in the operator's words.
 
@@ -105,6 +107,8 @@ pub struct RobotFacts {
     pub pose_age_ms: Option<f64>,
     /// The formation it belongs to, if any.
     pub formation: Option<u64>,
+    /// Only observed: it has no serial port, so it is tracked but never driven.
+    pub observed_only: bool,
 }
 
 /// What the fleet knows of one formation.
@@ -170,7 +174,7 @@ pub fn robot_statuses(fleet: &FleetFacts<'_>) -> Vec<StatusReport> {
         .collect()
 }
 
-/// E-stopped, offline or lost: what holds the robot whatever its duty.
+/// E-stopped, only observed, offline or lost: what holds the robot whatever its duty.
 fn own_trouble(fleet: &FleetFacts<'_>, r: &RobotFacts) -> Option<StatusReport> {
     if fleet.estop {
         return Some(StatusReport::new(
@@ -178,9 +182,22 @@ fn own_trouble(fleet: &FleetFacts<'_>, r: &RobotFacts) -> Option<StatusReport> {
             "emergency stop engaged",
         ));
     }
+    if r.observed_only {
+        return Some(lost(fleet, r).unwrap_or_else(|| {
+            StatusReport::new(
+                RobotStatus::Observed,
+                "only observed: no serial port configured, never driven",
+            )
+        }));
+    }
     if r.link != LinkStateView::Online {
         return Some(StatusReport::new(RobotStatus::Offline, "link offline"));
     }
+    lost(fleet, r)
+}
+
+/// `lost` with its reason, when the robot's pose is older than the limit or it was never seen.
+fn lost(fleet: &FleetFacts<'_>, r: &RobotFacts) -> Option<StatusReport> {
     match r.pose_age_ms {
         None => Some(StatusReport::new(
             RobotStatus::Lost,
@@ -352,7 +369,26 @@ mod tests {
             link: LinkStateView::Online,
             pose_age_ms: Some(40.0),
             formation: None,
+            observed_only: false,
         }
+    }
+
+    #[test]
+    fn a_robot_without_a_serial_port_is_observed_while_seen_and_lost_when_not() {
+        let mut r = robot(1);
+        r.observed_only = true;
+        r.link = LinkStateView::Offline;
+        let s = statuses(false, &[r], &[], &Duties::default());
+        assert_eq!(s[0].status, RobotStatus::Observed);
+        assert!(
+            s[0].reason
+                .as_deref()
+                .is_some_and(|w| w.contains("no serial port"))
+        );
+        r.pose_age_ms = Some(5000.0);
+        assert_eq!(status_of(&[r], &[], &Duties::default()), RobotStatus::Lost);
+        let s = statuses(true, &[r], &[], &Duties::default());
+        assert_eq!(s[0].status, RobotStatus::Estopped);
     }
 
     fn formation(id: u64, state: FormationState, members: &[u32]) -> FormationFacts<'static> {

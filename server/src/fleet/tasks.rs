@@ -38,8 +38,9 @@ use crate::pose::Point;
 use crate::store::{StoreError, now_ms};
 use crate::task::assembly;
 use crate::task::{
-    Decision, FleetView, PauseCause, Phase, QueueEntry, RobotStatus, Task, TaskError, TaskEvent,
-    TaskId, TaskSpec, TaskState, TaskTimes, WaitReason, corridor_distance_on, plan_starts,
+    Decision, FleetView, PauseCause, Phase, QueueEntry, RobotChoice, RobotStatus, Task, TaskError,
+    TaskEvent, TaskId, TaskSpec, TaskState, TaskTimes, WaitReason, corridor_distance_on,
+    plan_starts,
 };
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
@@ -443,8 +444,13 @@ impl TaskRunner {
     /// Accepts a task: validated against the map and fleet, stored (queued) before this
     /// returns; the runner starts it as soon as the queue policy allows.
     pub async fn submit(&self, spec: TaskSpec) -> Result<TaskView, TaskCommandError> {
-        let fleet_ids: BTreeSet<u32> = self.inner.fleet.robots().iter().map(|r| r.id).collect();
-        spec.validate(&self.inner.fleet.grid(), &fleet_ids)?;
+        let fleet = &self.inner.fleet;
+        if let RobotChoice::Ids(ids) = &spec.robots
+            && let Some(&id) = ids.iter().find(|&&id| fleet.is_observed_only(id))
+        {
+            return Err(TaskError::ObservedRobot { id }.into());
+        }
+        spec.validate(&fleet.grid(), &fleet.drivable_robots())?;
         let mut tasks = self.inner.tasks.lock().await;
         let task = self
             .inner
@@ -1052,11 +1058,7 @@ impl TaskRunner {
     async fn start(&self, entry: &mut Entry, robots: Vec<u32>) {
         let fleet = self.inner.fleet.clone();
         let grid = fleet.grid();
-        let resolved = match entry
-            .task
-            .spec
-            .validate(&grid, &fleet.robots().iter().map(|r| r.id).collect())
-        {
+        let resolved = match entry.task.spec.validate(&grid, &fleet.drivable_robots()) {
             Ok(r) => r,
             Err(e) => return self.fail(entry, e.to_string()).await,
         };
@@ -1470,7 +1472,7 @@ impl TaskRunner {
     async fn start_queued(&self, tasks: &mut BTreeMap<TaskId, Entry>) {
         let fleet = self.inner.fleet.clone();
         let grid = fleet.grid();
-        let fleet_ids: BTreeSet<u32> = fleet.robots().iter().map(|r| r.id).collect();
+        let fleet_ids = fleet.drivable_robots();
         let mut entries = Vec::new();
         let queued: Vec<TaskId> = tasks
             .values()
@@ -1744,7 +1746,7 @@ fn entry_block_reason(entry: &Entry) -> Option<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::task::{Place, RobotChoice};
+    use crate::task::Place;
 
     fn env1() -> Grid {
         crate::fleet::maps::embedded_map("env1.map").expect("env1")

@@ -64,7 +64,10 @@ pub enum LinkStateView {
 pub enum RobotStatus {
     /// The emergency stop is engaged: every robot is held at zero wheel speed.
     Estopped,
-    /// Its serial link is not online (or it has none): commands do not reach it.
+    /// It has no serial port (`[[robots]]` without `serial`): the camera tracks it, the
+    /// fleet never drives it.
+    Observed,
+    /// Its serial link is not online: commands do not reach it.
     Offline,
     /// Its pose is older than the pose limit (`control.pose_timeout_ms`), or the camera has
     /// never seen it: it is held at zero wheel speed.
@@ -89,6 +92,7 @@ impl RobotStatus {
     pub fn as_str(self) -> &'static str {
         match self {
             Self::Estopped => "estopped",
+            Self::Observed => "observed",
             Self::Offline => "offline",
             Self::Lost => "lost",
             Self::Blocked => "blocked",

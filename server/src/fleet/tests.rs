@@ -146,16 +146,29 @@ fn stale_pose_stops_the_robot_and_raises_a_fault_once() {
     assert!(moving.iter().any(|c| c.robot_id == 1 && c.left != 0.0));
 }
 
+/// The robots named by `faults`, sorted.
+fn faulted_robots(faults: &[Event]) -> Vec<u32> {
+    let mut ids: Vec<u32> = faults
+        .iter()
+        .filter_map(|e| match &e.event {
+            EventKind::Fault { robot_id, .. } => *robot_id,
+            _ => None,
+        })
+        .collect();
+    ids.sort_unstable();
+    ids
+}
+
 #[test]
-fn pose_younger_than_250_ms_still_drives_the_robot() {
+fn a_driving_robot_stops_after_three_frames_unseen_a_standing_one_after_250_ms() {
     let (f, world) = fleet();
     let mut events = f.subscribe_events();
     let id = two_robot_formation(&f);
     f.start_formation(id).expect("start");
     let t0 = Instant::now();
     let seen = frame(&world, 1, t0);
-    // The same frame reused: 20 ms, 200 ms and 240 ms old, all within the 250 ms limit.
-    for ms in [20, 200, 240] {
+    // The same frame reused: 20, 60 and 95 ms old, within 3 frames at 30 fps (100 ms).
+    for ms in [20, 60, 95] {
         let commands = f.tick(t0 + Duration::from_millis(ms), Some(&seen), 0.02);
         assert!(
             commands.iter().any(|c| c.robot_id == 1 && c.left != 0.0),
@@ -165,16 +178,28 @@ fn pose_younger_than_250_ms_still_drives_the_robot() {
     assert_eq!(
         stale_pose_faults(&mut events).len(),
         0,
-        "no stale-pose fault below 250 ms"
+        "no fault below 100 ms"
     );
-    assert_eq!(f.formation(id).expect("f").state, FormationState::Running);
-    // Just past the limit the same frame stops it: the boundary is 250 ms.
-    let stopped = f.tick(t0 + Duration::from_millis(260), Some(&seen), 0.02);
+    // Just past 3 frames the driving members (1, 2) stop; robots 3 and 4 stand idle.
+    let stopped = f.tick(t0 + Duration::from_millis(110), Some(&seen), 0.02);
     assert!(stopped.iter().all(|c| (c.left, c.right) == (0.0, 0.0)));
+    assert_eq!(faulted_robots(&stale_pose_faults(&mut events)), vec![1, 2]);
+    assert_eq!(f.formation(id).expect("f").state, FormationState::Running);
+    // Stopped, they stay stopped until seen again (no stop-start chatter) ...
+    let still = f.tick(t0 + Duration::from_millis(130), Some(&seen), 0.02);
+    assert!(still.iter().all(|c| (c.left, c.right) == (0.0, 0.0)));
+    // ... and the standing robots keep the 250 ms limit.
+    f.tick(t0 + Duration::from_millis(240), Some(&seen), 0.02);
     assert!(
-        !stale_pose_faults(&mut events).is_empty(),
-        "no stale-pose fault at 260 ms"
+        stale_pose_faults(&mut events).is_empty(),
+        "no fault at 240 ms"
     );
+    f.tick(t0 + Duration::from_millis(260), Some(&seen), 0.02);
+    assert_eq!(faulted_robots(&stale_pose_faults(&mut events)), vec![3, 4]);
+    // A fresh frame: the formation drives again.
+    let fresh = frame(&world, 2, t0 + Duration::from_millis(270));
+    let moving = f.tick(t0 + Duration::from_millis(280), Some(&fresh), 0.02);
+    assert!(moving.iter().any(|c| c.robot_id == 1 && c.left != 0.0));
 }
 
 #[test]

@@ -257,8 +257,16 @@ pub enum TaskError {
         /// The id given.
         id: u32,
     },
-    /// More robots asked for than the fleet has.
-    #[error("count {count} exceeds the fleet's {fleet} robots")]
+    /// A robot the fleet only observes (no serial port): it cannot be driven.
+    #[error(
+        "robot {id} is only observed (its [[robots]] entry has no serial port): a task cannot drive it"
+    )]
+    ObservedRobot {
+        /// The id given.
+        id: u32,
+    },
+    /// More robots asked for than the fleet can drive.
+    #[error("count {count} exceeds the fleet's {fleet} robots that can be driven")]
     CountTooLarge {
         /// The count given.
         count: usize,
@@ -285,6 +293,7 @@ impl TaskError {
             TaskError::NoRobots => "no_robots",
             TaskError::DuplicateRobot { .. } => "duplicate_robot",
             TaskError::UnknownRobot { .. } => "unknown_robot",
+            TaskError::ObservedRobot { .. } => "robot_observed_only",
             TaskError::CountTooLarge { .. } => "count_too_large",
             TaskError::OffsetOutOfRange { .. } => "offset_out_of_range",
         }

@@ -10,6 +10,7 @@ mod events;
 mod formations;
 mod hardening;
 mod metrics;
+mod observed;
 mod preview;
 mod security;
 mod shutdown;
