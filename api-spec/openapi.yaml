@@ -98,6 +98,7 @@ paths:
         required: false
         schema:
           type: string
+          pattern: ^\s*(started|paused|resumed|waypoint_reached|completed|aborted|fault|recovered|task_changed|estop_engaged|estop_cleared)?\s*(,\s*(started|paused|resumed|waypoint_reached|completed|aborted|fault|recovered|task_changed|estop_engaged|estop_cleared)?\s*)*$
       - name: task
         in: query
         description: Only entries concerning this task (its state changes and its formations' events).

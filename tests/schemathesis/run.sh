@@ -18,12 +18,11 @@ venv="${ST_VENV:-$root/target/venv-st}"
 examples="${ST_EXAMPLES:-50}"
 seed="${ST_SEED:-1}"
 port="${ST_PORT:-$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1",0)); print(s.getsockname()[1])')}"
-checks="${ST_CHECKS:-all}"
-# positive_data_acceptance ("schema-valid request rejected") cannot pass yet: JSON Schema counts
-# 1.0 as an integer but serde refuses it for an integer field (POST routes, formations,
-# sim/faults), and some checks are beyond a schema (a station name must be one of the map's,
-# every map row must be `width` cells long). ST_EXCLUDE_CHECKS= runs it too.
-exclude="${ST_EXCLUDE_CHECKS-positive_data_acceptance}"
+checks="${ST_CHECKS:-}"
+# Every check, positive_data_acceptance ("schema-valid request rejected") included, except
+# where schemathesis.toml (beside this script) says why a schema cannot state the rule.
+exclude="${ST_EXCLUDE_CHECKS-}"
+config="$root/tests/schemathesis/schemathesis.toml"
 
 [ -x "$convoy" ] || { echo "schemathesis: $convoy missing (cargo build --release)" >&2; exit 2; }
 if ! "$venv/bin/python" -c 'import schemathesis' 2>/dev/null; then
@@ -53,10 +52,10 @@ curl -fsS "http://127.0.0.1:$port/api/v1/health" >/dev/null || { echo "server no
 
 status=0
 # The WebSockets (telemetry, camera) are tested by the Rust suite, not over plain HTTP.
-"$venv/bin/python" -c "import sys; from schemathesis.cli import schemathesis as main; sys.argv[0] = \"st\"; main()" run api-spec/openapi.yaml \
+"$venv/bin/python" -c "import sys; from schemathesis.cli import schemathesis as main; sys.argv[0] = \"st\"; main()" --config-file "$config" run api-spec/openapi.yaml \
     --url "http://127.0.0.1:$port" \
     -n "$examples" --seed "$seed" \
-    --checks "$checks" \
+    ${checks:+--checks "$checks"} \
     ${exclude:+--exclude-checks "$exclude"} \
     --exclude-path /api/v1/telemetry \
     --exclude-path /api/v1/camera \

@@ -20,6 +20,9 @@ pub struct EventParams {
     /// Only these kinds, comma-separated (`fault,aborted`): `started`, `paused`, `resumed`,
     /// `waypoint_reached`, `completed`, `aborted`, `fault`, `recovered`, `task_changed`,
     /// `estop_engaged`, `estop_cleared`.
+    #[param(
+        pattern = r"^\s*(started|paused|resumed|waypoint_reached|completed|aborted|fault|recovered|task_changed|estop_engaged|estop_cleared)?\s*(,\s*(started|paused|resumed|waypoint_reached|completed|aborted|fault|recovered|task_changed|estop_engaged|estop_cleared)?\s*)*$"
+    )]
     pub kind: Option<String>,
     /// Only entries concerning this task (its state changes and its formations' events).
     pub task: Option<u64>,

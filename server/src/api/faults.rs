@@ -4,10 +4,10 @@
 //! The injector reaches the handler as an `Extension<Arc<FaultInjector>>` layer that the
 //! server adds only when it runs the simulator.
 
+use crate::api::body::JsonBody;
 use crate::api::error::{ApiError, ApiResult, ErrorBody};
 use crate::app::faults::{FaultAck, FaultCommandError, FaultRequest, inject_fault as inject};
 use crate::sim::faults::{FaultError, FaultInjector};
-use axum::extract::rejection::JsonRejection;
 use axum::http::StatusCode;
 use axum::{Extension, Json};
 use std::sync::Arc;
@@ -43,7 +43,7 @@ impl From<FaultCommandError> for ApiError {
               (status = 422, description = "Invalid fault parameters", body = ErrorBody)))]
 pub async fn inject_fault(
     injector: Option<Extension<Arc<FaultInjector>>>,
-    body: Result<Json<FaultRequest>, JsonRejection>,
+    JsonBody(body): JsonBody<FaultRequest>,
 ) -> ApiResult<Json<FaultAck>> {
     let Some(Extension(injector)) = injector else {
         return Err(ApiError::new(
@@ -52,7 +52,7 @@ pub async fn inject_fault(
             "fault injection is only available in simulated mode",
         ));
     };
-    let Json(req) = body?;
+    let req = body;
     Ok(Json(inject(&injector, req).await?))
 }
 
@@ -64,7 +64,7 @@ mod tests {
     async fn outside_simulated_mode_faults_are_404_not_simulated() {
         let e = inject_fault(
             None,
-            Ok(Json(FaultRequest::FreezeCamera { duration_s: 1.0 })),
+            JsonBody(FaultRequest::FreezeCamera { duration_s: 1.0 }),
         )
         .await
         .expect_err("no simulator");

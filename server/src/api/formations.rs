@@ -2,11 +2,12 @@
 //! `POST /formations/{id}/start|pause|resume|abort`.
 
 use crate::api::ApiState;
+use crate::api::body::JsonBody;
 use crate::api::error::{ApiResult, ErrorBody};
 use crate::fleet::model::{FormationRequest, FormationView};
 use crate::fleet::runtime::FormationAction;
 use axum::Json;
-use axum::extract::rejection::{JsonRejection, PathRejection};
+use axum::extract::rejection::PathRejection;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 
@@ -23,9 +24,9 @@ use axum::http::StatusCode;
               (status = 503, description = "The database did not take the formation (nothing created)", body = ErrorBody)))]
 pub async fn create_formation(
     State(s): State<ApiState>,
-    body: Result<Json<FormationRequest>, JsonRejection>,
+    JsonBody(body): JsonBody<FormationRequest>,
 ) -> ApiResult<(StatusCode, Json<FormationView>)> {
-    let Json(req) = body?;
+    let req = body;
     Ok((
         StatusCode::CREATED,
         Json(s.service.create_formation(&req).await?),

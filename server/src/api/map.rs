@@ -1,12 +1,12 @@
 //! `GET /map`, `PUT /map`, `GET /maps`.
 
 use crate::api::ApiState;
+use crate::api::body::JsonBody;
 use crate::api::error::{ApiError, ApiResult, ErrorBody};
 use crate::config::LimitsConfig;
 use crate::fleet::model::{MapView, ShippedMap};
 use axum::Json;
 use axum::extract::State;
-use axum::extract::rejection::JsonRejection;
 use axum::http::StatusCode;
 
 /// Refuses a map larger than `[limits]` allows (422 `map_too_large`), before it is parsed.
@@ -52,9 +52,9 @@ pub async fn get_map(State(s): State<ApiState>) -> Json<MapView> {
               (status = 503, description = "The database did not take the map (the old one stays)", body = ErrorBody)))]
 pub async fn put_map(
     State(s): State<ApiState>,
-    body: Result<Json<MapView>, JsonRejection>,
+    JsonBody(body): JsonBody<MapView>,
 ) -> ApiResult<Json<MapView>> {
-    let Json(view) = body?;
+    let view = body;
     check_size(&view, &s.fleet.config().limits)?;
     Ok(Json(s.service.replace_map(&view).await?))
 }

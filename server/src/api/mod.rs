@@ -5,6 +5,7 @@
 //! `/` with an `index.html` fallback when the directory exists.
 
 pub mod access;
+pub mod body;
 pub mod camera;
 pub mod error;
 pub mod events;

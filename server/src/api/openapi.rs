@@ -282,4 +282,21 @@ mod tests {
         let registered = endpoints().into_openapi().paths.paths.len();
         assert_eq!(openapi().paths.paths.len(), registered);
     }
+
+    #[test]
+    fn the_events_kind_pattern_names_exactly_the_event_kinds() {
+        let doc = openapi_json();
+        let params = doc["paths"]["/api/v1/events"]["get"]["parameters"]
+            .as_array()
+            .cloned()
+            .unwrap_or_default();
+        let kind = params
+            .iter()
+            .find(|p| p["name"] == "kind")
+            .expect("kind parameter");
+        let pattern = kind["schema"]["pattern"].as_str().expect("a pattern");
+        // The alternation appears twice (first kind, then each after a comma).
+        let alternation = format!("({})", crate::app::EVENT_KINDS.join("|"));
+        assert_eq!(pattern.matches(&alternation).count(), 2, "{pattern}");
+    }
 }

@@ -2,10 +2,11 @@
 //! `DELETE /routes/{id}`.
 
 use crate::api::ApiState;
+use crate::api::body::JsonBody;
 use crate::api::error::{ApiResult, ErrorBody};
 use crate::fleet::model::{RouteRequest, RouteView};
 use axum::Json;
-use axum::extract::rejection::{JsonRejection, PathRejection};
+use axum::extract::rejection::PathRejection;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
@@ -49,9 +50,9 @@ impl From<RouteView> for RoutePreview {
               (status = 503, description = "The database did not take the route (nothing reserved)", body = ErrorBody)))]
 pub async fn create_route(
     State(s): State<ApiState>,
-    body: Result<Json<RouteRequest>, JsonRejection>,
+    JsonBody(body): JsonBody<RouteRequest>,
 ) -> ApiResult<(StatusCode, Json<RouteView>)> {
-    let Json(req) = body?;
+    let req = body;
     Ok((
         StatusCode::CREATED,
         Json(s.service.create_route(&req).await?),
@@ -69,9 +70,9 @@ pub async fn create_route(
               (status = 422, description = "No path (`no_path`) or invalid cells", body = ErrorBody)))]
 pub async fn preview_route(
     State(s): State<ApiState>,
-    body: Result<Json<RouteRequest>, JsonRejection>,
+    JsonBody(body): JsonBody<RouteRequest>,
 ) -> ApiResult<Json<RoutePreview>> {
-    let Json(req) = body?;
+    let req = body;
     Ok(Json(s.fleet.preview_route(&req)?.into()))
 }
 

@@ -1,11 +1,12 @@
 //! `POST /tasks`, `GET /tasks`, `GET /tasks/{id}`, `POST /tasks/{id}/cancel|resume`.
 
 use crate::api::ApiState;
+use crate::api::body::JsonBody;
 use crate::api::error::{ApiResult, ErrorBody};
 use crate::fleet::tasks::TaskView;
 use crate::task::TaskSpec;
 use axum::Json;
-use axum::extract::rejection::{JsonRejection, PathRejection};
+use axum::extract::rejection::PathRejection;
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 
@@ -21,9 +22,9 @@ use axum::http::StatusCode;
               (status = 503, description = "The database did not take the task", body = ErrorBody)))]
 pub async fn submit_task(
     State(s): State<ApiState>,
-    body: Result<Json<TaskSpec>, JsonRejection>,
+    JsonBody(body): JsonBody<TaskSpec>,
 ) -> ApiResult<(StatusCode, Json<TaskView>)> {
-    let Json(spec) = body?;
+    let spec = body;
     Ok((StatusCode::CREATED, Json(s.tasks.submit(spec).await?)))
 }
 

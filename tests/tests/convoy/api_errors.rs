@@ -38,6 +38,26 @@ async fn bad_requests_get_clear_4xx_errors() -> anyhow::Result<()> {
         )
         .await?;
     assert_error(st, &b, 422, "invalid_body", "bogus");
+    // A whole number written as a float is that integer (JSON has one number type); a
+    // fraction where an integer belongs is refused, naming the element.
+    let (st, b) = s
+        .raw(
+            Method::POST,
+            "/routes/preview",
+            "application/json",
+            r#"{"start": [0.0, 3.0], "goal": [1e1, 5]}"#,
+        )
+        .await?;
+    assert_eq!(st, 200, "{b}");
+    assert_eq!(
+        (&b["start"], &b["goal"]),
+        (&json!([0, 3]), &json!([10, 5])),
+        "{b}"
+    );
+    let (st, b) = s
+        .post("/routes", &json!({"start": [0.5, 3], "goal": [10, 5]}))
+        .await?;
+    assert_error(st, &b, 422, "invalid_body", "start[0]");
     // Not JSON at all: 415.
     let (st, b) = s.raw(Method::POST, "/routes", "text/plain", "hi").await?;
     assert_error(st, &b, 415, "unsupported_media_type", "application/json");
