@@ -7,6 +7,7 @@
 //! [`crate::store::Store::update_task`]).
 
 pub mod assembly;
+pub mod clearance;
 mod progress;
 mod queue;
 mod record;
@@ -16,7 +17,8 @@ mod state;
 
 pub use progress::{Phase, Progress, ProgressError};
 pub use queue::{
-    Decision, FleetView, QueueEntry, RobotStatus, corridor_distance_on, euclidean_on, plan_starts,
+    CorridorRanking, Decision, FleetView, QueueEntry, Ranking, RobotStatus, corridor_distance_on,
+    euclidean_on, plan_starts,
 };
 pub use record::{Task, TaskId, TaskTimes, WaitReason};
 pub use selection::{arc_position, order_along_route, select_nearest, select_nearest_by};

@@ -16,7 +16,6 @@
 //! must plan their routes (the thesis's Algorithm 2: earlier routes reserve first).
 
 use super::record::{Task, TaskId, WaitReason};
-use super::selection::select_nearest_by;
 use super::spec::{ResolvedSpec, RobotChoice, TaskError};
 use crate::map::{Cell, Grid};
 use crate::pose::Point;
@@ -100,31 +99,156 @@ pub fn euclidean_on(grid: &Grid) -> impl FnMut(Point, &ResolvedSpec) -> Option<f
     move |p, spec| Some(p.distance(grid.cell_center_m(spec.from)))
 }
 
-/// A distance for [`plan_starts`]: steps along the map's corridors from the robot's cell to
-/// the task's pickup (`None` when it cannot get there), ties going to the robot nearer the
-/// drop-off. Robots standing on a shortest way from the pickup to the drop-off come first,
-/// nearest the pickup first: left out, they would stand in the formation's way (in a
-/// corridor, they could not even get out of it).
-pub fn corridor_distance_on(grid: &Grid) -> impl FnMut(Point, &ResolvedSpec) -> Option<f64> + '_ {
-    let mut floods: BTreeMap<Cell, Vec<Option<u32>>> = BTreeMap::new();
-    move |p, spec| {
-        let cell = grid.free_cell_near_m(p)?;
-        let mut steps = |target: Cell, at: Cell| -> Option<u32> {
-            let flood = floods
-                .entry(target)
-                .or_insert_with(|| crate::plan::distances_to(grid, target));
-            flood.get(grid.index(at)).copied().flatten()
-        };
-        let to_pickup = steps(spec.from, cell)?;
-        let to_dropoff = steps(spec.to, cell).unwrap_or(u32::MAX / 4);
-        let between = steps(spec.to, spec.from).unwrap_or(u32::MAX / 4);
+/// How a queue pass ranks free robots for a count task: a distance per robot (`None` =
+/// it cannot reach the pickup), and whether a set of robots can do the task at all with the
+/// other robots standing where they stand. Any `FnMut(Point, &ResolvedSpec) -> Option<f64>`
+/// is a ranking by that distance that finds every set able.
+pub trait Ranking {
+    /// The robot at `robot`'s distance to the task's pickup (smaller is better).
+    fn distance(&mut self, robot: Point, spec: &ResolvedSpec) -> Option<f64>;
+
+    /// Whether robots at `members` can do `spec` while robots stand at `others`.
+    fn clearable(&mut self, _members: &[Point], _others: &[Point], _spec: &ResolvedSpec) -> bool {
+        true
+    }
+}
+
+impl<F: FnMut(Point, &ResolvedSpec) -> Option<f64>> Ranking for F {
+    fn distance(&mut self, robot: Point, spec: &ResolvedSpec) -> Option<f64> {
+        self(robot, spec)
+    }
+}
+
+/// The ranking of the task runner: steps along the map's corridors (see
+/// [`corridor_distance_on`]), and sets whose way the standing robots can leave
+/// ([`crate::task::clearance::way_clearable`]).
+pub struct CorridorRanking<'a> {
+    grid: &'a Grid,
+    floods: BTreeMap<Cell, Vec<Option<u32>>>,
+}
+
+impl CorridorRanking<'_> {
+    fn flood(&mut self, target: Cell) -> &[Option<u32>] {
+        let grid = self.grid;
+        self.floods
+            .entry(target)
+            .or_insert_with(|| crate::plan::distances_to(grid, target))
+    }
+
+    fn steps(&mut self, target: Cell, at: Cell) -> Option<u32> {
+        let index = self.grid.index(at);
+        self.flood(target).get(index).copied().flatten()
+    }
+}
+
+impl Ranking for CorridorRanking<'_> {
+    fn distance(&mut self, robot: Point, spec: &ResolvedSpec) -> Option<f64> {
+        let cell = self.grid.free_cell_near_m(robot)?;
+        let to_pickup = self.steps(spec.from, cell)?;
+        let to_dropoff = self.steps(spec.to, cell).unwrap_or(u32::MAX / 4);
+        let between = self.steps(spec.to, spec.from).unwrap_or(u32::MAX / 4);
         let on_the_way = to_pickup.saturating_add(to_dropoff) == between;
         let off_the_way = if on_the_way { 0.0 } else { 1e6 };
         Some(
             (off_the_way + f64::from(to_pickup) + f64::from(to_dropoff) * 1e-4)
-                * grid.cell_size_m(),
+                * self.grid.cell_size_m(),
         )
     }
+
+    fn clearable(&mut self, members: &[Point], others: &[Point], spec: &ResolvedSpec) -> bool {
+        let grid = self.grid;
+        let at = |p: &Point| grid.free_cell_near_m(*p);
+        let members: Vec<Cell> = members.iter().filter_map(at).collect();
+        let others: Vec<Cell> = others.iter().filter_map(at).collect();
+        let mut way = BTreeSet::new();
+        for &m in &members {
+            let to_pickup = crate::task::clearance::shortest_way(grid, self.flood(spec.from), m);
+            way.extend(to_pickup.into_iter().flatten());
+        }
+        let to_dropoff = crate::task::clearance::shortest_way(grid, self.flood(spec.to), spec.from);
+        way.extend(to_dropoff.into_iter().flatten());
+        crate::task::clearance::way_clearable(grid, &way, &members, &others)
+    }
+}
+
+/// The ranking for [`plan_starts`] on `grid`: steps along the map's corridors from the
+/// robot's cell to the task's pickup (`None` when it cannot get there), ties going to the
+/// robot nearer the drop-off. Robots standing on a shortest way from the pickup to the
+/// drop-off come first, nearest the pickup first: left out, they would stand in the
+/// formation's way (in a corridor, they could not even get out of it). Of the sets of robots
+/// nearest first, the first whose way the other standing robots can leave is chosen.
+pub fn corridor_distance_on(grid: &Grid) -> CorridorRanking<'_> {
+    CorridorRanking {
+        grid,
+        floods: BTreeMap::new(),
+    }
+}
+
+/// Candidates beyond the `n` nearest that a count task's choice considers.
+const EXTRA_CANDIDATES: usize = 3;
+
+/// The `n` robots of `candidates` a count task takes: of the sets among the `n` +
+/// [`EXTRA_CANDIDATES`] nearest, the one of least total distance that `ranking` finds able to
+/// do `spec` with every other robot of `standing` where it stands; if none is, the `n`
+/// nearest. Fewer than `n` when fewer can reach the pickup.
+fn choose_robots(
+    candidates: &[(u32, Point)],
+    standing: &[(u32, Point)],
+    n: usize,
+    ranking: &mut impl Ranking,
+    spec: &ResolvedSpec,
+) -> Vec<u32> {
+    let mut ranked: Vec<(f64, u32, Point)> = candidates
+        .iter()
+        .filter_map(|&(id, p)| {
+            ranking
+                .distance(p, spec)
+                .filter(|d| d.is_finite())
+                .map(|d| (d, id, p))
+        })
+        .collect();
+    ranked.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let nearest: Vec<u32> = ranked.iter().take(n).map(|r| r.1).collect();
+    if ranked.len() < n || n == 0 {
+        return nearest;
+    }
+    let pool = &ranked[..ranked.len().min(n + EXTRA_CANDIDATES)];
+    let mut sets: Vec<(f64, Vec<usize>)> = combinations(pool.len(), n)
+        .into_iter()
+        .map(|set| (set.iter().map(|&i| pool[i].0).sum(), set))
+        .collect();
+    sets.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    for (_, set) in sets {
+        let ids: Vec<u32> = set.iter().map(|&i| pool[i].1).collect();
+        let members: Vec<Point> = set.iter().map(|&i| pool[i].2).collect();
+        let others: Vec<Point> = standing
+            .iter()
+            .filter(|(id, _)| !ids.contains(id))
+            .map(|(_, p)| *p)
+            .collect();
+        if ranking.clearable(&members, &others, spec) {
+            return ids;
+        }
+    }
+    nearest
+}
+
+/// Every `k`-element subset of `0..n`, as sorted index lists in lexicographic order.
+fn combinations(n: usize, k: usize) -> Vec<Vec<usize>> {
+    fn extend(start: usize, n: usize, k: usize, set: &mut Vec<usize>, out: &mut Vec<Vec<usize>>) {
+        if set.len() == k {
+            out.push(set.clone());
+            return;
+        }
+        for i in start..n {
+            set.push(i);
+            extend(i + 1, n, k, set, out);
+            set.pop();
+        }
+    }
+    let mut out = Vec::new();
+    extend(0, n, k, &mut Vec::with_capacity(k), &mut out);
+    out
 }
 
 /// The first task in `owners` that has one of `ends`, with every one of `ends` it has.
@@ -143,13 +267,22 @@ fn first_owner(ends: &[Cell], owners: &BTreeMap<Cell, TaskId>) -> Option<(TaskId
 }
 
 /// One queue pass (see the module doc): a decision for every entry, in pass order.
-/// `distance(robot_position, task)` ranks free robots for count tasks (`None` = cannot
-/// reach): [`euclidean_on`] or [`corridor_distance_on`].
+/// `ranking` chooses free robots for count tasks: [`euclidean_on`] or
+/// [`corridor_distance_on`].
 pub fn plan_starts(
     entries: &[QueueEntry],
     fleet: &FleetView,
-    mut distance: impl FnMut(Point, &ResolvedSpec) -> Option<f64>,
+    mut ranking: impl Ranking,
 ) -> Vec<Decision> {
+    // Where the free robots stand (those that would have to leave a task's way).
+    let standing: Vec<(u32, Point)> = fleet
+        .robots
+        .iter()
+        .filter_map(|(&id, r)| match r {
+            RobotStatus::Free { position } => Some((id, *position)),
+            _ => None,
+        })
+        .collect();
     let mut order: Vec<&QueueEntry> = entries.iter().collect();
     order.sort_by(|a, b| {
         b.spec
@@ -225,7 +358,7 @@ pub fn plan_starts(
                     .filter(|id| !held.contains_key(id))
                     .filter_map(|&id| free_here(id, &claimed).map(|p| (id, p)))
                     .collect();
-                let chosen = select_nearest_by(&candidates, *n, |_, p| distance(p, &entry.spec));
+                let chosen = choose_robots(&candidates, &standing, *n, &mut ranking, &entry.spec);
                 let block = (chosen.len() < *n).then_some(WaitReason::NotEnoughFreeRobots {
                     needed: *n,
                     free: chosen.len(),
@@ -323,6 +456,41 @@ mod tests {
         f.robots.insert(3, free_at(g, [10, 0]));
         f.robots.insert(4, free_at(g, [11, 5]));
         f
+    }
+
+    #[test]
+    fn on_a_corridor_a_count_task_takes_the_robot_whose_way_the_others_can_leave() {
+        // A one-cell corridor x = 0 … 9; robots at 3, 5, 7 and 9; a task from 4 to the dead
+        // end at 9. The robot at 3 or 5 is nearest the pickup, but the robots beyond them
+        // could never get off the way (nothing lies beyond 9); the one at 9 can be the
+        // task's, the others fitting into cells 0-3.
+        let mut g = Grid::new("line", 10, 2).unwrap();
+        for x in 0..10 {
+            g.set_blocked(Cell::new(x, 1), true).unwrap();
+        }
+        let mut f = FleetView::default();
+        for (id, x) in [(1, 3), (2, 5), (3, 7), (4, 9)] {
+            f.robots.insert(id, free_at(&g, [x, 0]));
+        }
+        let entries = [entry(1, 0, [4, 0], [9, 0], RobotChoice::Count(1))];
+        let d = plan_starts(&entries, &f, corridor_distance_on(&g));
+        assert_eq!(
+            d,
+            vec![Decision::Start {
+                task: 1,
+                robots: vec![4]
+            }]
+        );
+        // By distance alone (no clearance test) it would be the robot at 3 (one cell away,
+        // as is the one at 5; ties go to the lower id).
+        let d = plan_starts(&entries, &f, euclidean_on(&g));
+        assert_eq!(
+            d,
+            vec![Decision::Start {
+                task: 1,
+                robots: vec![1]
+            }]
+        );
     }
 
     #[test]
