@@ -83,13 +83,14 @@ fn forty_random_tasks_on_the_warehouse_with_eight_robots_all_end_without_contact
     assert_eq!(r["robots"], 8, "{r}");
 }
 
-#[test]
-fn a_soak_with_random_faults_on_environment_1_accounts_for_every_task_without_contact() {
-    let r = soak(&["--tasks", "30", "--seed", "7", "--faults", "--json"]);
+/// Runs a soak with `--faults` and asserts what it must show: every task accounted for and
+/// none stuck, no contact, every kind of fault injected.
+fn assert_fault_soak_ends(args: &[&str], tasks: u64) {
+    let r = soak(args);
     let n = |k: &str| r[k].as_u64().unwrap_or_else(|| panic!("{k} missing: {r}"));
-    assert_eq!(n("tasks_submitted") + n("rejected"), 30, "{r}");
+    assert_eq!(n("tasks_submitted") + n("rejected"), tasks, "{r}");
     // Hidden markers, frozen camera, cut links and pushes: every task still ends, completed
-    // or failed with a reason (20 and 10 on this seed, 2026-12-17).
+    // or failed with a reason.
     assert_eq!(
         n("completed") + n("failed") + n("stuck"),
         n("tasks_submitted"),
@@ -114,12 +115,25 @@ fn a_soak_with_random_faults_on_environment_1_accounts_for_every_task_without_co
         );
     }
     eprintln!(
-        "faults soak: {} completed, {} failed, {} stuck of {}; faults {faults}",
+        "faults soak {args:?}: {} completed, {} failed, {} stuck of {}; faults {faults}",
         n("completed"),
         n("failed"),
         n("stuck"),
         n("tasks_submitted")
     );
+}
+
+#[test]
+fn a_soak_with_random_faults_on_environment_1_accounts_for_every_task_without_contact() {
+    assert_fault_soak_ends(&["--tasks", "30", "--seed", "7", "--faults", "--json"], 30);
+}
+
+/// Seed 1's 41st task waited in the queue for ever: after a push two robots stood in one
+/// cell, and the yield move of one was blocked by the other every 10 s, so the fleet was
+/// never quiet long enough for the waiting task to fail (fixed by `YIELD_COOLDOWN`).
+#[test]
+fn a_fault_soak_where_yield_moves_kept_being_blocked_still_ends_every_task() {
+    assert_fault_soak_ends(&["--tasks", "60", "--seed", "1", "--faults", "--json"], 60);
 }
 
 #[test]

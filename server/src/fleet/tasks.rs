@@ -65,6 +65,14 @@ pub const MOVE_TOLERANCE_M: f64 = 0.04;
 pub const PUSH_DEPTH: usize = 4;
 /// Attempts to send an idle robot to parking before it is left where it stands.
 pub const PARK_ATTEMPTS: u32 = 3;
+/// Yield moves of one robot blocked in a row after which it is not sent on another for
+/// [`YIELD_COOLDOWN`]: moves that keep being blocked (two robots in one cell, each in the
+/// other's way) would otherwise go on for ever, and the tasks waiting for them never fail.
+pub const MAX_BLOCKED_YIELDS: u32 = 2;
+/// How long a robot whose yield moves kept being blocked is left where it stands (longer
+/// than `tasks.recovery_limit_s`'s default, so that a queued task waiting only for it fails
+/// with its reason, see `TaskRunner::pass`).
+pub const YIELD_COOLDOWN: Duration = Duration::from_secs(60);
 /// Assembly moves a task's pickup leg may make per member before its formation drives from
 /// where the members stand (so that members that cannot get closer do not move for ever).
 pub const MAX_ASSEMBLY_MOVES: usize = 2;
@@ -196,6 +204,8 @@ struct Moves {
     /// The corridor between consecutive standing members of each such task: no robot is
     /// moved into it out of another task's way (it would be boxed in between them).
     gaps: Vec<Cell>,
+    /// Per robot: its yield moves blocked in a row, and when the last one was.
+    blocked_yields: BTreeMap<u32, (u32, Instant)>,
 }
 
 /// The robots of tasks that have started and not ended (planning, running, paused,
@@ -912,6 +922,17 @@ impl TaskRunner {
             if !idle.contains(&robot) || keep.contains(&robot) {
                 continue;
             }
+            let cooling = self
+                .lock_moves()
+                .blocked_yields
+                .get(&robot)
+                .is_some_and(|&(n, at)| {
+                    n >= MAX_BLOCKED_YIELDS
+                        && fleet.now().saturating_duration_since(at) < YIELD_COOLDOWN
+                });
+            if cooling {
+                continue;
+            }
             let taken: Vec<Cell> = self
                 .lock_moves()
                 .active
@@ -968,9 +989,20 @@ impl TaskRunner {
             .collect();
         for (robot, m) in active {
             let done = match fleet.formation(m.formation) {
-                Ok(f) if f.state.is_terminal() => true,
+                Ok(f) if f.state.is_terminal() => {
+                    if f.state == FormationState::Completed {
+                        self.lock_moves().blocked_yields.remove(&robot);
+                    }
+                    true
+                }
                 Ok(f) if f.blocked.is_some() => {
                     let _ = fleet.abort_formation(m.formation);
+                    if m.kind == MoveKind::Yield {
+                        let now = fleet.now();
+                        let mut moves = self.lock_moves();
+                        let count = moves.blocked_yields.entry(robot).or_insert((0, now));
+                        *count = (count.0 + 1, now);
+                    }
                     true
                 }
                 Ok(_) => false,
