@@ -17,7 +17,7 @@ use serde_json::{Number, Value};
 
 /// A request body of type `T`, read as described in the module documentation. A body that
 /// is not JSON is refused as by axum's `Json` (400 `invalid_json`, 413, 415); one whose
-/// values do not fit `T` with 422 `invalid_body`, naming the field.
+/// values do not fit `T` with 422 `invalid_body`: `invalid request body: FIELD: WHAT`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JsonBody<T>(pub T);
 
@@ -34,11 +34,14 @@ where
         serde_path_to_error::deserialize(value)
             .map(JsonBody)
             .map_err(|e| {
-                ApiError::new(
-                    StatusCode::UNPROCESSABLE_ENTITY,
-                    "invalid_body",
-                    format!("Failed to deserialize the JSON body into the target type: {e}"),
-                )
+                let path = e.path().to_string();
+                let what = e.into_inner();
+                let message = if path == "." {
+                    format!("invalid request body: {what}")
+                } else {
+                    format!("invalid request body: {path}: {what}")
+                };
+                ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_body", message)
             })
     }
 }

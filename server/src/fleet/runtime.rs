@@ -1162,9 +1162,9 @@ impl Fleet {
             return Err(FleetError::conflict(
                 "invalid_state",
                 format!(
-                    "cannot {} formation {id}: it is {:?}",
+                    "cannot {} formation {id}: it is {}",
                     action.verb(),
-                    f.state
+                    f.state.as_str()
                 ),
             ));
         }
@@ -1916,8 +1916,9 @@ fn map_replaceable(s: &State) -> Result<(), FleetError> {
         Some(f) => Err(FleetError::conflict(
             "map_in_use",
             format!(
-                "formation {} is {:?}: abort it (or let it complete) before replacing the map",
-                f.id, f.state
+                "formation {} is {}: abort it (or let it complete) before replacing the map",
+                f.id,
+                f.state.as_str()
             ),
         )),
         None => Ok(()),

@@ -130,6 +130,17 @@ pub enum FormationState {
 }
 
 impl FormationState {
+    /// The state's name as in JSON (`"created"`, …).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Created => "created",
+            Self::Running => "running",
+            Self::Paused => "paused",
+            Self::Completed => "completed",
+            Self::Aborted => "aborted",
+        }
+    }
+
     /// Whether the formation has ended (completed or aborted).
     pub fn is_terminal(self) -> bool {
         matches!(self, Self::Completed | Self::Aborted)

@@ -3,7 +3,7 @@
 //! A task's robots drive their shortest ways to the pickup, then the pickup's to the drop-off.
 //! Every other robot standing on those cells must leave them first, and it cannot drive
 //! through the task's own robots: in a one-cell corridor the robots keep their order along it,
-//! so a robot parked at the corridor's dead end can only ever be passed by nobody. The test
+//! and no robot ever passes one parked at the corridor's dead end. The test
 //! here asks, for each region the task's robots cut the free cells into, whether the cells of
 //! that region off the way can hold every robot standing in it. It is necessary on a corridor
 //! (a path of cells) and permissive wherever the map has loops, where regions are large.

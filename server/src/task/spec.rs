@@ -24,7 +24,10 @@ pub const MAX_OFFSET_M: f64 = 2.0;
 ///
 /// JSON: `[12, 3]` or `"dock-a"`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(untagged)]
+#[serde(
+    untagged,
+    expecting = "must be a cell [column, row] of two non-negative integers, or a station name"
+)]
 pub enum Place {
     /// A cell given as `[column, row]` (MovingAI order: row 0 at the top).
     Cell([u32; 2]),
@@ -38,9 +41,18 @@ impl Place {
     pub fn resolve(&self, grid: &Grid) -> Result<Cell, TaskError> {
         let cell = match self {
             Place::Cell([x, y]) => Cell::new(*x, *y),
-            Place::Station(name) => grid
-                .station(name)
-                .ok_or_else(|| TaskError::UnknownStation { name: name.clone() })?,
+            Place::Station(name) => {
+                grid.station(name)
+                    .ok_or_else(|| TaskError::UnknownStation {
+                        name: name.clone(),
+                        known: grid
+                            .stations()
+                            .keys()
+                            .cloned()
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                    })?
+            }
         };
         if !grid.contains(cell) {
             return Err(TaskError::CellOutside {
@@ -63,7 +75,10 @@ impl Place {
 ///
 /// JSON: `[1, 2]` (ids) or `2` (count).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(untagged)]
+#[serde(
+    untagged,
+    expecting = "must be a number of robots (1 or more) or a list of robot ids"
+)]
 pub enum RobotChoice {
     /// These robots (order not significant: the server orders them along the route).
     Ids(Vec<u32>),
@@ -207,10 +222,12 @@ impl TaskSpec {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TaskError {
     /// The place names a station the map in use does not have.
-    #[error("unknown station {name:?} (not in the map's stations)")]
+    #[error("unknown station {name:?}: the map's stations are {known}")]
     UnknownStation {
         /// The name given.
         name: String,
+        /// The map's station names, comma-separated.
+        known: String,
     },
     /// The cell lies outside the map.
     #[error("cell {cell:?} is outside the {width}x{height} map")]
@@ -369,6 +386,7 @@ mod tests {
             r#"{"from": "nowhere", "to": [1,0], "robots": 1}"#,
             TaskError::UnknownStation {
                 name: "nowhere".into(),
+                known: "dock-a, dock-b".into(),
             },
         );
         check(

@@ -58,6 +58,40 @@ async fn bad_requests_get_clear_4xx_errors() -> anyhow::Result<()> {
         .post("/routes", &json!({"start": [0.5, 3], "goal": [10, 5]}))
         .await?;
     assert_error(st, &b, 422, "invalid_body", "start[0]");
+    // Errors in the user's words, without serde's or Rust's: what a field must be, the
+    // stations there are, states by their wire names.
+    for (body, field, expected) in [
+        (
+            json!({"from": "start", "to": "goal", "robots": "two"}),
+            "robots: ",
+            "must be a number of robots (1 or more) or a list of robot ids",
+        ),
+        (
+            json!({"from": "start", "to": [-1, 2], "robots": 1}),
+            "to: ",
+            "must be a cell [column, row] of two non-negative integers, or a station name",
+        ),
+    ] {
+        let (st, b) = s.post("/tasks", &body).await?;
+        assert_error(st, &b, 422, "invalid_body", &format!("{field}{expected}"));
+        let message = b["message"].as_str().unwrap_or_default();
+        for internal in ["untagged", "enum", "RobotChoice", "Place", "deserialize"] {
+            assert!(!message.contains(internal), "{message}");
+        }
+    }
+    let (st, b) = s
+        .post(
+            "/tasks",
+            &json!({"from": "nowhere", "to": "goal", "robots": 1}),
+        )
+        .await?;
+    assert_error(
+        st,
+        &b,
+        422,
+        "unknown_station",
+        "the map's stations are goal, park-1, park-2, start",
+    );
     // Not JSON at all: 415.
     let (st, b) = s.raw(Method::POST, "/routes", "text/plain", "hi").await?;
     assert_error(st, &b, 415, "unsupported_media_type", "application/json");
@@ -202,11 +236,11 @@ async fn bad_requests_get_clear_4xx_errors() -> anyhow::Result<()> {
     assert_error(st, &b, 409, "map_in_use", "formation");
     let fid = f["id"].as_u64().unwrap_or_default();
     let (st, b) = s.post_empty(&format!("/formations/{fid}/resume")).await?;
-    assert_error(st, &b, 409, "invalid_state", "Created");
+    assert_error(st, &b, 409, "invalid_state", "it is created");
     let (st, b) = s.post_empty(&format!("/formations/{fid}/abort")).await?;
     assert_eq!((st, b["state"].as_str()), (200, Some("aborted")), "{b}");
     let (st, b) = s.post_empty(&format!("/formations/{fid}/start")).await?;
-    assert_error(st, &b, 409, "invalid_state", "Aborted");
+    assert_error(st, &b, 409, "invalid_state", "it is aborted");
     // The abort released the route (as a task cancel does); the map can be replaced (with a
     // bad map: 422).
     let (st, _) = s
