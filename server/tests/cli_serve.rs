@@ -36,6 +36,7 @@ fn serve(dir: &Path, extra: &[&str]) -> Serve {
         .arg(&db)
         .args(extra)
         .current_dir(dir)
+        .env_remove("RUST_LOG")
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -80,13 +81,18 @@ fn serve(dir: &Path, extra: &[&str]) -> Serve {
 impl Serve {
     /// GET `path` over HTTP/1.1, returning the status code and the body as JSON.
     fn get(&self, path: &str) -> (u16, serde_json::Value) {
+        self.request("GET", path)
+    }
+
+    /// A bodiless `method` request for `path` over HTTP/1.1: status code and JSON body.
+    fn request(&self, method: &str, path: &str) -> (u16, serde_json::Value) {
         let mut stream = TcpStream::connect(&self.addr).unwrap();
         stream
             .set_read_timeout(Some(Duration::from_secs(10)))
             .unwrap();
         write!(
             stream,
-            "GET {path} HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n\r\n",
+            "{method} {path} HTTP/1.1\r\nHost: {}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n",
             self.addr
         )
         .unwrap();
@@ -148,10 +154,25 @@ fn sigterm_stops_robots_and_exits_cleanly() {
         "{}",
         s.banner
     );
+    // Fleet events are logged (structured, on standard error): here the e-stop.
+    let (status, estop) = s.request("POST", "/api/v1/estop");
+    assert_eq!((status, &estop["engaged"]), (200, &serde_json::json!(true)));
+    std::thread::sleep(Duration::from_millis(300));
     let (exit, stdout, stderr) = s.terminate(Duration::from_secs(10));
     assert_eq!(exit.code(), Some(0), "{exit:?}\n{stdout}\n{stderr}");
     assert!(
         stderr.contains("convoy: stopping robots, shutting down"),
+        "{stderr}"
+    );
+    // Start-up says where the database, the configuration and the API document are.
+    assert!(
+        stdout.contains("convoy: configuration embedded defaults; database ")
+            && stdout.contains("convoy.db"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("/api/v1/openapi.json"), "{stdout}");
+    assert!(
+        stderr.contains("WARN") && stderr.contains("emergency stop engaged"),
         "{stderr}"
     );
     assert!(dir.path().join("convoy.db").exists(), "--db not used");

@@ -133,7 +133,10 @@ impl EventLog {
             };
             let mut batch = Vec::new();
             match first {
-                Ok(e) => batch.push(record(&e, now_ms())),
+                Ok(e) => {
+                    trace(&e.event);
+                    batch.push(record(&e, now_ms()));
+                }
                 Err(RecvError::Lagged(n)) => {
                     tracing::warn!(skipped = n, "event log fell behind: events not logged");
                 }
@@ -208,7 +211,10 @@ impl EventLog {
 fn drain(events: &mut broadcast::Receiver<Event>, batch: &mut Vec<EventRecord>) -> bool {
     while batch.len() < BATCH {
         match events.try_recv() {
-            Ok(e) => batch.push(record(&e, now_ms())),
+            Ok(e) => {
+                trace(&e.event);
+                batch.push(record(&e, now_ms()));
+            }
             Err(TryRecvError::Lagged(n)) => {
                 tracing::warn!(skipped = n, "event log fell behind: events not logged");
             }
@@ -217,6 +223,63 @@ fn drain(events: &mut broadcast::Receiver<Event>, batch: &mut Vec<EventRecord>) 
         }
     }
     true
+}
+
+/// Logs a lifecycle event as a structured `tracing` event: task state changes, formations
+/// started, paused, resumed, completed and aborted, and the e-stop at info; faults at warn;
+/// recoveries at info. Waypoints are left to the event log (25 per leg).
+fn trace(e: &EventKind) {
+    match e {
+        EventKind::TaskChanged {
+            task_id,
+            state,
+            message,
+        } => tracing::info!(
+            task = task_id,
+            state = state.as_str(),
+            reason = message.as_deref(),
+            "task changed"
+        ),
+        EventKind::Fault {
+            code,
+            message,
+            robot_id,
+            formation_id,
+        } => tracing::warn!(
+            code = code.as_str(),
+            robot = robot_id,
+            formation = formation_id,
+            "{message}"
+        ),
+        EventKind::Recovered { code, robot_id } => {
+            tracing::info!(code = code.as_str(), robot = robot_id, "recovered")
+        }
+        EventKind::Started { formation_id } => {
+            tracing::info!(formation = formation_id, "formation started")
+        }
+        EventKind::Paused { formation_id } => {
+            tracing::info!(formation = formation_id, "formation paused")
+        }
+        EventKind::Resumed { formation_id } => {
+            tracing::info!(formation = formation_id, "formation resumed")
+        }
+        EventKind::Completed { formation_id, .. } => {
+            tracing::info!(formation = formation_id, "formation completed")
+        }
+        EventKind::Aborted {
+            formation_id,
+            reason,
+        } => {
+            tracing::info!(
+                formation = formation_id,
+                reason = reason.as_str(),
+                "formation aborted"
+            )
+        }
+        EventKind::EstopEngaged => tracing::warn!("emergency stop engaged"),
+        EventKind::EstopCleared => tracing::info!("emergency stop cleared"),
+        EventKind::WaypointReached { .. } => {}
+    }
 }
 
 /// The store's record of an event received at `at_ms`.

@@ -26,8 +26,23 @@ pub struct Args {
     pub token: Option<String>,
 }
 
+/// Logs structured `tracing` events to standard error: task lifecycle, formations, faults
+/// and recoveries at info and warn (`RUST_LOG` overrides the level, e.g. `RUST_LOG=warn`).
+fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    // A second call (a test that runs `serve` twice in one process) keeps the first.
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .with_target(false)
+        .try_init();
+}
+
 /// Runs `convoy serve` until Ctrl-C or SIGTERM.
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    init_logging();
     let mut config = match &args.config {
         Some(path) => Config::load(path)?,
         None => Config::default(),
@@ -57,6 +72,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         // printed must stop the robots, not kill the process with the default action.
         let stop = StopSignals::watch()?;
         let simulated = config.is_simulated();
+        let db = config
+            .db
+            .as_ref()
+            .map_or_else(String::new, |p| p.display().to_string());
+        let source = args.config.as_ref().map_or_else(
+            || "embedded defaults".to_string(),
+            |p| p.display().to_string(),
+        );
         let running = server::start(config).await?;
         let fleet = running.fleet();
         let mode = format!(
@@ -70,6 +93,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             fleet.robots().len()
         );
         println!("convoy: serving {} ({mode})", running.url());
+        println!("convoy: configuration {source}; database {db}");
+        println!(
+            "convoy: API {}api/v1 (OpenAPI document at {}api/v1/openapi.json)",
+            running.url(),
+            running.url()
+        );
+        tracing::info!(url = %running.url(), config = %source, database = %db, "serving");
         stop.wait().await;
         eprintln!("convoy: stopping robots, shutting down");
         running.shutdown().await;
