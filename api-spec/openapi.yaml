@@ -183,7 +183,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '404':
-          description: No such route or robot
+          description: No such route
           content:
             application/json:
               schema:
@@ -207,7 +207,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: Invalid members, links or gains
+          description: A robot the fleet does not have (`unknown_robot`) or only observes (`robot_observed_only`); invalid members, links or gains
           content:
             application/json:
               schema:
@@ -705,7 +705,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: No path (`no_path`) or invalid cells
+          description: No path (`no_path`), a cell outside the map (`cell_outside_map`) or blocked (`cell_blocked`)
           content:
             application/json:
               schema:
@@ -762,7 +762,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: No path (`no_path`) or invalid cells
+          description: No path (`no_path`), a cell outside the map (`cell_outside_map`) or blocked (`cell_blocked`)
           content:
             application/json:
               schema:

@@ -16,11 +16,11 @@ use axum::http::StatusCode;
     request_body = FormationRequest,
     responses((status = 201, description = "The formation, state `created`", body = FormationView),
               (status = 400, description = "Malformed JSON", body = ErrorBody),
-              (status = 404, description = "No such route or robot", body = ErrorBody),
+              (status = 404, description = "No such route", body = ErrorBody),
               (status = 409, description = "Route in use or robot busy", body = ErrorBody),
               (status = 413, description = "Body too large", body = ErrorBody),
               (status = 415, description = "Not JSON", body = ErrorBody),
-              (status = 422, description = "Invalid members, links or gains", body = ErrorBody),
+              (status = 422, description = "A robot the fleet does not have (`unknown_robot`) or only observes (`robot_observed_only`); invalid members, links or gains", body = ErrorBody),
               (status = 503, description = "The database did not take the formation (nothing created)", body = ErrorBody)))]
 pub async fn create_formation(
     State(s): State<ApiState>,

@@ -46,7 +46,7 @@ impl From<RouteView> for RoutePreview {
               (status = 409, description = "Start or goal already reserved", body = ErrorBody),
               (status = 413, description = "Body too large", body = ErrorBody),
               (status = 415, description = "Not JSON", body = ErrorBody),
-              (status = 422, description = "No path (`no_path`) or invalid cells", body = ErrorBody),
+              (status = 422, description = "No path (`no_path`), a cell outside the map (`cell_outside_map`) or blocked (`cell_blocked`)", body = ErrorBody),
               (status = 503, description = "The database did not take the route (nothing reserved)", body = ErrorBody)))]
 pub async fn create_route(
     State(s): State<ApiState>,
@@ -67,7 +67,7 @@ pub async fn create_route(
               (status = 409, description = "Start or goal reserved by another route", body = ErrorBody),
               (status = 413, description = "Body too large", body = ErrorBody),
               (status = 415, description = "Not JSON", body = ErrorBody),
-              (status = 422, description = "No path (`no_path`) or invalid cells", body = ErrorBody)))]
+              (status = 422, description = "No path (`no_path`), a cell outside the map (`cell_outside_map`) or blocked (`cell_blocked`)", body = ErrorBody)))]
 pub async fn preview_route(
     State(s): State<ApiState>,
     JsonBody(body): JsonBody<RouteRequest>,

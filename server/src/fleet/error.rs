@@ -42,7 +42,7 @@ pub enum FleetError {
     /// The request is well-formed JSON but its values are unusable.
     #[error("{message}")]
     Invalid {
-        /// Machine-readable code, e.g. `invalid_cell`.
+        /// Machine-readable code, e.g. `cell_blocked`.
         code: &'static str,
         /// What is wrong, for people.
         message: String,

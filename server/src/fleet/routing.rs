@@ -19,7 +19,8 @@ pub struct PlannedRoute {
 }
 
 /// Plans from `start` to `goal` avoiding the map's obstacles and the cells of `reserved`
-/// routes. Errors: cells outside the map or blocked (422 `invalid_cell`), cells already
+/// routes. Errors: cells outside the map or blocked (422 `cell_outside_map`, `cell_blocked`,
+/// as for a task's places), cells already
 /// reserved (409 `cell_reserved`), no path (422 `no_path`), an inadmissible heuristic.
 pub fn plan_route(
     grid: &Grid,
@@ -64,7 +65,15 @@ pub fn plan_route(
             PlanError::InadmissibleHeuristic { .. } => {
                 FleetError::invalid("invalid_heuristic", e.to_string())
             }
-            other => FleetError::invalid("invalid_cell", other.to_string()),
+            // The same codes as a task's places (`task::TaskError`): one code per cause.
+            PlanError::StartOutside { .. } | PlanError::GoalOutside { .. } => {
+                FleetError::invalid("cell_outside_map", e.to_string())
+            }
+            PlanError::StartBlocked(_) | PlanError::GoalBlocked(_) => {
+                FleetError::invalid("cell_blocked", e.to_string())
+            }
+            // The reservations were built for a map that has since been replaced.
+            PlanError::SizeMismatch { .. } => FleetError::conflict("map_changed", e.to_string()),
         })?
         .ok_or(FleetError::NoPath {
             start: [start.x, start.y],

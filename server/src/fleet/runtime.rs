@@ -899,7 +899,10 @@ impl Fleet {
                 .robots
                 .iter()
                 .find(|r| r.config.id == m.robot_id)
-                .ok_or_else(|| FleetError::not_found("robot", m.robot_id))?;
+                .ok_or_else(|| {
+                    // As for a task naming one: a body that names a robot the fleet lacks.
+                    FleetError::invalid("unknown_robot", format!("unknown robot {}", m.robot_id))
+                })?;
             if robot.observed_only {
                 return Err(FleetError::invalid(
                     "robot_observed_only",

@@ -109,11 +109,11 @@ async fn bad_requests_get_clear_4xx_errors() -> anyhow::Result<()> {
     let (st, b) = s
         .post("/routes", &json!({"start": [1, 0], "goal": [10, 5]}))
         .await?;
-    assert_error(st, &b, 422, "invalid_cell", "blocked");
+    assert_error(st, &b, 422, "cell_blocked", "blocked");
     let (st, b) = s
         .post("/routes", &json!({"start": [0, 3], "goal": [99, 5]}))
         .await?;
-    assert_error(st, &b, 422, "invalid_cell", "outside");
+    assert_error(st, &b, 422, "cell_outside_map", "outside");
     let (st, b) = s
         .post("/routes", &json!({"start": [0, 3], "goal": [10, 5], "connectivity": "eight", "heuristic": "manhattan"}))
         .await?;
@@ -182,7 +182,8 @@ async fn bad_requests_get_clear_4xx_errors() -> anyhow::Result<()> {
             &json!({"route_id": id, "members": [{"robot_id": 9}]}),
         )
         .await?;
-    assert_error(st, &b, 404, "not_found", "robot 9");
+    // The same status and code as a task naming an unknown robot (one vocabulary).
+    assert_error(st, &b, 422, "unknown_robot", "unknown robot 9");
     let (st, b) = s
         .post(
             "/formations",
