@@ -16,6 +16,7 @@
 //! must plan their routes (the thesis's Algorithm 2: earlier routes reserve first).
 
 use super::record::{Task, TaskId, WaitReason};
+use super::selection::rank_by;
 use super::spec::{ResolvedSpec, RobotChoice, TaskError};
 use crate::map::{Cell, Grid};
 use crate::pose::Point;
@@ -198,16 +199,7 @@ fn choose_robots(
     ranking: &mut impl Ranking,
     spec: &ResolvedSpec,
 ) -> Vec<u32> {
-    let mut ranked: Vec<(f64, u32, Point)> = candidates
-        .iter()
-        .filter_map(|&(id, p)| {
-            ranking
-                .distance(p, spec)
-                .filter(|d| d.is_finite())
-                .map(|d| (d, id, p))
-        })
-        .collect();
-    ranked.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let ranked = rank_by(candidates, |_, p| ranking.distance(p, spec));
     let nearest: Vec<u32> = ranked.iter().take(n).map(|r| r.1).collect();
     if ranked.len() < n || n == 0 {
         return nearest;

@@ -20,14 +20,31 @@ use crate::pose::Point;
 pub fn select_nearest_by(
     candidates: &[(u32, Point)],
     n: usize,
-    mut distance: impl FnMut(u32, Point) -> Option<f64>,
+    distance: impl FnMut(u32, Point) -> Option<f64>,
 ) -> Vec<u32> {
-    let mut ranked: Vec<(f64, u32)> = candidates
+    rank_by(candidates, distance)
+        .into_iter()
+        .take(n)
+        .map(|(_, id, _)| id)
+        .collect()
+}
+
+/// Every candidate that `distance` reaches, as `(distance, id, position)` in increasing
+/// distance (ties by id); those whose distance is `None` or not finite are left out.
+pub fn rank_by(
+    candidates: &[(u32, Point)],
+    mut distance: impl FnMut(u32, Point) -> Option<f64>,
+) -> Vec<(f64, u32, Point)> {
+    let mut ranked: Vec<(f64, u32, Point)> = candidates
         .iter()
-        .filter_map(|&(id, p)| distance(id, p).filter(|d| d.is_finite()).map(|d| (d, id)))
+        .filter_map(|&(id, p)| {
+            distance(id, p)
+                .filter(|d| d.is_finite())
+                .map(|d| (d, id, p))
+        })
         .collect();
     ranked.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    ranked.into_iter().take(n).map(|(_, id)| id).collect()
+    ranked
 }
 
 /// Up to `n` ids of `candidates` nearest `target` by Euclidean distance (ties by id).
