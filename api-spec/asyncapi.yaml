@@ -251,8 +251,8 @@ components:
       - description: Something went wrong with a robot or a formation.
         properties:
           code:
-            description: Machine-readable code, e.g. `pose_stale`, `link_offline`.
-            type: string
+            $ref: '#/components/schemas/FaultCode'
+            description: Machine-readable code.
           formation_id:
             description: The formation concerned, if any.
             format: int64
@@ -282,8 +282,8 @@ components:
       - description: A fault condition ended (pose fresh again, link back online).
         properties:
           code:
+            $ref: '#/components/schemas/FaultCode'
             description: Machine-readable code of the fault that ended.
-            type: string
           kind:
             enum:
             - recovered
@@ -362,6 +362,14 @@ components:
       required:
       - kind
       type: object
+    FaultCode:
+      description: What kind of fault a [`EventKind::Fault`] reports (and a [`EventKind::Recovered`] ends).
+      enum:
+      - pose_stale
+      - link_offline
+      - collision_guard
+      - formation_blocked
+      type: string
     FaultRequest:
       description: A fault to inject, tagged by `kind`.
       oneOf:

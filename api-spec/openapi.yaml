@@ -1478,8 +1478,8 @@ components:
         - kind
         properties:
           code:
-            type: string
-            description: Machine-readable code, e.g. `pose_stale`, `link_offline`.
+            $ref: '#/components/schemas/FaultCode'
+            description: Machine-readable code.
           formation_id:
             type:
             - integer
@@ -1509,7 +1509,7 @@ components:
         - kind
         properties:
           code:
-            type: string
+            $ref: '#/components/schemas/FaultCode'
             description: Machine-readable code of the fault that ended.
           kind:
             type: string
@@ -1585,6 +1585,14 @@ components:
           format: int32
           description: The robot concerned, if any.
           minimum: 0
+    FaultCode:
+      type: string
+      description: What kind of fault a [`EventKind::Fault`] reports (and a [`EventKind::Recovered`] ends).
+      enum:
+      - pose_stale
+      - link_offline
+      - collision_guard
+      - formation_blocked
     FaultRequest:
       oneOf:
       - type: object

@@ -4,8 +4,8 @@
 use crate::api::ApiState;
 use crate::api::body::JsonBody;
 use crate::api::error::{ApiResult, ErrorBody};
+use crate::fleet::lifecycle::FormationAction;
 use crate::fleet::model::{FormationRequest, FormationView};
-use crate::fleet::runtime::FormationAction;
 use axum::Json;
 use axum::extract::rejection::PathRejection;
 use axum::extract::{Path, State};

@@ -341,6 +341,7 @@ fn logged(r: EventRecord) -> Option<LoggedEvent> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fleet::telemetry::FaultCode;
     use crate::task::TaskState;
 
     fn every_kind() -> Vec<EventKind> {
@@ -362,13 +363,13 @@ mod tests {
                 reason: "operator".into(),
             },
             EventKind::Fault {
-                code: "pose_stale".into(),
+                code: FaultCode::PoseStale,
                 message: "pose of robot 2 is 0.3 s old".into(),
                 robot_id: Some(2),
                 formation_id: Some(1),
             },
             EventKind::Recovered {
-                code: "pose_stale".into(),
+                code: FaultCode::PoseStale,
                 robot_id: 2,
             },
             EventKind::TaskChanged {

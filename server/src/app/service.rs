@@ -1,9 +1,10 @@
 //! [`FleetService`]: decide → commit → apply for every API command that changes the fleet.
 
 use crate::fleet::error::FleetError;
+use crate::fleet::lifecycle::FormationAction;
 use crate::fleet::model::{FormationRequest, FormationView, MapView, RouteRequest, RouteView};
 use crate::fleet::persist::{Persist, PersistError, formation_record, map_record, route_record};
-use crate::fleet::runtime::{Fleet, FormationAction};
+use crate::fleet::runtime::Fleet;
 use crate::fleet::tasks::{TaskCommandError, TaskRunner, TaskView};
 use crate::map::Grid;
 use crate::store::{FormationRecord, MapRecord, RouteRecord, Store, StoreError};

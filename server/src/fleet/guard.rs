@@ -14,7 +14,7 @@ use crate::config::RobotConfig;
 use crate::control::regulation::Velocity;
 use crate::control::wheels::{Saturation, WheelParams};
 use crate::fleet::ports::MemberStep;
-use crate::fleet::telemetry::{EventKind, LinkStateView, WheelsView};
+use crate::fleet::telemetry::{EventKind, FaultCode, LinkStateView, WheelsView};
 use crate::pose::Pose;
 use crate::safety::{Guard, GuardTrip, SafetyConfig, SafetyError, SafetyFilter, Walls};
 use serde::{Deserialize, Serialize};
@@ -153,7 +153,7 @@ pub fn link_event(
         (LinkStateView::Online, LinkStateView::Offline) => {
             *lost = true;
             Some(EventKind::Fault {
-                code: "link_offline".into(),
+                code: FaultCode::LinkOffline,
                 message: format!(
                     "robot {robot_id}: serial link lost, robot offline{}",
                     formation_id.map_or(String::new(), |f| format!(
@@ -167,7 +167,7 @@ pub fn link_event(
         (LinkStateView::Offline, LinkStateView::Online) if *lost => {
             *lost = false;
             Some(EventKind::Recovered {
-                code: "link_offline".into(),
+                code: FaultCode::LinkOffline,
                 robot_id,
             })
         }

@@ -9,6 +9,7 @@ pub mod error;
 pub mod guard;
 pub mod hardware;
 pub mod law;
+pub mod lifecycle;
 pub mod maps;
 pub mod metrics;
 pub mod model;
@@ -17,13 +18,16 @@ pub mod ports;
 pub mod routing;
 pub mod runs;
 pub mod runtime;
+pub mod state;
 pub mod status;
 pub mod tasks;
 pub mod telemetry;
+pub mod tick;
 pub mod watchdog;
 
 #[cfg(test)]
 mod tests;
 
 pub use error::FleetError;
-pub use runtime::{Fleet, WheelCommand};
+pub use runtime::Fleet;
+pub use tick::WheelCommand;

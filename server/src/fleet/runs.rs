@@ -9,13 +9,13 @@
 //! run killed mid-way keeps what was flushed). Plots are drawn on request by [`render_plot`]
 //! with the same code as `convoy experiment --out` ([`crate::plot`]).
 
-use crate::fleet::model::{FormationView, MemberView, RouteView};
+use crate::fleet::model::{FormationView, RouteView};
 use crate::fleet::persist::Persist;
-use crate::fleet::ports::MemberStep;
 use crate::fleet::telemetry::{Event, EventKind, FormationState};
+use crate::fleet::tick::RunSample;
 use crate::map::Grid;
 use crate::plot::{self, PlotError};
-use crate::pose::{Point, Pose};
+use crate::pose::Point;
 use crate::recording::{Recording, RecordingError, RobotSample};
 use crate::store::{RunRecord, StoreError, now_ms};
 use crate::task::TaskId;
@@ -37,66 +37,6 @@ pub const SINK_CAPACITY: usize = 2048;
 pub const IDLE_CHECK: Duration = Duration::from_millis(300);
 /// The plots every run offers (`GET /runs/{id}/plots/{name}.png`).
 pub const PLOT_NAMES: [&str; 4] = ["paths", "velocities", "errors", "wheels"];
-
-/// One control tick's signals of one formation.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RunSample {
-    /// The formation.
-    pub formation_id: u64,
-    /// Seconds since the server started.
-    pub t_s: f64,
-    /// Robot id and signals, leader first.
-    pub robots: Vec<(u32, RobotSample)>,
-    /// Whether the formation completed on this tick.
-    pub complete: bool,
-}
-
-impl RunSample {
-    /// The sample of a formation's tick: members, the poses used and the controller's steps.
-    pub fn new(
-        formation_id: u64,
-        t_s: f64,
-        members: &[MemberView],
-        poses: &[Pose],
-        steps: &[MemberStep],
-    ) -> Self {
-        let robots = members
-            .iter()
-            .zip(poses)
-            .zip(steps)
-            .map(|((m, p), s)| {
-                (
-                    m.robot_id,
-                    RobotSample {
-                        x: p.x,
-                        y: p.y,
-                        theta: p.theta,
-                        v: s.v,
-                        omega: s.omega,
-                        e_x: s.error.x,
-                        e_y: s.error.y,
-                        e_theta: s.error.theta,
-                        wheel_left: s.wheels.left,
-                        wheel_right: s.wheels.right,
-                    },
-                )
-            })
-            .collect();
-        Self {
-            formation_id,
-            t_s,
-            robots,
-            complete: false,
-        }
-    }
-
-    /// Marks the sample as its formation's last (if it is `formation_id`'s).
-    pub fn mark_complete(&mut self, formation_id: u64) {
-        if self.formation_id == formation_id {
-            self.complete = true;
-        }
-    }
-}
 
 /// The tick's end of the sample channel. Cheap to clone; [`RunSink::offer`] never blocks.
 #[derive(Debug, Clone)]

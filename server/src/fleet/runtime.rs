@@ -5,25 +5,28 @@
 //! `broadcast` channel, the latest telemetry frame on a `watch`.
 
 use crate::clock::{Clock, SystemClock};
-use crate::config::{Config, RobotConfig};
+use crate::config::Config;
 use crate::fleet::error::FleetError;
-use crate::fleet::guard::{SafetyCounters, SafetyInput, SafetyStage, with_velocity};
+use crate::fleet::guard::{SafetyCounters, SafetyStage};
 use crate::fleet::law::{self, LawInput};
+use crate::fleet::lifecycle::{FormationAction, FormationEvent};
 use crate::fleet::metrics::LoopMetrics;
 use crate::fleet::model::{
-    Coupling, Direction, FormationRequest, FormationView, Health, MapView, MemberView, RobotView,
-    RouteRequest, RouteView, Snapshot, Tolerances, Topology,
+    Direction, FormationRequest, FormationView, Health, MapView, MemberView, RobotView,
+    RouteRequest, RouteView, Snapshot, Topology,
 };
-use crate::fleet::ports::{FormationLaw, MemberStep, ObservedPoses, RobotLink};
-use crate::fleet::routing::{self, StandingRobot};
-use crate::fleet::status::{Duties, FleetFacts, FormationFacts, RobotFacts, StatusReport};
-use crate::fleet::telemetry::{
-    Event, EventKind, FormationProgress, FormationState, LinkStateView, RobotTelemetry,
-    TelemetryFrame,
+use crate::fleet::ports::{MemberStep, ObservedPoses, RobotLink};
+use crate::fleet::routing;
+use crate::fleet::state::{
+    FleetState, FormationRecord, RobotRecord, RouteRecord, elapsed_s, ms, progress,
+    release_members, robot_statuses, standing_robots, telemetry_frame,
 };
+use crate::fleet::status::{Duties, StatusReport};
+use crate::fleet::telemetry::{Event, EventKind, FormationState, LinkStateView, TelemetryFrame};
+use crate::fleet::tick::{TickInput, WheelCommand};
 use crate::fleet::watchdog::ProgressWatch;
 use crate::map::{Cell, Grid};
-use crate::pose::{Point, Pose};
+use crate::pose::Point;
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -37,65 +40,8 @@ pub const BODY_MARGIN_M: f64 = 0.02;
 /// Samples kept per timing window.
 pub const METRIC_WINDOW: usize = 100_000;
 
-/// One command for one robot, produced by a control tick.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct WheelCommand {
-    /// Robot id.
-    pub robot_id: u32,
-    /// Left wheel, rad/s.
-    pub left: f64,
-    /// Right wheel, rad/s.
-    pub right: f64,
-}
-
 /// Why a formation aborted by request says it ended.
 const ABORT_REASON: &str = "aborted by request";
-
-/// An operator's command on one formation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum FormationAction {
-    /// `created` → `running`.
-    Start,
-    /// `running` → `paused`.
-    Pause,
-    /// `paused` → `running`.
-    Resume,
-    /// `created`, `running` or `paused` → `aborted`.
-    Abort,
-}
-
-impl FormationAction {
-    fn verb(self) -> &'static str {
-        match self {
-            Self::Start => "start",
-            Self::Pause => "pause",
-            Self::Resume => "resume",
-            Self::Abort => "abort",
-        }
-    }
-
-    fn allowed_from(self) -> &'static [FormationState] {
-        match self {
-            Self::Start => &[FormationState::Created],
-            Self::Pause => &[FormationState::Running],
-            Self::Resume => &[FormationState::Paused],
-            Self::Abort => &[
-                FormationState::Created,
-                FormationState::Running,
-                FormationState::Paused,
-            ],
-        }
-    }
-
-    /// The state the formation is in after the action.
-    pub fn target(self) -> FormationState {
-        match self {
-            Self::Start | Self::Resume => FormationState::Running,
-            Self::Pause => FormationState::Paused,
-            Self::Abort => FormationState::Aborted,
-        }
-    }
-}
 
 /// A planned route with its id, not reserved yet ([`Fleet::prepare_route`]).
 pub struct PreparedRoute {
@@ -125,90 +71,12 @@ impl PreparedFormation {
     }
 }
 
-struct RouteRecord {
-    id: u64,
-    start: Cell,
-    goal: Cell,
-    cells: Vec<Cell>,
-    waypoints: Vec<Point>,
-    cost: f64,
-}
-
-struct RobotRecord {
-    config: RobotConfig,
-    link: Option<Arc<dyn RobotLink>>,
-    serial: Option<String>,
-    pose: Option<Pose>,
-    seen_at: Option<Instant>,
-    command: MemberStep,
-    formation: Option<u64>,
-    /// No serial port: tracked, never driven (`Config::is_observed_only`).
-    observed_only: bool,
-    stale: bool,
-    link_state: LinkStateView,
-    link_lost: bool,
-    safety: SafetyCounters,
-}
-
-struct FormationRecord {
-    id: u64,
-    route_id: u64,
-    members: Vec<MemberView>,
-    links: Vec<[u32; 2]>,
-    coupling: Coupling,
-    tolerances: Tolerances,
-    direction: Direction,
-    state: FormationState,
-    law: Box<dyn FormationLaw>,
-    started_at: Option<Instant>,
-    finished_at: Option<Instant>,
-    reached: usize,
-    reason: Option<String>,
-    safety: SafetyCounters,
-    /// Route cells and trimmed points in driving order (for the progress watchdog).
-    cells: Vec<Cell>,
-    path: Vec<Point>,
-    watch: ProgressWatch,
-    /// Why it makes no progress, while the watchdog says so.
-    blocked: Option<String>,
-    /// Why the fleet paused it by itself (a member unseen or offline), until it runs again.
-    paused_for: Option<String>,
-    /// Each member's safety-filter interventions when the leader last gained ground.
-    filter_mark: Vec<u64>,
-    /// The leader's waypoint index when the watchdog last saw it advance.
-    watched_index: usize,
-    /// Route points behind the leader when the formation was created, not driven (its law
-    /// starts after them; indices and counts reported include them, as reached).
-    skipped: usize,
-}
-
-struct State {
-    map: Grid,
-    routes: BTreeMap<u64, RouteRecord>,
-    next_route_id: u64,
-    robots: Vec<RobotRecord>,
-    formations: BTreeMap<u64, FormationRecord>,
-    next_formation_id: u64,
-    estop: bool,
-    tick: u64,
-    last_frame_seq: Option<u64>,
-    /// Formations the e-stop paused, waiting for an operator's "resume all".
-    estop_paused: Vec<u64>,
-    /// The safety filter and collision guard, run every tick; `None` (invalid
-    /// parameters, which `Config::validate` rejects first) stops every robot.
-    safety: Option<SafetyStage>,
-    /// Radius of the disc a robot's body covers on the map, metres (half the diameter plus
-    /// a margin for pose noise).
-    body_radius_m: f64,
-    /// The map's walls and edge, for the safety stage.
-    walls: crate::safety::Walls,
-    /// What the task runner does with robots, as it last told (for their status).
-    duties: Duties,
-}
-
 /// The fleet: state, event channel and telemetry watch. Shared as `Arc<Fleet>`.
 pub struct Fleet {
-    state: Mutex<State>,
+    state: Mutex<FleetState>,
+    /// Each linked robot's serial link, by robot id (fixed at start-up; outside the state
+    /// so the tick's stages stay pure).
+    links: Vec<(u32, Arc<dyn RobotLink>)>,
     metrics: Mutex<LoopMetrics>,
     events: broadcast::Sender<Event>,
     telemetry: watch::Sender<Arc<TelemetryFrame>>,
@@ -245,18 +113,22 @@ impl Fleet {
         clock: Arc<dyn Clock>,
     ) -> Arc<Self> {
         let mut links = links;
+        let mut robot_links = Vec::new();
         let robots = config
             .robots
             .iter()
             .map(|r| {
-                let (link, serial) = match links.remove(&r.id) {
-                    Some((l, s)) => (Some(l), s),
-                    None => (None, r.serial.as_ref().map(|p| p.display().to_string())),
+                let (has_link, serial) = match links.remove(&r.id) {
+                    Some((l, s)) => {
+                        robot_links.push((r.id, l));
+                        (true, s)
+                    }
+                    None => (false, r.serial.as_ref().map(|p| p.display().to_string())),
                 };
                 RobotRecord {
                     observed_only: config.is_observed_only(r),
                     config: r.clone(),
-                    link,
+                    has_link,
                     serial,
                     pose: None,
                     seen_at: None,
@@ -272,7 +144,7 @@ impl Fleet {
         let started = clock.now();
         let (events, _) = broadcast::channel(EVENT_CAPACITY);
         let walls = crate::safety::Walls::of(&map);
-        let state = State {
+        let state = FleetState {
             map,
             routes: BTreeMap::new(),
             next_route_id: 1,
@@ -295,6 +167,7 @@ impl Fleet {
         let (telemetry, _) = watch::channel(first);
         Arc::new(Self {
             state: Mutex::new(state),
+            links: robot_links,
             metrics: Mutex::new(LoopMetrics::new(METRIC_WINDOW)),
             events,
             telemetry,
@@ -422,7 +295,7 @@ impl Fleet {
         self.clock.now()
     }
 
-    fn lock(&self) -> MutexGuard<'_, State> {
+    fn lock(&self) -> MutexGuard<'_, FleetState> {
         // A panic while holding the lock cannot leave the state half-written in a way that
         // matters more than stopping the fleet: keep serving.
         self.state.lock().unwrap_or_else(|p| p.into_inner())
@@ -532,7 +405,7 @@ impl Fleet {
         Ok(MapView::from_grid(&s.map))
     }
 
-    fn route_view(s: &State, r: &RouteRecord) -> RouteView {
+    fn route_view(s: &FleetState, r: &RouteRecord) -> RouteView {
         RouteView {
             id: r.id,
             start: [r.start.x, r.start.y],
@@ -578,7 +451,7 @@ impl Fleet {
 
     /// The route `req` asks for on the current state (id 0): reserved cells are obstacles,
     /// standing robots are avoided when a way around them exists.
-    fn plan_request(s: &State, req: &RouteRequest) -> Result<RouteRecord, FleetError> {
+    fn plan_request(s: &FleetState, req: &RouteRequest) -> Result<RouteRecord, FleetError> {
         let start = Cell::new(req.start[0], req.start[1]);
         let goal = Cell::new(req.goal[0], req.goal[1]);
         let reserved: Vec<Vec<Cell>> = s.routes.values().map(|r| r.cells.clone()).collect();
@@ -633,7 +506,7 @@ impl Fleet {
 
     /// Records a planned route under the next route id (its cells are reserved from now on).
     fn reserve(
-        s: &mut State,
+        s: &mut FleetState,
         start: Cell,
         goal: Cell,
         planned: routing::PlannedRoute,
@@ -691,7 +564,7 @@ impl Fleet {
         Self::route_releasable(&self.lock(), id)
     }
 
-    fn route_releasable(s: &State, id: u64) -> Result<(), FleetError> {
+    fn route_releasable(s: &FleetState, id: u64) -> Result<(), FleetError> {
         let r = s
             .routes
             .get(&id)
@@ -1034,7 +907,11 @@ impl Fleet {
 
     /// Whether a formation on `route_id` with `robots` may be created now: the route is
     /// reserved and not driven by another formation, the robots are in no formation.
-    fn formation_admissible(s: &State, route_id: u64, robots: &[u32]) -> Result<(), FleetError> {
+    fn formation_admissible(
+        s: &FleetState,
+        route_id: u64,
+        robots: &[u32],
+    ) -> Result<(), FleetError> {
         if !s.routes.contains_key(&route_id) {
             return Err(FleetError::not_found("route", route_id));
         }
@@ -1091,9 +968,9 @@ impl Fleet {
         action: FormationAction,
     ) -> Result<FormationView, FleetError> {
         let s = self.lock();
-        let f = Self::action_allowed(&s, id, action)?;
+        let (f, to) = Self::action_allowed(&s, id, action)?;
         let mut view = self.formation_view(f, self.now());
-        view.state = action.target();
+        view.state = to;
         if action == FormationAction::Abort {
             view.reason = Some(ABORT_REASON.into());
         }
@@ -1108,9 +985,8 @@ impl Fleet {
         action: FormationAction,
     ) -> Result<FormationView, FleetError> {
         let now = self.now();
-        let to = action.target();
         let mut s = self.lock();
-        Self::action_allowed(&s, id, action)?;
+        let (_, to) = Self::action_allowed(&s, id, action)?;
         let f = s
             .formations
             .get_mut(&id)
@@ -1153,31 +1029,31 @@ impl Fleet {
     }
 
     fn action_allowed(
-        s: &State,
+        s: &FleetState,
         id: u64,
         action: FormationAction,
-    ) -> Result<&FormationRecord, FleetError> {
+    ) -> Result<(&FormationRecord, FormationState), FleetError> {
         let f = s
             .formations
             .get(&id)
             .ok_or_else(|| FleetError::not_found("formation", id))?;
-        if !action.allowed_from().contains(&f.state) {
-            return Err(FleetError::conflict(
+        let to = f.state.next(action.event()).map_err(|e| {
+            FleetError::conflict(
                 "invalid_state",
                 format!(
                     "cannot {} formation {id}: it is {}",
-                    action.verb(),
-                    f.state.as_str()
+                    e.event.as_str(),
+                    e.from.as_str()
                 ),
-            ));
-        }
-        if s.estop && action.target() == FormationState::Running {
+            )
+        })?;
+        if s.estop && to == FormationState::Running {
             return Err(FleetError::conflict(
                 "estop_engaged",
                 "the emergency stop is engaged: POST /api/v1/estop/clear first",
             ));
         }
-        Ok(f)
+        Ok((f, to))
     }
 
     /// Starts a created formation.
@@ -1210,8 +1086,7 @@ impl Fleet {
         s.estop = true;
         let mut paused = Vec::new();
         for f in s.formations.values_mut() {
-            if f.state == FormationState::Running {
-                f.state = FormationState::Paused;
+            if f.apply(FormationEvent::Hold) {
                 paused.push(f.id);
             }
         }
@@ -1219,11 +1094,10 @@ impl Fleet {
         for r in s.robots.iter_mut() {
             r.command = MemberStep::default();
         }
-        let links: Vec<_> = s.robots.iter().filter_map(|r| r.link.clone()).collect();
         let engaged = s.estop;
         drop(s);
         let now = self.now();
-        for l in links {
+        for (_, l) in &self.links {
             l.send(0.0, 0.0, now);
         }
         if !was {
@@ -1276,15 +1150,11 @@ impl Fleet {
 
     /// Commands zero wheel speeds to every robot now (shutdown, before anything else stops).
     pub fn stop_all(&self) {
-        let links: Vec<_> = {
-            let mut s = self.lock();
-            for r in s.robots.iter_mut() {
-                r.command = MemberStep::default();
-            }
-            s.robots.iter().filter_map(|r| r.link.clone()).collect()
-        };
+        for r in self.lock().robots.iter_mut() {
+            r.command = MemberStep::default();
+        }
         let now = self.now();
-        for l in links {
+        for (_, l) in &self.links {
             l.send(0.0, 0.0, now);
         }
     }
@@ -1301,227 +1171,48 @@ impl Fleet {
         }
     }
 
-    /// One control tick (pure with respect to I/O): takes in the latest poses, steps every
-    /// running formation's controller, and returns one wheel command per robot — zero for
-    /// robots not driving, under e-stop, or whose pose is older than the timeout. Publishes
-    /// telemetry and emits events. `dt` is the controller's time step, seconds.
+    /// One control tick ([`FleetState::tick`]): the state's stages run under the lock; then
+    /// the telemetry frame is published, run samples offered to the recorder, pose ages
+    /// counted and events emitted. `dt` is the controller's time step, seconds.
     pub fn tick(&self, now: Instant, frame: Option<&ObservedPoses>, dt: f64) -> Vec<WheelCommand> {
-        let timeout = Duration::from_millis(self.config.control.pose_timeout_ms);
-        let moving_timeout = self.config.moving_pose_timeout();
-        let mut events = Vec::new();
-        let mut ages = Vec::new();
         let sink = self
             .run_sink
             .lock()
             .unwrap_or_else(|p| p.into_inner())
             .clone();
-        let mut samples = Vec::new();
-        let mut s = self.lock();
-        s.tick += 1;
-        if let Some(frame) = frame
-            && s.last_frame_seq != Some(frame.seq)
-        {
-            s.last_frame_seq = Some(frame.seq);
-            for seen in &frame.robots {
-                if let Some(r) = s.robots.iter_mut().find(|r| r.config.id == seen.robot_id) {
-                    r.pose = Some(seen.pose);
-                    r.seen_at = Some(frame.captured_at);
-                }
-            }
-        }
-        for r in s.robots.iter_mut() {
-            let link_was = r.link_state;
-            r.link_state = r
-                .link
-                .as_ref()
-                .map_or(LinkStateView::Offline, |l| l.state());
-            if let Some(e) = crate::fleet::guard::link_event(
-                r.config.id,
-                r.formation,
-                link_was,
-                r.link_state,
-                &mut r.link_lost,
-            ) {
-                events.push(e);
-            }
-            // A robot driven last tick (or already stopped for it) must be seen within
-            // the shorter limit; one standing still, within the pose timeout (issue 19).
-            let moving = r.command.v != 0.0 || r.command.omega != 0.0;
-            let limit = if moving || r.stale {
-                moving_timeout
-            } else {
-                timeout
-            };
-            let age = r.seen_at.map(|t| now.saturating_duration_since(t));
-            let fresh = age.is_some_and(|a| a <= limit);
-            if !fresh && !r.stale && r.seen_at.is_some() {
-                r.stale = true;
-                let message = if limit < timeout {
-                    format!(
-                        "robot {} was driving and has not been seen for {} camera frames ({} ms): wheels stopped",
-                        r.config.id,
-                        self.config.control.moving_unseen_frames,
-                        limit.as_millis()
-                    )
-                } else {
-                    format!(
-                        "robot {} has not been seen for more than {} ms: wheels stopped",
-                        r.config.id, self.config.control.pose_timeout_ms
-                    )
-                };
-                events.push(EventKind::Fault {
-                    code: "pose_stale".into(),
-                    message,
-                    robot_id: Some(r.config.id),
-                    formation_id: r.formation,
-                });
-            } else if fresh && r.stale {
-                r.stale = false;
-                events.push(EventKind::Recovered {
-                    code: "pose_stale".into(),
-                    robot_id: r.config.id,
-                });
-            }
-            r.command = MemberStep::default();
-        }
-        let estop = s.estop;
-        let State {
-            robots, formations, ..
-        } = &mut *s;
-        for f in formations.values_mut() {
-            if estop || f.state != FormationState::Running {
-                continue;
-            }
-            let mut poses = Vec::with_capacity(f.members.len());
-            let mut all_fresh = true;
-            let mut missing: Vec<String> = Vec::new();
-            for m in &f.members {
-                match robots.iter().find(|r| r.config.id == m.robot_id) {
-                    Some(r)
-                        if !r.stale
-                            && r.pose.is_some()
-                            && r.seen_at.is_some()
-                            // A configured link that is offline holds the formation
-                            //; a robot without one (tests) is not held.
-                            && (r.link.is_none() || r.link_state == LinkStateView::Online) =>
-                    {
-                        poses.push(r.pose.unwrap_or_default());
-                        if let Some(t) = r.seen_at {
-                            ages.push(ms(now.saturating_duration_since(t)));
-                        }
-                    }
-                    other => {
-                        all_fresh = false;
-                        missing.push(match other {
-                            Some(r)
-                                if r.link.is_some() && r.link_state != LinkStateView::Online =>
-                            {
-                                format!("the link to robot {} is offline", m.robot_id)
-                            }
-                            _ => format!("robot {} is not seen by the camera", m.robot_id),
-                        });
-                    }
-                }
-            }
-            if !all_fresh {
-                // Held (zero wheel speeds) while a member is unseen or offline; resumes by
-                // itself when all are back, unless configured to pause for an operator.
-                if !self.config.control.resume_when_seen {
-                    f.state = FormationState::Paused;
-                    f.paused_for = Some(missing.join(", "));
-                    events.push(EventKind::Paused { formation_id: f.id });
-                }
-                continue;
-            }
-            let steps = f.law.step(&poses, dt);
-            if sink.is_some() {
-                samples.push(crate::fleet::runs::RunSample::new(
-                    f.id,
-                    now.saturating_duration_since(self.started).as_secs_f64(),
-                    &f.members,
-                    &poses,
-                    &steps,
-                ));
-            }
-            for (m, step) in f.members.iter_mut().zip(&steps) {
-                m.error = step.error;
-                if let Some(r) = robots.iter_mut().find(|r| r.config.id == m.robot_id) {
-                    r.command = *step;
-                }
-            }
-            let index = f.law.waypoint_index() + f.skipped;
-            let count = f.law.waypoint_count() + f.skipped;
-            let reached = if f.law.is_complete() { count } else { index };
-            while f.reached < reached {
-                events.push(EventKind::WaypointReached {
-                    formation_id: f.id,
-                    index: f.reached,
-                    count,
-                });
-                f.reached += 1;
-            }
-            if f.law.is_complete() {
-                if let Some(last) = samples.last_mut() {
-                    last.mark_complete(f.id);
-                }
-                f.state = FormationState::Completed;
-                f.finished_at = Some(now);
-                events.push(EventKind::Completed {
-                    formation_id: f.id,
-                    duration_s: elapsed_s(f, now),
-                });
-                for m in &f.members {
-                    if let Some(r) = robots.iter_mut().find(|r| r.config.id == m.robot_id) {
-                        r.command = MemberStep::default();
-                        r.formation = None;
-                    }
-                }
-            }
-        }
-        if !estop {
-            apply_safety(&mut s, &mut events);
-            watch_progress(&mut s, now, &self.config, &mut events);
-        }
-        let commands = s
-            .robots
-            .iter()
-            .map(|r| WheelCommand {
-                robot_id: r.config.id,
-                left: r.command.wheels.left,
-                right: r.command.wheels.right,
-            })
-            .collect();
-        let frame = telemetry_frame(&s, self.started, now, self.pose_limit_ms());
-        drop(s);
-        self.telemetry.send_replace(Arc::new(frame));
+        let links: Vec<(u32, LinkStateView)> =
+            self.links.iter().map(|(id, l)| (*id, l.state())).collect();
+        let input = TickInput {
+            now,
+            started: self.started,
+            frame,
+            links: &links,
+            dt,
+            record: sink.is_some(),
+        };
+        let out = self.lock().tick(&self.config, &input);
+        self.telemetry.send_replace(Arc::new(out.telemetry));
         if let Some(sink) = sink {
-            for sample in samples {
+            for sample in out.samples {
                 sink.offer(sample);
             }
         }
-        if !ages.is_empty() {
+        if !out.pose_ages_ms.is_empty() {
             let mut m = self.metrics.lock().unwrap_or_else(|p| p.into_inner());
-            for a in ages {
+            for a in out.pose_ages_ms {
                 m.pose_age_at_use_ms.push(a);
             }
         }
-        for e in events {
+        for e in out.events {
             self.emit(e);
         }
-        commands
+        out.commands
     }
 
     /// Hands a tick's commands to the robots' links (never blocks).
     pub fn send_commands(&self, commands: &[WheelCommand], tick: Instant) {
-        let links: Vec<(u32, Arc<dyn RobotLink>)> = {
-            let s = self.lock();
-            s.robots
-                .iter()
-                .filter_map(|r| r.link.clone().map(|l| (r.config.id, l)))
-                .collect()
-        };
         for c in commands {
-            if let Some((_, l)) = links.iter().find(|(id, _)| *id == c.robot_id) {
+            if let Some((_, l)) = self.links.iter().find(|(id, _)| *id == c.robot_id) {
                 l.send(c.left, c.right, tick);
             }
         }
@@ -1531,10 +1222,9 @@ impl Fleet {
     /// time from its start to the last byte its commands put on the wire.
     pub fn record_tick(&self, period: Option<Duration>, previous_tick: Option<Instant>) {
         let latency = previous_tick.and_then(|t| {
-            let s = self.lock();
-            s.robots
+            self.links
                 .iter()
-                .filter_map(|r| r.link.as_ref()?.last_write())
+                .filter_map(|(_, l)| l.last_write())
                 .filter(|w| *w >= t)
                 .map(|w| ms(w - t))
                 .reduce(f64::max)
@@ -1549,120 +1239,11 @@ impl Fleet {
     }
 }
 
-/// Runs the safety filter and guard on every robot with a known pose, rewrites
-/// the commands it changed, counts interventions and trips, and pauses formations whose
-/// members tripped the guard.
-fn apply_safety(s: &mut State, events: &mut Vec<EventKind>) {
-    let members: Vec<usize> = (0..s.robots.len())
-        .filter(|&k| s.robots[k].pose.is_some())
-        .collect();
-    let inputs: Vec<SafetyInput> = members
-        .iter()
-        .map(|&k| {
-            let r = &s.robots[k];
-            SafetyInput {
-                robot_id: r.config.id,
-                pose: r.pose.unwrap_or_default(),
-                command: (r.command.v, r.command.omega),
-            }
-        })
-        .collect();
-    let Some(stage) = s.safety.as_mut() else {
-        s.robots
-            .iter_mut()
-            .for_each(|r| r.command = MemberStep::default());
-        return;
-    };
-    if inputs.is_empty() {
-        return;
-    }
-    let out = stage.apply_with_walls(&inputs, &s.walls);
-    let guard_m = stage.config().guard_distance_m();
-    for (&k, (input, &cmd)) in members.iter().zip(inputs.iter().zip(&out.commands)) {
-        if cmd != input.command {
-            let r = &mut s.robots[k];
-            r.command = with_velocity(r.command, &r.config, cmd);
-        }
-    }
-    for id in &out.filtered {
-        if let Some(r) = s.robots.iter_mut().find(|r| r.config.id == *id) {
-            r.safety.filter_interventions += 1;
-            if let Some(f) = r.formation.and_then(|f| s.formations.get_mut(&f)) {
-                f.safety.filter_interventions += 1;
-            }
-        }
-    }
-    for trip in &out.new_trips {
-        let mut paused = Vec::new();
-        for id in [trip.a, trip.b] {
-            if let Some(r) = s.robots.iter_mut().find(|r| r.config.id == id) {
-                r.safety.guard_trips += 1;
-                if let Some(f) = r.formation.and_then(|f| s.formations.get_mut(&f)) {
-                    f.safety.guard_trips += 1;
-                    if f.state == FormationState::Running {
-                        f.state = FormationState::Paused;
-                        f.blocked = Some(format!(
-                            "collision guard stopped robots {} and {} ({:.3} m apart)",
-                            trip.a, trip.b, trip.distance_m
-                        ));
-                        paused.push(f.id);
-                    }
-                }
-            }
-        }
-        let formation_id = paused.first().copied().or_else(|| {
-            s.robots
-                .iter()
-                .find(|r| r.config.id == trip.a || r.config.id == trip.b)
-                .and_then(|r| r.formation)
-        });
-        events.push(EventKind::Fault {
-            code: "collision_guard".into(),
-            message: format!(
-                "robots {} and {} are {:.3} m apart (below 1.25·D = {:.3} m): both stopped{}",
-                trip.a,
-                trip.b,
-                trip.distance_m,
-                guard_m,
-                if paused.is_empty() {
-                    String::new()
-                } else {
-                    format!(", formation {paused:?} paused")
-                }
-            ),
-            robot_id: Some(trip.a),
-            formation_id,
-        });
-        for id in paused {
-            events.push(EventKind::Paused { formation_id: id });
-        }
-    }
-}
-
-/// The robots with a known pose for which `include` holds, with the cells their bodies
-/// cover.
-fn standing_robots(s: &State, include: impl Fn(&RobotRecord) -> bool) -> Vec<StandingRobot> {
-    s.robots
-        .iter()
-        .filter(|r| include(r))
-        .filter_map(|r| {
-            let p = r.pose?;
-            let centre = Point::new(p.x, p.y);
-            let cell = s.map.free_cell_near_m(centre)?;
-            Some(StandingRobot {
-                id: r.config.id,
-                cell,
-                covers: routing::cells_covered(&s.map, centre, s.body_radius_m),
-            })
-        })
-        .collect()
-}
-
 /// Refuses members listed in an order that cannot drive `path` (the route's points in
 /// driving order): a follower standing on the route ahead of the leader would have the
 /// leader drive through it. Members without a pose are not checked.
 fn check_member_order(
-    s: &State,
+    s: &FleetState,
     ids: &[u32],
     path: &[Point],
     route_id: u64,
@@ -1710,7 +1291,7 @@ fn check_member_order(
 /// past the route's start (a cell ahead, or off the centre of its start cell) drives on
 /// from there instead of turning back to points behind it, towards its followers. The last
 /// point is always kept.
-fn ahead_of_leader(s: &State, leader: u32, waypoints: Vec<Point>) -> Vec<Point> {
+fn ahead_of_leader(s: &FleetState, leader: u32, waypoints: Vec<Point>) -> Vec<Point> {
     let Some(p) = s
         .robots
         .iter()
@@ -1737,7 +1318,7 @@ fn ahead_of_leader(s: &State, leader: u32, waypoints: Vec<Point>) -> Vec<Point> 
 }
 
 /// The cells reserved by routes or covered by robots other than `except`.
-fn obstacle_cells(s: &State, except: u32) -> std::collections::BTreeSet<Cell> {
+fn obstacle_cells(s: &FleetState, except: u32) -> std::collections::BTreeSet<Cell> {
     let mut cells: std::collections::BTreeSet<Cell> = s
         .routes
         .values()
@@ -1747,159 +1328,6 @@ fn obstacle_cells(s: &State, except: u32) -> std::collections::BTreeSet<Cell> {
         cells.extend(r.covers);
     }
     cells
-}
-
-/// The progress watchdog stage: a running formation whose members have gained no distance
-/// along its route for `control.stall_timeout_s` is marked blocked, with the cause (a
-/// `formation_blocked` fault); it is unmarked (`recovered`) when they gain ground.
-fn watch_progress(s: &mut State, now: Instant, config: &Config, events: &mut Vec<EventKind>) {
-    let timeout = Duration::from_secs_f64(config.control.stall_timeout_s);
-    let pose_timeout = Duration::from_millis(config.control.pose_timeout_ms);
-    let State {
-        robots,
-        formations,
-        map,
-        body_radius_m,
-        ..
-    } = s;
-    for f in formations.values_mut() {
-        if f.state != FormationState::Running {
-            continue;
-        }
-        let Some(leader) = f
-            .members
-            .first()
-            .and_then(|m| robots.iter().find(|r| r.config.id == m.robot_id))
-        else {
-            continue;
-        };
-        let leader_id = leader.config.id;
-        // The formation gains ground when its members do, together: the sum of their arc
-        // positions along the route (a leader waiting at a corner for its followers to catch
-        // up is not a stall while they move up).
-        let arc = f
-            .members
-            .iter()
-            .map(|m| {
-                let r = robots.iter().find(|r| r.config.id == m.robot_id)?;
-                let p = r.pose.filter(|_| !r.stale)?;
-                crate::task::arc_position(&f.path, Point::new(p.x, p.y)).map(|(arc, _)| arc)
-            })
-            .sum::<Option<f64>>();
-        // Reaching a route point is progress too (the arc sum can dip while followers close
-        // up behind a leader that rounds a corner).
-        let index = f.law.waypoint_index() + f.skipped;
-        if index > f.watched_index {
-            f.watched_index = index;
-            f.watch.restart(now);
-        }
-        let stalled = f.watch.observe(arc, now, timeout);
-        if f.watch.stalled_for(now).is_zero() {
-            f.filter_mark = f
-                .members
-                .iter()
-                .map(|m| {
-                    robots
-                        .iter()
-                        .find(|r| r.config.id == m.robot_id)
-                        .map_or(0, |r| r.safety.filter_interventions)
-                })
-                .collect();
-            if f.blocked.take().is_some() {
-                events.push(EventKind::Recovered {
-                    code: "formation_blocked".into(),
-                    robot_id: leader_id,
-                });
-            }
-        }
-        if stalled && f.blocked.is_none() {
-            let reason = stall_reason(robots, f, map, *body_radius_m, now, pose_timeout, timeout);
-            events.push(EventKind::Fault {
-                code: "formation_blocked".into(),
-                message: format!("formation {} is blocked: {reason}", f.id),
-                robot_id: Some(leader_id),
-                formation_id: Some(f.id),
-            });
-            f.blocked = Some(reason);
-        }
-    }
-}
-
-/// Why a formation makes no progress, in the operator's words: a member's stale pose or
-/// offline link first, then a robot standing on the rest of its route, then the safety
-/// filter holding members.
-fn stall_reason(
-    robots: &[RobotRecord],
-    f: &FormationRecord,
-    map: &Grid,
-    body_radius_m: f64,
-    now: Instant,
-    pose_timeout: Duration,
-    timeout: Duration,
-) -> String {
-    let members: Vec<&RobotRecord> = f
-        .members
-        .iter()
-        .filter_map(|m| robots.iter().find(|r| r.config.id == m.robot_id))
-        .collect();
-    for r in &members {
-        match r.seen_at {
-            None => return format!("robot {} has not been seen by the camera", r.config.id),
-            Some(t) if now.saturating_duration_since(t) > pose_timeout => {
-                return format!(
-                    "pose of robot {} is {:.1} s old",
-                    r.config.id,
-                    now.saturating_duration_since(t).as_secs_f64()
-                );
-            }
-            Some(_) => {}
-        }
-        if r.link.is_some() && r.link_state != LinkStateView::Online {
-            return format!("link to robot {} is offline", r.config.id);
-        }
-    }
-    let from = members
-        .first()
-        .and_then(|r| r.pose)
-        .and_then(|p| map.cell_at_m(Point::new(p.x, p.y)))
-        .and_then(|c| f.cells.iter().position(|x| *x == c))
-        .unwrap_or(0);
-    let ahead = &f.cells[from.min(f.cells.len())..];
-    for r in robots {
-        if f.members.iter().any(|m| m.robot_id == r.config.id) {
-            continue;
-        }
-        let Some(p) = r.pose else { continue };
-        let centre = Point::new(p.x, p.y);
-        if routing::cells_covered(map, centre, body_radius_m)
-            .iter()
-            .any(|c| ahead.contains(c))
-            && let Some(c) = map.cell_at_m(centre)
-        {
-            return format!(
-                "robot {} at ({},{}) stands on the route",
-                r.config.id, c.x, c.y
-            );
-        }
-    }
-    let held: Vec<String> = members
-        .iter()
-        .zip(&f.filter_mark)
-        .filter(|(r, mark)| r.safety.filter_interventions > **mark)
-        .map(|(r, _)| r.config.id.to_string())
-        .collect();
-    match held.len() {
-        0 => format!(
-            "no distance gained along the route for {:.0} s",
-            timeout.as_secs_f64()
-        ),
-        1 => format!("safety filter holding robot {}", held[0]),
-        _ => format!(
-            "safety filter holding robots {} and {}",
-            held[..held.len() - 1].join(", "),
-            held[held.len() - 1]
-        ),
-    }
 }
 
 fn chain_links(ids: &[u32], topology: Topology) -> Vec<[u32; 2]> {
@@ -1914,7 +1342,7 @@ fn chain_links(ids: &[u32], topology: Topology) -> Vec<[u32; 2]> {
 }
 
 /// Refuses a map change while a formation is created, running or paused.
-fn map_replaceable(s: &State) -> Result<(), FleetError> {
+fn map_replaceable(s: &FleetState) -> Result<(), FleetError> {
     match s.formations.values().find(|f| !f.state.is_terminal()) {
         Some(f) => Err(FleetError::conflict(
             "map_in_use",
@@ -1925,119 +1353,5 @@ fn map_replaceable(s: &State) -> Result<(), FleetError> {
             ),
         )),
         None => Ok(()),
-    }
-}
-
-fn release_members(s: &mut State, formation: u64) {
-    for r in s.robots.iter_mut() {
-        if r.formation == Some(formation) {
-            r.formation = None;
-            r.command = MemberStep::default();
-        }
-    }
-}
-
-fn ms(d: Duration) -> f64 {
-    d.as_secs_f64() * 1000.0
-}
-
-fn progress(reached: usize, count: usize, state: FormationState) -> f64 {
-    if state == FormationState::Completed {
-        1.0
-    } else if count == 0 {
-        0.0
-    } else {
-        reached as f64 / count as f64
-    }
-}
-
-fn elapsed_s(f: &FormationRecord, now: Instant) -> f64 {
-    match (f.started_at, f.finished_at) {
-        (Some(s), Some(e)) => (e - s).as_secs_f64(),
-        (Some(s), None) => now.saturating_duration_since(s).as_secs_f64(),
-        _ => 0.0,
-    }
-}
-
-/// Every robot's status at `now` ([`crate::fleet::status`]), in the order of `s.robots`.
-fn robot_statuses(s: &State, now: Instant, pose_limit_ms: f64) -> Vec<StatusReport> {
-    let robots: Vec<RobotFacts> = s
-        .robots
-        .iter()
-        .map(|r| RobotFacts {
-            id: r.config.id,
-            link: r.link_state,
-            pose_age_ms: r.seen_at.map(|t| ms(now.saturating_duration_since(t))),
-            formation: r.formation,
-            observed_only: r.observed_only,
-        })
-        .collect();
-    let formations: Vec<FormationFacts<'_>> = s
-        .formations
-        .values()
-        .filter(|f| !f.state.is_terminal())
-        .map(|f| FormationFacts {
-            id: f.id,
-            state: f.state,
-            members: f.members.iter().map(|m| m.robot_id).collect(),
-            blocked: f.blocked.as_deref(),
-            paused_for: f.paused_for.as_deref(),
-        })
-        .collect();
-    crate::fleet::status::robot_statuses(&FleetFacts {
-        estop: s.estop,
-        pose_limit_ms,
-        robots: &robots,
-        formations: &formations,
-        duties: &s.duties,
-    })
-}
-
-fn telemetry_frame(
-    s: &State,
-    started: Instant,
-    now: Instant,
-    pose_limit_ms: f64,
-) -> TelemetryFrame {
-    let statuses = robot_statuses(s, now, pose_limit_ms);
-    TelemetryFrame {
-        tick: s.tick,
-        t_s: now.saturating_duration_since(started).as_secs_f64(),
-        estop: s.estop,
-        robots: s
-            .robots
-            .iter()
-            .zip(statuses)
-            .map(|(r, status)| RobotTelemetry {
-                id: r.config.id,
-                marker_id: r.config.marker_id,
-                link: r.link_state,
-                pose: r.pose.map(Into::into),
-                pose_age_ms: r.seen_at.map(|t| ms(now.saturating_duration_since(t))),
-                v: r.command.v,
-                omega: r.command.omega,
-                error: r.command.error,
-                wheels: r.command.wheels,
-                saturated: r.command.saturated,
-                formation_id: r.formation,
-                status: status.status,
-                status_reason: status.reason,
-            })
-            .collect(),
-        formations: s
-            .formations
-            .values()
-            .map(|f| {
-                let count = f.law.waypoint_count() + f.skipped;
-                FormationProgress {
-                    id: f.id,
-                    state: f.state,
-                    waypoint_index: f.law.waypoint_index() + f.skipped,
-                    waypoint_count: count,
-                    progress: progress(f.reached, count, f.state),
-                    elapsed_s: elapsed_s(f, now),
-                }
-            })
-            .collect(),
     }
 }

@@ -648,7 +648,7 @@ impl TaskRunner {
             Ok(f) if !f.state.is_terminal() => if abort {
                 fleet.abort_formation(fid)
             } else {
-                fleet.preview_action(fid, crate::fleet::runtime::FormationAction::Abort)
+                fleet.preview_action(fid, crate::fleet::lifecycle::FormationAction::Abort)
             }
             .ok()?,
             Ok(f) => f,

@@ -3,6 +3,7 @@
 //! These types are the single source of the WebSocket message schemas
 //! (`api-spec/asyncapi.yaml` is generated from their `ToSchema` derivations).
 
+pub use crate::fleet::lifecycle::FormationState;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
@@ -110,40 +111,6 @@ impl RobotStatus {
             self,
             Self::Estopped | Self::Offline | Self::Lost | Self::Blocked
         )
-    }
-}
-
-/// Life cycle of a formation.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum FormationState {
-    /// Created, members reserved, not moving yet.
-    Created,
-    /// Driving its route.
-    Running,
-    /// Stopped by an operator; resumable.
-    Paused,
-    /// The leader reached the last route point.
-    Completed,
-    /// Stopped for good by an operator or a fault.
-    Aborted,
-}
-
-impl FormationState {
-    /// The state's name as in JSON (`"created"`, …).
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Created => "created",
-            Self::Running => "running",
-            Self::Paused => "paused",
-            Self::Completed => "completed",
-            Self::Aborted => "aborted",
-        }
-    }
-
-    /// Whether the formation has ended (completed or aborted).
-    pub fn is_terminal(self) -> bool {
-        matches!(self, Self::Completed | Self::Aborted)
     }
 }
 
@@ -255,8 +222,8 @@ pub enum EventKind {
     },
     /// Something went wrong with a robot or a formation.
     Fault {
-        /// Machine-readable code, e.g. `pose_stale`, `link_offline`.
-        code: String,
+        /// Machine-readable code.
+        code: FaultCode,
         /// Human-readable explanation.
         message: String,
         /// The robot concerned, if any.
@@ -267,7 +234,7 @@ pub enum EventKind {
     /// A fault condition ended (pose fresh again, link back online).
     Recovered {
         /// Machine-readable code of the fault that ended.
-        code: String,
+        code: FaultCode,
         /// The robot concerned.
         robot_id: u32,
     },
@@ -284,6 +251,38 @@ pub enum EventKind {
     EstopEngaged,
     /// The emergency stop was cleared.
     EstopCleared,
+}
+
+/// What kind of fault a [`EventKind::Fault`] reports (and a [`EventKind::Recovered`] ends).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultCode {
+    /// The camera has not seen a robot for longer than the pose limit: its wheels are stopped.
+    PoseStale,
+    /// A robot's serial link went offline.
+    LinkOffline,
+    /// Two robots came closer than the collision guard's distance (1.25·D): both stopped.
+    CollisionGuard,
+    /// A formation gained no ground for the progress watchdog's limit.
+    FormationBlocked,
+}
+
+impl FaultCode {
+    /// The code's name as in JSON (`"pose_stale"`, …).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::PoseStale => "pose_stale",
+            Self::LinkOffline => "link_offline",
+            Self::CollisionGuard => "collision_guard",
+            Self::FormationBlocked => "formation_blocked",
+        }
+    }
+}
+
+impl std::fmt::Display for FaultCode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
 }
 
 /// A discrete event with its order number and time.

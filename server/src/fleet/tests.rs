@@ -6,7 +6,7 @@ use crate::control::wheels::WheelSpeeds;
 use crate::fleet::maps::embedded_map;
 use crate::fleet::model::{FormationRequest, MemberRequest, RouteRequest};
 use crate::fleet::ports::{ObservedPoses, SeenRobot};
-use crate::fleet::telemetry::{Event, EventKind, FormationState};
+use crate::fleet::telemetry::{Event, EventKind, FaultCode, FormationState};
 use crate::fleet::{Fleet, FleetError};
 use crate::sim::warehouse::wheel_params;
 use crate::sim::world::{World, WorldConfig};
@@ -119,7 +119,9 @@ fn formation_completes_in_closed_loop_and_reports_every_waypoint() {
 /// The `pose_stale` faults received so far.
 fn stale_pose_faults(events: &mut tokio::sync::broadcast::Receiver<Event>) -> Vec<Event> {
     std::iter::from_fn(|| events.try_recv().ok())
-        .filter(|e| matches!(&e.event, EventKind::Fault { code, .. } if code == "pose_stale"))
+        .filter(
+            |e| matches!(&e.event, EventKind::Fault { code, .. } if *code == FaultCode::PoseStale),
+        )
         .collect()
 }
 

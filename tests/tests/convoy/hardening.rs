@@ -5,7 +5,7 @@
 use convoy::config::Config;
 use convoy::fleet::Fleet;
 use convoy::fleet::telemetry::{
-    EventKind, FormationState, LinkStateView, RobotTelemetry, TelemetryFrame,
+    EventKind, FaultCode, FormationState, LinkStateView, RobotTelemetry, TelemetryFrame,
 };
 use convoy_tests::{TestServer, sim_config};
 use futures_util::{SinkExt, StreamExt};
@@ -69,15 +69,15 @@ impl Recorder {
         self.events.lock().expect("events").clone()
     }
 
-    fn has_fault(&self, code: &str, robot: Option<u32>) -> bool {
+    fn has_fault(&self, code: FaultCode, robot: Option<u32>) -> bool {
         self.events().iter().any(|e| {
             matches!(e, EventKind::Fault { code: c, robot_id, .. }
-                if c == code && (robot.is_none() || *robot_id == robot))
+                if *c == code && (robot.is_none() || *robot_id == robot))
         })
     }
 
     /// The message of the first `code` fault about `robot`.
-    fn fault_message(&self, code: &str, robot: u32) -> Option<String> {
+    fn fault_message(&self, code: FaultCode, robot: u32) -> Option<String> {
         self.events().into_iter().find_map(|e| match e {
             EventKind::Fault {
                 code: c,
@@ -89,9 +89,9 @@ impl Recorder {
         })
     }
 
-    fn has_recovered(&self, code: &str, robot: u32) -> bool {
+    fn has_recovered(&self, code: FaultCode, robot: u32) -> bool {
         self.events().iter().any(|e| {
-            matches!(e, EventKind::Recovered { code: c, robot_id } if c == code && *robot_id == robot)
+            matches!(e, EventKind::Recovered { code: c, robot_id } if *c == code && *robot_id == robot)
         })
     }
 }
@@ -216,11 +216,11 @@ async fn hidden_marker_stops_the_formation_within_a_tick_and_it_resumes() -> any
         "{ack}"
     );
     wait_for("pose_stale fault", Duration::from_secs(3), || {
-        rec.has_fault("pose_stale", Some(2))
+        rec.has_fault(FaultCode::PoseStale, Some(2))
     })
     .await;
     wait_for("robot 2 seen again", Duration::from_secs(5), || {
-        rec.has_recovered("pose_stale", 2)
+        rec.has_recovered(FaultCode::PoseStale, 2)
     })
     .await;
     wait_for(
@@ -269,7 +269,7 @@ async fn with_resume_when_seen_off_an_unseen_member_pauses_the_formation() -> an
     })
     .await;
     wait_for("robot 1 seen again", Duration::from_secs(5), || {
-        rec.has_recovered("pose_stale", 1)
+        rec.has_recovered(FaultCode::PoseStale, 1)
     })
     .await;
     let (_, f) = s.get(&format!("/formations/{fid}")).await?;
@@ -296,14 +296,14 @@ async fn frozen_camera_stops_every_robot_and_the_formation_resumes() -> anyhow::
     let (st, _) = fault(&s, json!({"kind": "freeze_camera", "duration_s": 0.8})).await?;
     assert_eq!(st, 200);
     wait_for("both stale", Duration::from_secs(3), || {
-        rec.has_fault("pose_stale", Some(1)) && rec.has_fault("pose_stale", Some(2))
+        rec.has_fault(FaultCode::PoseStale, Some(1)) && rec.has_fault(FaultCode::PoseStale, Some(2))
     })
     .await;
     wait_for(
         "the formation to drive again",
         Duration::from_secs(5),
         || {
-            rec.has_recovered("pose_stale", 1)
+            rec.has_recovered(FaultCode::PoseStale, 1)
                 && rec
                     .frames_since(0)
                     .last()
@@ -326,9 +326,13 @@ async fn frozen_camera_stops_every_robot_and_the_formation_resumes() -> anyhow::
     ));
     // The driving robots were stopped after 3 frames; robot 3, standing idle, only after
     // the pose timeout.
-    let driving = rec.fault_message("pose_stale", 1).unwrap_or_default();
+    let driving = rec
+        .fault_message(FaultCode::PoseStale, 1)
+        .unwrap_or_default();
     assert!(driving.contains("3 camera frames (100 ms)"), "{driving}");
-    let standing = rec.fault_message("pose_stale", 3).unwrap_or_default();
+    let standing = rec
+        .fault_message(FaultCode::PoseStale, 3)
+        .unwrap_or_default();
     assert!(
         standing.contains(&format!("more than {POSE_TIMEOUT_MS} ms")),
         "{standing}"
@@ -363,11 +367,11 @@ async fn occluding_a_robot_stops_it_and_holds_its_formation() -> anyhow::Result<
     .await?;
     assert_eq!(st, 200, "{ack}");
     wait_for("robot 2 stale", Duration::from_secs(3), || {
-        rec.has_fault("pose_stale", Some(2))
+        rec.has_fault(FaultCode::PoseStale, Some(2))
     })
     .await;
     wait_for("robot 2 seen again", Duration::from_secs(5), || {
-        rec.has_recovered("pose_stale", 2)
+        rec.has_recovered(FaultCode::PoseStale, 2)
     })
     .await;
     let frames = rec.frames_since(before);
@@ -378,7 +382,7 @@ async fn occluding_a_robot_stops_it_and_holds_its_formation() -> anyhow::Result<
         MOVING_UNSEEN_MS
     ));
     // Robot 1 was never occluded: it stayed seen throughout.
-    assert!(!rec.has_fault("pose_stale", Some(1)));
+    assert!(!rec.has_fault(FaultCode::PoseStale, Some(1)));
     no_contact(&s);
     s.server.shutdown().await;
     Ok(())
@@ -394,7 +398,7 @@ async fn cut_link_takes_the_robot_offline_holds_the_formation_and_it_resumes() -
     let (st, _) = fault(&s, json!({"kind": "cut_link", "robot_id": 2})).await?;
     assert_eq!(st, 200);
     wait_for("link_offline fault", Duration::from_secs(5), || {
-        rec.has_fault("link_offline", Some(2))
+        rec.has_fault(FaultCode::LinkOffline, Some(2))
     })
     .await;
     let (_, r) = s.get("/robots/2").await?;
@@ -418,7 +422,7 @@ async fn cut_link_takes_the_robot_offline_holds_the_formation_and_it_resumes() -
     let (st, _) = fault(&s, json!({"kind": "restore_link", "robot_id": 2})).await?;
     assert_eq!(st, 200);
     wait_for("link back", Duration::from_secs(10), || {
-        rec.has_recovered("link_offline", 2)
+        rec.has_recovered(FaultCode::LinkOffline, 2)
     })
     .await;
     wait_for(
@@ -471,7 +475,7 @@ async fn pose_noise_is_survived_without_contact() -> anyhow::Result<()> {
     let (_, f) = s.get(&format!("/formations/{fid}")).await?;
     assert_eq!(f["state"], "running", "{f}");
     assert!(f["progress"].as_f64().unwrap_or(0.0) > 0.0, "{f}");
-    assert!(!rec.has_fault("collision_guard", None));
+    assert!(!rec.has_fault(FaultCode::CollisionGuard, None));
     no_contact(&s);
     s.server.shutdown().await;
     Ok(())
@@ -499,7 +503,7 @@ async fn push_below_the_guard_distance_stops_both_and_pauses_the_formation() -> 
     .await?;
     assert_eq!(st, 200);
     wait_for("collision_guard fault", Duration::from_secs(3), || {
-        rec.has_fault("collision_guard", Some(1))
+        rec.has_fault(FaultCode::CollisionGuard, Some(1))
     })
     .await;
     // Every tick in which the tracked poses were closer than 1.25·D, neither robot drove
