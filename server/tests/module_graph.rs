@@ -7,6 +7,10 @@
 //! out, each path resolved to the module that defines the item (following a parent's
 //! `pub use child::Item` re-exports). The binary's side (`main.rs`, `cli/`) sits above the
 //! library and is not part of it.
+//!
+//! The same reading checks that the domain core (the fleet's state, tick stages and life
+//! cycle, tasks, planning, control, safety, maps) reaches, through everything it imports, no
+//! async runtime, web stack, database or OpenCV.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -512,4 +516,98 @@ fn use_trees_expand_and_paths_resolve() {
     assert!(!stripped.contains("crate::b"), "{stripped}");
     assert!(stripped.contains("crate::c::Z"), "{stripped}");
     assert!(!strip_comments("x // crate::a::B\n/* crate::c */ y").contains("crate"));
+}
+
+/// The crates a pure module may not reach: the async runtime, the web stack, the database
+/// and OpenCV.
+const IO_CRATES: [&str; 6] = ["tokio", "axum", "tower", "hyper", "rusqlite", "opencv"];
+
+/// The first I/O crate `text` names (`tokio::…`, …), if any.
+fn io_crate_in(text: &str) -> Option<&'static str> {
+    IO_CRATES.into_iter().find(|krate| {
+        let needle = format!("{krate}::");
+        text.match_indices(&needle).any(|(at, _)| {
+            text[..at]
+                .chars()
+                .next_back()
+                .is_none_or(|c| !(c.is_alphanumeric() || c == '_' || c == ':'))
+        })
+    })
+}
+
+impl Library {
+    /// The modules `root` imports, directly or through others (itself included), each with
+    /// the file that first brought it in.
+    fn reach(&self, root: &ModPath) -> BTreeMap<ModPath, String> {
+        let mut seen: BTreeMap<ModPath, String> = BTreeMap::new();
+        seen.insert(root.clone(), root.join("::"));
+        let mut todo = vec![root.clone()];
+        while let Some(m) = todo.pop() {
+            for s in self.sources.iter().filter(|s| s.module.starts_with(&m)) {
+                for path in paths_in(&s.text) {
+                    let Some(abs) = absolute(&path, &s.module) else {
+                        continue;
+                    };
+                    let target = self.resolve(&abs);
+                    if target.is_empty() || seen.keys().any(|k| target.starts_with(k)) {
+                        continue;
+                    }
+                    seen.insert(target.clone(), format!("{} uses {path}", s.file.display()));
+                    todo.push(target);
+                }
+            }
+        }
+        seen
+    }
+}
+
+#[test]
+fn the_domain_core_reaches_no_async_runtime_web_stack_database_or_opencv() {
+    let lib = load();
+    let core = [
+        "fleet::state",
+        "fleet::tick",
+        "fleet::lifecycle",
+        "fleet::guard",
+        "fleet::status",
+        "fleet::routing",
+        "fleet::watchdog",
+        "fleet::law",
+        "task",
+        "plan",
+        "control",
+        "safety",
+        "map",
+        "pose",
+        "clock",
+    ];
+    // The reading works: a module known to use tokio is caught.
+    let runtime: ModPath = vec!["fleet".into(), "runtime".into()];
+    assert!(
+        lib.sources
+            .iter()
+            .filter(|s| s.module == runtime)
+            .any(|s| io_crate_in(&s.text) == Some("tokio")),
+        "fleet::runtime's tokio not found"
+    );
+    let mut found = Vec::new();
+    for name in core {
+        let root: ModPath = name.split("::").map(String::from).collect();
+        assert!(lib.modules.contains(&root), "no module {name}");
+        for (module, why) in lib.reach(&root) {
+            for s in lib.sources.iter().filter(|s| s.module == module) {
+                if let Some(krate) = io_crate_in(&s.text) {
+                    found.push(format!(
+                        "{name} reaches {} ({why}), which uses {krate}",
+                        s.file.display()
+                    ));
+                }
+            }
+        }
+    }
+    assert!(
+        found.is_empty(),
+        "the domain core does I/O:\n{}",
+        found.join("\n")
+    );
 }
