@@ -1,4 +1,4 @@
-//! Load test (issue 8), its own test binary so no other test shares the CPU: the embedded
+//! Load test, its own test binary so no other test shares the CPU: the embedded
 //! simulated warehouse with a formation driving, 200 telemetry WebSocket clients and four
 //! concurrent REST clients (200 requests/s in all) for 10 s on loopback. The control loop's tick period (the fleet's
 //! own timing window) stays within 2 ms of nominal at p99, every client keeps receiving, and

@@ -6,8 +6,11 @@
 //! (a bounded channel, `try_send`: a full channel drops the sample and counts it, the tick
 //! never waits). The recorder thread decimates to at most [`MAX_RATE_HZ`], keeps the run in
 //! memory for its summary, and appends CSV chunks to the store every [`FLUSH_PERIOD`] (so a
-//! run killed mid-way keeps what was flushed). Plots are drawn on request by [`render_plot`]
-//! with the same code as `convoy experiment --out` ([`crate::plot`]).
+//! run killed mid-way keeps what was flushed). The fleet's event stream closes runs: a
+//! formation's `completed` or `aborted` event ends its run, faults are noted in the runs they
+//! concern (only when events were lost does the recorder ask the fleet how its formations
+//! stand). Plots are drawn on request by [`render_plot`] with the same code as
+//! `convoy experiment --out` ([`crate::plot`]).
 
 use crate::fleet::model::{FormationView, RouteView};
 use crate::fleet::persist::Persist;
@@ -33,8 +36,6 @@ pub const MAX_RATE_HZ: f64 = 50.0;
 pub const FLUSH_PERIOD: Duration = Duration::from_secs(1);
 /// Samples the channel holds before the tick starts dropping them (about 10 s at 4 × 50 Hz).
 pub const SINK_CAPACITY: usize = 2048;
-/// A formation whose samples stop for this long is checked: ended → the run is closed.
-pub const IDLE_CHECK: Duration = Duration::from_millis(300);
 /// The plots every run offers (`GET /runs/{id}/plots/{name}.png`).
 pub const PLOT_NAMES: [&str; 4] = ["paths", "velocities", "errors", "wheels"];
 
@@ -159,7 +160,6 @@ struct ActiveRun {
     recording: Recording,
     flushed: usize,
     last_t: f64,
-    last_seen: Instant,
     sum_sq: Vec<[f64; 3]>,
 }
 
@@ -308,10 +308,14 @@ impl Worker {
             while let Ok(sample) = rx.try_recv() {
                 self.take(sample);
             }
-            while let Ok(event) = events.try_recv() {
-                self.fault(&event.event);
+            loop {
+                match events.try_recv() {
+                    Ok(event) => self.on_event(&event.event, rx),
+                    // Events were lost: ask the fleet how each open run's formation stands.
+                    Err(broadcast::error::TryRecvError::Lagged(_)) => self.reconcile(),
+                    Err(_) => break,
+                }
             }
-            self.check_idle();
             if self.last_flush.elapsed() >= FLUSH_PERIOD {
                 self.flush_all();
             }
@@ -329,7 +333,6 @@ impl Worker {
         }
         let complete = sample.complete;
         if let Some(run) = self.active.get_mut(&fid) {
-            run.last_seen = Instant::now();
             let due = sample.t_s - run.last_t >= 1.0 / MAX_RATE_HZ - 1e-3;
             if (due || complete) && sample.robots.len() == run.recording.robots() {
                 // A non-increasing time (clock oddity) only loses that row.
@@ -398,7 +401,6 @@ impl Worker {
                 recording: Recording::new(labels),
                 flushed: 0,
                 last_t: f64::NEG_INFINITY,
-                last_seen: Instant::now(),
             },
         );
     }
@@ -421,22 +423,35 @@ impl Worker {
         }
     }
 
-    fn check_idle(&mut self) {
-        let idle: Vec<u64> = self
-            .active
-            .iter()
-            .filter(|(_, r)| r.last_seen.elapsed() >= IDLE_CHECK)
-            .map(|(id, _)| *id)
-            .collect();
-        for fid in idle {
+    /// A fleet event: a fault is noted in the runs it concerns; a formation that completed
+    /// or aborted closes its run, once the samples its last tick offered (sent before the
+    /// event) are taken.
+    fn on_event(&mut self, event: &EventKind, rx: &mpsc::Receiver<RunSample>) {
+        let (fid, state) = match event {
+            EventKind::Completed { formation_id, .. } => (*formation_id, "completed"),
+            EventKind::Aborted { formation_id, .. } => (*formation_id, "aborted"),
+            _ => {
+                self.fault(event);
+                return;
+            }
+        };
+        while let Ok(sample) = rx.try_recv() {
+            self.take(sample);
+        }
+        if self.active.contains_key(&fid) {
+            self.finish(fid, state);
+        }
+    }
+
+    /// Closes the runs whose formation has ended or is gone, read from the fleet (after
+    /// events were lost).
+    fn reconcile(&mut self) {
+        let open: Vec<u64> = self.active.keys().copied().collect();
+        for fid in open {
             match self.fleet.formation(fid).map(|f| f.state) {
                 Some(FormationState::Completed) => self.finish(fid, "completed"),
                 Some(FormationState::Aborted) | None => self.finish(fid, "aborted"),
-                Some(_) => {
-                    if let Some(r) = self.active.get_mut(&fid) {
-                        r.last_seen = Instant::now();
-                    }
-                }
+                Some(_) => {}
             }
         }
     }
@@ -657,7 +672,6 @@ mod tests {
             recording: Recording::new(vec!["r1".into(), "r2".into()]),
             flushed: 0,
             last_t: f64::NEG_INFINITY,
-            last_seen: Instant::now(),
             sum_sq: vec![[0.0; 3]; 2],
         }
     }

@@ -1,7 +1,10 @@
 //! The task runner: turns accepted [`TaskSpec`]s into formations driving reserved routes.
 //!
-//! One async worker runs a pass every [`PASS_PERIOD`] (and at once when a task is submitted,
-//! cancelled or resumed). A pass
+//! One async worker is driven by the fleet's event stream: it runs a pass at once when a
+//! formation starts, pauses, resumes, completes or aborts, on a fault or its recovery, on the
+//! e-stop ([`wakes_runner`]), when a task is submitted, cancelled or resumed, and when a
+//! blocked task's retry falls due; and every [`PASS_PERIOD`] when nothing happens, for its
+//! time limits. A pass
 //! 1. follows every running task's formation: progress, phase ends, pauses and resumes done
 //!    on the formation (e-stop, operator), aborts (the task fails), and the progress
 //!    watchdog: a formation that gains no ground is aborted and its task `blocked`;
@@ -46,12 +49,22 @@ use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-use tokio::sync::{Mutex, Notify};
+use tokio::sync::{Mutex, Notify, broadcast};
 use tokio_util::sync::CancellationToken;
 use utoipa::ToSchema;
 
-/// How often the runner looks at tasks and formations when nothing wakes it.
-pub const PASS_PERIOD: Duration = Duration::from_millis(100);
+/// How often the runner passes when no event wakes it: the clock of its time limits (retries,
+/// the recovery and traffic limits, cooldowns) and of robots coming into view.
+pub const PASS_PERIOD: Duration = Duration::from_secs(1);
+/// Whether a fleet event can change what the task runner decides: everything but a route
+/// point reached (progress within a leg) and a task change (the runner's own).
+pub fn wakes_runner(event: &EventKind) -> bool {
+    !matches!(
+        event,
+        EventKind::WaypointReached { .. } | EventKind::TaskChanged { .. }
+    )
+}
+
 /// A pose older than this makes a robot unavailable for new tasks, ms.
 pub const FRESH_POSE_MS: f64 = 1000.0;
 /// A blocked task is planned again at most this often.
@@ -415,17 +428,32 @@ impl TaskRunner {
         }
     }
 
-    /// Runs passes until `cancel`.
+    /// Runs passes until `cancel`: on each fleet event that [`wakes_runner`], on each task
+    /// command, and every [`PASS_PERIOD`] otherwise.
     pub async fn run(self, cancel: CancellationToken) {
+        let mut events = self.inner.fleet.subscribe_events();
         let mut interval = tokio::time::interval(PASS_PERIOD);
         interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        let mut due: Option<Instant> = None;
         loop {
+            // A retry falls due on the fleet's clock; the server's is the system clock.
+            let wait = due.map(|t| t.saturating_duration_since(self.inner.fleet.now()));
             tokio::select! {
                 _ = cancel.cancelled() => break,
                 _ = interval.tick() => {}
+                _ = tokio::time::sleep(wait.unwrap_or(PASS_PERIOD)), if wait.is_some() => {}
                 _ = self.inner.wake.notified() => {}
+                event = events.recv() => match event {
+                    Ok(e) if !wakes_runner(&e.event) => continue,
+                    // A lagged receiver lost events: a pass catches up on all of them.
+                    Ok(_) | Err(broadcast::error::RecvError::Lagged(_)) => {}
+                    Err(broadcast::error::RecvError::Closed) => break,
+                },
             }
-            self.pass().await;
+            // Events that came together make one pass.
+            while events.try_recv().is_ok() {}
+            due = self.pass().await;
+            interval.reset();
         }
     }
 
@@ -1388,8 +1416,22 @@ impl TaskRunner {
     }
 
     /// One pass: follow running tasks and the runner's own moves, retry blocked tasks, start
-    /// what the queue allows, send idle robots to parking.
-    pub async fn pass(&self) {
+    /// what the queue allows, send idle robots to parking. Returns when the next pass is due
+    /// at the latest: the earliest retry of a blocked task (`None`: on the next event or
+    /// [`PASS_PERIOD`]).
+    pub async fn pass(&self) -> Option<Instant> {
+        self.pass_once().await;
+        self.inner
+            .tasks
+            .lock()
+            .await
+            .values()
+            .filter(|e| !e.task.state.is_terminal())
+            .filter_map(|e| e.retry_at)
+            .min()
+    }
+
+    async fn pass_once(&self) {
         let mut tasks = self.inner.tasks.lock().await;
         let fleet = self.inner.fleet.clone();
         let estop = fleet.health().estop;

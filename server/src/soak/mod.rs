@@ -34,7 +34,7 @@ use crate::control::wheels::WheelSpeeds;
 use crate::fleet::persist::{Persist, PersistError};
 use crate::fleet::ports::{ObservedPoses, RobotLink, SeenRobot};
 use crate::fleet::runs::RunRegistry;
-use crate::fleet::tasks::{PASS_PERIOD, TaskRunner, TaskView};
+use crate::fleet::tasks::{PASS_PERIOD, TaskRunner, TaskView, wakes_runner};
 use crate::fleet::telemetry::LinkStateView;
 use crate::fleet::{Fleet, WheelCommand};
 use crate::link::protocol::WATCHDOG_TIMEOUT;
@@ -71,6 +71,8 @@ pub const FAULT_MEAN_INTERVAL_S: f64 = 20.0;
 /// A push is applied only if it leaves the robot at least this far beyond one diameter from
 /// every other robot, metres (a shove into another robot is not the fleet's contact).
 pub const PUSH_CLEARANCE_M: f64 = 0.01;
+/// How often the soak reads the task list for its report (stuck, waits, turnover).
+pub const WATCH_PERIOD: Duration = Duration::from_millis(100);
 
 /// Where the control loop's poses come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -508,6 +510,9 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
 
     let free = free_cells(&cfg.map);
     let pass_every = (PASS_PERIOD.as_secs_f64() / dt).round().max(1.0) as u64;
+    let watch_every = (WATCH_PERIOD.as_secs_f64() / dt).round().max(1.0) as u64;
+    let mut woken = false;
+    let mut due: Option<Instant> = None;
     let mut report = SoakReport {
         map: cfg.map.name().to_string(),
         robots: cfg.robots,
@@ -557,6 +562,7 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
                 let spec = random_task(&cfg.map, &free, cfg.robots, &mut rng);
                 match runner.submit(spec).await {
                     Ok(v) => {
+                        woken = true;
                         report.tasks_submitted += 1;
                         wave.push(v.id);
                         watch.insert(v.id, (fingerprint(&v), t));
@@ -674,6 +680,7 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
         commands = fleet.tick(now, frame, dt);
         step += 1;
         while let Ok(e) = events.try_recv() {
+            woken |= wakes_runner(&e.event);
             if cfg.trace {
                 eprintln!(
                     "{t:9.2} {}",
@@ -681,8 +688,13 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
                 );
             }
         }
-        if step.is_multiple_of(pass_every) {
-            runner.pass().await;
+        // As the server's runner: a pass on the events that wake it, on a submission, when a
+        // retry falls due, and on its clock.
+        if woken || step.is_multiple_of(pass_every) || due.is_some_and(|t| now >= t) {
+            woken = false;
+            due = runner.pass().await;
+        }
+        if step.is_multiple_of(watch_every) {
             for v in runner.list().await {
                 if ended.contains_key(&v.id) {
                     continue;
