@@ -52,9 +52,8 @@ fn convoy_cost(
         .map(|p| p.cost)
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+fn median(v: Vec<f64>) -> f64 {
+    convoy::stats::quantile(v, 0.5).unwrap_or(f64::NAN)
 }
 
 /// Median over queries of (median over `runs` of the time of one query), microseconds.

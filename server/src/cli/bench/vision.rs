@@ -6,6 +6,7 @@
 
 use convoy::pose::wrap_angle;
 use convoy::sim::camera::render_moving_frames;
+use convoy::stats::quantile;
 use convoy::vision::{
     CameraModel, DetectorTuning, MarkerAssignment, MarkerDetector, Tracker, TrackerConfig,
     VisionError,
@@ -50,23 +51,14 @@ pub struct VisionBenchReport {
     pub heading_error_deg_max: f64,
 }
 
+/// The median (nearest rank, [`quantile`]); NaN for no samples.
 fn median(v: &[f64]) -> f64 {
-    let mut v = v.to_vec();
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
+    quantile(v.iter().copied(), 0.5).unwrap_or(f64::NAN)
 }
 
 /// The nearest-rank 99th percentile (NaN when empty).
 fn p99(v: &[f64]) -> f64 {
-    convoy::stats::quantile(v.iter().copied(), 0.99).unwrap_or(f64::NAN)
+    quantile(v.iter().copied(), 0.99).unwrap_or(f64::NAN)
 }
 
 /// Runs the benchmark over `frames` rendered frames (rendering is not timed). A robot the
