@@ -2024,6 +2024,21 @@ components:
         - cells
         - kind
         type: object
+      - description: |-
+          The task could only reach its stops through the way a started task has still to
+          drive, in a corridor where robots cannot pass ([`crate::task::ways`]).
+        properties:
+          kind:
+            enum:
+            - way_crossed
+            type: string
+          task:
+            $ref: '#/components/schemas/u64'
+            description: The started task.
+        required:
+        - task
+        - kind
+        type: object
       - description: Planning found no route that avoids the reserved cells (set by the runtime).
         properties:
           kind:

@@ -3247,6 +3247,21 @@ components:
             $ref: '#/components/schemas/u64'
             description: The task ahead.
       - type: object
+        description: |-
+          The task could only reach its stops through the way a started task has still to
+          drive, in a corridor where robots cannot pass ([`crate::task::ways`]).
+        required:
+        - task
+        - kind
+        properties:
+          kind:
+            type: string
+            enum:
+            - way_crossed
+          task:
+            $ref: '#/components/schemas/u64'
+            description: The started task.
+      - type: object
         description: Planning found no route that avoids the reserved cells (set by the runtime).
         required:
         - kind

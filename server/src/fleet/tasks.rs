@@ -722,7 +722,59 @@ impl TaskRunner {
                 )
             })
             .collect();
-        FleetView { robots, reserved }
+        FleetView {
+            robots,
+            reserved,
+            ways: self.started_ways(tasks),
+        }
+    }
+
+    /// The way every started task (planning, running, paused or blocked) has still to drive:
+    /// from its member nearest its next stop through the stops of its remaining phases
+    /// ([`crate::task::ways`]).
+    fn started_ways(&self, tasks: &BTreeMap<TaskId, Entry>) -> BTreeMap<TaskId, BTreeSet<Cell>> {
+        let fleet = &self.inner.fleet;
+        let grid = fleet.grid();
+        let ids = fleet.drivable_robots();
+        let mut ways = BTreeMap::new();
+        for e in tasks.values() {
+            // A task waiting for other formations to pass (traffic) is left out: queued
+            // tasks behind it would wait for that traffic too.
+            if e.task.state.is_terminal()
+                || e.task.state == TaskState::Queued
+                || e.traffic.is_some()
+            {
+                continue;
+            }
+            let Ok(spec) = e.task.spec.validate(&grid, &ids) else {
+                continue;
+            };
+            let stops = crate::task::ways::stops(&spec, e.task.progress.remaining());
+            let standing: Vec<Cell> = e
+                .task
+                .robots
+                .iter()
+                .filter_map(|r| fleet.robot_cell(*r))
+                .collect();
+            let Some(&first) = stops.first() else {
+                continue;
+            };
+            let flood = crate::plan::distances_to(&grid, first);
+            let Some(start) = standing.iter().copied().min_by_key(|c| {
+                flood
+                    .get(grid.index(*c))
+                    .copied()
+                    .flatten()
+                    .unwrap_or(u32::MAX)
+            }) else {
+                continue;
+            };
+            ways.insert(
+                e.task.id,
+                crate::task::ways::way_cells(&grid, start, &stops, &standing),
+            );
+        }
+        ways
     }
 
     /// Stores the end of a task's formation in one transaction: the released routes are

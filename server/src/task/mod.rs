@@ -14,6 +14,7 @@ mod record;
 mod selection;
 mod spec;
 mod state;
+pub mod ways;
 
 pub use progress::{Phase, Progress, ProgressError};
 pub use queue::{

@@ -72,6 +72,11 @@ impl Progress {
         self.phases.get(self.current).copied()
     }
 
+    /// The current phase and those after it, in order (empty once every phase is done).
+    pub fn remaining(&self) -> &[Phase] {
+        self.phases.get(self.current..).unwrap_or(&[])
+    }
+
     /// Route points reached in the current leg, and the leg's point count.
     pub fn waypoints(&self) -> (usize, usize) {
         (self.reached, self.total)

@@ -15,6 +15,7 @@
 //! The starts come back in pass order, which is also the priority order in which the runtime
 //! must plan their routes (the thesis's Algorithm 2: earlier routes reserve first).
 
+use super::progress::Phase;
 use super::record::{Task, TaskId, WaitReason};
 use super::selection::rank_by;
 use super::spec::{ResolvedSpec, RobotChoice, TaskError};
@@ -48,6 +49,9 @@ pub struct FleetView {
     pub robots: BTreeMap<u32, RobotStatus>,
     /// Cells of every reserved route, by route id.
     pub reserved: BTreeMap<u64, BTreeSet<Cell>>,
+    /// The way every started task has still to drive ([`crate::task::ways`]), by task.
+    #[serde(default)]
+    pub ways: BTreeMap<TaskId, BTreeSet<Cell>>,
 }
 
 /// A queued task as the policy needs it.
@@ -112,6 +116,23 @@ pub trait Ranking {
     fn clearable(&mut self, _members: &[Point], _others: &[Point], _spec: &ResolvedSpec) -> bool {
         true
     }
+
+    /// The cells robots at `members` would drive over doing `spec`
+    /// ([`crate::task::ways::way_cells`]); none where the ranking does not read the map.
+    fn way(&mut self, _members: &[Point], _spec: &ResolvedSpec) -> BTreeSet<Cell> {
+        BTreeSet::new()
+    }
+
+    /// The first of the started tasks' `ways` that robots at `members` could only get
+    /// through to do `spec` ([`crate::task::ways::must_cross`]).
+    fn crossed(
+        &mut self,
+        _members: &[Point],
+        _spec: &ResolvedSpec,
+        _ways: &BTreeMap<TaskId, BTreeSet<Cell>>,
+    ) -> Option<TaskId> {
+        None
+    }
 }
 
 impl<F: FnMut(Point, &ResolvedSpec) -> Option<f64>> Ranking for F {
@@ -170,6 +191,51 @@ impl Ranking for CorridorRanking<'_> {
         way.extend(to_dropoff.into_iter().flatten());
         crate::task::clearance::way_clearable(grid, &way, &members, &others)
     }
+
+    fn way(&mut self, members: &[Point], spec: &ResolvedSpec) -> BTreeSet<Cell> {
+        let Some((start, standing)) = self.start_of(members, spec) else {
+            return BTreeSet::new();
+        };
+        crate::task::ways::way_cells(self.grid, start, &all_stops(spec), &standing)
+    }
+
+    fn crossed(
+        &mut self,
+        members: &[Point],
+        spec: &ResolvedSpec,
+        ways: &BTreeMap<TaskId, BTreeSet<Cell>>,
+    ) -> Option<TaskId> {
+        let (start, _) = self.start_of(members, spec)?;
+        let stops = all_stops(spec);
+        ways.iter()
+            .find(|(_, way)| crate::task::ways::must_cross(self.grid, start, &stops, way))
+            .map(|(task, _)| *task)
+    }
+}
+
+impl CorridorRanking<'_> {
+    /// Where a task's formation starts from (the member nearest the pickup along the
+    /// corridors) and the cells its members stand on; `None` without members on the map.
+    fn start_of(&mut self, members: &[Point], spec: &ResolvedSpec) -> Option<(Cell, Vec<Cell>)> {
+        let standing: Vec<Cell> = members
+            .iter()
+            .filter_map(|p| self.grid.free_cell_near_m(*p))
+            .collect();
+        let start = standing
+            .iter()
+            .copied()
+            .min_by_key(|c| self.steps(spec.from, *c).unwrap_or(u32::MAX))?;
+        Some((start, standing))
+    }
+}
+
+/// Every stop of a task from its start: pickup, drop-off, and the pickup again on a return.
+fn all_stops(spec: &ResolvedSpec) -> Vec<Cell> {
+    let mut phases = vec![Phase::ToPickup, Phase::ToDropoff];
+    if spec.return_trip {
+        phases.push(Phase::Return);
+    }
+    crate::task::ways::stops(spec, &phases)
 }
 
 /// The ranking for [`plan_starts`] on `grid`: steps along the map's corridors from the
@@ -289,6 +355,8 @@ pub fn plan_starts(
     // Pickup and drop-off cells of waiting tasks, kept for them against tasks behind.
     let mut held_cells: BTreeMap<Cell, TaskId> = BTreeMap::new();
     let mut decisions = Vec::with_capacity(order.len());
+    // The ways of started tasks, and of those that start in this pass.
+    let mut ways = fleet.ways.clone();
 
     for entry in order {
         let task = entry.task;
@@ -375,10 +443,19 @@ pub fn plan_starts(
             first_owner(&ends, &held_cells)
                 .map(|(task, cells)| WaitReason::CellsHeld { task, cells })
         };
-        let block = reserved_block
+        let mut block = reserved_block
             .or_else(claimed_block)
             .or_else(held_block)
             .or(robot_block);
+        let members: Vec<Point> = wanted
+            .iter()
+            .filter_map(|id| free_here(*id, &BTreeSet::new()))
+            .collect();
+        if block.is_none()
+            && let Some(task) = ranking.crossed(&members, &entry.spec, &ways)
+        {
+            block = Some(WaitReason::WayCrossed { task });
+        }
 
         match block {
             Some(reason) => {
@@ -391,6 +468,7 @@ pub fn plan_starts(
                 decisions.push(Decision::Wait { task, reason });
             }
             None => {
+                ways.insert(task, ranking.way(&members, &entry.spec));
                 claimed.extend(wanted.iter().copied());
                 for c in ends {
                     claimed_cells.entry(c).or_insert(task);
@@ -483,6 +561,62 @@ mod tests {
                 robots: vec![1]
             }]
         );
+    }
+
+    #[test]
+    fn in_a_corridor_a_task_waits_for_a_started_task_whose_way_it_would_run_into() {
+        // A one-cell corridor x = 0 … 9. Task 7 has started: its robot at 6 drives to 9.
+        let mut g = Grid::new("line", 10, 2).unwrap();
+        for x in 0..10 {
+            g.set_blocked(Cell::new(x, 1), true).unwrap();
+        }
+        let mut f = FleetView::default();
+        f.robots.insert(1, free_at(&g, [1, 0]));
+        f.robots.insert(2, RobotStatus::Busy { task: Some(7) });
+        let started = crate::task::ways::way_cells(&g, Cell::new(6, 0), &[Cell::new(9, 0)], &[]);
+        f.ways.insert(7, started);
+        // A task from 2 to 8 could only get there through task 7's way: it waits.
+        let entries = [
+            entry(1, 0, [2, 0], [8, 0], RobotChoice::Count(1)),
+            entry(2, 0, [0, 0], [3, 0], RobotChoice::Count(1)),
+        ];
+        let d = plan_starts(&entries, &f, corridor_distance_on(&g));
+        assert_eq!(
+            d[0],
+            Decision::Wait {
+                task: 1,
+                reason: WaitReason::WayCrossed { task: 7 }
+            }
+        );
+        assert_eq!(
+            WaitReason::WayCrossed { task: 7 }.to_string(),
+            "its way runs through the way task 7 has still to drive, with no way round"
+        );
+        // Task 2 stays left of it, but task 1 holds the only free robot.
+        assert!(matches!(d[1], Decision::Wait { task: 2, .. }));
+        // Once task 7 has ended, task 1 starts.
+        f.ways.clear();
+        let d = plan_starts(&entries[..1], &f, corridor_distance_on(&g));
+        assert_eq!(
+            d,
+            vec![Decision::Start {
+                task: 1,
+                robots: vec![1]
+            }]
+        );
+        // On open floor the same ways do not hold anyone up.
+        let open = grid();
+        let mut f = fleet(&open);
+        f.ways.insert(
+            7,
+            crate::task::ways::way_cells(&open, Cell::new(6, 2), &[Cell::new(9, 2)], &[]),
+        );
+        let d = plan_starts(
+            &[entry(1, 0, [2, 2], [11, 2], RobotChoice::Count(1))],
+            &f,
+            corridor_distance_on(&open),
+        );
+        assert!(matches!(d[0], Decision::Start { task: 1, .. }), "{d:?}");
     }
 
     #[test]

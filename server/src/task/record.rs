@@ -154,6 +154,12 @@ pub enum WaitReason {
         /// The shared cells, `[column, row]`.
         cells: Vec<[u32; 2]>,
     },
+    /// The task could only reach its stops through the way a started task has still to
+    /// drive, in a corridor where robots cannot pass ([`crate::task::ways`]).
+    WayCrossed {
+        /// The started task.
+        task: TaskId,
+    },
     /// Planning found no route that avoids the reserved cells (set by the runtime).
     NoFreeRoute,
     /// Robots or reservations hold the task: a started one makes no progress (state
@@ -214,6 +220,10 @@ impl fmt::Display for WaitReason {
             WaitReason::CellsHeld { task, cells: c } => {
                 write!(f, "cells {} held for task {task}, queued ahead", cells(c))
             }
+            WaitReason::WayCrossed { task } => write!(
+                f,
+                "its way runs through the way task {task} has still to drive, with no way round"
+            ),
             WaitReason::NoFreeRoute => f.write_str("no route avoids the reserved cells"),
             WaitReason::Blocked { reason } => f.write_str(reason),
         }
