@@ -51,10 +51,15 @@ pub struct SafetyOutcome {
     pub filtered: Vec<u32>,
     /// Pairs closer than the guard distance this tick (both robots stopped).
     pub trips: Vec<GuardTrip>,
-    /// Pairs that newly tripped this tick (closer now, not in the previous tick): the ones to
+    /// Pairs that newly tripped this tick (closer now, and not tripped before or since apart
+    /// by more than [`GUARD_HYSTERESIS_M`] beyond the guard distance): the ones to
     /// raise a fault for and count.
     pub new_trips: Vec<GuardTrip>,
 }
+
+/// How far beyond the guard distance a tripped pair must get before it can trip again,
+/// metres (pose noise is a few millimetres).
+pub const GUARD_HYSTERESIS_M: f64 = 0.01;
 
 /// The per-tick safety stage: the filter and guard, plus the set of pairs currently tripped
 /// (so a pair that stays close is counted and reported once).
@@ -129,7 +134,21 @@ impl SafetyStage {
             .filter(|t| !self.tripped.contains(&pair_key(t.a, t.b)))
             .copied()
             .collect();
+        // A pair stays tripped until it is clearly apart again: pose noise around the guard
+        // distance must not raise a new trip (and pause a formation) every few ticks.
+        let release_m = self.filter.config().guard_distance_m() + GUARD_HYSTERESIS_M;
+        let at = |id: u32| poses.iter().find(|(r, _)| *r == id).map(|(_, p)| *p);
+        let still: Vec<(u32, u32)> = self
+            .tripped
+            .iter()
+            .copied()
+            .filter(|&(a, b)| match (at(a), at(b)) {
+                (Some(p), Some(q)) => (p.x - q.x).hypot(p.y - q.y) < release_m,
+                _ => false,
+            })
+            .collect();
         self.tripped = now;
+        self.tripped.extend(still);
         SafetyOutcome {
             commands,
             filtered,
@@ -252,11 +271,32 @@ mod tests {
         let both = SafetyStage::new(SafetyConfig::default())
             .unwrap()
             .apply(&facing);
-        assert_eq!(both.commands[0], (0.0, 0.0), "closing: stopped");
-        assert_eq!(both.commands[1], (0.0, 0.0), "closing: stopped");
+        // Closing: neither centre moves (a robot may still turn in place).
+        assert_eq!(both.commands[0].0, 0.0, "closing: stopped");
+        assert_eq!(both.commands[1].0, 0.0, "closing: stopped");
         let again = stage.apply(&close);
         assert_eq!(again.trips.len(), 1);
         assert!(again.new_trips.is_empty());
+    }
+
+    #[test]
+    fn pose_noise_around_the_guard_distance_trips_a_standing_pair_once() {
+        let mut stage = SafetyStage::new(SafetyConfig::default()).unwrap();
+        let guard = stage.config().guard_distance_m();
+        let at = |d: f64| [input(1, 0.0, 0.0, 0.0), input(2, d, 0.0, 0.0)];
+        assert_eq!(stage.apply(&at(guard - 0.0005)).new_trips.len(), 1);
+        // Jitter of a few millimetres either side of the guard distance: no new trip.
+        for d in [guard + 0.002, guard - 0.0005, guard + 0.004, guard - 0.001] {
+            assert!(stage.apply(&at(d)).new_trips.is_empty(), "at {d}");
+        }
+        // Apart by more than the hysteresis, then close again: a new trip.
+        assert!(
+            stage
+                .apply(&at(guard + GUARD_HYSTERESIS_M + 0.001))
+                .trips
+                .is_empty()
+        );
+        assert_eq!(stage.apply(&at(guard - 0.0005)).new_trips.len(), 1);
     }
 
     #[test]

@@ -59,8 +59,9 @@ impl Guard {
     }
 
     /// [`Guard::check`], then stops both robots of every trip: each gets `(0, 0)` unless
-    /// its command drives its centre away from the other robot's (then it keeps it, so a
-    /// pair that came too close can separate instead of standing locked for ever).
+    /// its command drives its centre away from the other robot's, or turns it in place
+    /// (`v = 0`: the centre, and so the distance, stays) — then it keeps it, so a pair that
+    /// came too close can turn and separate instead of standing locked for ever.
     /// `commands[k]` belongs to `poses[k]`.
     pub fn enforce(
         &self,
@@ -81,7 +82,8 @@ impl Guard {
                 let (s, c) = poses[me].1.theta.sin_cos();
                 let away =
                     (points[me].x - points[other].x) * c + (points[me].y - points[other].y) * s;
-                if commands[me].0 * away <= 0.0 {
+                let v = commands[me].0;
+                if v != 0.0 && v * away <= 0.0 {
                     stop[me] = true;
                 }
             }

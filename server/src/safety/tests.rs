@@ -270,6 +270,32 @@ fn guard_trips_below_one_and_a_quarter_diameters_and_not_above() {
 }
 
 #[test]
+fn a_robot_too_close_may_turn_in_place_and_then_drive_away() {
+    let guard = Guard::new(0.15).unwrap();
+    // Robot 1 faces robot 2, 0.18 m away (below 1.25·D = 0.1875 m).
+    let poses = [
+        (1, Pose::new(0.0, 0.0, 0.0)),
+        (2, Pose::new(0.18, 0.0, 0.0)),
+    ];
+    // Turning in place keeps its centre, so the distance: allowed; driving on is not.
+    let mut commands = vec![(0.0, 1.0), (0.0, 0.0)];
+    guard.enforce(&poses, &mut commands).unwrap();
+    assert_eq!(commands[0], (0.0, 1.0));
+    let mut commands = vec![(0.1, 0.0), (0.0, 0.0)];
+    guard.enforce(&poses, &mut commands).unwrap();
+    assert_eq!(commands[0], (0.0, 0.0));
+    // Turned away, it may drive off; sideways (no distance gained) it may not.
+    let turned = [(1, Pose::new(0.0, 0.0, PI_)), poses[1]];
+    let mut commands = vec![(0.1, 0.0), (0.0, 0.0)];
+    guard.enforce(&turned, &mut commands).unwrap();
+    assert_eq!(commands[0], (0.1, 0.0));
+    let sideways = [(1, Pose::new(0.0, 0.0, PI_ / 2.0)), poses[1]];
+    let mut commands = vec![(0.1, 0.0), (0.0, 0.0)];
+    guard.enforce(&sideways, &mut commands).unwrap();
+    assert_eq!(commands[0], (0.0, 0.0));
+}
+
+#[test]
 fn guard_matches_all_pairs_scan_on_a_crowd() {
     let guard = Guard::new(0.15).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(11);
