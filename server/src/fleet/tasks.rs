@@ -1473,6 +1473,9 @@ impl TaskRunner {
     /// [`PASS_PERIOD`]).
     pub async fn pass(&self) -> Option<Instant> {
         self.pass_once().await;
+        // Only retries still ahead: one that stays past (a queued task's, or any under the
+        // e-stop) waits for the next event or clock pass, not for an immediate one.
+        let now = self.inner.fleet.now();
         self.inner
             .tasks
             .lock()
@@ -1480,6 +1483,7 @@ impl TaskRunner {
             .values()
             .filter(|e| !e.task.state.is_terminal())
             .filter_map(|e| e.retry_at)
+            .filter(|t| *t > now)
             .min()
     }
 
