@@ -14,6 +14,9 @@ use std::sync::Arc;
 use tokio::sync::{Mutex, watch};
 use utoipa::ToSchema;
 
+/// How often the robots' statuses take in what the task runner does with them (five
+/// telemetry frames at 50 Hz).
+pub const DUTIES_PERIOD: std::time::Duration = std::time::Duration::from_millis(100);
 /// Why a command was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum ServiceError {
@@ -123,9 +126,9 @@ impl FleetService {
     }
 
     /// Tells the fleet what the task runner does with robots (for each robot's status), every
-    /// [`crate::fleet::tasks::PASS_PERIOD`] until `cancel`.
+    /// [`DUTIES_PERIOD`] until `cancel`.
     pub async fn publish_duties(self, cancel: tokio_util::sync::CancellationToken) {
-        let mut interval = tokio::time::interval(crate::fleet::tasks::PASS_PERIOD);
+        let mut interval = tokio::time::interval(DUTIES_PERIOD);
         interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         loop {
             tokio::select! {
