@@ -756,17 +756,10 @@ impl TaskRunner {
                 .iter()
                 .filter_map(|r| fleet.robot_cell(*r))
                 .collect();
-            let Some(&first) = stops.first() else {
-                continue;
-            };
-            let flood = crate::plan::distances_to(&grid, first);
-            let Some(start) = standing.iter().copied().min_by_key(|c| {
-                flood
-                    .get(grid.index(*c))
-                    .copied()
-                    .flatten()
-                    .unwrap_or(u32::MAX)
-            }) else {
+            let Some(start) = stops
+                .first()
+                .and_then(|&first| crate::task::ways::nearest_to(&grid, &standing, first))
+            else {
                 continue;
             };
             ways.insert(

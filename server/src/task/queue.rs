@@ -221,10 +221,7 @@ impl CorridorRanking<'_> {
             .iter()
             .filter_map(|p| self.grid.free_cell_near_m(*p))
             .collect();
-        let start = standing
-            .iter()
-            .copied()
-            .min_by_key(|c| self.steps(spec.from, *c).unwrap_or(u32::MAX))?;
+        let start = crate::task::ways::nearest_to(self.grid, &standing, spec.from)?;
         Some((start, standing))
     }
 }

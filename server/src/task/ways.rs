@@ -42,6 +42,19 @@ pub fn way_cells(grid: &Grid, start: Cell, stops: &[Cell], standing: &[Cell]) ->
     cells
 }
 
+/// Where a formation whose members stand on `standing` starts towards `target`: the member
+/// nearest it along the map (steps over free cells); `None` without members.
+pub fn nearest_to(grid: &Grid, standing: &[Cell], target: Cell) -> Option<Cell> {
+    let flood = distances_to(grid, target);
+    standing.iter().copied().min_by_key(|c| {
+        flood
+            .get(grid.index(*c))
+            .copied()
+            .flatten()
+            .unwrap_or(u32::MAX)
+    })
+}
+
 /// Whether a formation starting at `start` can only reach `stops` in turn by driving through
 /// `other` (a started task's way): some leg has no path when `other`'s cells are walls. Its own
 /// start and stops never count as walls (a stop inside `other` is the queue's business: the
