@@ -1101,7 +1101,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: Unknown station or robot, blocked or outside cell, same pickup and drop-off, bad count or offset
+          description: Unknown station or robot, blocked or outside cell, same pickup and drop-off, bad count or offset, or no room for the robots outside the task to stand aside (`no_room_aside`)
           content:
             application/json:
               schema:

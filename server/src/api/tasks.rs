@@ -18,7 +18,7 @@ use axum::http::StatusCode;
               (status = 400, description = "Malformed JSON", body = ErrorBody),
               (status = 413, description = "Body too large", body = ErrorBody),
               (status = 415, description = "Not JSON", body = ErrorBody),
-              (status = 422, description = "Unknown station or robot, blocked or outside cell, same pickup and drop-off, bad count or offset", body = ErrorBody),
+              (status = 422, description = "Unknown station or robot, blocked or outside cell, same pickup and drop-off, bad count or offset, or no room for the robots outside the task to stand aside (`no_room_aside`)", body = ErrorBody),
               (status = 503, description = "The database did not take the task", body = ErrorBody)))]
 pub async fn submit_task(
     State(s): State<ApiState>,

@@ -101,6 +101,9 @@ fn print_text(r: &SoakReport) {
         "tasks: {} submitted ({} refused), {} completed, {} failed, {} stuck",
         r.tasks_submitted, r.rejected, r.completed, r.failed, r.stuck
     );
+    for (reason, n) in &r.rejection_reasons {
+        println!("  refused ×{n}: {reason}");
+    }
     for (reason, n) in &r.failure_reasons {
         println!("  failed ×{n}: {reason}");
     }

@@ -125,6 +125,39 @@ pub fn cells_covered(grid: &Grid, p: Point, radius: f64) -> Vec<Cell> {
     out
 }
 
+/// Where a robot standing at `me`, too close to another at `other` (closer than `gap_m`),
+/// should step to open the gap: the free 4-neighbour of its cell, not in `blocked`, whose
+/// centre lies furthest in the direction from `other` to `me` and at least `gap_m` from
+/// `other`. `None` when no neighbour is both away and far enough (the other robot should
+/// step instead).
+pub fn separation_target(
+    grid: &Grid,
+    me: Point,
+    other: Point,
+    blocked: &dyn Fn(Cell) -> bool,
+    gap_m: f64,
+) -> Option<Cell> {
+    let here = grid.free_cell_near_m(me)?;
+    let (ux, uy) = (me.x - other.x, me.y - other.y);
+    let norm = ux.hypot(uy);
+    // Centres on top of each other: any direction is away.
+    let (ux, uy) = if norm > 1e-9 {
+        (ux / norm, uy / norm)
+    } else {
+        (0.0, 0.0)
+    };
+    crate::plan::flood::neighbours(grid, here)
+        .filter(|&c| !blocked(c))
+        .filter_map(|c| {
+            let centre = grid.cell_center_m(c);
+            let away = (centre.x - me.x) * ux + (centre.y - me.y) * uy;
+            let gap = (centre.x - other.x).hypot(centre.y - other.y);
+            (away >= 0.0 && gap >= gap_m).then_some((c, away))
+        })
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(c, _)| c)
+}
+
 /// As [`plan_route`], with `robots` as obstacles too (but on `start`, where the formation's
 /// leader stands). When only robots are in the way, the error is
 /// [`FleetError::RobotsInTheWay`] naming them and carrying the route they block.
@@ -210,6 +243,29 @@ mod tests {
 
     fn env1() -> Grid {
         crate::fleet::maps::embedded_map("env1.map").expect("env1")
+    }
+
+    #[test]
+    fn a_robot_too_close_steps_to_the_neighbour_away_from_the_other() {
+        // A 5x1 corridor of 1 m cells; two robots in cell 2, 0.1 m apart along x.
+        let mut g = Grid::new("line", 5, 1).unwrap();
+        g.set_cell_size_m(1.0).unwrap();
+        let (left, right) = (Point::new(2.45, 0.5), Point::new(2.55, 0.5));
+        let free = |_: Cell| false;
+        assert_eq!(
+            separation_target(&g, right, left, &free, 0.5),
+            Some(Cell::new(3, 0))
+        );
+        assert_eq!(
+            separation_target(&g, left, right, &free, 0.5),
+            Some(Cell::new(1, 0))
+        );
+        // Its way out taken: no step (the other robot should move instead).
+        let taken = |c: Cell| c == Cell::new(3, 0);
+        assert_eq!(separation_target(&g, right, left, &taken, 0.5), None);
+        // At the corridor's end there is no neighbour away from the other.
+        let (end, near) = (Point::new(4.6, 0.5), Point::new(4.4, 0.5));
+        assert_eq!(separation_target(&g, end, near, &free, 0.5), None);
     }
 
     fn standing(grid: &Grid, id: u32, cell: Cell) -> StandingRobot {

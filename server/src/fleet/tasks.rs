@@ -33,6 +33,7 @@ use crate::fleet::model::{
     Direction, FormationRequest, FormationView, MemberRequest, RobotView, RouteRequest, Tolerances,
 };
 use crate::fleet::persist::{Persist, PersistError, formation_record, route_record};
+use crate::fleet::routing;
 use crate::fleet::runs::RunRegistry;
 use crate::fleet::runtime::Fleet;
 use crate::fleet::telemetry::{EventKind, FormationState, LinkStateView};
@@ -202,6 +203,10 @@ struct Move {
     route: u64,
     target: Cell,
 }
+
+/// How much further apart than the safety filter's distance `D_s` two standing robots must
+/// be for the runner to leave them where they are, metres ([`TaskRunner::separate_close`]).
+pub const SEPARATION_MARGIN_M: f64 = 0.03;
 
 /// Yield and park moves, and the robots waiting to park (with the attempts made).
 #[derive(Debug, Default)]
@@ -488,7 +493,10 @@ impl TaskRunner {
         {
             return Err(TaskError::ObservedRobot { id }.into());
         }
-        spec.validate(&fleet.grid(), &fleet.drivable_robots())?;
+        let grid = fleet.grid();
+        let drivable = fleet.drivable_robots();
+        spec.validate(&grid, &drivable)?
+            .check_room(&grid, drivable.len())?;
         let mut tasks = self.inner.tasks.lock().await;
         let task = self
             .inner
@@ -995,15 +1003,7 @@ impl TaskRunner {
             if !idle.contains(&robot) || keep.contains(&robot) {
                 continue;
             }
-            let cooling = self
-                .lock_moves()
-                .blocked_yields
-                .get(&robot)
-                .is_some_and(|&(n, at)| {
-                    n >= MAX_BLOCKED_YIELDS
-                        && fleet.now().saturating_duration_since(at) < YIELD_COOLDOWN
-                });
-            if cooling {
+            if self.yield_cooling(robot) {
                 continue;
             }
             let taken: Vec<Cell> = self
@@ -1092,6 +1092,65 @@ impl TaskRunner {
                 }
             }
         }
+    }
+
+    /// Opens the gap between robots left standing too close (within `D_s` +
+    /// [`SEPARATION_MARGIN_M`], as a failed formation or a push can leave them, often in one
+    /// cell): an idle robot steps to the neighbouring cell away from the other
+    /// ([`routing::separation_target`]). Left so, neither could drive towards the other (the
+    /// safety filter holds them) nor be planned round (both cover the same cell), and every
+    /// task that needs one of them fails.
+    fn separate_close(&self) {
+        let fleet = &self.inner.fleet;
+        let gap = fleet.config().safety.safety_distance_m + SEPARATION_MARGIN_M;
+        let grid = fleet.grid();
+        let robots = fleet.robots();
+        let at = |r: &RobotView| r.pose.as_ref().map(|p| Point::new(p.x, p.y));
+        let mut moved: BTreeSet<u32> = BTreeSet::new();
+        for r in robots
+            .iter()
+            .filter(|r| r.status == crate::fleet::telemetry::RobotStatus::Idle)
+        {
+            let Some(me) = at(r) else { continue };
+            let Some((other_id, other)) = robots
+                .iter()
+                .filter(|o| o.id != r.id)
+                .filter_map(|o| at(o).map(|p| (o.id, p)))
+                .filter(|(_, p)| p.distance(me) < gap)
+                .min_by(|a, b| a.1.distance(me).total_cmp(&b.1.distance(me)))
+            else {
+                continue;
+            };
+            if moved.contains(&other_id) || self.yield_cooling(r.id) {
+                continue;
+            }
+            let (blocked, taken) = {
+                let moves = self.lock_moves();
+                if moves.held.contains_key(&r.id) || moves.active.contains_key(&r.id) {
+                    continue;
+                }
+                let taken: Vec<Cell> = moves.active.values().map(|m| m.target).collect();
+                (fleet.obstacles_for(r.id), taken)
+            };
+            let free = |c: Cell| blocked.contains(&c) || taken.contains(&c);
+            if let Some(target) = routing::separation_target(&grid, me, other, &free, gap)
+                && self.start_move(r.id, target, MoveKind::Yield).is_ok()
+            {
+                moved.insert(r.id);
+            }
+        }
+    }
+
+    /// Whether robot `id`'s yield moves were blocked [`MAX_BLOCKED_YIELDS`] times in a row
+    /// within the last [`YIELD_COOLDOWN`]: it is not asked to move again until then.
+    fn yield_cooling(&self, id: u32) -> bool {
+        let now = self.inner.fleet.now();
+        self.lock_moves()
+            .blocked_yields
+            .get(&id)
+            .is_some_and(|&(n, at)| {
+                n >= MAX_BLOCKED_YIELDS && now.saturating_duration_since(at) < YIELD_COOLDOWN
+            })
     }
 
     /// Sends each robot waiting to park, once idle, to the nearest free parking station; a
@@ -1526,6 +1585,7 @@ impl TaskRunner {
         self.hold(&tasks);
         self.start_queued(&mut tasks).await;
         self.hold(&tasks);
+        self.separate_close();
         self.park_idle();
     }
 
@@ -1658,6 +1718,16 @@ impl TaskRunner {
             }
         }
         let view = self.fleet_view(tasks);
+        if std::env::var("CONVOY_SERIAL").is_ok() {
+            let busy = tasks
+                .values()
+                .any(|e| !e.task.state.is_terminal() && e.task.state != TaskState::Queued)
+                || !self.lock_moves().active.is_empty();
+            if busy {
+                return;
+            }
+            entries.truncate(1);
+        }
         for decision in plan_starts(&entries, &view, corridor_distance_on(&grid)) {
             match decision {
                 Decision::Start { task, robots } => {

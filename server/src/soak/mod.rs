@@ -153,6 +153,8 @@ pub struct SoakReport {
     pub tasks_submitted: usize,
     /// Tasks the server refused at submission (invalid for the map or fleet).
     pub rejected: usize,
+    /// Why tasks were refused (digits replaced by `#`), and how often.
+    pub rejection_reasons: BTreeMap<String, usize>,
     /// Tasks that ended `completed`.
     pub completed: usize,
     /// Tasks that ended `failed`.
@@ -520,6 +522,7 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
         poses: cfg.poses,
         tasks_submitted: 0,
         rejected: 0,
+        rejection_reasons: BTreeMap::new(),
         completed: 0,
         failed: 0,
         failure_reasons: BTreeMap::new(),
@@ -568,7 +571,13 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
                         watch.insert(v.id, (fingerprint(&v), t));
                         queued_at.insert(v.id, t);
                     }
-                    Err(_) => report.rejected += 1,
+                    Err(e) => {
+                        report.rejected += 1;
+                        *report
+                            .rejection_reasons
+                            .entry(generalise(&e.to_string()))
+                            .or_default() += 1;
+                    }
                 }
             }
         }
@@ -686,6 +695,9 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
                     "{t:9.2} {}",
                     serde_json::to_string(&e.event).unwrap_or_default()
                 );
+                if let crate::fleet::telemetry::EventKind::TaskChanged { task_id, .. } = &e.event {
+                    trace_task(&fleet, &runner, *task_id).await;
+                }
             }
         }
         // As the server's runner: a pass on the events that wake it, on a submission, when a
@@ -906,6 +918,34 @@ fn tempfile_path(seed: u64) -> std::path::PathBuf {
         "convoy-soak-{}-{seed}-{nanos}.db",
         std::process::id()
     ))
+}
+
+/// `--trace`: where every robot stands, and what task `id` asks for and holds.
+async fn trace_task(fleet: &Fleet, runner: &TaskRunner, id: TaskId) {
+    let grid = fleet.grid();
+    let cells: Vec<String> = fleet
+        .robots()
+        .iter()
+        .map(|r| {
+            let cell = r
+                .pose
+                .as_ref()
+                .and_then(|p| grid.free_cell_near_m(Point::new(p.x, p.y)));
+            match cell {
+                Some(c) => format!("{}@({},{})", r.id, c.x, c.y),
+                None => format!("{}@?", r.id),
+            }
+        })
+        .collect();
+    let task = match runner.get(id).await {
+        Ok(v) => format!(
+            "{} robots {:?}",
+            serde_json::to_string(&v.spec).unwrap_or_default(),
+            v.robots
+        ),
+        Err(_) => String::new(),
+    };
+    eprintln!("          robots {}  task {id}: {task}", cells.join(" "));
 }
 
 #[cfg(test)]

@@ -7,6 +7,10 @@
 //! here asks, for each region the task's robots cut the free cells into, whether the cells of
 //! that region off the way can hold every robot standing in it. It is necessary on a corridor
 //! (a path of cells) and permissive wherever the map has loops, where regions are large.
+//!
+//! The same count, made before any robot moves, refuses a task at submission: the cells every
+//! route between its pickup and drop-off crosses leave too few cells for the robots outside
+//! the task to wait on ([`room_aside`]).
 
 use crate::map::{Cell, Grid};
 use crate::plan::flood::neighbours;
@@ -68,6 +72,36 @@ pub fn way_clearable(grid: &Grid, way: &BTreeSet<Cell>, members: &[Cell], others
         }
     }
     true
+}
+
+/// The cells every path from `from` to `to` crosses (both ends included), in path order:
+/// the cells of one shortest way whose removal cuts `from` off `to`. Empty when no path
+/// exists. On a one-cell corridor that is every cell between them; where aisles form loops,
+/// only the ends and the bottlenecks.
+pub fn unavoidable_cells(grid: &Grid, from: Cell, to: Cell) -> Vec<Cell> {
+    let Some(way) = shortest_way(grid, &crate::plan::distances_to(grid, to), from) else {
+        return Vec::new();
+    };
+    way.iter()
+        .copied()
+        .filter(|&c| {
+            c == from
+                || c == to
+                || crate::plan::flood::nearest_where(grid, from, |n| n != c, |n| n == to).is_none()
+        })
+        .collect()
+}
+
+/// The free cells a robot can wait on while a formation drives from `from` to `to`: the free
+/// cells connected to `from`, less [`unavoidable_cells`]. Each robot outside the task needs
+/// one of them (the runner never parks two robots on one cell), so a task leaving more
+/// robots outside than this can never run, wherever the robots stand.
+pub fn room_aside(grid: &Grid, from: Cell, to: Cell) -> usize {
+    let reachable = crate::plan::distances_to(grid, from)
+        .iter()
+        .filter(|d| d.is_some())
+        .count();
+    reachable.saturating_sub(unavoidable_cells(grid, from, to).len())
 }
 
 #[cfg(test)]
@@ -136,6 +170,38 @@ mod tests {
         // the robot at 9 can do it (and only it).
         let others = cells(&[3, 5, 7]);
         assert!(way_clearable(&g, &way(&g, 9, 4, 9), &cells(&[9]), &others));
+    }
+
+    #[test]
+    fn on_a_corridor_every_cell_between_is_unavoidable_around_a_loop_only_the_ends() {
+        let g = corridor();
+        assert_eq!(
+            unavoidable_cells(&g, Cell::new(2, 0), Cell::new(7, 0)),
+            cells(&[2, 3, 4, 5, 6, 7])
+        );
+        // Cells 0, 1, 8 and 9 are off the way: room for four robots.
+        assert_eq!(room_aside(&g, Cell::new(2, 0), Cell::new(7, 0)), 4);
+        assert_eq!(room_aside(&g, Cell::new(0, 0), Cell::new(9, 0)), 0);
+        // An open 4x3 room: any cell can be gone round, only the two ends are unavoidable.
+        let open = Grid::new("room", 4, 3).unwrap();
+        assert_eq!(
+            unavoidable_cells(&open, Cell::new(0, 1), Cell::new(3, 1)),
+            vec![Cell::new(0, 1), Cell::new(3, 1)]
+        );
+        assert_eq!(room_aside(&open, Cell::new(0, 1), Cell::new(3, 1)), 10);
+        // A bottleneck: two 2x2 rooms (columns 0-1 and 3-4) joined by the cell (2, 0). The
+        // rooms' cells next to it are unavoidable too; the others can be gone round.
+        let mut neck = Grid::new("neck", 5, 2).unwrap();
+        neck.set_blocked(Cell::new(2, 1), true).unwrap();
+        let through = [(0, 1), (1, 0), (2, 0), (3, 0), (4, 1)].map(|(x, y)| Cell::new(x, y));
+        assert_eq!(
+            unavoidable_cells(&neck, Cell::new(0, 1), Cell::new(4, 1)),
+            through.to_vec()
+        );
+        assert_eq!(room_aside(&neck, Cell::new(0, 1), Cell::new(4, 1)), 4);
+        let mut walled = corridor();
+        walled.set_blocked(Cell::new(5, 0), true).unwrap();
+        assert!(unavoidable_cells(&walled, Cell::new(2, 0), Cell::new(7, 0)).is_empty());
     }
 
     #[test]

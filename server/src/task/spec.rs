@@ -147,6 +147,26 @@ pub struct ResolvedSpec {
 }
 
 impl ResolvedSpec {
+    /// Refuses a task that leaves more of the `fleet` robots outside it than the cells off its
+    /// unavoidable way can hold ([`TaskError::NoRoomAside`]). A necessary condition only: a
+    /// task that passes can still wait for robots to move.
+    pub fn check_room(&self, grid: &Grid, fleet: usize) -> Result<(), TaskError> {
+        let aside = fleet.saturating_sub(self.robot_count());
+        let unavoidable = super::clearance::unavoidable_cells(grid, self.from, self.to).len();
+        let room = super::clearance::room_aside(grid, self.from, self.to);
+        if aside <= room {
+            return Ok(());
+        }
+        Err(TaskError::NoRoomAside {
+            from: [self.from.x, self.from.y],
+            to: [self.to.x, self.to.y],
+            unavoidable,
+            room,
+            aside,
+            needed: fleet - room,
+        })
+    }
+
     /// Number of robots the task needs.
     pub fn robot_count(&self) -> usize {
         match &self.robots {
@@ -290,6 +310,27 @@ pub enum TaskError {
         /// Robots in the fleet.
         fleet: usize,
     },
+    /// Every route from the pickup to the drop-off crosses so many cells that the robots
+    /// outside the task have too few free cells left to wait on
+    /// ([`crate::task::clearance::room_aside`]): the task could never run.
+    #[error(
+        "no room to stand aside: every route from {from:?} to {to:?} crosses the same {unavoidable} cells, \
+         which leaves {room} free cells for the {aside} robots outside the task; ask for at least {needed} robots"
+    )]
+    NoRoomAside {
+        /// Pickup cell.
+        from: [u32; 2],
+        /// Drop-off cell.
+        to: [u32; 2],
+        /// Cells every route between them crosses.
+        unavoidable: usize,
+        /// Free cells off those.
+        room: usize,
+        /// Robots outside the task.
+        aside: usize,
+        /// The fewest robots the task must take for the others to fit.
+        needed: usize,
+    },
     /// The offset is not a finite number in the accepted range.
     #[error("offset_m {offset_m} is out of range (must be {MIN_OFFSET_M} to {MAX_OFFSET_M} m)")]
     OffsetOutOfRange {
@@ -313,6 +354,7 @@ impl TaskError {
             TaskError::ObservedRobot { .. } => "robot_observed_only",
             TaskError::CountTooLarge { .. } => "count_too_large",
             TaskError::OffsetOutOfRange { .. } => "offset_out_of_range",
+            TaskError::NoRoomAside { .. } => "no_room_aside",
         }
     }
 }

@@ -4,7 +4,7 @@
 //! leader stands through the stops of its remaining phases (pickup, drop-off, the return),
 //! along shortest paths on the bare map, with the cells its members stand on. Reserved routes
 //! keep two formations apart one leg at a time; they do not see the legs a task has still to
-//! drive. In a corridor (environment 1 is one line of 27 cells) a task whose next leg runs
+//! drive. In a corridor (environment 1 is one line of 24 cells) a task whose next leg runs
 //! into a started task's later legs deadlocks with it: the robots cannot pass each other. So a
 //! queued task waits while it could only reach its stops through a started task's way, and
 //! starts when a detour exists or that task has ended. Pure: no I/O.

@@ -315,3 +315,41 @@ async fn dashboard_is_served_with_index_fallback_and_api_404s_stay_json() -> any
     s.server.shutdown().await;
     Ok(())
 }
+
+/// A task that could never run is refused at submission, saying how many robots it needs.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_task_with_no_room_to_stand_aside_is_refused() -> anyhow::Result<()> {
+    let s = TestServer::start(sim_config()).await?;
+    // Every route from start (0,2) to goal (10,5) runs down the same 22 cells of environment
+    // 1's one corridor (of 24 cells), which leaves 2 cells for the 3 robots a one-robot task
+    // leaves outside. Two fit; the refusal says so and stores nothing.
+    let (st, b) = s
+        .post(
+            "/tasks",
+            &json!({"from": "start", "to": "goal", "robots": 1}),
+        )
+        .await?;
+    assert_error(st, &b, 422, "no_room_aside", "no room to stand aside");
+    let message = b["message"].as_str().unwrap_or_default();
+    for part in [
+        "crosses the same 22 cells",
+        "2 free cells for the 3 robots",
+        "ask for at least 2 robots",
+    ] {
+        assert!(message.contains(part), "{message:?} should say {part:?}");
+    }
+    let (st, b) = s
+        .post(
+            "/tasks",
+            &json!({"from": "start", "to": "goal", "robots": [1, 2, 3]}),
+        )
+        .await?;
+    assert_eq!(
+        st, 201,
+        "three robots leave one outside, with room for two: {b}"
+    );
+    let (_, tasks) = s.get("/tasks").await?;
+    assert_eq!(tasks.as_array().map(Vec::len), Some(1), "{tasks}");
+    s.server.shutdown().await;
+    Ok(())
+}

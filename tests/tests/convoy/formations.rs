@@ -306,6 +306,9 @@ async fn plan(
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn eight_connected_routes_cost_the_octile_optimum() -> anyhow::Result<()> {
     let s = TestServer::start(sim_config()).await?;
+    // The last plan below goes round robot 1, which only counts once the camera has seen it:
+    // planning before the first frame is detected (slow on a loaded machine) would not.
+    s.wait_ready(Duration::from_secs(15)).await?;
     let eight = |h: &str| json!({"connectivity": "eight", "heuristic": h});
 
     // Environment 1 has no free 2×2 block, so without corner cutting no diagonal is ever
