@@ -1718,16 +1718,6 @@ impl TaskRunner {
             }
         }
         let view = self.fleet_view(tasks);
-        if std::env::var("CONVOY_SERIAL").is_ok() {
-            let busy = tasks
-                .values()
-                .any(|e| !e.task.state.is_terminal() && e.task.state != TaskState::Queued)
-                || !self.lock_moves().active.is_empty();
-            if busy {
-                return;
-            }
-            entries.truncate(1);
-        }
         for decision in plan_starts(&entries, &view, corridor_distance_on(&grid)) {
             match decision {
                 Decision::Start { task, robots } => {
