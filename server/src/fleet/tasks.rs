@@ -708,10 +708,12 @@ impl TaskRunner {
             .filter_map(|e| e.formation.map(|f| (f, e.task.id)))
             .collect();
         let held = held_robots(tasks);
-        let robots = self
-            .inner
-            .fleet
-            .robots()
+        let all = self.inner.fleet.robots();
+        let positions = all
+            .iter()
+            .filter_map(|r| r.pose.as_ref().map(|p| (r.id, Point::new(p.x, p.y))))
+            .collect();
+        let robots = all
             .iter()
             .map(|r| match held.get(&r.id) {
                 Some(task) => (r.id, RobotStatus::Busy { task: Some(*task) }),
@@ -734,6 +736,7 @@ impl TaskRunner {
             robots,
             reserved,
             ways: self.started_ways(tasks),
+            positions,
         }
     }
 

@@ -52,6 +52,10 @@ pub struct FleetView {
     /// The way every started task has still to drive ([`crate::task::ways`]), by task.
     #[serde(default)]
     pub ways: BTreeMap<TaskId, BTreeSet<Cell>>,
+    /// Where every robot with a pose stands, busy and offline ones too: the robots a count
+    /// task's members must not box in ([`Ranking::clearable`]).
+    #[serde(default)]
+    pub positions: BTreeMap<u32, Point>,
 }
 
 /// A queued task as the policy needs it.
@@ -253,19 +257,19 @@ const EXTRA_CANDIDATES: usize = 3;
 
 /// The `n` robots of `candidates` a count task takes: of the sets among the `n` +
 /// [`EXTRA_CANDIDATES`] nearest, the one of least total distance that `ranking` finds able to
-/// do `spec` with every other robot of `standing` where it stands; if none is, the `n`
-/// nearest. Fewer than `n` when fewer can reach the pickup.
+/// do `spec` with every other robot of `standing` where it stands. Fewer than `n` when fewer
+/// can reach the pickup; `None` when enough can but no set is able (started anyway, such a
+/// set could only block: on a corridor, robots cannot pass each other).
 fn choose_robots(
     candidates: &[(u32, Point)],
     standing: &[(u32, Point)],
     n: usize,
     ranking: &mut impl Ranking,
     spec: &ResolvedSpec,
-) -> Vec<u32> {
+) -> Option<Vec<u32>> {
     let ranked = rank_by(candidates, |_, p| ranking.distance(p, spec));
-    let nearest: Vec<u32> = ranked.iter().take(n).map(|r| r.1).collect();
     if ranked.len() < n || n == 0 {
-        return nearest;
+        return Some(ranked.iter().map(|r| r.1).collect());
     }
     let pool = &ranked[..ranked.len().min(n + EXTRA_CANDIDATES)];
     let mut sets: Vec<(f64, Vec<usize>)> = combinations(pool.len(), n)
@@ -282,10 +286,10 @@ fn choose_robots(
             .map(|(_, p)| *p)
             .collect();
         if ranking.clearable(&members, &others, spec) {
-            return ids;
+            return Some(ids);
         }
     }
-    nearest
+    None
 }
 
 /// Every `k`-element subset of `0..n`, as sorted index lists in lexicographic order.
@@ -335,7 +339,7 @@ pub fn plan_starts(
         .iter()
         .filter_map(|(&id, r)| match r {
             RobotStatus::Free { position } => Some((id, *position)),
-            _ => None,
+            _ => fleet.positions.get(&id).map(|p| (id, *p)),
         })
         .collect();
     let mut order: Vec<&QueueEntry> = entries.iter().collect();
@@ -415,12 +419,17 @@ pub fn plan_starts(
                     .filter(|id| !held.contains_key(id))
                     .filter_map(|&id| free_here(id, &claimed).map(|p| (id, p)))
                     .collect();
-                let chosen = choose_robots(&candidates, &standing, *n, &mut ranking, &entry.spec);
-                let block = (chosen.len() < *n).then_some(WaitReason::NotEnoughFreeRobots {
-                    needed: *n,
-                    free: chosen.len(),
-                });
-                (chosen, block)
+                match choose_robots(&candidates, &standing, *n, &mut ranking, &entry.spec) {
+                    Some(chosen) => {
+                        let block =
+                            (chosen.len() < *n).then_some(WaitReason::NotEnoughFreeRobots {
+                                needed: *n,
+                                free: chosen.len(),
+                            });
+                        (chosen, block)
+                    }
+                    None => (Vec::new(), Some(WaitReason::NoClearWay { needed: *n })),
+                }
             }
         };
 
@@ -556,6 +565,47 @@ mod tests {
             vec![Decision::Start {
                 task: 1,
                 robots: vec![1]
+            }]
+        );
+    }
+
+    #[test]
+    fn on_a_corridor_a_count_task_whose_robots_would_box_another_in_waits() {
+        // Corridor x = 0 … 9; free robots at 2 and 6, robot 3 (another task's, standing) at
+        // 4 between them. A two-robot task from 3 to 5 could only take 1 and 2, with robot 3
+        // boxed in between on its way: no set can do it, and it waits saying so rather than
+        // start a formation that could only block.
+        let mut g = Grid::new("line", 10, 2).unwrap();
+        for x in 0..10 {
+            g.set_blocked(Cell::new(x, 1), true).unwrap();
+        }
+        let mut f = FleetView::default();
+        f.robots.insert(1, free_at(&g, [2, 0]));
+        f.robots.insert(2, free_at(&g, [6, 0]));
+        f.robots.insert(3, RobotStatus::Busy { task: Some(9) });
+        f.positions.insert(3, g.cell_center_m(Cell::new(4, 0)));
+        let entries = [entry(1, 0, [3, 0], [5, 0], RobotChoice::Count(2))];
+        let d = plan_starts(&entries, &f, corridor_distance_on(&g));
+        assert_eq!(
+            d,
+            vec![Decision::Wait {
+                task: 1,
+                reason: WaitReason::NoClearWay { needed: 2 }
+            }]
+        );
+        assert_eq!(
+            WaitReason::NoClearWay { needed: 2 }.to_string(),
+            "no 2 free robots whose way the other robots can leave"
+        );
+        // With robot 3 gone, 1 and 2 start.
+        f.positions.clear();
+        f.robots.remove(&3);
+        let d = plan_starts(&entries, &f, corridor_distance_on(&g));
+        assert_eq!(
+            d,
+            vec![Decision::Start {
+                task: 1,
+                robots: vec![1, 2]
             }]
         );
     }

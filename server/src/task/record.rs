@@ -132,6 +132,13 @@ pub enum WaitReason {
         /// Free robots not held for tasks ahead.
         free: usize,
     },
+    /// Enough robots are free, but no set of them can do the task with the other robots
+    /// where they stand: a robot stands boxed in between them, or the others have no room
+    /// off their way ([`crate::task::clearance::way_clearable`]).
+    NoClearWay {
+        /// Robots asked for.
+        needed: usize,
+    },
     /// The pickup or drop-off lies in a reserved route.
     CellsReserved {
         /// The route reserving them.
@@ -209,6 +216,11 @@ impl fmt::Display for WaitReason {
             WaitReason::NotEnoughFreeRobots { needed, free } => write!(
                 f,
                 "needs {needed} free {}, {free} free",
+                robots_word(*needed)
+            ),
+            WaitReason::NoClearWay { needed } => write!(
+                f,
+                "no {needed} free {} whose way the other robots can leave",
                 robots_word(*needed)
             ),
             WaitReason::CellsReserved { route, cells: c } => {
