@@ -1951,6 +1951,23 @@ components:
         - free
         - kind
         type: object
+      - description: |-
+          Enough robots are free, but no set of them can do the task with the other robots
+          where they stand: a robot stands boxed in between them, or the others have no room
+          off their way ([`crate::task::clearance::way_clearable`]).
+        properties:
+          kind:
+            enum:
+            - no_clear_way
+            type: string
+          needed:
+            description: Robots asked for.
+            minimum: 0
+            type: integer
+        required:
+        - needed
+        - kind
+        type: object
       - description: The pickup or drop-off lies in a reserved route.
         properties:
           cells:

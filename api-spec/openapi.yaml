@@ -3174,6 +3174,23 @@ components:
             description: Robots asked for.
             minimum: 0
       - type: object
+        description: |-
+          Enough robots are free, but no set of them can do the task with the other robots
+          where they stand: a robot stands boxed in between them, or the others have no room
+          off their way ([`crate::task::clearance::way_clearable`]).
+        required:
+        - needed
+        - kind
+        properties:
+          kind:
+            type: string
+            enum:
+            - no_clear_way
+          needed:
+            type: integer
+            description: Robots asked for.
+            minimum: 0
+      - type: object
         description: The pickup or drop-off lies in a reserved route.
         required:
         - route
