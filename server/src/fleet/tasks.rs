@@ -155,6 +155,10 @@ struct Entry {
     quiet_since: Option<Instant>,
     /// A blocked task whose way only other formations' reserved routes hold.
     traffic: Option<TrafficWait>,
+    /// When the last traffic this blocked task waited for stopped driving: its recovery
+    /// limit runs from then, not from when it was first blocked (see
+    /// [`Entry::end_traffic`]).
+    traffic_ended: Option<Instant>,
     /// The member driving alone to gather near the pickup (see [`crate::task::assembly`]).
     assembling: Option<u32>,
     /// Assembly moves made in this task's pickup leg (at most [`MAX_ASSEMBLY_MOVES`] per
@@ -172,6 +176,25 @@ struct TrafficWait {
 }
 
 impl Entry {
+    /// The task no longer waits for traffic (its way is now held by something else, or
+    /// free): the time traffic was last seen driving is kept, so that the recovery limit for
+    /// the new cause counts from then. A task that waited out a long formation ahead is not
+    /// failed a second after it passes for having been blocked long.
+    fn end_traffic(&mut self) {
+        if let Some(t) = self.traffic.take() {
+            self.traffic_ended = Some(
+                self.traffic_ended
+                    .map_or(t.moving_at, |e| e.max(t.moving_at)),
+            );
+        }
+    }
+
+    /// Where the recovery limit of a task blocked since `since`, and not waiting for
+    /// traffic now, runs from: `since`, or when the traffic it waited for last drove.
+    fn recovery_from(&self, since: Instant) -> Instant {
+        self.traffic_ended.map_or(since, |t| t.max(since))
+    }
+
     fn new(task: Task, formation: Option<u64>) -> Self {
         Self {
             task,
@@ -180,6 +203,7 @@ impl Entry {
             retry_at: None,
             quiet_since: None,
             traffic: None,
+            traffic_ended: None,
             assembling: None,
             assembly_moves: 0,
         }
@@ -1302,7 +1326,7 @@ impl TaskRunner {
                     return self.wait(entry, WaitReason::Blocked { reason }).await;
                 }
                 entry.task.progress = task.progress;
-                entry.traffic = None;
+                entry.end_traffic();
                 return self.block(entry, reason, keep).await;
             }
             Err(FleetError::NoPath { .. }) | Err(FleetError::Conflict { .. }) => {
@@ -1336,7 +1360,11 @@ impl TaskRunner {
                     Some(t) if t.routes == routes => t.moving_at,
                     _ => fleet.now(),
                 };
-                entry.traffic = (!routes.is_empty()).then_some(TrafficWait { routes, moving_at });
+                if routes.is_empty() {
+                    entry.end_traffic();
+                } else {
+                    entry.traffic = Some(TrafficWait { routes, moving_at });
+                }
                 return self.block(entry, reason, keep).await;
             }
             Err(e) => return self.fail(entry, e.to_string()).await,
@@ -1610,7 +1638,7 @@ impl TaskRunner {
                 }
                 t.moving_at.max(since)
             }
-            _ => since,
+            _ => entry.recovery_from(since),
         };
         if now.saturating_duration_since(stalled_since) >= limit
             || waited >= traffic_limit.max(limit)
@@ -1788,6 +1816,7 @@ impl TaskRunner {
                     entry.task.times.updated_ms = now;
                     entry.blocked_since = None;
                     entry.traffic = None;
+                    entry.traffic_ended = None;
                     self.store_task(&entry.task).await;
                 }
             }
@@ -1851,6 +1880,7 @@ impl TaskRunner {
         };
         entry.blocked_since = None;
         entry.traffic = None;
+        entry.traffic_ended = None;
         if next.is_none() {
             entry.task = task;
             return self.complete(entry, Some(done_record)).await;
@@ -1936,6 +1966,42 @@ mod tests {
 
     fn env1() -> Grid {
         crate::fleet::maps::embedded_map("env1.map").expect("env1")
+    }
+
+    #[test]
+    fn the_recovery_limit_runs_from_when_the_traffic_waited_for_last_drove() {
+        let spec = TaskSpec {
+            from: Place::Cell([0, 2]),
+            to: Place::Cell([0, 4]),
+            robots: RobotChoice::Count(1),
+            topology: Default::default(),
+            offset_m: 0.25,
+            return_trip: false,
+            priority: 0,
+        };
+        let mut e = Entry::new(Task::new(1, spec, 0), None);
+        let blocked = Instant::now();
+        assert_eq!(
+            e.recovery_from(blocked),
+            blocked,
+            "no traffic: from the block"
+        );
+        // It waited 60 s for a formation that drove until then; then a robot stood in its
+        // way: the 30 s it gets for that count from the end of the traffic.
+        let drove_until = blocked + Duration::from_secs(60);
+        e.traffic = Some(TrafficWait {
+            routes: vec![7],
+            moving_at: drove_until,
+        });
+        e.end_traffic();
+        assert!(e.traffic.is_none());
+        assert_eq!(e.recovery_from(blocked), drove_until);
+        // Ending it again (nothing to end) keeps that time.
+        e.end_traffic();
+        assert_eq!(e.recovery_from(blocked), drove_until);
+        // A later block counts from itself.
+        let later = drove_until + Duration::from_secs(5);
+        assert_eq!(e.recovery_from(later), later);
     }
 
     #[test]
