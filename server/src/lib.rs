@@ -13,6 +13,7 @@ pub mod experiment;
 pub mod fleet;
 pub mod link;
 pub mod map;
+pub mod paging;
 pub mod plan;
 pub mod plot;
 pub mod pose;

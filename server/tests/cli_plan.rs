@@ -109,6 +109,25 @@ fn bad_input_exits_2_with_one_line() {
 }
 
 #[test]
+fn stations_name_the_same_cells_as_their_coordinates() {
+    let m = map("env1.map");
+    let named = convoy(&["--map", &m, "--from", "start", "--to", "goal", "--json"]);
+    let cells = convoy(&["--map", &m, "--from", "0,2", "--to", "10,5", "--json"]);
+    assert_eq!(named.status.code(), Some(0), "{named:?}");
+    assert_eq!(cells.status.code(), Some(0), "{cells:?}");
+    let named: serde_json::Value = serde_json::from_slice(&named.stdout).unwrap();
+    let cells: serde_json::Value = serde_json::from_slice(&cells.stdout).unwrap();
+    assert_eq!(named, cells);
+    assert_eq!(named["from"], serde_json::json!({"x": 0, "y": 2}));
+
+    let unknown = convoy(&["--map", &m, "--from", "dock-z", "--to", "goal"]);
+    assert_eq!(unknown.status.code(), Some(2));
+    let line = stderr_line(&unknown);
+    assert!(line.contains("`dock-z`"), "{line}");
+    assert!(line.contains("goal, park-1, park-2"), "{line}");
+}
+
+#[test]
 fn no_path_exits_1_and_says_so() {
     let dir = tempfile::tempdir().unwrap();
     let walled = dir.path().join("walled.map");

@@ -580,6 +580,7 @@ fn the_domain_core_reaches_no_async_runtime_web_stack_database_or_opencv() {
         "map",
         "pose",
         "clock",
+        "paging",
     ];
     // The reading works: a module known to use tokio is caught.
     let runtime: ModPath = vec!["fleet".into(), "runtime".into()];

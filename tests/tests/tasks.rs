@@ -11,6 +11,7 @@ mod tasks {
     pub mod flow;
     pub mod helpers;
     pub mod input;
+    pub mod listing;
     pub mod readme;
     pub mod restart;
     pub mod status;

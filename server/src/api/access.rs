@@ -379,7 +379,16 @@ pub fn cors_layer(origins: &[String]) -> Result<Option<CorsLayer>, AccessError> 
                 Method::DELETE,
                 Method::OPTIONS,
             ])
-            .allow_headers([header::AUTHORIZATION, header::CONTENT_TYPE]),
+            .allow_headers([
+                header::AUTHORIZATION,
+                header::CONTENT_TYPE,
+                crate::api::tasks::IDEMPOTENCY_KEY,
+            ])
+            .expose_headers([
+                header::LINK,
+                crate::api::listing::NEXT_CURSOR,
+                crate::api::tasks::IDEMPOTENT_REPLAYED,
+            ]),
     ))
 }
 

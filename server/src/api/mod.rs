@@ -11,6 +11,7 @@ pub mod error;
 pub mod events;
 pub mod faults;
 pub mod formations;
+pub mod listing;
 pub mod map;
 pub mod openapi;
 pub mod registry;
@@ -100,7 +101,11 @@ pub fn endpoints() -> Registry<ApiState> {
         .routes(routes!(events::list_events))
         .routes(routes!(faults::inject_fault))
         .routes(routes!(camera::camera))
-        .routes(routes!(tasks::list_tasks, tasks::submit_task))
+        .routes(routes!(
+            tasks::list_tasks,
+            tasks::submit_task,
+            tasks::prune_tasks
+        ))
         .routes(routes!(tasks::get_task))
         .routes(routes!(tasks::cancel_task))
         .routes(routes!(tasks::resume_task))

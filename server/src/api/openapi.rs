@@ -6,6 +6,7 @@
 //! from.
 
 use crate::api::error::ErrorBody;
+use crate::api::tasks::Pruned;
 use crate::api::telemetry::{LaggedStream, WsMessage};
 use crate::api::{API_PREFIX, endpoints};
 use crate::app::faults::{FaultAck, FaultRequest};
@@ -39,7 +40,7 @@ use utoipa::OpenApi;
         EventKind, PoseView, ErrorView, WheelsView, LinkStateView, WsMessage, LaggedStream,
         SafetyCounters, FaultRequest, FaultAck,
         TaskSpec, TaskView, Place, RobotChoice, TaskState, PauseCause, Progress, Phase,
-        TaskTimes, WaitReason, RunSummary, RobotRms, LoggedEvent,
+        TaskTimes, WaitReason, RunSummary, RobotRms, LoggedEvent, Pruned,
     )),
     tags(
         (name = "system", description = "Health and emergency stop"),

@@ -1,15 +1,20 @@
-//! `GET /runs`, `GET /runs/{id}`, `GET /runs/{id}/telemetry.csv`,
+//! `GET /runs` (filtered, paged), `GET /runs/{id}`, `GET /runs/{id}/telemetry.csv`,
 //! `GET /runs/{id}/plots/{name}.png`.
 
 use crate::api::ApiState;
 use crate::api::error::{ApiError, ApiResult, ErrorBody};
+use crate::api::listing;
 use crate::app::RunQueryError;
-use crate::fleet::runs::{RunError, RunSummary};
+use crate::fleet::runs::{RUN_STATES, RunError, RunFilter, RunSummary};
+use crate::paging;
+use crate::task::TaskId;
 use axum::Json;
-use axum::extract::rejection::PathRejection;
-use axum::extract::{Path, State};
+use axum::extract::rejection::{PathRejection, QueryRejection};
+use axum::extract::{Path, Query, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use serde::Deserialize;
+use utoipa::IntoParams;
 
 /// A run's signals as a `text/csv` response.
 pub struct CsvView(pub String);
@@ -69,12 +74,63 @@ impl From<RunQueryError> for ApiError {
     }
 }
 
-/// Every recorded formation run, by id.
-#[utoipa::path(get, path = "/runs", tag = "runs",
-    responses((status = 200, description = "Run summaries", body = Vec<RunSummary>),
+/// The query of `GET /runs`.
+#[derive(Debug, Clone, Default, Deserialize, IntoParams)]
+#[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct RunParams {
+    /// Only runs in these states, comma-separated: `recording`, `completed`, `aborted`,
+    /// `interrupted`.
+    pub state: Option<String>,
+    /// Only runs this robot drove in.
+    pub robot: Option<u32>,
+    /// Only the runs of this task.
+    pub task: Option<TaskId>,
+    /// At most this many runs (default: all that match); more are behind `Link` /
+    /// `Next-Cursor`, as for `GET /tasks`.
+    #[param(minimum = 1, maximum = 1000)]
+    pub limit: Option<u64>,
+    /// The runs after this one: the `Next-Cursor` of the page before.
+    pub cursor: Option<u64>,
+}
+
+/// The recorded formation runs, by id, filtered by `state`, `robot` and `task`, paged with
+/// `limit` and `cursor`.
+#[utoipa::path(get, path = "/runs", tag = "runs", params(RunParams),
+    responses((status = 200, description = "Run summaries, by id; with more to come, headers `Link: <…>; rel=\"next\"` and `Next-Cursor`", body = Vec<RunSummary>),
+              (status = 400, description = "Malformed query (`invalid_query`)", body = ErrorBody),
+              (status = 422, description = "Unknown state (`unknown_state`) or a limit outside 1–1000 (`invalid_limit`)", body = ErrorBody),
               (status = 503, description = "The database is unavailable", body = ErrorBody)))]
-pub async fn list_runs(State(s): State<ApiState>) -> ApiResult<Json<Vec<RunSummary>>> {
-    Ok(Json(s.runs.summaries().await?))
+pub async fn list_runs(
+    State(s): State<ApiState>,
+    query: Result<Query<RunParams>, QueryRejection>,
+) -> ApiResult<Response> {
+    let Query(q) = query?;
+    let filter = RunFilter {
+        states: listing::states(q.state.as_deref(), "run", &RUN_STATES, |n| {
+            RUN_STATES.contains(&n).then(|| n.to_string())
+        })?,
+        robot: q.robot,
+        task: q.task,
+    };
+    let limit = listing::limit(q.limit)?;
+    let runs = s.runs.summaries().await?;
+    let kept = runs.into_iter().filter(|r| filter.matches(r));
+    let page = paging::page(kept, |r| r.id, q.cursor, limit);
+    let mut next_query = Vec::new();
+    if let Some(state) = &q.state {
+        next_query.push(("state", state.replace(' ', "")));
+    }
+    for (key, value) in [
+        ("robot", q.robot.map(u64::from)),
+        ("task", q.task),
+        ("limit", q.limit),
+    ] {
+        if let Some(v) = value {
+            next_query.push((key, v.to_string()));
+        }
+    }
+    Ok(listing::respond(page, "/api/v1/runs", &next_query))
 }
 
 /// One run's summary: completion time, RMS errors, minimum pair distance, faults, plot names.

@@ -23,11 +23,12 @@ pub struct Args {
     /// MovingAI `.map` file (its `NAME.toml` metadata sidecar is read when present).
     #[arg(long, value_name = "FILE")]
     map: PathBuf,
-    /// Start cell as `column,row` (row 0 at the top).
-    #[arg(long, value_name = "C,R")]
+    /// Start: a cell as `column,row` (row 0 at the top) or a station name of the map's
+    /// sidecar.
+    #[arg(long, value_name = "C,R|STATION")]
     from: Option<String>,
-    /// Goal cell as `column,row`.
-    #[arg(long, value_name = "C,R")]
+    /// Goal: a cell as `column,row` or a station name.
+    #[arg(long, value_name = "C,R|STATION")]
     to: Option<String>,
     /// Plan every query of this MovingAI `.scen` file instead (one JSON line per query).
     #[arg(long, value_name = "FILE")]
@@ -81,14 +82,26 @@ struct SummaryLine {
     median_us: f64,
 }
 
-/// Parses `column,row`.
-fn parse_cell(what: &str, text: &str) -> anyhow::Result<Cell> {
-    let parsed = text
-        .split_once(',')
-        .and_then(|(c, r)| Some(Cell::new(c.trim().parse().ok()?, r.trim().parse().ok()?)));
-    parsed.with_context(|| {
-        format!("--{what} `{text}` is not `column,row` (two non-negative integers)")
-    })
+/// Parses `column,row`, or looks a station name up on `grid` (the same places a task's
+/// `from`/`to` accept).
+fn parse_place(grid: &Grid, what: &str, text: &str) -> anyhow::Result<Cell> {
+    if let Some((c, r)) = text.split_once(',') {
+        let parsed = c.trim().parse().ok().zip(r.trim().parse().ok());
+        return parsed.map(|(c, r)| Cell::new(c, r)).with_context(|| {
+            format!("--{what} `{text}` is not `column,row` (two non-negative integers)")
+        });
+    }
+    if let Some(cell) = grid.station(text) {
+        return Ok(cell);
+    }
+    let known: Vec<&str> = grid.stations().keys().map(String::as_str).collect();
+    if known.is_empty() {
+        bail!("--{what} `{text}` is not `column,row`, and this map has no stations");
+    }
+    bail!(
+        "--{what} `{text}` is neither `column,row` nor a station of this map ({})",
+        known.join(", ")
+    )
 }
 
 fn options(args: &Args) -> anyhow::Result<PlanOptions> {
@@ -118,11 +131,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             if args.reserve {
                 bail!("--reserve only applies to --scen");
             }
-            let from = parse_cell("from", from)?;
-            let to = parse_cell("to", to)?;
+            let from = parse_place(&grid, "from", from)?;
+            let to = parse_place(&grid, "to", to)?;
             run_single(&grid, from, to, &opts, args.trim, args.json)
         }
-        (None, _, _) => bail!("give --from C,R and --to C,R, or --scen FILE"),
+        (None, _, _) => bail!("give --from and --to (C,R or a station name), or --scen FILE"),
     }
 }
 

@@ -55,6 +55,10 @@ pub struct SafetyOutcome {
     /// by more than [`GUARD_HYSTERESIS_M`] beyond the guard distance): the ones to
     /// raise a fault for and count.
     pub new_trips: Vec<GuardTrip>,
+    /// Ids of robots the guard stopped this tick: they were driving their centre towards a
+    /// robot too close. A robot of a tripped pair that drives away, turns in place or stands
+    /// is not among them.
+    pub guard_stopped: Vec<u32>,
 }
 
 /// How far beyond the guard distance a tripped pair must get before it can trip again,
@@ -121,10 +125,17 @@ impl SafetyStage {
                 Err(_) => subset.iter_mut().for_each(|c| *c = (0.0, 0.0)),
             }
         }
+        let before = subset.clone();
         let trips = self.guard.enforce(&poses, &mut subset).unwrap_or_else(|_| {
             subset.iter_mut().for_each(|c| *c = (0.0, 0.0));
             Vec::new()
         });
+        let guard_stopped = poses
+            .iter()
+            .zip(before.iter().zip(&subset))
+            .filter(|(_, (was, now))| was.0 != 0.0 && now.0 == 0.0)
+            .map(|((id, _), _)| *id)
+            .collect();
         for (&k, c) in valid.iter().zip(&subset) {
             commands[k] = *c;
         }
@@ -154,6 +165,7 @@ impl SafetyStage {
             filtered,
             trips,
             new_trips,
+            guard_stopped,
         }
     }
 }
@@ -266,6 +278,7 @@ mod tests {
         assert_eq!(out.commands[0], (0.0, 0.0));
         assert_eq!(out.commands[1], (0.1, 0.0));
         assert_eq!(out.commands[2], (0.1, 0.0));
+        assert_eq!(out.guard_stopped, vec![1]);
         let mut facing = close;
         facing[1].pose.theta = std::f64::consts::PI;
         let both = SafetyStage::new(SafetyConfig::default())

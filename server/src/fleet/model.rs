@@ -163,18 +163,29 @@ pub enum HeuristicParam {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RouteRequest {
-    /// Start cell `[column, row]`.
-    #[schema(min_items = 2, max_items = 2)]
-    pub start: [u32; 2],
-    /// Goal cell `[column, row]`.
-    #[schema(min_items = 2, max_items = 2)]
-    pub goal: [u32; 2],
+    /// Start: a cell `[column, row]` or a station name of the map in use.
+    pub start: Place,
+    /// Goal: a cell `[column, row]` or a station name.
+    pub goal: Place,
     /// `four` (default) or `eight`.
     #[serde(default)]
     pub connectivity: Option<ConnectivityParam>,
     /// Heuristic; default Manhattan for `four`, octile for `eight`.
     #[serde(default)]
     pub heuristic: Option<HeuristicParam>,
+}
+
+impl RouteRequest {
+    /// A request from cell `start` to cell `goal` with the default connectivity and
+    /// heuristic.
+    pub fn between(start: Cell, goal: Cell) -> Self {
+        Self {
+            start: Place::Cell([start.x, start.y]),
+            goal: Place::Cell([goal.x, goal.y]),
+            connectivity: None,
+            heuristic: None,
+        }
+    }
 }
 
 /// A reserved route.
@@ -199,6 +210,10 @@ pub struct RouteView {
 /// Communication topology of a formation: one type (and one OpenAPI schema) for formation
 /// and task requests.
 pub use crate::task::Topology;
+
+/// A place on the map, as a task's `from`/`to` take it: one type (and one OpenAPI schema)
+/// for route and task requests.
+pub use crate::task::Place;
 
 /// Which way a formation drives its route.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]

@@ -2,7 +2,7 @@
 //! obstacles (thesis Algorithm 2), then corner trimming to metric waypoints (Algorithm 3).
 
 use crate::fleet::error::FleetError;
-use crate::fleet::model::{ConnectivityParam, HeuristicParam};
+use crate::fleet::model::{ConnectivityParam, HeuristicParam, Place};
 use crate::map::{Cell, Grid};
 use crate::plan::{self, CellSet, Connectivity, Heuristic, PlanError, PlanOptions, Planner};
 use crate::pose::Point;
@@ -85,6 +85,18 @@ pub fn plan_route(
         cost: path.cost,
         waypoints,
     })
+}
+
+/// The cell a route request's `start` or `goal` names. A station is looked up on `grid`
+/// (422 `unknown_station` listing the map's stations, as for a task); a cell is checked
+/// later by the planner.
+pub fn place_cell(grid: &Grid, place: &Place) -> Result<Cell, FleetError> {
+    match place {
+        Place::Cell([x, y]) => Ok(Cell::new(*x, *y)),
+        Place::Station(_) => place
+            .resolve(grid)
+            .map_err(|e| FleetError::invalid(e.code(), e.to_string())),
+    }
 }
 
 /// A robot standing on the map, as an obstacle to other formations' routes.

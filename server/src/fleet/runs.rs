@@ -73,6 +73,29 @@ pub struct RobotRms {
     pub e_theta: f64,
 }
 
+/// The states of a run ([`RunSummary::state`]).
+pub const RUN_STATES: [&str; 4] = ["recording", "completed", "aborted", "interrupted"];
+
+/// What `GET /runs` keeps: every run when empty.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RunFilter {
+    /// Only runs in one of these states ([`RUN_STATES`]; none: every state).
+    pub states: Vec<String>,
+    /// Only runs this robot drove in.
+    pub robot: Option<u32>,
+    /// Only the runs of this task.
+    pub task: Option<TaskId>,
+}
+
+impl RunFilter {
+    /// Whether `run` passes every part of the filter.
+    pub fn matches(&self, run: &RunSummary) -> bool {
+        (self.states.is_empty() || self.states.contains(&run.state))
+            && self.robot.is_none_or(|r| run.robots.contains(&r))
+            && self.task.is_none_or(|t| run.task_id == Some(t))
+    }
+}
+
 /// A run's summary (`GET /api/v1/runs/{id}`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct RunSummary {

@@ -138,6 +138,7 @@ impl Fleet {
                     link_state: LinkStateView::Offline,
                     link_lost: false,
                     safety: SafetyCounters::default(),
+                    guard_held_since: None,
                 }
             })
             .collect();
@@ -206,8 +207,8 @@ impl Fleet {
         let robots = standing_robots(&s, |r| !members.contains(&r.config.id));
         let mut records = Vec::with_capacity(legs.len());
         for req in legs {
-            let start = Cell::new(req.start[0], req.start[1]);
-            let goal = Cell::new(req.goal[0], req.goal[1]);
+            let start = routing::place_cell(&s.map, &req.start)?;
+            let goal = routing::place_cell(&s.map, &req.goal)?;
             let planned = routing::plan_route_around(
                 &s.map,
                 &reserved,
@@ -452,8 +453,8 @@ impl Fleet {
     /// The route `req` asks for on the current state (id 0): reserved cells are obstacles,
     /// standing robots are avoided when a way around them exists.
     fn plan_request(s: &FleetState, req: &RouteRequest) -> Result<RouteRecord, FleetError> {
-        let start = Cell::new(req.start[0], req.start[1]);
-        let goal = Cell::new(req.goal[0], req.goal[1]);
+        let start = routing::place_cell(&s.map, &req.start)?;
+        let goal = routing::place_cell(&s.map, &req.goal)?;
         let reserved: Vec<Vec<Cell>> = s.routes.values().map(|r| r.cells.clone()).collect();
         let robots = standing_robots(s, |r| r.formation.is_none());
         let connectivity = req.connectivity.unwrap_or_default();
@@ -611,8 +612,15 @@ impl Fleet {
     /// Where robot `id` should go to leave a route: the nearest cell it can reach through
     /// free, unreserved cells no other robot covers, that is not in `avoid` (the route and
     /// the cells of its formation). The cells of the robots in `movable` (idle robots that
-    /// can themselves be moved on) may be driven through, but are no target.
-    pub fn yield_target(&self, id: u32, avoid: &[Cell], movable: &[u32]) -> Option<Cell> {
+    /// can themselves be moved on) may be driven through, and with `onto_movable` are targets
+    /// too (their robots must then be pushed on first).
+    pub fn yield_target(
+        &self,
+        id: u32,
+        avoid: &[Cell],
+        movable: &[u32],
+        onto_movable: bool,
+    ) -> Option<Cell> {
         let s = self.lock();
         let from = {
             let p = s.robots.iter().find(|r| r.config.id == id)?.pose?;
@@ -628,7 +636,10 @@ impl Fleet {
             &s.map,
             from,
             |c| !blocked.contains(&c) || through.contains(&c),
-            |c| !blocked.contains(&c) && !avoid.contains(&c),
+            |c| {
+                (!blocked.contains(&c) || (onto_movable && through.contains(&c)))
+                    && !avoid.contains(&c)
+            },
         )
         .map(|(c, _)| c)
     }

@@ -44,6 +44,9 @@ pub(crate) struct RobotRecord {
     pub(crate) link_state: LinkStateView,
     pub(crate) link_lost: bool,
     pub(crate) safety: SafetyCounters,
+    /// Since when the collision guard has held it without a break (it drove towards a robot
+    /// too close), if it holds it now.
+    pub(crate) guard_held_since: Option<Instant>,
 }
 
 /// One formation: members, links, its controller and where it stands in its life cycle.

@@ -38,9 +38,11 @@ use crate::fleet::runs::RunRegistry;
 use crate::fleet::runtime::Fleet;
 use crate::fleet::telemetry::{EventKind, FormationState, LinkStateView};
 use crate::map::{Cell, Grid};
+use crate::paging::{self, Page};
 use crate::pose::Point;
 use crate::store::{StoreError, now_ms};
 use crate::task::assembly;
+use crate::task::listing::{self, TaskFilter};
 use crate::task::{
     Decision, FleetView, PauseCause, Phase, QueueEntry, RobotChoice, RobotStatus, Task, TaskError,
     TaskEvent, TaskId, TaskSpec, TaskState, TaskTimes, WaitReason, corridor_distance_on,
@@ -121,6 +123,18 @@ pub struct TaskView {
     pub wait_reason: Option<WaitReason>,
     /// Why it waits, as a sentence ("robots 2, 3 busy").
     pub wait_message: Option<String>,
+    /// The `Idempotency-Key` it was submitted with, if any.
+    pub idempotency_key: Option<String>,
+}
+
+/// The answer to a task submission.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Submitted {
+    /// The task.
+    pub view: TaskView,
+    /// Whether an earlier request with the same idempotency key created it (nothing new
+    /// was created).
+    pub replayed: bool,
 }
 
 /// Why a task command was refused.
@@ -299,6 +313,7 @@ impl Entry {
             pause_cause: t.pause_cause,
             wait_reason: t.wait_reason.clone(),
             wait_message: t.wait_reason.as_ref().map(|r| r.to_string()),
+            idempotency_key: t.idempotency_key.clone(),
         }
     }
 }
@@ -318,18 +333,21 @@ pub struct TaskRunner {
     inner: Arc<Inner>,
 }
 
+/// A leg to drive: from the leader's cell to the phase's target.
+pub type Leg = (Cell, Cell);
+
 /// The leg a task drives in `phase`, with its robots' cells: the robots ordered by their
 /// distance along the map's corridors to the phase's target (the nearest leads; ties by
-/// straight-line distance, then id), and the route request from the leader's cell to the
-/// target — `None` when the leader already stands on it (the phase is done). Robots without
-/// a cell are refused.
+/// straight-line distance, then id), and the leg as the leader's cell and the target —
+/// `None` when the leader already stands on it (the phase is done). Robots without a cell
+/// are refused.
 pub fn plan_leg(
     phase: Phase,
     from: Cell,
     to: Cell,
     robots: &[(u32, Cell)],
     grid: &Grid,
-) -> Result<(Vec<u32>, Option<RouteRequest>), String> {
+) -> Result<(Vec<u32>, Option<Leg>), String> {
     let target = match phase {
         Phase::ToPickup | Phase::Return => from,
         Phase::ToDropoff => to,
@@ -355,12 +373,7 @@ pub fn plan_leg(
     let Some(&(_, lead)) = ordered.first() else {
         return Err("the task has no robots".into());
     };
-    let leg = (lead != target).then_some(RouteRequest {
-        start: [lead.x, lead.y],
-        goal: [target.x, target.y],
-        connectivity: None,
-        heuristic: None,
-    });
+    let leg = (lead != target).then_some((lead, target));
     Ok((ordered.into_iter().map(|(id, _)| id).collect(), leg))
 }
 
@@ -511,7 +524,42 @@ impl TaskRunner {
     /// Accepts a task: validated against the map and fleet, stored (queued) before this
     /// returns; the runner starts it as soon as the queue policy allows.
     pub async fn submit(&self, spec: TaskSpec) -> Result<TaskView, TaskCommandError> {
+        Ok(self.submit_keyed(spec, None).await?.view)
+    }
+
+    /// Submits a task under the client's idempotency key `key`: the first request with a
+    /// key is accepted as by [`TaskRunner::submit`] (the key stored with the task); a later
+    /// one with the same key and the same spec gets that task back, whatever its state, and
+    /// creates nothing (`replayed`); the same key with another spec is refused (422
+    /// `idempotency_key_reused`). A key is free again once its task is pruned.
+    pub async fn submit_keyed(
+        &self,
+        spec: TaskSpec,
+        key: Option<String>,
+    ) -> Result<Submitted, TaskCommandError> {
         let fleet = &self.inner.fleet;
+        let mut tasks = self.inner.tasks.lock().await;
+        if let Some(key) = &key
+            && let Some(entry) = tasks
+                .values()
+                .find(|e| e.task.idempotency_key.as_ref() == Some(key))
+        {
+            if entry.task.spec != spec {
+                return Err(FleetError::invalid(
+                    "idempotency_key_reused",
+                    format!(
+                        "Idempotency-Key {key:?} was used for task {} with another request; \
+                         send a new key for a new task",
+                        entry.task.id
+                    ),
+                )
+                .into());
+            }
+            return Ok(Submitted {
+                view: entry.view(),
+                replayed: true,
+            });
+        }
         if let RobotChoice::Ids(ids) = &spec.robots
             && let Some(&id) = ids.iter().find(|&&id| fleet.is_observed_only(id))
         {
@@ -521,11 +569,10 @@ impl TaskRunner {
         let drivable = fleet.drivable_robots();
         spec.validate(&grid, &drivable)?
             .check_room(&grid, drivable.len())?;
-        let mut tasks = self.inner.tasks.lock().await;
         let task = self
             .inner
             .persist
-            .call(move |s| s.insert_task(&spec, now_ms()))
+            .call(move |s| s.insert_keyed_task(&spec, key.as_deref(), now_ms()))
             .await?;
         let entry = Entry::new(task, None);
         let view = entry.view();
@@ -533,7 +580,50 @@ impl TaskRunner {
         drop(tasks);
         self.changed(&view);
         self.inner.wake.notify_one();
-        Ok(view)
+        Ok(Submitted {
+            view,
+            replayed: false,
+        })
+    }
+
+    /// One page of the tasks `filter` keeps, in id order, after id `after`, at most `limit`.
+    pub async fn list_page(
+        &self,
+        filter: &TaskFilter,
+        after: Option<TaskId>,
+        limit: Option<usize>,
+    ) -> Page<TaskView> {
+        let tasks = self.inner.tasks.lock().await;
+        let kept = tasks.values().filter(|e| filter.matches(&e.task));
+        let page = paging::page(kept, |e| e.task.id, after, limit);
+        Page {
+            items: page.items.into_iter().map(Entry::view).collect(),
+            next: page.next,
+        }
+    }
+
+    /// Deletes the tasks that ended at least `age_ms` ago, from the database first and then
+    /// from memory (their runs and logged events stay); returns their ids. A refused commit
+    /// deletes nothing.
+    pub async fn prune(&self, age_ms: u64) -> Result<Vec<TaskId>, TaskCommandError> {
+        let before = now_ms().saturating_sub(age_ms);
+        let mut tasks = self.inner.tasks.lock().await;
+        let ids: Vec<TaskId> = tasks
+            .values()
+            .filter(|e| listing::prunable(&e.task, before))
+            .map(|e| e.task.id)
+            .collect();
+        if !ids.is_empty() {
+            let stored = ids.clone();
+            self.inner
+                .persist
+                .call(move |s| s.delete_tasks(&stored))
+                .await?;
+            for id in &ids {
+                tasks.remove(id);
+            }
+        }
+        Ok(ids)
     }
 
     /// Cancels a task that has not ended: its formation is aborted (robots stop and are
@@ -926,12 +1016,7 @@ impl TaskRunner {
         let from = fleet.robot_cell(robot).ok_or_else(|| {
             FleetError::invalid("not_on_map", format!("robot {robot} is not on the map"))
         })?;
-        let leg = RouteRequest {
-            start: [from.x, from.y],
-            goal: [target.x, target.y],
-            connectivity: None,
-            heuristic: None,
-        };
+        let leg = RouteRequest::between(from, target);
         let route = fleet
             .create_route_chain(&[leg], &[robot])?
             .pop()
@@ -1045,35 +1130,67 @@ impl TaskRunner {
             } else {
                 Vec::new()
             };
-            let Some(target) = fleet.yield_target(robot, avoid, &movable) else {
-                continue;
-            };
-            match self.start_move(robot, target, MoveKind::Yield) {
-                Ok(()) => {
-                    self.lock_moves().to_park.remove(&robot);
-                    avoid.push(target);
-                    moving.push(robot);
+            // First the nearest cell no robot covers; if its way cannot be cleared, the
+            // nearest one a movable robot covers, that robot being pushed on beyond it (in a
+            // corridor: the robot ahead moves one cell further, this one into its place).
+            let free = fleet.yield_target(robot, avoid, &movable, false);
+            let near = fleet.yield_target(robot, avoid, &movable, true);
+            let mut targets: Vec<Cell> = free.into_iter().collect();
+            targets.extend(near.filter(|n| Some(*n) != free));
+            for target in targets {
+                if self.try_yield(requester, robot, target, avoid, keep, depth, moving) {
+                    break;
                 }
-                Err(FleetError::RobotsInTheWay {
-                    robots: ahead,
-                    path: way,
-                    ..
-                }) if depth + 1 < PUSH_DEPTH => {
-                    // Its way out is blocked by idle robots: push them on first, off its
-                    // way and its target too; it follows on a later pass.
-                    avoid.extend(way.iter().map(|c| Cell::new(c[0], c[1])));
-                    avoid.push(target);
-                    let ahead: Vec<u32> = ahead.iter().map(|(r, _)| *r).collect();
-                    let mut keep_more = keep.to_vec();
-                    keep_more.push(robot);
-                    let before = moving.len();
-                    self.push_aside(requester, &ahead, avoid, &keep_more, depth + 1, moving);
-                    if moving.len() > before {
-                        moving.push(robot);
-                    }
-                }
-                Err(_) => {}
             }
+        }
+    }
+
+    /// One yield of `robot` to `target` for [`Self::push_aside`]: started, or (when idle
+    /// robots stand on its way) those pushed on first, one level deeper. Whether the robot
+    /// now moves or will once they have.
+    #[allow(clippy::too_many_arguments)]
+    fn try_yield(
+        &self,
+        requester: TaskId,
+        robot: u32,
+        target: Cell,
+        avoid: &mut Vec<Cell>,
+        keep: &[u32],
+        depth: usize,
+        moving: &mut Vec<u32>,
+    ) -> bool {
+        match self.start_move(robot, target, MoveKind::Yield) {
+            Ok(()) => {
+                self.lock_moves().to_park.remove(&robot);
+                avoid.push(target);
+                moving.push(robot);
+                true
+            }
+            Err(FleetError::RobotsInTheWay {
+                robots: ahead,
+                path: way,
+                ..
+            }) if depth + 1 < PUSH_DEPTH => {
+                // Its way out is blocked by idle robots: push them on first, off its way and
+                // its target too; it follows on a later pass. A push that moves nobody leaves
+                // `avoid` as it was, for the next target to try.
+                let kept = avoid.len();
+                avoid.extend(way.iter().map(|c| Cell::new(c[0], c[1])));
+                avoid.push(target);
+                let ahead: Vec<u32> = ahead.iter().map(|(r, _)| *r).collect();
+                let mut keep_more = keep.to_vec();
+                keep_more.push(robot);
+                let before = moving.len();
+                self.push_aside(requester, &ahead, avoid, &keep_more, depth + 1, moving);
+                if moving.len() > before {
+                    moving.push(robot);
+                    true
+                } else {
+                    avoid.truncate(kept);
+                    false
+                }
+            }
+            Err(_) => false,
         }
     }
 
@@ -1264,6 +1381,27 @@ impl TaskRunner {
                 }
             }
         }
+        // A member an earlier task moves out of its way (a standing member may be moved so)
+        // is waited for: its move holds it in a formation of its own until it is done.
+        let aside: Vec<String> = {
+            let moves = self.lock_moves();
+            robots
+                .iter()
+                .filter(|r| moves.active.contains_key(r))
+                .map(|r| r.to_string())
+                .collect()
+        };
+        if !aside.is_empty() {
+            let reason = format!(
+                "robot {} moving out of another task's way",
+                aside.join(", ")
+            );
+            if entry.task.times.started_ms.is_none() {
+                entry.retry_at = Some(fleet.now() + BLOCKED_RETRY);
+                return self.wait(entry, WaitReason::Blocked { reason }).await;
+            }
+            return self.block(entry, reason, robots).await;
+        }
         let mut task = entry.task.clone();
         let gather = match task.progress.phase() {
             Some(Phase::ToPickup) if entry.assembly_moves < MAX_ASSEMBLY_MOVES * cells.len() => {
@@ -1271,14 +1409,8 @@ impl TaskRunner {
             }
             _ => None,
         };
-        let (ordered, leg) = if let Some((robot, from, to)) = gather {
-            let leg = RouteRequest {
-                start: [from.x, from.y],
-                goal: [to.x, to.y],
-                connectivity: None,
-                heuristic: None,
-            };
-            (vec![robot], leg)
+        let (ordered, (lead, target)) = if let Some((robot, from, to)) = gather {
+            (vec![robot], (from, to))
         } else {
             loop {
                 let Some(phase) = task.progress.phase() else {
@@ -1297,8 +1429,7 @@ impl TaskRunner {
                 }
             }
         };
-        let lead = Cell::new(leg.start[0], leg.start[1]);
-        let target = Cell::new(leg.goal[0], leg.goal[1]);
+        let leg = RouteRequest::between(lead, target);
         // A blocked task keeps all its robots, in leg order (an assembly move's too).
         let keep = if gather.is_some() {
             robots.clone()
@@ -2022,7 +2153,7 @@ mod tests {
         .expect("leg");
         assert_eq!(order, vec![1, 2, 3], "nearest the pickup leads");
         let leg = leg.expect("a leg to drive");
-        assert_eq!((leg.start, leg.goal), ([0, 3], [0, 4]));
+        assert_eq!(leg, (Cell::new(0, 3), Cell::new(0, 4)));
     }
 
     #[test]
@@ -2075,7 +2206,7 @@ mod tests {
             "robot 2 is nearer the pickup: it leads back"
         );
         let leg = leg.expect("a leg to drive");
-        assert_eq!((leg.start, leg.goal), ([2, 1], [0, 4]));
+        assert_eq!(leg, (Cell::new(2, 1), Cell::new(0, 4)));
     }
 
     #[test]

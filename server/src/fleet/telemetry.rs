@@ -261,7 +261,8 @@ pub enum FaultCode {
     PoseStale,
     /// A robot's serial link went offline.
     LinkOffline,
-    /// Two robots came closer than the collision guard's distance (1.25·D): both stopped.
+    /// Two robots came closer than the collision guard's distance (1.25·D): each that drives
+    /// closer is stopped (and its formation paused); one driving away may go on.
     CollisionGuard,
     /// A formation gained no ground for the progress watchdog's limit.
     FormationBlocked,

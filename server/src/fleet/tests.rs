@@ -8,6 +8,7 @@ use crate::fleet::model::{FormationRequest, MemberRequest, RouteRequest};
 use crate::fleet::ports::{ObservedPoses, SeenRobot};
 use crate::fleet::telemetry::{Event, EventKind, FaultCode, FormationState};
 use crate::fleet::{Fleet, FleetError};
+use crate::map::Cell;
 use crate::sim::warehouse::wheel_params;
 use crate::sim::world::{World, WorldConfig};
 use std::collections::BTreeMap;
@@ -40,12 +41,7 @@ fn frame(world: &World, seq: u64, at: Instant) -> ObservedPoses {
 
 fn two_robot_formation(f: &Fleet) -> u64 {
     let route = f
-        .create_route(&RouteRequest {
-            start: [0, 3],
-            goal: [10, 5],
-            connectivity: None,
-            heuristic: None,
-        })
+        .create_route(&RouteRequest::between(Cell::new(0, 3), Cell::new(10, 5)))
         .expect("route");
     let members = vec![
         MemberRequest {
@@ -242,12 +238,7 @@ fn routes_in_use_cannot_be_released_and_robots_cannot_join_twice() {
     ));
     assert_eq!(f.route(route).expect("route").in_use_by, Some(id));
     let other = f
-        .create_route(&RouteRequest {
-            start: [0, 1],
-            goal: [0, 0],
-            connectivity: None,
-            heuristic: None,
-        })
+        .create_route(&RouteRequest::between(Cell::new(0, 1), Cell::new(0, 0)))
         .expect("second route");
     let busy = f.create_formation(&FormationRequest {
         route_id: other.id,
@@ -271,4 +262,77 @@ fn routes_in_use_cannot_be_released_and_robots_cannot_join_twice() {
         f.route(other.id),
         Err(FleetError::NotFound { .. })
     ));
+}
+
+#[test]
+fn a_robot_left_below_the_guard_distance_drives_away_without_its_formation_being_held() {
+    let (f, mut world) = fleet();
+    let mut events = f.subscribe_events();
+    // Robot 2 pushed to 0.17 m from robot 1 (guard 0.1875 m): a pair left too close.
+    let (p1, p2) = (world.pose(1).expect("1"), world.pose(2).expect("2"));
+    let d = (p2.x - p1.x).hypot(p2.y - p1.y);
+    let k = (0.17 - d) / d;
+    world
+        .push(2, (p2.x - p1.x) * k, (p2.y - p1.y) * k)
+        .expect("push");
+    // Robot 1 alone drives away from robot 2, round the corner at the bottom of column 0.
+    let route = f
+        .create_route(&RouteRequest::between(Cell::new(0, 3), Cell::new(2, 2)))
+        .expect("route");
+    let id = f
+        .create_formation(&FormationRequest {
+            route_id: route.id,
+            members: vec![MemberRequest {
+                robot_id: 1,
+                offset_m: 0.0,
+                gains: None,
+            }],
+            topology: None,
+            links: None,
+            coupling: None,
+            tolerances: None,
+            direction: None,
+        })
+        .expect("formation")
+        .id;
+    f.start_formation(id).expect("start");
+    let t0 = Instant::now();
+    let dt = 0.02;
+    let mut k = 0u64;
+    while f.formation(id).expect("formation").state == FormationState::Running {
+        k += 1;
+        assert!(k < 60 * 50, "not complete after 60 simulated seconds");
+        let now = t0 + Duration::from_secs_f64(k as f64 * dt);
+        for c in f.tick(now, Some(&frame(&world, k, now)), dt) {
+            let w = WheelSpeeds {
+                left: c.left,
+                right: c.right,
+            };
+            world.set_wheel_command(c.robot_id, w).expect("command");
+        }
+        world.step(dt).expect("step");
+    }
+    assert_eq!(
+        f.formation(id).expect("formation").state,
+        FormationState::Completed
+    );
+    let mut guard_faults = Vec::new();
+    while let Ok(e) = events.try_recv() {
+        match e.event {
+            EventKind::Fault {
+                code: FaultCode::CollisionGuard,
+                message,
+                ..
+            } => guard_faults.push(message),
+            EventKind::Paused { formation_id } => panic!("formation {formation_id} was held"),
+            _ => {}
+        }
+    }
+    assert_eq!(guard_faults.len(), 1, "{guard_faults:?}");
+    assert!(
+        guard_faults[0].contains("robots 1 and 2 are 0.17"),
+        "{guard_faults:?}"
+    );
+    assert!(!guard_faults[0].contains("paused"), "{guard_faults:?}");
+    assert_eq!(world.contact_events(), 0);
 }

@@ -144,7 +144,7 @@ impl FleetState {
         self.watch_poses(config, input.now, &mut events);
         if !self.estop {
             self.step_laws(config, input, &mut events, &mut samples, &mut pose_ages_ms);
-            apply_safety(self, &mut events);
+            apply_safety(self, input.now, &mut events);
             watch_progress(self, input.now, config, &mut events);
         }
         TickOutput {
@@ -356,10 +356,15 @@ impl FleetState {
     }
 }
 
+/// How long the collision guard may hold a formation's member without a break before the
+/// formation is reported blocked (`formation_blocked`, as by the progress watchdog): time
+/// for a robot that faces the other to turn in place and drive off.
+pub const GUARD_HOLD_LIMIT: Duration = Duration::from_secs(2);
+
 /// The safety stage: runs the safety filter and guard on every robot with a known pose, rewrites
-/// the commands it changed, counts interventions and trips, and pauses formations whose
-/// members tripped the guard.
-fn apply_safety(s: &mut FleetState, events: &mut Vec<EventKind>) {
+/// the commands it changed, counts interventions and trips, and reports blocked the
+/// formations whose members the guard has held for [`GUARD_HOLD_LIMIT`].
+fn apply_safety(s: &mut FleetState, now: Instant, events: &mut Vec<EventKind>) {
     let members: Vec<usize> = (0..s.robots.len())
         .filter(|&k| s.robots[k].pose.is_some())
         .collect();
@@ -399,49 +404,81 @@ fn apply_safety(s: &mut FleetState, events: &mut Vec<EventKind>) {
             }
         }
     }
+    // A trip is reported and counted; the guard itself holds each robot that drives closer
+    // (it may turn in place, and drive off once it faces away), and the formation is not
+    // paused at once: that would lock a pair that came too close together for ever. A
+    // member held for [`GUARD_HOLD_LIMIT`] without a break marks its formation blocked.
+    for r in s.robots.iter_mut() {
+        if out.guard_stopped.contains(&r.config.id) {
+            r.guard_held_since.get_or_insert(now);
+        } else {
+            r.guard_held_since = None;
+        }
+    }
+    for r in &s.robots {
+        let (Some(since), Some(fid)) = (r.guard_held_since, r.formation) else {
+            continue;
+        };
+        let Some(f) = s.formations.get_mut(&fid) else {
+            continue;
+        };
+        if now.saturating_duration_since(since) < GUARD_HOLD_LIMIT
+            || f.state != FormationState::Running
+            || f.blocked.is_some()
+        {
+            continue;
+        }
+        let id = r.config.id;
+        let near = out
+            .trips
+            .iter()
+            .find(|t| t.a == id || t.b == id)
+            .map(|t| {
+                let other = if t.a == id { t.b } else { t.a };
+                format!(" ({:.3} m from robot {other})", t.distance_m)
+            })
+            .unwrap_or_default();
+        let reason = format!("collision guard holding robot {id}{near}");
+        events.push(EventKind::Fault {
+            code: FaultCode::FormationBlocked,
+            message: format!("formation {fid} is blocked: {reason}"),
+            robot_id: Some(id),
+            formation_id: Some(fid),
+        });
+        f.blocked = Some(reason);
+    }
     for trip in &out.new_trips {
-        let mut paused = Vec::new();
         for id in [trip.a, trip.b] {
             if let Some(r) = s.robots.iter_mut().find(|r| r.config.id == id) {
                 r.safety.guard_trips += 1;
                 if let Some(f) = r.formation.and_then(|f| s.formations.get_mut(&f)) {
                     f.safety.guard_trips += 1;
-                    if f.apply(FormationEvent::Hold) {
-                        f.blocked = Some(format!(
-                            "collision guard stopped robots {} and {} ({:.3} m apart)",
-                            trip.a, trip.b, trip.distance_m
-                        ));
-                        paused.push(f.id);
-                    }
                 }
             }
         }
-        let formation_id = paused.first().copied().or_else(|| {
-            s.robots
-                .iter()
-                .find(|r| r.config.id == trip.a || r.config.id == trip.b)
-                .and_then(|r| r.formation)
-        });
+        let formation_id = s
+            .robots
+            .iter()
+            .filter(|r| r.config.id == trip.a || r.config.id == trip.b)
+            .find_map(|r| r.formation);
+        let held: Vec<u32> = [trip.a, trip.b]
+            .into_iter()
+            .filter(|id| out.guard_stopped.contains(id))
+            .collect();
+        let held = match held.as_slice() {
+            [] => "neither drives closer".to_string(),
+            [one] => format!("robot {one} held (it may turn in place or move away)"),
+            _ => "both held (they may turn in place or move away)".to_string(),
+        };
         events.push(EventKind::Fault {
             code: FaultCode::CollisionGuard,
             message: format!(
-                "robots {} and {} are {:.3} m apart (below 1.25·D = {:.3} m): both stopped{}",
-                trip.a,
-                trip.b,
-                trip.distance_m,
-                guard_m,
-                if paused.is_empty() {
-                    String::new()
-                } else {
-                    format!(", formation {paused:?} paused")
-                }
+                "robots {} and {} are {:.3} m apart (below 1.25·D = {:.3} m): {held}",
+                trip.a, trip.b, trip.distance_m, guard_m,
             ),
             robot_id: Some(trip.a),
             formation_id,
         });
-        for id in paused {
-            events.push(EventKind::Paused { formation_id: id });
-        }
     }
 }
 
@@ -490,7 +527,14 @@ fn watch_progress(s: &mut FleetState, now: Instant, config: &Config, events: &mu
             f.watch.restart(now);
         }
         let stalled = f.watch.observe(arc, now, timeout);
-        if f.watch.stalled_for(now).is_zero() {
+        // A member the collision guard holds keeps the formation blocked (see
+        // [`GUARD_HOLD_LIMIT`]) whatever the others gain.
+        let held = f.members.iter().any(|m| {
+            robots
+                .iter()
+                .any(|r| r.config.id == m.robot_id && r.guard_held_since.is_some())
+        });
+        if f.watch.stalled_for(now).is_zero() && !held {
             f.filter_mark = f
                 .members
                 .iter()

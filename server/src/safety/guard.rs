@@ -58,11 +58,11 @@ impl Guard {
             .collect())
     }
 
-    /// [`Guard::check`], then stops both robots of every trip: each gets `(0, 0)` unless
-    /// its command drives its centre away from the other robot's, or turns it in place
-    /// (`v = 0`: the centre, and so the distance, stays) — then it keeps it, so a pair that
-    /// came too close can turn and separate instead of standing locked for ever.
-    /// `commands[k]` belongs to `poses[k]`.
+    /// [`Guard::check`], then holds both robots of every trip: each that drives its centre
+    /// towards the other robot's (or sideways) gets `v = 0` and keeps its `ω`, turning in
+    /// place (the centre, and so the distance, stays; the bodies are discs); one that drives
+    /// away keeps its command. So a pair that came too close can turn and separate instead
+    /// of standing locked for ever. `commands[k]` belongs to `poses[k]`.
     pub fn enforce(
         &self,
         poses: &[(u32, Pose)],
@@ -89,7 +89,7 @@ impl Guard {
             }
         }
         for (command, _) in commands.iter_mut().zip(&stop).filter(|(_, s)| **s) {
-            *command = (0.0, 0.0);
+            command.0 = 0.0;
         }
         Ok(pairs
             .into_iter()

@@ -266,7 +266,8 @@ fn guard_trips_below_one_and_a_quarter_diameters_and_not_above() {
     let mut commands = vec![(0.2, 0.1), (0.2, 0.1), (0.2, 0.1)];
     let trips = guard.enforce(&at(0.1), &mut commands).unwrap();
     assert_eq!(trips.len(), 1);
-    assert_eq!(commands, vec![(0.0, 0.0), (0.0, 0.0), (0.2, 0.1)]);
+    // Held: no speed, the turn kept (turning in place keeps the distance).
+    assert_eq!(commands, vec![(0.0, 0.1), (0.0, 0.1), (0.2, 0.1)]);
 }
 
 #[test]
@@ -284,6 +285,10 @@ fn a_robot_too_close_may_turn_in_place_and_then_drive_away() {
     let mut commands = vec![(0.1, 0.0), (0.0, 0.0)];
     guard.enforce(&poses, &mut commands).unwrap();
     assert_eq!(commands[0], (0.0, 0.0));
+    // Driving on while turning: the speed goes, the turn stays.
+    let mut commands = vec![(0.1, 0.8), (0.0, 0.0)];
+    guard.enforce(&poses, &mut commands).unwrap();
+    assert_eq!(commands[0], (0.0, 0.8));
     // Turned away, it may drive off; sideways (no distance gained) it may not.
     let turned = [(1, Pose::new(0.0, 0.0, PI_)), poses[1]];
     let mut commands = vec![(0.1, 0.0), (0.0, 0.0)];

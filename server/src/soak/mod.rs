@@ -18,7 +18,7 @@
 //! limit passes, that runs for [`STALL_S`] simulated seconds without its state or progress
 //! changing (a blocked one: for the runner's `tasks.traffic_limit_s` more, as long as it may
 //! wait for driving formations), or that waits in the queue for [`QUEUE_STALL_S`] while no
-//! task starts or ends, is counted `stuck` (and cancelled, so the soak can go on). Everything
+//! task starts, ends or makes progress, is counted `stuck` (and cancelled, so the soak can go on). Everything
 //! random comes from the seed: the same seed gives the same report, but for `wall_seconds`.
 //!
 //! With [`SoakConfig::faults`], faults arrive at random on the simulated clock
@@ -59,8 +59,8 @@ use std::time::{Duration, Instant};
 /// A task whose state and progress have not changed for this long (simulated seconds) while
 /// it is not queued counts as stuck.
 pub const STALL_S: f64 = 60.0;
-/// A queued task that has waited this long (simulated seconds) while no task started or
-/// ended counts as stuck: the queue is deadlocked. (A queue that turns over is busy, not
+/// A queued task that has waited this long (simulated seconds) while no task started, ended
+/// or gained route points counts as stuck: the fleet is deadlocked. (A queue that turns over is busy, not
 /// stuck; the longest wait is reported as [`SoakReport::max_queue_wait_s`].) The limit is at
 /// least the runner's `tasks.traffic_limit_s` plus [`STALL_S`]: for that long a blocked task
 /// may keep its robots while it waits for driving formations.
@@ -162,7 +162,8 @@ pub struct SoakReport {
     /// Failure reasons (digits replaced by `#`) and how often each occurred.
     pub failure_reasons: BTreeMap<String, usize>,
     /// Tasks still not ended at the time limit, running without progress for [`STALL_S`]
-    /// simulated seconds, or queued while no task started or ended for [`QUEUE_STALL_S`].
+    /// simulated seconds, or queued while no task started, ended or made progress for
+    /// [`QUEUE_STALL_S`].
     pub stuck: usize,
     /// State of each stuck task when it was found stuck, with its last message.
     pub stuck_tasks: Vec<StuckTask>,
@@ -757,12 +758,17 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
                 let entry = watch.entry(v.id).or_insert((print.clone(), t));
                 if entry.0 != print {
                     *entry = (print, t);
+                    // A started task that gains route points or a new leg moves the fleet on:
+                    // the tasks queued behind the way it holds are waiting, not stuck.
+                    if v.state != TaskState::Queued {
+                        turnover = t;
+                    }
                     continue;
                 }
                 // How long it has shown no change, against how long it may.
                 let (unchanged_s, limit_s) = match v.state {
-                    // Queued: while no task started or ended; the queue may stand still while
-                    // a blocked task waits for traffic.
+                    // Queued: while no task started, ended or made progress; the queue may
+                    // stand still while a blocked task waits for traffic.
                     TaskState::Queued => (
                         t - entry.1.max(turnover),
                         QUEUE_STALL_S.max(traffic_limit_s + STALL_S),

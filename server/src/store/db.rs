@@ -174,7 +174,7 @@ fn from_json<T: DeserializeOwned>(what: &str, text: &str) -> Result<T, StoreErro
 // ---- rows -----------------------------------------------------------------------------
 
 const TASK_COLUMNS: &str = "id, spec, state, progress, robots, route_ids, submitted_ms, \
-     updated_ms, started_ms, finished_ms, failure, pause_cause, wait_reason";
+     updated_ms, started_ms, finished_ms, failure, pause_cause, wait_reason, idempotency_key";
 
 /// A task row as raw column values (decoded outside the rusqlite closure so JSON and enum
 /// errors stay typed).
@@ -192,6 +192,7 @@ struct TaskRow {
     failure: Option<String>,
     pause_cause: Option<String>,
     wait_reason: Option<String>,
+    idempotency_key: Option<String>,
 }
 
 impl TaskRow {
@@ -210,6 +211,7 @@ impl TaskRow {
             failure: r.get(10)?,
             pause_cause: r.get(11)?,
             wait_reason: r.get(12)?,
+            idempotency_key: r.get(13)?,
         })
     }
 
@@ -242,6 +244,7 @@ impl TaskRow {
                 .wait_reason
                 .map(|p| from_json::<WaitReason>(&w("wait_reason"), &p))
                 .transpose()?,
+            idempotency_key: self.idempotency_key,
         })
     }
 }
@@ -789,6 +792,22 @@ impl Store {
         self.write(|w| w.insert_task(spec, at_ms))
     }
 
+    /// Accepts a new task submitted with an idempotency key (see
+    /// [`Writer::insert_keyed_task`]).
+    pub fn insert_keyed_task(
+        &mut self,
+        spec: &TaskSpec,
+        key: Option<&str>,
+        at_ms: u64,
+    ) -> Result<Task, StoreError> {
+        self.write(|w| w.insert_keyed_task(spec, key, at_ms))
+    }
+
+    /// Deletes the tasks `ids` (finished ones being pruned); returns how many there were.
+    pub fn delete_tasks(&mut self, ids: &[TaskId]) -> Result<u64, StoreError> {
+        self.write(|w| w.delete_tasks(ids))
+    }
+
     /// Inserts or replaces a task as given.
     pub fn put_task(&mut self, task: &Task) -> Result<(), StoreError> {
         self.write(|w| w.put_task(task))
@@ -971,15 +990,28 @@ impl Writer<'_> {
 
     /// Accepts a new task: assigns the next id (never reused) and stores it queued.
     pub fn insert_task(&mut self, spec: &TaskSpec, at_ms: u64) -> Result<Task, StoreError> {
+        self.insert_keyed_task(spec, None, at_ms)
+    }
+
+    /// Accepts a new task submitted with the client's idempotency key `key` (unique among
+    /// the stored tasks: a second task with the same key is refused by the database).
+    pub fn insert_keyed_task(
+        &mut self,
+        spec: &TaskSpec,
+        key: Option<&str>,
+        at_ms: u64,
+    ) -> Result<Task, StoreError> {
         let mut task = Task::new(0, spec.clone(), at_ms);
+        task.idempotency_key = key.map(str::to_string);
         self.tx.execute(
             "INSERT INTO tasks (spec, state, progress, robots, route_ids, submitted_ms, \
-             updated_ms) VALUES (?1, ?2, ?3, '[]', '[]', ?4, ?4)",
+             updated_ms, idempotency_key) VALUES (?1, ?2, ?3, '[]', '[]', ?4, ?4, ?5)",
             rusqlite::params![
                 to_json("new task spec", &task.spec)?,
                 task.state.as_str(),
                 to_json("new task progress", &task.progress)?,
-                int("task submitted_ms", at_ms)?
+                int("task submitted_ms", at_ms)?,
+                key
             ],
         )?;
         task.id = uint("task id", self.tx.last_insert_rowid())?;
@@ -992,7 +1024,7 @@ impl Writer<'_> {
         self.tx.execute(
             &format!(
                 "INSERT OR REPLACE INTO tasks ({TASK_COLUMNS}) VALUES \
-                 (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13)"
+                 (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14)"
             ),
             rusqlite::params![
                 int("task id", t.id)?,
@@ -1007,10 +1039,23 @@ impl Writer<'_> {
                 opt_int("task finished_ms", t.times.finished_ms)?,
                 t.failure,
                 t.pause_cause.map(|p| to_json(&w, &p)).transpose()?,
-                t.wait_reason.as_ref().map(|r| to_json(&w, r)).transpose()?
+                t.wait_reason.as_ref().map(|r| to_json(&w, r)).transpose()?,
+                t.idempotency_key
             ],
         )?;
         Ok(())
+    }
+
+    /// Deletes the tasks `ids`; returns how many there were.
+    pub fn delete_tasks(&mut self, ids: &[TaskId]) -> Result<u64, StoreError> {
+        let mut deleted = 0;
+        for &id in ids {
+            deleted += self
+                .tx
+                .execute("DELETE FROM tasks WHERE id = ?1", [int("task id", id)?])?
+                as u64;
+        }
+        Ok(deleted)
     }
 
     /// Reads a task, seeing this transaction's changes.

@@ -135,6 +135,14 @@ CREATE INDEX events_by_kind ON events (kind, id);
 CREATE INDEX events_by_task ON events (task_id, id);
 "#,
     },
+    Migration {
+        version: 6,
+        description: "the idempotency key a task was submitted with",
+        sql: r#"
+ALTER TABLE tasks ADD COLUMN idempotency_key TEXT;  -- the client's Idempotency-Key, if any
+CREATE UNIQUE INDEX tasks_by_idempotency_key ON tasks (idempotency_key);
+"#,
+    },
 ];
 
 /// The schema version this build reads and writes.

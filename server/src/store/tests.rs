@@ -64,7 +64,7 @@ fn open_creates_the_directory_and_sets_wal_and_latest_schema() {
     assert!(path.exists());
     assert_eq!(store.path(), path);
     assert_eq!(store.schema_version().unwrap(), latest_version());
-    assert_eq!(latest_version(), 5);
+    assert_eq!(latest_version(), 6);
     drop(store);
     let conn = Connection::open(&path).unwrap();
     let mode: String = conn
@@ -118,6 +118,31 @@ fn reopening_keeps_everything_and_is_idempotent() {
     let s = Store::open(&path).unwrap();
     assert_eq!(s.schema_version().unwrap(), latest_version());
     assert_eq!(s.tasks().unwrap(), vec![t]);
+}
+
+#[test]
+fn a_task_keeps_its_idempotency_key_through_updates_and_reopening_and_a_key_is_unique() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("k.db");
+    let mut s = Store::open(&path).unwrap();
+    let mut t = s.insert_keyed_task(&spec(2), Some("order-17"), 10).unwrap();
+    assert_eq!(t.idempotency_key.as_deref(), Some("order-17"));
+    t.robots = vec![1, 2];
+    s.put_task(&t).unwrap();
+    // A second task under the same key is refused, and nothing is written.
+    assert!(s.insert_keyed_task(&spec(1), Some("order-17"), 11).is_err());
+    let other = s.insert_keyed_task(&spec(1), None, 12).unwrap();
+    s.insert_keyed_task(&spec(1), None, 13).unwrap();
+    drop(s);
+    let mut s = Store::open(&path).unwrap();
+    let tasks = s.tasks().unwrap();
+    assert_eq!(tasks.len(), 3);
+    assert_eq!(tasks[0], t);
+    // Pruned tasks are gone, their ids are not reused, and their keys are free again.
+    assert_eq!(s.delete_tasks(&[t.id, other.id, 999]).unwrap(), 2);
+    assert_eq!(s.tasks().unwrap().len(), 1);
+    let again = s.insert_keyed_task(&spec(2), Some("order-17"), 14).unwrap();
+    assert!(again.id > other.id + 1, "{} reused", again.id);
 }
 
 #[test]

@@ -8,6 +8,7 @@
 
 pub mod assembly;
 pub mod clearance;
+pub mod listing;
 mod progress;
 mod queue;
 mod record;

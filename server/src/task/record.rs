@@ -47,6 +47,9 @@ pub struct Task {
     pub pause_cause: Option<PauseCause>,
     /// Why it waits (state `queued`), from the last queue pass.
     pub wait_reason: Option<WaitReason>,
+    /// The client's `Idempotency-Key` of the request that submitted it, if it sent one: a
+    /// retried request with the same key gets this task back instead of a second one.
+    pub idempotency_key: Option<String>,
 }
 
 impl Task {
@@ -69,6 +72,7 @@ impl Task {
             failure: None,
             pause_cause: None,
             wait_reason: None,
+            idempotency_key: None,
         }
     }
 

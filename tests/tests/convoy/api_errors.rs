@@ -57,7 +57,36 @@ async fn bad_requests_get_clear_4xx_errors() -> anyhow::Result<()> {
     let (st, b) = s
         .post("/routes", &json!({"start": [0.5, 3], "goal": [10, 5]}))
         .await?;
-    assert_error(st, &b, 422, "invalid_body", "start[0]");
+    assert_error(
+        st,
+        &b,
+        422,
+        "invalid_body",
+        "start: must be a cell [column, row] of two non-negative integers, or a station name",
+    );
+    // Stations name cells on /routes as on /tasks: the view gives the cells.
+    let (st, b) = s
+        .post(
+            "/routes/preview",
+            &json!({"start": "start", "goal": "goal"}),
+        )
+        .await?;
+    assert_eq!(st, 200, "{b}");
+    assert_eq!(
+        (&b["start"], &b["goal"]),
+        (&json!([0, 2]), &json!([10, 5])),
+        "{b}"
+    );
+    let (st, b) = s
+        .post("/routes", &json!({"start": [0, 3], "goal": "dock-z"}))
+        .await?;
+    assert_error(
+        st,
+        &b,
+        422,
+        "unknown_station",
+        "unknown station \"dock-z\": the map's stations are goal, park-1, park-2, start",
+    );
     // Errors in the user's words, without serde's or Rust's: what a field must be, the
     // stations there are, states by their wire names.
     for (body, field, expected) in [

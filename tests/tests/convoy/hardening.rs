@@ -482,7 +482,8 @@ async fn pose_noise_is_survived_without_contact() -> anyhow::Result<()> {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn push_below_the_guard_distance_stops_both_and_pauses_the_formation() -> anyhow::Result<()> {
+async fn push_below_the_guard_distance_holds_whoever_drives_closer_and_the_formation_drives_on()
+-> anyhow::Result<()> {
     let s = TestServer::start(sim_config()).await?;
     let rec = Recorder::start(s.server.fleet());
     let fid = driving(&s, &rec).await?;
@@ -507,8 +508,8 @@ async fn push_below_the_guard_distance_stops_both_and_pauses_the_formation() -> 
     })
     .await;
     // Every tick in which the tracked poses were closer than 1.25·D, neither robot drove
-    // towards the other: each was stopped or drove its centre away (the guard lets a robot
-    // that came too close separate).
+    // towards the other: each was held (no speed; it may turn in place) or drove its centre
+    // away (the guard lets a robot that came too close separate).
     let frames = rec.frames_since(before);
     let mut close = 0;
     for f in &frames {
@@ -521,7 +522,7 @@ async fn push_below_the_guard_distance_stops_both_and_pauses_the_formation() -> 
             for (r, p, q) in [(a, pa, pb), (b, pb, pa)] {
                 let away = (p.x - q.x) * p.theta.cos() + (p.y - q.y) * p.theta.sin();
                 assert!(
-                    stopped(r) || r.v * away > 0.0,
+                    r.v == 0.0 || r.v * away > 0.0,
                     "tick {}: robot {} drives towards the other below the guard distance",
                     f.tick,
                     r.id
@@ -530,26 +531,30 @@ async fn push_below_the_guard_distance_stops_both_and_pauses_the_formation() -> 
         }
     }
     assert!(close > 0, "the tracker never saw them close");
-    let (_, view) = s.get(&format!("/formations/{fid}")).await?;
-    assert_eq!(view["state"], "paused");
-    assert!(
-        view["safety"]["guard_trips"].as_u64().unwrap_or(0) >= 1,
-        "{view}"
-    );
+    // The trip is counted, and the formation is not held for it: the leader draws ahead,
+    // the follower falls back behind it, and they reach the goal without touching.
     let (_, r1) = s.get("/robots/1").await?;
     assert!(
         r1["safety"]["guard_trips"].as_u64().unwrap_or(0) >= 1,
         "{r1}"
     );
-    // Separate them again; the operator resumes.
-    fault(
-        &s,
-        json!({"kind": "push", "robot_id": 2, "dx": -ux * k, "dy": -uy * k}),
-    )
-    .await?;
-    tokio::time::sleep(Duration::from_millis(200)).await;
-    let (st, v) = s.post_empty(&format!("/formations/{fid}/resume")).await?;
-    assert_eq!((st, v["state"].as_str()), (200, Some("running")), "{v}");
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(120);
+    let view = loop {
+        let (_, view) = s.get(&format!("/formations/{fid}")).await?;
+        assert_ne!(view["state"], "paused", "{view}");
+        if view["state"] == "completed" {
+            break view;
+        }
+        anyhow::ensure!(
+            tokio::time::Instant::now() < deadline,
+            "formation not completed in 120 s: {view}"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    };
+    assert!(
+        view["safety"]["guard_trips"].as_u64().unwrap_or(0) >= 1,
+        "{view}"
+    );
     no_contact(&s);
     s.server.shutdown().await;
     Ok(())

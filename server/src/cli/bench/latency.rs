@@ -8,6 +8,7 @@
 use convoy::config::Config;
 use convoy::fleet::metrics::Samples;
 use convoy::fleet::model::{FormationRequest, MemberRequest, RouteRequest, Topology};
+use convoy::map::Cell;
 use convoy::server::{self, ServerError};
 use futures_util::StreamExt;
 use serde::Serialize;
@@ -192,12 +193,7 @@ pub async fn run(options: &LatencyOptions) -> Result<LatencyDetails, LatencyErro
     }
 
     // Drive: a four-robot formation along environment 1's corridor.
-    let route = fleet.create_route(&RouteRequest {
-        start: [0, 3],
-        goal: [10, 5],
-        connectivity: None,
-        heuristic: None,
-    })?;
+    let route = fleet.create_route(&RouteRequest::between(Cell::new(0, 3), Cell::new(10, 5)))?;
     let formation = fleet.create_formation(&FormationRequest {
         route_id: route.id,
         members: (1..=4u32)
