@@ -510,7 +510,7 @@ fn watch_progress(s: &mut FleetState, now: Instant, config: &Config, events: &mu
         // The formation gains ground when its members do, together: the sum of their arc
         // positions along the route (a leader waiting at a corner for its followers to catch
         // up is not a stall while they move up).
-        let arc = f
+        let arcs = f
             .members
             .iter()
             .map(|m| {
@@ -518,7 +518,9 @@ fn watch_progress(s: &mut FleetState, now: Instant, config: &Config, events: &mu
                 let p = r.pose.filter(|_| !r.stale)?;
                 crate::task::arc_position(&f.path, Point::new(p.x, p.y)).map(|(arc, _)| arc)
             })
-            .sum::<Option<f64>>();
+            .collect::<Option<Vec<f64>>>();
+        let offsets: Vec<f64> = f.members.iter().map(|m| m.offset_m).collect();
+        let arc = arcs.map(|arcs| crate::fleet::watchdog::formation_arc(&arcs, &offsets));
         // Reaching a route point is progress too (the arc sum can dip while followers close
         // up behind a leader that rounds a corner).
         let index = f.law.waypoint_index() + f.skipped;

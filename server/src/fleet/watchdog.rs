@@ -1,12 +1,26 @@
 //! The progress watchdog: a running formation that gains no distance along its route for the
-//! stall timeout is blocked. Pure: fed the formation's arc position (the runtime passes the
-//! sum of its members' arc positions) and the time.
+//! stall timeout is blocked. Pure: fed the formation's arc position ([`formation_arc`] of its
+//! members' arc positions) and the time.
 
 use std::time::{Duration, Instant};
 
 /// Less gain than this along the route (metres) is not progress: pose noise and a robot
 /// turning on the spot move the projection by millimetres.
 pub const MIN_GAIN_M: f64 = 0.05;
+
+/// The formation's arc position for the watch: the sum of its members' arc positions along
+/// the route (`arcs[0]` the leader's), each follower counted at most up to its slot, the
+/// leader's arc plus its offset Δ (`offsets[k]`, negative behind, 4.4). A follower that runs
+/// on past its slot while the leader stands is not the formation gaining ground; one that
+/// closes up behind the leader is.
+pub fn formation_arc(arcs: &[f64], offsets: &[f64]) -> f64 {
+    let lead = arcs.first().copied().unwrap_or(0.0);
+    arcs.iter()
+        .zip(offsets)
+        .enumerate()
+        .map(|(k, (a, d))| if k == 0 { *a } else { a.min(lead + d) })
+        .sum()
+}
 
 /// One formation's watch: the furthest arc position reached and when it was last beaten.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -54,6 +68,20 @@ impl ProgressWatch {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_follower_counts_up_to_its_slot_behind_the_leader() {
+        let offsets = [0.0, -0.25, -0.5];
+        // Closing up behind a leader at 2 m: every centimetre counts.
+        assert_eq!(formation_arc(&[2.0, 1.0, 0.5], &offsets), 3.5);
+        assert_eq!(formation_arc(&[2.0, 1.5, 1.0], &offsets), 4.5);
+        // Past its slot (the leader stands at 2 m): the follower ahead gains nothing more.
+        let past = formation_arc(&[2.0, 3.0, 1.5], &offsets);
+        assert_eq!(past, formation_arc(&[2.0, 4.0, 1.5], &offsets));
+        assert_eq!(past, 2.0 + 1.75 + 1.5);
+        // The leader driving on still counts.
+        assert!(formation_arc(&[2.5, 4.0, 1.5], &offsets) > past);
+    }
 
     #[test]
     fn a_leader_that_gains_ground_is_never_stalled_and_one_that_stands_is_after_the_timeout() {
