@@ -1090,6 +1090,17 @@ components:
       - total
       - fraction
       type: object
+    Pruned:
+      description: What `DELETE /tasks` deleted.
+      properties:
+        pruned:
+          description: The ids of the deleted tasks (their runs and logged events are kept).
+          items:
+            $ref: '#/components/schemas/u64'
+          type: array
+      required:
+      - pruned
+      type: object
     ResumeAll:
       description: What `POST /api/v1/resume-all` resumed.
       properties:
@@ -1386,28 +1397,16 @@ components:
             description: '`four` (default) or `eight`.'
           - type: 'null'
         goal:
-          description: Goal cell `[column, row]`.
-          items:
-            format: int32
-            minimum: 0
-            type: integer
-          maxItems: 2
-          minItems: 2
-          type: array
+          $ref: '#/components/schemas/Place'
+          description: 'Goal: a cell `[column, row]` or a station name.'
         heuristic:
           oneOf:
           - $ref: '#/components/schemas/HeuristicParam'
             description: Heuristic; default Manhattan for `four`, octile for `eight`.
           - type: 'null'
         start:
-          description: Start cell `[column, row]`.
-          items:
-            format: int32
-            minimum: 0
-            type: integer
-          maxItems: 2
-          minItems: 2
-          type: array
+          $ref: '#/components/schemas/Place'
+          description: 'Start: a cell `[column, row]` or a station name of the map in use.'
       required:
       - start
       - goal
@@ -1736,6 +1735,11 @@ components:
         id:
           $ref: '#/components/schemas/u64'
           description: Task id.
+        idempotency_key:
+          description: The `Idempotency-Key` it was submitted with, if any.
+          type:
+          - string
+          - 'null'
         pause_cause:
           oneOf:
           - $ref: '#/components/schemas/PauseCause'

@@ -846,17 +846,73 @@ paths:
     get:
       tags:
       - runs
-      summary: Every recorded formation run, by id.
+      summary: |-
+        The recorded formation runs, by id, filtered by `state`, `robot` and `task`, paged with
+        `limit` and `cursor`.
       operationId: list_runs
+      parameters:
+      - name: state
+        in: query
+        description: |-
+          Only runs in these states, comma-separated: `recording`, `completed`, `aborted`,
+          `interrupted`.
+        required: false
+        schema:
+          type: string
+      - name: robot
+        in: query
+        description: Only runs this robot drove in.
+        required: false
+        schema:
+          type: integer
+          format: int32
+          minimum: 0
+      - name: task
+        in: query
+        description: Only the runs of this task.
+        required: false
+        schema:
+          $ref: '#/components/schemas/u64'
+      - name: limit
+        in: query
+        description: |-
+          At most this many runs (default: all that match); more are behind `Link` /
+          `Next-Cursor`, as for `GET /tasks`.
+        required: false
+        schema:
+          type: integer
+          format: int64
+          maximum: 1000
+          minimum: 1
+      - name: cursor
+        in: query
+        description: 'The runs after this one: the `Next-Cursor` of the page before.'
+        required: false
+        schema:
+          type: integer
+          format: int64
+          minimum: 0
       responses:
         '200':
-          description: Run summaries
+          description: 'Run summaries, by id; with more to come, headers `Link: <…>; rel="next"` and `Next-Cursor`'
           content:
             application/json:
               schema:
                 type: array
                 items:
                   $ref: '#/components/schemas/RunSummary'
+        '400':
+          description: Malformed query (`invalid_query`)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Unknown state (`unknown_state`) or a limit outside 1–1000 (`invalid_limit`)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '503':
           description: The database is unavailable
           content:
@@ -1050,25 +1106,84 @@ paths:
     get:
       tags:
       - tasks
-      summary: Every task, by id (submission order).
+      summary: |-
+        The tasks, by id (submission order), filtered by `state` and `robot`, paged with `limit`
+        and `cursor`.
       operationId: list_tasks
+      parameters:
+      - name: state
+        in: query
+        description: |-
+          Only tasks in these states, comma-separated (`queued,running`): `queued`,
+          `planning`, `running`, `paused`, `blocked`, `completed`, `failed`, `aborted`.
+        required: false
+        schema:
+          type: string
+      - name: robot
+        in: query
+        description: Only tasks this robot drives (or was asked for by id).
+        required: false
+        schema:
+          type: integer
+          format: int32
+          minimum: 0
+      - name: limit
+        in: query
+        description: |-
+          At most this many tasks (default: all that match). When more follow, the `Link`
+          header names the next page (`rel="next"`) and `Next-Cursor` gives its cursor.
+        required: false
+        schema:
+          type: integer
+          format: int64
+          maximum: 1000
+          minimum: 1
+      - name: cursor
+        in: query
+        description: 'The tasks after this one: the `Next-Cursor` of the page before.'
+        required: false
+        schema:
+          $ref: '#/components/schemas/u64'
       responses:
         '200':
-          description: Tasks
+          description: 'Tasks, by id; with more to come, headers `Link: <…>; rel="next"` and `Next-Cursor`'
           content:
             application/json:
               schema:
                 type: array
                 items:
                   $ref: '#/components/schemas/TaskView'
+        '400':
+          description: Malformed query (`invalid_query`)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Unknown state (`unknown_state`) or a limit outside 1–1000 (`invalid_limit`)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
     post:
       tags:
       - tasks
       summary: |-
         Submits a delivery task: `{from, to, robots: [ids] | count, topology?, offset_m?,
         return_trip, priority?}` (places are `[column, row]` or station names). Stored before the
-        answer; starts when robots and cells allow (priority, then submission order).
+        answer; starts when robots and cells allow (priority, then submission order). With an
+        `Idempotency-Key`, a retry of the same request gets the same task back (200,
+        `Idempotent-Replayed: true`) instead of creating a second one.
       operationId: submit_task
+      parameters:
+      - name: Idempotency-Key
+        in: header
+        description: 'Names this submission (1–255 visible ASCII characters, e.g. a UUID): a retried request with the same key and body gets the task the first one created; the same key with another body is refused (`idempotency_key_reused`). The key is kept with the task until it is pruned.'
+        required: false
+        schema:
+          type:
+          - string
+          - 'null'
       requestBody:
         content:
           application/json:
@@ -1076,6 +1191,12 @@ paths:
               $ref: '#/components/schemas/TaskSpec'
         required: true
       responses:
+        '200':
+          description: 'A retry: the task an earlier request with the same `Idempotency-Key` created, in its current state (header `Idempotent-Replayed: true`)'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/TaskView'
         '201':
           description: Accepted (state `queued`)
           content:
@@ -1083,7 +1204,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/TaskView'
         '400':
-          description: Malformed JSON
+          description: Malformed JSON, or a malformed `Idempotency-Key` (`invalid_idempotency_key`)
           content:
             application/json:
               schema:
@@ -1101,13 +1222,50 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: Unknown station or robot, blocked or outside cell, same pickup and drop-off, bad count or offset, or no room for the robots outside the task to stand aside (`no_room_aside`)
+          description: Unknown station or robot, blocked or outside cell, same pickup and drop-off, bad count or offset, no room for the robots outside the task to stand aside (`no_room_aside`), or an `Idempotency-Key` used before with another body (`idempotency_key_reused`)
           content:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '503':
           description: The database did not take the task
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+    delete:
+      tags:
+      - tasks
+      summary: |-
+        Prunes finished tasks: deletes those that ended at least `ended_before_s` seconds ago,
+        from the database and the listing (their recorded runs and events stay).
+      operationId: prune_tasks
+      parameters:
+      - name: ended_before_s
+        in: query
+        description: |-
+          Delete the tasks that ended (completed, failed or aborted) at least this many seconds
+          ago; 0 deletes every ended task. Tasks that have not ended are never deleted.
+        required: true
+        schema:
+          type: integer
+          format: int64
+          minimum: 0
+      responses:
+        '200':
+          description: The deleted tasks
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Pruned'
+        '400':
+          description: Missing or malformed `ended_before_s` (`invalid_query`)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: The database did not take the change (nothing deleted)
           content:
             application/json:
               schema:
@@ -2313,6 +2471,17 @@ components:
         total:
           type: integer
           minimum: 0
+    Pruned:
+      type: object
+      description: What `DELETE /tasks` deleted.
+      required:
+      - pruned
+      properties:
+        pruned:
+          type: array
+          items:
+            $ref: '#/components/schemas/u64'
+          description: The ids of the deleted tasks (their runs and logged events are kept).
     ResumeAll:
       type: object
       description: What `POST /api/v1/resume-all` resumed.
@@ -2612,28 +2781,16 @@ components:
             description: '`four` (default) or `eight`.'
           - type: 'null'
         goal:
-          type: array
-          items:
-            type: integer
-            format: int32
-            minimum: 0
-          description: Goal cell `[column, row]`.
-          maxItems: 2
-          minItems: 2
+          $ref: '#/components/schemas/Place'
+          description: 'Goal: a cell `[column, row]` or a station name.'
         heuristic:
           oneOf:
           - $ref: '#/components/schemas/HeuristicParam'
             description: Heuristic; default Manhattan for `four`, octile for `eight`.
           - type: 'null'
         start:
-          type: array
-          items:
-            type: integer
-            format: int32
-            minimum: 0
-          description: Start cell `[column, row]`.
-          maxItems: 2
-          minItems: 2
+          $ref: '#/components/schemas/Place'
+          description: 'Start: a cell `[column, row]` or a station name of the map in use.'
       additionalProperties: false
     RouteView:
       type: object
@@ -2968,6 +3125,11 @@ components:
         id:
           $ref: '#/components/schemas/u64'
           description: Task id.
+        idempotency_key:
+          type:
+          - string
+          - 'null'
+          description: The `Idempotency-Key` it was submitted with, if any.
         pause_cause:
           oneOf:
           - $ref: '#/components/schemas/PauseCause'
