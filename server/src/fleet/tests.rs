@@ -39,6 +39,47 @@ fn frame(world: &World, seq: u64, at: Instant) -> ObservedPoses {
     }
 }
 
+/// A formation of `robot` alone on route `route_id`, default gains and tolerances.
+fn solo(route_id: u64, robot: u32) -> FormationRequest {
+    FormationRequest {
+        route_id,
+        members: vec![MemberRequest {
+            robot_id: robot,
+            offset_m: 0.0,
+            gains: None,
+        }],
+        topology: None,
+        links: None,
+        coupling: None,
+        tolerances: None,
+        direction: None,
+    }
+}
+
+/// Ticks the fleet in closed loop with `world` (50 Hz) while formation `id` runs; panics
+/// after `limit_s` simulated seconds.
+fn drive_while_running(f: &Fleet, world: &mut World, id: u64, limit_s: f64) {
+    let t0 = Instant::now();
+    let dt = 0.02;
+    let mut k = 0u64;
+    while f.formation(id).expect("formation").state == FormationState::Running {
+        k += 1;
+        assert!(
+            (k as f64) * dt < limit_s,
+            "not complete after {limit_s} simulated seconds"
+        );
+        let now = t0 + Duration::from_secs_f64(k as f64 * dt);
+        for c in f.tick(now, Some(&frame(world, k, now)), dt) {
+            let w = WheelSpeeds {
+                left: c.left,
+                right: c.right,
+            };
+            world.set_wheel_command(c.robot_id, w).expect("command");
+        }
+        world.step(dt).expect("step");
+    }
+}
+
 fn two_robot_formation(f: &Fleet) -> u64 {
     let route = f
         .create_route(&RouteRequest::between(Cell::new(0, 3), Cell::new(10, 5)))
@@ -74,23 +115,7 @@ fn formation_completes_in_closed_loop_and_reports_every_waypoint() {
     let mut events = f.subscribe_events();
     let id = two_robot_formation(&f);
     f.start_formation(id).expect("start");
-    let t0 = Instant::now();
-    let dt = 0.02;
-    let mut k = 0u64;
-    while f.formation(id).expect("formation").state == FormationState::Running {
-        k += 1;
-        assert!(k < 100 * 50, "not complete after 100 simulated seconds");
-        let now = t0 + Duration::from_secs_f64(k as f64 * dt);
-        let commands = f.tick(now, Some(&frame(&world, k, now)), dt);
-        for c in commands {
-            let w = WheelSpeeds {
-                left: c.left,
-                right: c.right,
-            };
-            world.set_wheel_command(c.robot_id, w).expect("command");
-        }
-        world.step(dt).expect("step");
-    }
+    drive_while_running(&f, &mut world, id, 100.0);
     let view = f.formation(id).expect("formation");
     assert_eq!(view.state, FormationState::Completed);
     assert_eq!(world.contact_events(), 0);
@@ -240,19 +265,7 @@ fn routes_in_use_cannot_be_released_and_robots_cannot_join_twice() {
     let other = f
         .create_route(&RouteRequest::between(Cell::new(0, 1), Cell::new(0, 0)))
         .expect("second route");
-    let busy = f.create_formation(&FormationRequest {
-        route_id: other.id,
-        members: vec![MemberRequest {
-            robot_id: 1,
-            offset_m: 0.0,
-            gains: None,
-        }],
-        topology: None,
-        links: None,
-        coupling: None,
-        tolerances: None,
-        direction: None,
-    });
+    let busy = f.create_formation(&solo(other.id, 1));
     assert_eq!(busy.map(|v| v.id).map_err(|e| e.code()), Err("robot_busy"));
     // Aborting releases the formation's route, as a task cancel does.
     f.abort_formation(id).expect("abort");
@@ -280,38 +293,11 @@ fn a_robot_left_below_the_guard_distance_drives_away_without_its_formation_being
         .create_route(&RouteRequest::between(Cell::new(0, 3), Cell::new(2, 2)))
         .expect("route");
     let id = f
-        .create_formation(&FormationRequest {
-            route_id: route.id,
-            members: vec![MemberRequest {
-                robot_id: 1,
-                offset_m: 0.0,
-                gains: None,
-            }],
-            topology: None,
-            links: None,
-            coupling: None,
-            tolerances: None,
-            direction: None,
-        })
+        .create_formation(&solo(route.id, 1))
         .expect("formation")
         .id;
     f.start_formation(id).expect("start");
-    let t0 = Instant::now();
-    let dt = 0.02;
-    let mut k = 0u64;
-    while f.formation(id).expect("formation").state == FormationState::Running {
-        k += 1;
-        assert!(k < 60 * 50, "not complete after 60 simulated seconds");
-        let now = t0 + Duration::from_secs_f64(k as f64 * dt);
-        for c in f.tick(now, Some(&frame(&world, k, now)), dt) {
-            let w = WheelSpeeds {
-                left: c.left,
-                right: c.right,
-            };
-            world.set_wheel_command(c.robot_id, w).expect("command");
-        }
-        world.step(dt).expect("step");
-    }
+    drive_while_running(&f, &mut world, id, 60.0);
     assert_eq!(
         f.formation(id).expect("formation").state,
         FormationState::Completed
