@@ -859,17 +859,19 @@ paths:
         required: false
         schema:
           type: string
+          pattern: ^\s*(recording|completed|aborted|interrupted)?\s*(,\s*(recording|completed|aborted|interrupted)?\s*)*$
       - name: robot
         in: query
         description: Only runs this robot drove in.
         required: false
         schema:
           type: integer
-          format: int32
+          format: int64
+          maximum: 4294967295
           minimum: 0
       - name: task
         in: query
-        description: Only the runs of this task.
+        description: Only the runs of this task (an id, at most 2^63 − 1).
         required: false
         schema:
           $ref: '#/components/schemas/u64'
@@ -886,7 +888,9 @@ paths:
           minimum: 1
       - name: cursor
         in: query
-        description: 'The runs after this one: the `Next-Cursor` of the page before.'
+        description: |-
+          The runs after this one: the `Next-Cursor` of the page before (a run id, at most
+          2^63 − 1).
         required: false
         schema:
           type: integer
@@ -908,7 +912,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: Unknown state (`unknown_state`) or a limit outside 1–1000 (`invalid_limit`)
+          description: Unknown state (`unknown_state`), a limit outside 1–1000 (`invalid_limit`), or a cursor or task id above 2^63 − 1 (`invalid_id`)
           content:
             application/json:
               schema:
@@ -1119,13 +1123,15 @@ paths:
         required: false
         schema:
           type: string
+          pattern: ^\s*(queued|planning|running|paused|blocked|completed|failed|aborted)?\s*(,\s*(queued|planning|running|paused|blocked|completed|failed|aborted)?\s*)*$
       - name: robot
         in: query
         description: Only tasks this robot drives (or was asked for by id).
         required: false
         schema:
           type: integer
-          format: int32
+          format: int64
+          maximum: 4294967295
           minimum: 0
       - name: limit
         in: query
@@ -1140,7 +1146,9 @@ paths:
           minimum: 1
       - name: cursor
         in: query
-        description: 'The tasks after this one: the `Next-Cursor` of the page before.'
+        description: |-
+          The tasks after this one: the `Next-Cursor` of the page before (a task id, at most
+          2^63 − 1).
         required: false
         schema:
           $ref: '#/components/schemas/u64'
@@ -1160,7 +1168,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: Unknown state (`unknown_state`) or a limit outside 1–1000 (`invalid_limit`)
+          description: Unknown state (`unknown_state`), a limit outside 1–1000 (`invalid_limit`), or a cursor or task id above 2^63 − 1 (`invalid_id`)
           content:
             application/json:
               schema:
@@ -1250,6 +1258,7 @@ paths:
         schema:
           type: integer
           format: int64
+          maximum: 4294967295
           minimum: 0
       responses:
         '200':
@@ -1259,7 +1268,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Pruned'
         '400':
-          description: Missing or malformed `ended_before_s` (`invalid_query`)
+          description: Missing, malformed or too large (above 4294967295) `ended_before_s` (`invalid_query`)
           content:
             application/json:
               schema:

@@ -24,6 +24,19 @@ pub fn limit(limit: Option<u64>) -> Result<Option<usize>, ApiError> {
     }
 }
 
+/// An id given in a listing's query (`task`, `cursor`): ids are stored as SQLite integers,
+/// so one above 2^63 − 1 is 422 `invalid_id` (as on `GET /events`).
+pub fn id(what: &str, id: Option<u64>) -> Result<Option<u64>, ApiError> {
+    match id {
+        Some(v) if i64::try_from(v).is_err() => Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_id",
+            format!("{what} {v} is above the largest id, 2^63 - 1"),
+        )),
+        other => Ok(other),
+    }
+}
+
 /// The names of a comma-separated list (`queued, running`), each one of `known` (parsed
 /// by `parse`); an unknown name is 422 `unknown_state`, naming the states there are.
 pub fn states<T>(
@@ -109,5 +122,13 @@ mod tests {
         assert_eq!(limit(Some(0)).expect_err("0").code, "invalid_limit");
         assert_eq!(limit(Some(1001)).expect_err("1001").code, "invalid_limit");
         assert_eq!(limit(Some(1000)).expect("1000"), Some(1000));
+        assert_eq!(
+            id("task", Some(1 << 63)).expect_err("2^63").code,
+            "invalid_id"
+        );
+        assert_eq!(
+            id("task", Some((1 << 63) - 1)).expect("2^63 - 1"),
+            Some((1 << 63) - 1)
+        );
     }
 }

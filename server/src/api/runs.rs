@@ -81,16 +81,21 @@ impl From<RunQueryError> for ApiError {
 pub struct RunParams {
     /// Only runs in these states, comma-separated: `recording`, `completed`, `aborted`,
     /// `interrupted`.
+    #[param(
+        pattern = r"^\s*(recording|completed|aborted|interrupted)?\s*(,\s*(recording|completed|aborted|interrupted)?\s*)*$"
+    )]
     pub state: Option<String>,
     /// Only runs this robot drove in.
+    #[param(value_type = Option<u64>, maximum = 4294967295_u64)]
     pub robot: Option<u32>,
-    /// Only the runs of this task.
+    /// Only the runs of this task (an id, at most 2^63 − 1).
     pub task: Option<TaskId>,
     /// At most this many runs (default: all that match); more are behind `Link` /
     /// `Next-Cursor`, as for `GET /tasks`.
     #[param(minimum = 1, maximum = 1000)]
     pub limit: Option<u64>,
-    /// The runs after this one: the `Next-Cursor` of the page before.
+    /// The runs after this one: the `Next-Cursor` of the page before (a run id, at most
+    /// 2^63 − 1).
     pub cursor: Option<u64>,
 }
 
@@ -99,7 +104,7 @@ pub struct RunParams {
 #[utoipa::path(get, path = "/runs", tag = "runs", params(RunParams),
     responses((status = 200, description = "Run summaries, by id; with more to come, headers `Link: <…>; rel=\"next\"` and `Next-Cursor`", body = Vec<RunSummary>),
               (status = 400, description = "Malformed query (`invalid_query`)", body = ErrorBody),
-              (status = 422, description = "Unknown state (`unknown_state`) or a limit outside 1–1000 (`invalid_limit`)", body = ErrorBody),
+              (status = 422, description = "Unknown state (`unknown_state`), a limit outside 1–1000 (`invalid_limit`), or a cursor or task id above 2^63 − 1 (`invalid_id`)", body = ErrorBody),
               (status = 503, description = "The database is unavailable", body = ErrorBody)))]
 pub async fn list_runs(
     State(s): State<ApiState>,
@@ -111,12 +116,13 @@ pub async fn list_runs(
             RUN_STATES.contains(&n).then(|| n.to_string())
         })?,
         robot: q.robot,
-        task: q.task,
+        task: listing::id("task", q.task)?,
     };
     let limit = listing::limit(q.limit)?;
+    let cursor = listing::id("cursor", q.cursor)?;
     let runs = s.runs.summaries().await?;
     let kept = runs.into_iter().filter(|r| filter.matches(r));
-    let page = paging::page(kept, |r| r.id, q.cursor, limit);
+    let page = paging::page(kept, |r| r.id, cursor, limit);
     let mut next_query = Vec::new();
     if let Some(state) = &q.state {
         next_query.push(("state", state.replace(' ', "")));

@@ -96,14 +96,19 @@ pub async fn submit_task(
 pub struct TaskParams {
     /// Only tasks in these states, comma-separated (`queued,running`): `queued`,
     /// `planning`, `running`, `paused`, `blocked`, `completed`, `failed`, `aborted`.
+    #[param(
+        pattern = r"^\s*(queued|planning|running|paused|blocked|completed|failed|aborted)?\s*(,\s*(queued|planning|running|paused|blocked|completed|failed|aborted)?\s*)*$"
+    )]
     pub state: Option<String>,
     /// Only tasks this robot drives (or was asked for by id).
+    #[param(value_type = Option<u64>, maximum = 4294967295_u64)]
     pub robot: Option<u32>,
     /// At most this many tasks (default: all that match). When more follow, the `Link`
     /// header names the next page (`rel="next"`) and `Next-Cursor` gives its cursor.
     #[param(minimum = 1, maximum = 1000)]
     pub limit: Option<u64>,
-    /// The tasks after this one: the `Next-Cursor` of the page before.
+    /// The tasks after this one: the `Next-Cursor` of the page before (a task id, at most
+    /// 2^63 − 1).
     pub cursor: Option<TaskId>,
 }
 
@@ -138,14 +143,15 @@ impl TaskParams {
 #[utoipa::path(get, path = "/tasks", tag = "tasks", params(TaskParams),
     responses((status = 200, description = "Tasks, by id; with more to come, headers `Link: <…>; rel=\"next\"` and `Next-Cursor`", body = Vec<TaskView>),
               (status = 400, description = "Malformed query (`invalid_query`)", body = ErrorBody),
-              (status = 422, description = "Unknown state (`unknown_state`) or a limit outside 1–1000 (`invalid_limit`)", body = ErrorBody)))]
+              (status = 422, description = "Unknown state (`unknown_state`), a limit outside 1–1000 (`invalid_limit`), or a cursor or task id above 2^63 − 1 (`invalid_id`)", body = ErrorBody)))]
 pub async fn list_tasks(
     State(s): State<ApiState>,
     query: Result<Query<TaskParams>, QueryRejection>,
 ) -> ApiResult<Response> {
     let Query(q) = query?;
     let (filter, limit) = (q.filter()?, listing::limit(q.limit)?);
-    let page = s.tasks.list_page(&filter, q.cursor, limit).await;
+    let cursor = listing::id("cursor", q.cursor)?;
+    let page = s.tasks.list_page(&filter, cursor, limit).await;
     Ok(listing::respond(page, "/api/v1/tasks", &q.query()))
 }
 
@@ -156,7 +162,8 @@ pub async fn list_tasks(
 pub struct PruneParams {
     /// Delete the tasks that ended (completed, failed or aborted) at least this many seconds
     /// ago; 0 deletes every ended task. Tasks that have not ended are never deleted.
-    pub ended_before_s: u64,
+    #[param(value_type = u64, maximum = 4294967295_u64)]
+    pub ended_before_s: u32,
 }
 
 /// What `DELETE /tasks` deleted.
@@ -170,14 +177,14 @@ pub struct Pruned {
 /// from the database and the listing (their recorded runs and events stay).
 #[utoipa::path(delete, path = "/tasks", tag = "tasks", params(PruneParams),
     responses((status = 200, description = "The deleted tasks", body = Pruned),
-              (status = 400, description = "Missing or malformed `ended_before_s` (`invalid_query`)", body = ErrorBody),
+              (status = 400, description = "Missing, malformed or too large (above 4294967295) `ended_before_s` (`invalid_query`)", body = ErrorBody),
               (status = 503, description = "The database did not take the change (nothing deleted)", body = ErrorBody)))]
 pub async fn prune_tasks(
     State(s): State<ApiState>,
     query: Result<Query<PruneParams>, QueryRejection>,
 ) -> ApiResult<Json<Pruned>> {
     let Query(q) = query?;
-    let age_ms = q.ended_before_s.saturating_mul(1000);
+    let age_ms = u64::from(q.ended_before_s) * 1000;
     Ok(Json(Pruned {
         pruned: s.tasks.prune(age_ms).await?,
     }))

@@ -202,6 +202,18 @@ async fn tasks_and_runs_list_by_state_and_robot_in_pages_and_ended_tasks_are_pru
             "limit 0 must be 1 to 1000",
         ),
         ("/tasks?cursor=last", 400, "invalid_query", "cursor"),
+        (
+            "/tasks?cursor=9223372036854775808",
+            422,
+            "invalid_id",
+            "cursor 9223372036854775808",
+        ),
+        (
+            "/runs?task=9223372036854775808",
+            422,
+            "invalid_id",
+            "task 9223372036854775808",
+        ),
         ("/tasks?robots=2", 400, "invalid_query", "robots"),
         (
             "/runs?state=finished",
