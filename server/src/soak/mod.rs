@@ -473,6 +473,9 @@ async fn soak(cfg: &SoakConfig) -> Result<SoakReport, SoakError> {
     let mut observer = match cfg.poses {
         PoseSource::Truth => Observer::Truth,
         PoseSource::Camera => {
+            // The soak is one thread in lockstep: OpenCV's worker pool would only spin
+            // beside it (a third of the camera soak's time went to TBB yielding).
+            crate::vision::aruco::set_opencv_threads(1)?;
             let truth = Arc::new(FrameTruth(std::sync::Mutex::new(Vec::new())));
             let camera = SimCamera::new(
                 SimCameraConfig {
