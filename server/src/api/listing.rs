@@ -64,6 +64,23 @@ pub fn states<T>(
     Ok(out)
 }
 
+/// A listing's filter and limit as the next page's query: `state` with its spaces dropped,
+/// then each number given.
+pub fn next_query(
+    state: Option<&str>,
+    numbers: &[(&'static str, Option<u64>)],
+) -> Vec<(&'static str, String)> {
+    let state = state.map(|s| ("state", s.replace(' ', "")));
+    state
+        .into_iter()
+        .chain(
+            numbers
+                .iter()
+                .filter_map(|(k, v)| v.map(|v| (*k, v.to_string()))),
+        )
+        .collect()
+}
+
 /// A page as the response: the items as a JSON array and, when more follow,
 /// `Link: <path?query&cursor=N>; rel="next"` and `Next-Cursor: N`. `query` holds the
 /// listing's filter and limit as `key=value` pairs (values URL-safe).

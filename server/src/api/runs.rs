@@ -123,20 +123,15 @@ pub async fn list_runs(
     let runs = s.runs.summaries().await?;
     let kept = runs.into_iter().filter(|r| filter.matches(r));
     let page = paging::page(kept, |r| r.id, cursor, limit);
-    let mut next_query = Vec::new();
-    if let Some(state) = &q.state {
-        next_query.push(("state", state.replace(' ', "")));
-    }
-    for (key, value) in [
-        ("robot", q.robot.map(u64::from)),
-        ("task", q.task),
-        ("limit", q.limit),
-    ] {
-        if let Some(v) = value {
-            next_query.push((key, v.to_string()));
-        }
-    }
-    Ok(listing::respond(page, "/api/v1/runs", &next_query))
+    let next = listing::next_query(
+        q.state.as_deref(),
+        &[
+            ("robot", q.robot.map(u64::from)),
+            ("task", q.task),
+            ("limit", q.limit),
+        ],
+    );
+    Ok(listing::respond(page, "/api/v1/runs", &next))
 }
 
 /// One run's summary: completion time, RMS errors, minimum pair distance, faults, plot names.

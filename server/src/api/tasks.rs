@@ -124,17 +124,10 @@ impl TaskParams {
 
     /// The filter and limit as the next page's query.
     fn query(&self) -> Vec<(&'static str, String)> {
-        let mut q = Vec::new();
-        if let Some(state) = &self.state {
-            q.push(("state", state.replace(' ', "")));
-        }
-        if let Some(robot) = self.robot {
-            q.push(("robot", robot.to_string()));
-        }
-        if let Some(limit) = self.limit {
-            q.push(("limit", limit.to_string()));
-        }
-        q
+        listing::next_query(
+            self.state.as_deref(),
+            &[("robot", self.robot.map(u64::from)), ("limit", self.limit)],
+        )
     }
 }
 

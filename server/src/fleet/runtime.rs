@@ -138,7 +138,7 @@ impl Fleet {
                     link_state: LinkStateView::Offline,
                     link_lost: false,
                     safety: SafetyCounters::default(),
-                    guard_held_since: None,
+                    guard_hold: None,
                 }
             })
             .collect();

@@ -44,9 +44,18 @@ pub(crate) struct RobotRecord {
     pub(crate) link_state: LinkStateView,
     pub(crate) link_lost: bool,
     pub(crate) safety: SafetyCounters,
-    /// Since when the collision guard has held it without a break (it drove towards a robot
-    /// too close), if it holds it now.
-    pub(crate) guard_held_since: Option<Instant>,
+    /// While the collision guard holds it (it drove towards a robot too close): since when,
+    /// without a break, and the robot it is too close to.
+    pub(crate) guard_hold: Option<GuardHold>,
+}
+
+/// The collision guard holding a robot (see `tick::GUARD_HOLD_LIMIT`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct GuardHold {
+    /// Since when it has been held without a break.
+    pub(crate) since: Instant,
+    /// The robot too close and the distance to it, metres, this tick.
+    pub(crate) near: Option<(u32, f64)>,
 }
 
 /// One formation: members, links, its controller and where it stands in its life cycle.

@@ -203,6 +203,13 @@ impl Entry {
         }
     }
 
+    /// The task gained ground (a route point, or a leg ended): nothing blocks it any more.
+    fn clear_block(&mut self) {
+        self.blocked_since = None;
+        self.traffic = None;
+        self.traffic_ended = None;
+    }
+
     /// Where the recovery limit of a task blocked since `since`, and not waiting for
     /// traffic now, runs from: `since`, or when the traffic it waited for last drove.
     fn recovery_from(&self, since: Instant) -> Instant {
@@ -1285,6 +1292,16 @@ impl TaskRunner {
         }
     }
 
+    /// The robots of `robots` the runner is moving now (out of a task's way, or to park).
+    fn moving_aside(&self, robots: &[u32]) -> Vec<u32> {
+        let moves = self.lock_moves();
+        robots
+            .iter()
+            .copied()
+            .filter(|r| moves.active.contains_key(r))
+            .collect()
+    }
+
     /// Whether robot `id`'s yield moves were blocked [`MAX_BLOCKED_YIELDS`] times in a row
     /// within the last [`YIELD_COOLDOWN`]: it is not asked to move again until then.
     fn yield_cooling(&self, id: u32) -> bool {
@@ -1383,14 +1400,11 @@ impl TaskRunner {
         }
         // A member an earlier task moves out of its way (a standing member may be moved so)
         // is waited for: its move holds it in a formation of its own until it is done.
-        let aside: Vec<String> = {
-            let moves = self.lock_moves();
-            robots
-                .iter()
-                .filter(|r| moves.active.contains_key(r))
-                .map(|r| r.to_string())
-                .collect()
-        };
+        let aside: Vec<String> = self
+            .moving_aside(&robots)
+            .iter()
+            .map(u32::to_string)
+            .collect();
         if !aside.is_empty() {
             let reason = format!(
                 "robot {} moving out of another task's way",
@@ -1789,16 +1803,8 @@ impl TaskRunner {
             return;
         }
         // An older task is moving one of its robots out of its way: plan once it stands.
-        {
-            let moves = self.lock_moves();
-            if entry
-                .task
-                .robots
-                .iter()
-                .any(|r| moves.active.contains_key(r))
-            {
-                return;
-            }
+        if !self.moving_aside(&entry.task.robots).is_empty() {
+            return;
         }
         let robots = entry.task.robots.clone();
         let reason = entry_block_reason(entry);
@@ -1945,9 +1951,7 @@ impl TaskRunner {
                     && entry.task.progress.set_waypoints(reached, count).is_ok()
                 {
                     entry.task.times.updated_ms = now;
-                    entry.blocked_since = None;
-                    entry.traffic = None;
-                    entry.traffic_ended = None;
+                    entry.clear_block();
                     self.store_task(&entry.task).await;
                 }
             }
@@ -2009,9 +2013,7 @@ impl TaskRunner {
                 Err(e) => return self.fail(entry, e.to_string()).await,
             }
         };
-        entry.blocked_since = None;
-        entry.traffic = None;
-        entry.traffic_ended = None;
+        entry.clear_block();
         if next.is_none() {
             entry.task = task;
             return self.complete(entry, Some(done_record)).await;

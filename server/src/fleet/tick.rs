@@ -18,7 +18,7 @@ use crate::fleet::model::MemberView;
 use crate::fleet::ports::{MemberStep, ObservedPoses};
 use crate::fleet::routing;
 use crate::fleet::state::{
-    FleetState, FormationRecord, RobotRecord, elapsed_s, ms, telemetry_frame,
+    FleetState, FormationRecord, GuardHold, RobotRecord, elapsed_s, ms, telemetry_frame,
 };
 use crate::fleet::telemetry::{EventKind, FaultCode, LinkStateView, TelemetryFrame};
 use crate::map::Grid;
@@ -362,8 +362,8 @@ impl FleetState {
 pub const GUARD_HOLD_LIMIT: Duration = Duration::from_secs(2);
 
 /// The safety stage: runs the safety filter and guard on every robot with a known pose, rewrites
-/// the commands it changed, counts interventions and trips, and reports blocked the
-/// formations whose members the guard has held for [`GUARD_HOLD_LIMIT`].
+/// the commands it changed, counts interventions and trips, and notes which robots the guard
+/// holds (for the progress watchdog, [`GUARD_HOLD_LIMIT`]).
 fn apply_safety(s: &mut FleetState, now: Instant, events: &mut Vec<EventKind>) {
     let members: Vec<usize> = (0..s.robots.len())
         .filter(|&k| s.robots[k].pose.is_some())
@@ -406,46 +406,19 @@ fn apply_safety(s: &mut FleetState, now: Instant, events: &mut Vec<EventKind>) {
     }
     // A trip is reported and counted; the guard itself holds each robot that drives closer
     // (it may turn in place, and drive off once it faces away), and the formation is not
-    // paused at once: that would lock a pair that came too close together for ever. A
-    // member held for [`GUARD_HOLD_LIMIT`] without a break marks its formation blocked.
+    // paused at once: that would lock a pair that came too close together for ever. The
+    // progress watchdog reports blocked a formation whose member it has held for
+    // [`GUARD_HOLD_LIMIT`] without a break.
     for r in s.robots.iter_mut() {
-        if out.guard_stopped.contains(&r.config.id) {
-            r.guard_held_since.get_or_insert(now);
-        } else {
-            r.guard_held_since = None;
-        }
-    }
-    for r in &s.robots {
-        let (Some(since), Some(fid)) = (r.guard_held_since, r.formation) else {
-            continue;
-        };
-        let Some(f) = s.formations.get_mut(&fid) else {
-            continue;
-        };
-        if now.saturating_duration_since(since) < GUARD_HOLD_LIMIT
-            || f.state != FormationState::Running
-            || f.blocked.is_some()
-        {
-            continue;
-        }
         let id = r.config.id;
-        let near = out
-            .trips
-            .iter()
-            .find(|t| t.a == id || t.b == id)
-            .map(|t| {
-                let other = if t.a == id { t.b } else { t.a };
-                format!(" ({:.3} m from robot {other})", t.distance_m)
-            })
-            .unwrap_or_default();
-        let reason = format!("collision guard holding robot {id}{near}");
-        events.push(EventKind::Fault {
-            code: FaultCode::FormationBlocked,
-            message: format!("formation {fid} is blocked: {reason}"),
-            robot_id: Some(id),
-            formation_id: Some(fid),
+        r.guard_hold = out.guard_stopped.contains(&id).then(|| GuardHold {
+            since: r.guard_hold.map_or(now, |h| h.since),
+            near: out
+                .trips
+                .iter()
+                .find(|t| t.a == id || t.b == id)
+                .map(|t| (if t.a == id { t.b } else { t.a }, t.distance_m)),
         });
-        f.blocked = Some(reason);
     }
     for trip in &out.new_trips {
         for id in [trip.a, trip.b] {
@@ -529,14 +502,20 @@ fn watch_progress(s: &mut FleetState, now: Instant, config: &Config, events: &mu
             f.watch.restart(now);
         }
         let stalled = f.watch.observe(arc, now, timeout);
-        // A member the collision guard holds keeps the formation blocked (see
-        // [`GUARD_HOLD_LIMIT`]) whatever the others gain.
-        let held = f.members.iter().any(|m| {
-            robots
-                .iter()
-                .any(|r| r.config.id == m.robot_id && r.guard_held_since.is_some())
-        });
-        if f.watch.stalled_for(now).is_zero() && !held {
+        // A member the collision guard holds keeps the formation from recovering whatever
+        // the others gain, and one held for [`GUARD_HOLD_LIMIT`] blocks it.
+        let holds: Vec<(u32, GuardHold)> = f
+            .members
+            .iter()
+            .filter_map(|m| {
+                let r = robots.iter().find(|r| r.config.id == m.robot_id)?;
+                r.guard_hold.map(|h| (m.robot_id, h))
+            })
+            .collect();
+        let held_long = holds
+            .iter()
+            .find(|(_, h)| now.saturating_duration_since(h.since) >= GUARD_HOLD_LIMIT);
+        if f.watch.stalled_for(now).is_zero() && holds.is_empty() {
             f.filter_mark = f
                 .members
                 .iter()
@@ -554,12 +533,23 @@ fn watch_progress(s: &mut FleetState, now: Instant, config: &Config, events: &mu
                 });
             }
         }
-        if stalled && f.blocked.is_none() {
-            let reason = stall_reason(robots, f, map, *body_radius_m, now, pose_timeout, timeout);
+        if (stalled || held_long.is_some()) && f.blocked.is_none() {
+            let (reason, robot) = match held_long {
+                Some(&(id, hold)) => {
+                    let near = hold.near.map_or(String::new(), |(other, d)| {
+                        format!(" ({d:.3} m from robot {other})")
+                    });
+                    (format!("collision guard holding robot {id}{near}"), id)
+                }
+                None => (
+                    stall_reason(robots, f, map, *body_radius_m, now, pose_timeout, timeout),
+                    leader_id,
+                ),
+            };
             events.push(EventKind::Fault {
                 code: FaultCode::FormationBlocked,
                 message: format!("formation {} is blocked: {reason}", f.id),
-                robot_id: Some(leader_id),
+                robot_id: Some(robot),
                 formation_id: Some(f.id),
             });
             f.blocked = Some(reason);

@@ -92,16 +92,29 @@ pub fn unavoidable_cells(grid: &Grid, from: Cell, to: Cell) -> Vec<Cell> {
         .collect()
 }
 
-/// The free cells a robot can wait on while a formation drives from `from` to `to`: the free
-/// cells connected to `from`, less [`unavoidable_cells`]. Each robot outside the task needs
-/// one of them (the runner never parks two robots on one cell), so a task leaving more
-/// robots outside than this can never run, wherever the robots stand.
-pub fn room_aside(grid: &Grid, from: Cell, to: Cell) -> usize {
+/// The room a formation driving from `from` to `to` leaves the other robots.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Room {
+    /// The cells every path between them crosses ([`unavoidable_cells`]).
+    pub unavoidable: usize,
+    /// The free cells a robot can wait on meanwhile: those connected to `from`, less the
+    /// unavoidable ones. Each robot outside the task needs one of them (the runner never
+    /// parks two robots on one cell), so a task leaving more robots outside than this can
+    /// never run, wherever the robots stand.
+    pub aside: usize,
+}
+
+/// The [`Room`] a formation driving from `from` to `to` leaves the other robots.
+pub fn room_aside(grid: &Grid, from: Cell, to: Cell) -> Room {
     let reachable = crate::plan::distances_to(grid, from)
         .iter()
         .filter(|d| d.is_some())
         .count();
-    reachable.saturating_sub(unavoidable_cells(grid, from, to).len())
+    let unavoidable = unavoidable_cells(grid, from, to).len();
+    Room {
+        unavoidable,
+        aside: reachable.saturating_sub(unavoidable),
+    }
 }
 
 #[cfg(test)]
@@ -180,15 +193,18 @@ mod tests {
             cells(&[2, 3, 4, 5, 6, 7])
         );
         // Cells 0, 1, 8 and 9 are off the way: room for four robots.
-        assert_eq!(room_aside(&g, Cell::new(2, 0), Cell::new(7, 0)), 4);
-        assert_eq!(room_aside(&g, Cell::new(0, 0), Cell::new(9, 0)), 0);
+        assert_eq!(room_aside(&g, Cell::new(2, 0), Cell::new(7, 0)).aside, 4);
+        assert_eq!(room_aside(&g, Cell::new(0, 0), Cell::new(9, 0)).aside, 0);
         // An open 4x3 room: any cell can be gone round, only the two ends are unavoidable.
         let open = Grid::new("room", 4, 3).unwrap();
         assert_eq!(
             unavoidable_cells(&open, Cell::new(0, 1), Cell::new(3, 1)),
             vec![Cell::new(0, 1), Cell::new(3, 1)]
         );
-        assert_eq!(room_aside(&open, Cell::new(0, 1), Cell::new(3, 1)), 10);
+        assert_eq!(
+            room_aside(&open, Cell::new(0, 1), Cell::new(3, 1)).aside,
+            10
+        );
         // A bottleneck: two 2x2 rooms (columns 0-1 and 3-4) joined by the cell (2, 0). The
         // rooms' cells next to it are unavoidable too; the others can be gone round.
         let mut neck = Grid::new("neck", 5, 2).unwrap();
@@ -198,7 +214,7 @@ mod tests {
             unavoidable_cells(&neck, Cell::new(0, 1), Cell::new(4, 1)),
             through.to_vec()
         );
-        assert_eq!(room_aside(&neck, Cell::new(0, 1), Cell::new(4, 1)), 4);
+        assert_eq!(room_aside(&neck, Cell::new(0, 1), Cell::new(4, 1)).aside, 4);
         let mut walled = corridor();
         walled.set_blocked(Cell::new(5, 0), true).unwrap();
         assert!(unavoidable_cells(&walled, Cell::new(2, 0), Cell::new(7, 0)).is_empty());

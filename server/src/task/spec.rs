@@ -152,18 +152,17 @@ impl ResolvedSpec {
     /// task that passes can still wait for robots to move.
     pub fn check_room(&self, grid: &Grid, fleet: usize) -> Result<(), TaskError> {
         let aside = fleet.saturating_sub(self.robot_count());
-        let unavoidable = super::clearance::unavoidable_cells(grid, self.from, self.to).len();
         let room = super::clearance::room_aside(grid, self.from, self.to);
-        if aside <= room {
+        if aside <= room.aside {
             return Ok(());
         }
         Err(TaskError::NoRoomAside {
             from: [self.from.x, self.from.y],
             to: [self.to.x, self.to.y],
-            unavoidable,
-            room,
+            unavoidable: room.unavoidable,
+            room: room.aside,
             aside,
-            needed: fleet - room,
+            needed: fleet - room.aside,
         })
     }
 
