@@ -89,6 +89,11 @@ pub const MAX_BLOCKED_YIELDS: u32 = 2;
 /// than `tasks.recovery_limit_s`'s default, so that a queued task waiting only for it fails
 /// with its reason, see `TaskRunner::pass`).
 pub const YIELD_COOLDOWN: Duration = Duration::from_secs(60);
+/// Yield moves one robot may complete within [`YIELD_COOLDOWN`] before it is left where it
+/// stands until that window has passed: two waiting tasks whose ways cross can send the
+/// same robot from one's way into the other's and back for ever (a 200-task soak on
+/// environment 1, seed 9, moved robot 2 ten times in 300 s while both tasks stayed queued).
+pub const MAX_YIELDS_PER_COOLDOWN: usize = 4;
 /// Assembly moves a task's pickup leg may make per member before its formation drives from
 /// where the members stand (so that members that cannot get closer do not move for ever).
 pub const MAX_ASSEMBLY_MOVES: usize = 2;
@@ -267,8 +272,49 @@ struct Moves {
     /// The corridor between consecutive standing members of each such task: no robot is
     /// moved into it out of another task's way (it would be boxed in between them).
     gaps: Vec<Cell>,
-    /// Per robot: its yield moves blocked in a row, and when the last one was.
-    blocked_yields: BTreeMap<u32, (u32, Instant)>,
+    /// Per robot: its recent yield moves.
+    yields: BTreeMap<u32, YieldHistory>,
+}
+
+/// One robot's recent yield moves: whether it is left where it stands for a while
+/// ([`YieldHistory::cooling`]).
+#[derive(Debug, Default, Clone, PartialEq)]
+struct YieldHistory {
+    /// Yield moves blocked in a row, and when the last one was.
+    blocked: Option<(u32, Instant)>,
+    /// When its yield moves of the last [`YIELD_COOLDOWN`] were completed.
+    completed: Vec<Instant>,
+}
+
+impl YieldHistory {
+    /// A yield move of the robot's was blocked (and aborted) at `now`.
+    fn record_blocked(&mut self, now: Instant) {
+        let n = self.blocked.map_or(0, |(n, _)| n);
+        self.blocked = Some((n + 1, now));
+    }
+
+    /// A move of the robot's was completed at `now` (`a_yield`: a move out of a task's way,
+    /// else a move to parking): its blocked moves no longer count.
+    fn record_completed(&mut self, now: Instant, a_yield: bool) {
+        self.blocked = None;
+        if a_yield {
+            self.completed
+                .retain(|at| now.saturating_duration_since(*at) < YIELD_COOLDOWN);
+            self.completed.push(now);
+        }
+    }
+
+    /// Whether the robot's yield moves were blocked [`MAX_BLOCKED_YIELDS`] times in a row
+    /// within the last [`YIELD_COOLDOWN`], or [`MAX_YIELDS_PER_COOLDOWN`] of them completed
+    /// within it: it is not asked to move again until then.
+    fn cooling(&self, now: Instant) -> bool {
+        let recent = |at: Instant| now.saturating_duration_since(at) < YIELD_COOLDOWN;
+        let blocked = self
+            .blocked
+            .is_some_and(|(n, at)| n >= MAX_BLOCKED_YIELDS && recent(at));
+        let completed = self.completed.iter().filter(|at| recent(**at)).count();
+        blocked || completed >= MAX_YIELDS_PER_COOLDOWN
+    }
 }
 
 /// The robots of tasks that have started and not ended (planning, running, paused,
@@ -1215,7 +1261,12 @@ impl TaskRunner {
             let done = match fleet.formation(m.formation) {
                 Ok(f) if f.state.is_terminal() => {
                     if f.state == FormationState::Completed {
-                        self.lock_moves().blocked_yields.remove(&robot);
+                        let now = fleet.now();
+                        self.lock_moves()
+                            .yields
+                            .entry(robot)
+                            .or_default()
+                            .record_completed(now, m.kind == MoveKind::Yield);
                     }
                     true
                 }
@@ -1223,9 +1274,11 @@ impl TaskRunner {
                     let _ = fleet.abort_formation(m.formation);
                     if m.kind == MoveKind::Yield {
                         let now = fleet.now();
-                        let mut moves = self.lock_moves();
-                        let count = moves.blocked_yields.entry(robot).or_insert((0, now));
-                        *count = (count.0 + 1, now);
+                        self.lock_moves()
+                            .yields
+                            .entry(robot)
+                            .or_default()
+                            .record_blocked(now);
                     }
                     true
                 }
@@ -1302,16 +1355,13 @@ impl TaskRunner {
             .collect()
     }
 
-    /// Whether robot `id`'s yield moves were blocked [`MAX_BLOCKED_YIELDS`] times in a row
-    /// within the last [`YIELD_COOLDOWN`]: it is not asked to move again until then.
+    /// Whether robot `id` is left where it stands for now ([`YieldHistory::cooling`]).
     fn yield_cooling(&self, id: u32) -> bool {
         let now = self.inner.fleet.now();
         self.lock_moves()
-            .blocked_yields
+            .yields
             .get(&id)
-            .is_some_and(|&(n, at)| {
-                n >= MAX_BLOCKED_YIELDS && now.saturating_duration_since(at) < YIELD_COOLDOWN
-            })
+            .is_some_and(|h| h.cooling(now))
     }
 
     /// Sends each robot waiting to park, once idle, to the nearest free parking station; a
@@ -2099,6 +2149,36 @@ mod tests {
 
     fn env1() -> Grid {
         crate::fleet::maps::embedded_map("env1.map").expect("env1")
+    }
+
+    #[test]
+    fn a_robot_moved_aside_too_often_or_blocked_twice_is_left_standing_for_a_while() {
+        let t0 = Instant::now();
+        let at = |s: u64| t0 + Duration::from_secs(s);
+        // Two waiting tasks sending the same robot back and forth: four moves in 40 s.
+        let mut h = YieldHistory::default();
+        for s in [0, 10, 20, 30] {
+            assert!(!h.cooling(at(s)), "before the move at {s} s");
+            h.record_completed(at(s), true);
+        }
+        assert!(h.cooling(at(31)));
+        // The first move leaves the window at 60 s, and the robot may move again.
+        assert!(h.cooling(at(59)));
+        assert!(!h.cooling(at(60)));
+        // Moves to parking do not count; a completed move forgets blocked ones.
+        let mut p = YieldHistory::default();
+        for s in 0..6 {
+            p.record_completed(at(s), false);
+        }
+        assert!(!p.cooling(at(6)));
+        let mut b = YieldHistory::default();
+        b.record_blocked(at(0));
+        assert!(!b.cooling(at(1)));
+        b.record_blocked(at(2));
+        assert!(b.cooling(at(3)));
+        assert!(!b.cooling(at(62)));
+        b.record_completed(at(3), false);
+        assert!(!b.cooling(at(4)));
     }
 
     #[test]

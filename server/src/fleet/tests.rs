@@ -4,11 +4,12 @@
 use crate::config::Config;
 use crate::control::wheels::WheelSpeeds;
 use crate::fleet::maps::embedded_map;
-use crate::fleet::model::{FormationRequest, MemberRequest, RouteRequest};
+use crate::fleet::model::{FormationRequest, MemberRequest, RouteRequest, Topology};
 use crate::fleet::ports::{ObservedPoses, SeenRobot};
 use crate::fleet::telemetry::{Event, EventKind, FaultCode, FormationState};
 use crate::fleet::{Fleet, FleetError};
 use crate::map::Cell;
+use crate::pose::Pose;
 use crate::sim::warehouse::wheel_params;
 use crate::sim::world::{World, WorldConfig};
 use std::collections::BTreeMap;
@@ -320,5 +321,64 @@ fn a_robot_left_below_the_guard_distance_drives_away_without_its_formation_being
         "{guard_faults:?}"
     );
     assert!(!guard_faults[0].contains("paused"), "{guard_faults:?}");
+    assert_eq!(world.contact_events(), 0);
+}
+
+/// Leaving a dead end three deep: in environment 1's column 10 (cells (10,3) to (10,5), the
+/// column closed below and on both sides) a formation that drove in leaves with its last
+/// robot leading. The poses are those a 200-task soak (seed 1) left there: the leader faces
+/// the column's east side, the followers face down, the first 0.25 m behind the leader. The
+/// leader's first turn (half a turn, toward the route) heads it at the corner of blocked cell
+/// (9,4); the safety filter all but stops it, and before the filter kept a braked robot's turn
+/// rate the three stood there for good ("safety filter holding robots 1, 3 and 4").
+#[test]
+fn a_formation_leaves_a_dead_end_three_deep_without_contact() {
+    let config = Arc::new(Config::default());
+    let map = embedded_map("env1.map").expect("env1");
+    let mut world = World::new(WorldConfig::default()).expect("world");
+    let start = |id: u32| match id {
+        1 => Pose::new(3.655, 0.887, 0.0),
+        3 => Pose::new(3.740, 0.549, (-115f64).to_radians()),
+        4 => Pose::new(3.681, 0.206, (-76f64).to_radians()),
+        _ => Pose::new(0.181, 1.904, (92f64).to_radians()),
+    };
+    for r in &config.robots {
+        world
+            .add_robot(r.id, start(r.id), wheel_params(r))
+            .expect("robot");
+    }
+    let f = Fleet::new(config, map, BTreeMap::new(), Vec::new());
+    let route = f
+        .create_route(&RouteRequest::between(Cell::new(10, 3), Cell::new(8, 3)))
+        .expect("route");
+    let members = [(1, 0.0), (3, -0.25), (4, -0.5)]
+        .into_iter()
+        .map(|(robot_id, offset_m)| MemberRequest {
+            robot_id,
+            offset_m,
+            gains: None,
+        })
+        .collect();
+    let id = f
+        .create_formation(&FormationRequest {
+            route_id: route.id,
+            members,
+            topology: Some(Topology::Bidirectional),
+            links: None,
+            coupling: None,
+            tolerances: None,
+            direction: None,
+        })
+        .expect("formation")
+        .id;
+    // The first frame gives the fleet its poses before the formation starts.
+    let t0 = Instant::now();
+    f.tick(t0, Some(&frame(&world, 0, t0)), 0.02);
+    f.start_formation(id).expect("start");
+    drive_while_running(&f, &mut world, id, 60.0);
+    assert_eq!(
+        f.formation(id).expect("formation").state,
+        FormationState::Completed
+    );
     assert_eq!(world.contact_events(), 0);
 }

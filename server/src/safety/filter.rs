@@ -20,7 +20,9 @@
 //! so zero velocity satisfies every constraint and the programme is always feasible. The
 //! command is the least change to the point velocities that satisfies all of them:
 //! `min Σ ‖ṗ_k − ṗ̂_k‖²`, solved by [`hildreth`](super::hildreth). Robots in no active
-//! constraint keep their command bit for bit. A robot commanded `(0, 0)` (stopped by the
+//! constraint keep their command bit for bit. A robot a wall all but stops keeps its
+//! commanded turn rate, so that it turns in place instead of freezing against the wall
+//! (the centre rows hold whatever the turn rate; see `turning_in_place`). A robot commanded `(0, 0)` (stopped by the
 //! controller, a watchdog or the e-stop) is held: the filter never sets it in motion, and
 //! the robots approaching it take the whole correction.
 
@@ -82,8 +84,9 @@ pub struct FilterReport {
     /// Whether the QP solver converged within its budget; if not, robots whose constraints
     /// were still violated were stopped (`uncertified_stops`).
     pub converged: bool,
-    /// Largest remaining constraint violation of the commands returned, as a point speed in
-    /// m/s (0 if all hold; at most the solver tolerance).
+    /// Largest remaining constraint violation of the solver's point velocities, as a point
+    /// speed in m/s (0 if all hold; at most the solver tolerance). A robot turning in place
+    /// at a wall may exceed it on its projected-point rows only.
     pub max_violation_mps: f64,
 }
 
@@ -282,9 +285,13 @@ impl SafetyFilter {
             report.max_violation_mps = max_violation(&rows, &velocity);
         }
         let mut touched = stop.clone();
+        let mut at_wall = vec![false; poses.len() + 1];
         for (row, &lambda) in rows.iter().zip(&solution.multipliers) {
             if lambda > 0.0 {
                 report.active_constraints += 1;
+                if row.j == wall {
+                    at_wall[row.i] = true;
+                }
                 touched[row.i] |= row.a_i != [0.0, 0.0];
                 touched[row.j] |= row.a_j != [0.0, 0.0];
             }
@@ -293,6 +300,7 @@ impl SafetyFilter {
             if !touched[k] {
                 continue;
             }
+            let commanded = commands[k];
             let filtered = if stop[k] {
                 (0.0, 0.0)
             } else {
@@ -302,7 +310,11 @@ impl SafetyFilter {
                     _ => (0.0, 0.0),
                 }
             };
-            let commanded = commands[k];
+            let filtered = if at_wall[k] {
+                turning_in_place(commanded, filtered)
+            } else {
+                filtered
+            };
             if filtered != commanded {
                 commands[k] = filtered;
                 report.interventions.push(Intervention {
@@ -313,6 +325,32 @@ impl SafetyFilter {
             }
         }
         Ok(report)
+    }
+}
+
+/// Share of its commanded forward speed at or below which a robot a wall brakes turns at its
+/// commanded rate ([`turning_in_place`]).
+const TURN_IN_PLACE_SHARE: f64 = 0.05;
+
+/// A robot that a wall row (or the solver's budget) all but stopped keeps its commanded
+/// turn rate: `(v_f, ω_c)` when `|v_f| ≤ TURN_IN_PLACE_SHARE · |v_c|`, else `(v_f, ω_f)`.
+///
+/// The least change of the point velocity removes a command aimed into a wall almost whole,
+/// its turn rate with it (a turn moves the projected point only `l·ω`), and the robot
+/// freezes facing the wall while its controller keeps asking for the same: in a dead end
+/// nothing ever changes that (a 200-task soak on environment 1 lost 40 of 1127 tasks so,
+/// "safety filter holding robots …"; the fleet test
+/// `a_formation_leaves_a_dead_end_three_deep_without_contact` is one of them). A neighbour
+/// moves on, a wall does not, so only wall rows turn a robot: braked behind a neighbour it
+/// keeps its heading and waits. Turning cannot close a gap: a centre moves at `v·u`
+/// whatever `ω` is, so every centre row (the hard bound, on pairs and walls) holds as it
+/// did for `(v_f, ω_f)`. Only a projected point may come nearer than its radius, which the
+/// next tick's rows then hold where it is (`h < 0` gives `b = 0`).
+fn turning_in_place(commanded: (f64, f64), filtered: (f64, f64)) -> (f64, f64) {
+    if commanded.0 != 0.0 && filtered.0.abs() <= TURN_IN_PLACE_SHARE * commanded.0.abs() {
+        (filtered.0, commanded.1)
+    } else {
+        filtered
     }
 }
 

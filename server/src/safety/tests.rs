@@ -655,3 +655,63 @@ fn extreme_but_finite_inputs_give_finite_commands() {
         vec![(3, 4)]
     );
 }
+
+/// Environment 1's dead end (column 10, rows 3 to 5), as a 200-task soak left it: robot 1
+/// faces the corner of blocked cell (9,4) and its controller asks for forward speed and a
+/// turn toward the corridor; robot 3 backs toward the column's east side. The filter brakes
+/// both almost to a stop and leaves them their turn rates, which move no centre.
+#[test]
+fn robots_a_wall_brakes_keep_their_commanded_turn_rate() {
+    let map = crate::fleet::maps::embedded_map("env1.map").expect("env1");
+    let walls = Walls::of(&map);
+    let filter = SafetyFilter::new(SafetyConfig::default()).expect("filter");
+    let poses = vec![
+        (1, Pose::new(3.644, 0.796, (-126f64).to_radians())),
+        (3, Pose::new(3.799, 0.620, (-176f64).to_radians())),
+        (4, Pose::new(3.614, 0.319, 17f64.to_radians())),
+    ];
+    let commanded = [(0.174, -0.606), (-0.175, -0.575), (0.006, 0.76)];
+    let mut commands = commanded.to_vec();
+    let report = filter
+        .apply_with_walls(&poses, &mut commands, &walls)
+        .expect("filter");
+    for k in 0..2 {
+        let (v, w) = commands[k];
+        assert!(v.abs() <= 0.05 * commanded[k].0.abs(), "{k}: {commands:?}");
+        assert_eq!(w, commanded[k].1, "{k}: {commands:?}");
+    }
+    assert_eq!(report.interventions.len(), 3, "{report:?}");
+    // Robot 4 is braked by robot 3, not by a wall: the least change, its turn rate too.
+    assert!((commands[2].1 - 0.76).abs() > 1e-3, "{commands:?}");
+    // Turning moves no centre: one step of the filtered commands keeps every centre at
+    // least its radius plus the margin from the walls, and the pairs no closer than before.
+    let next: Vec<(u32, Pose)> = poses
+        .iter()
+        .zip(&commands)
+        .map(|((id, p), c)| (*id, step(p, *c)))
+        .collect();
+    assert!(min_pair_distance(&next) >= min_pair_distance(&poses) - 1e-4);
+    let radius = SafetyConfig::default().robot_diameter_m / 2.0;
+    for (id, p) in &next {
+        let near = walls.nearest_points(p.point(), radius);
+        assert!(near.is_empty(), "robot {id} touches a wall at {near:?}");
+    }
+}
+
+/// The same robots far from any wall (open floor): a neighbour brakes them, and the filter
+/// changes their turn rates as the least change asks (they wait for it to move on).
+#[test]
+fn robots_a_neighbour_brakes_get_the_least_change_turn_rate() {
+    let filter = SafetyFilter::new(SafetyConfig::default()).expect("filter");
+    let poses = vec![
+        (1, Pose::new(0.0, 0.0, 0.0)),
+        (2, Pose::new(0.215, 0.0, std::f64::consts::PI)),
+    ];
+    let commanded = [(0.2, 0.5), (0.2, -0.5)];
+    let mut commands = commanded.to_vec();
+    filter.apply(&poses, &mut commands).expect("filter");
+    for k in 0..2 {
+        assert!(commands[k].0.abs() <= 0.05 * 0.2, "{commands:?}");
+        assert_ne!(commands[k].1, commanded[k].1, "{commands:?}");
+    }
+}
