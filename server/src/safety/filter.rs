@@ -22,7 +22,8 @@
 //! `min Σ ‖ṗ_k − ṗ̂_k‖²`, solved by [`hildreth`](super::hildreth). Robots in no active
 //! constraint keep their command bit for bit. A robot a wall all but stops keeps its
 //! commanded turn rate, so that it turns in place instead of freezing against the wall
-//! (the centre rows hold whatever the turn rate; see `turning_in_place`). A robot commanded `(0, 0)` (stopped by the
+//! (the centre rows hold whatever the turn rate; see `turning_in_place`). A robot
+//! commanded `(0, 0)` (stopped by the
 //! controller, a watchdog or the e-stop) is held: the filter never sets it in motion, and
 //! the robots approaching it take the whole correction.
 
@@ -332,14 +333,15 @@ impl SafetyFilter {
 /// commanded rate ([`turning_in_place`]).
 const TURN_IN_PLACE_SHARE: f64 = 0.05;
 
-/// A robot that a wall row (or the solver's budget) all but stopped keeps its commanded
-/// turn rate: `(v_f, ω_c)` when `|v_f| ≤ TURN_IN_PLACE_SHARE · |v_c|`, else `(v_f, ω_f)`.
+/// A robot with an active wall row that the filter (or the solver's budget) all but stopped
+/// keeps its commanded turn rate: `(v_f, ω_c)` when `|v_f| ≤ TURN_IN_PLACE_SHARE · |v_c|`,
+/// else `(v_f, ω_f)`.
 ///
 /// The least change of the point velocity removes a command aimed into a wall almost whole,
 /// its turn rate with it (a turn moves the projected point only `l·ω`), and the robot
 /// freezes facing the wall while its controller keeps asking for the same: in a dead end
-/// nothing ever changes that (a 200-task soak on environment 1 lost 40 of 1127 tasks so,
-/// "safety filter holding robots …"; the fleet test
+/// nothing ever changes that (six 200-task soaks on environment 1 lost about 40 of 1127
+/// tasks so, "safety filter holding robots …"; the fleet test
 /// `a_formation_leaves_a_dead_end_three_deep_without_contact` is one of them). A neighbour
 /// moves on, a wall does not, so only wall rows turn a robot: braked behind a neighbour it
 /// keeps its heading and waits. Turning cannot close a gap: a centre moves at `v·u`

@@ -683,8 +683,8 @@ fn robots_a_wall_brakes_keep_their_commanded_turn_rate() {
     assert_eq!(report.interventions.len(), 3, "{report:?}");
     // Robot 4 is braked by robot 3, not by a wall: the least change, its turn rate too.
     assert!((commands[2].1 - 0.76).abs() > 1e-3, "{commands:?}");
-    // Turning moves no centre: one step of the filtered commands keeps every centre at
-    // least its radius plus the margin from the walls, and the pairs no closer than before.
+    // Turning moves no centre: one step of the filtered commands keeps every body off the
+    // walls and the pairs no closer than before.
     let next: Vec<(u32, Pose)> = poses
         .iter()
         .zip(&commands)
