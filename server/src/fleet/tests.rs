@@ -382,3 +382,81 @@ fn a_formation_leaves_a_dead_end_three_deep_without_contact() {
     );
     assert_eq!(world.contact_events(), 0);
 }
+
+/// A formation whose follower stands far from the leader, walls between them (a formation
+/// started where its members stood apart): the progress watchdog reports the follower left
+/// behind, not the safety filter "holding" it (any intervention counted as holding, and
+/// warehouse soaks failed tasks so with a follower 6 m away on the far side of a shelf).
+#[test]
+fn a_follower_left_far_behind_is_named_as_such_when_its_formation_stalls() {
+    let config = Arc::new(Config::default());
+    let map = embedded_map("env1.map").expect("env1");
+    let mut world = World::new(WorldConfig::default()).expect("world");
+    let at = |x: u32, y: u32, theta: f64| {
+        let c = map.cell_center_m(Cell::new(x, y));
+        Pose::new(c.x, c.y, theta)
+    };
+    let start = |id: u32| match id {
+        1 => at(0, 3, std::f64::consts::FRAC_PI_2),
+        2 => at(10, 5, std::f64::consts::FRAC_PI_2),
+        3 => at(4, 0, 0.0),
+        _ => at(6, 2, 0.0),
+    };
+    for r in &config.robots {
+        world
+            .add_robot(r.id, start(r.id), wheel_params(r))
+            .expect("robot");
+    }
+    let f = Fleet::new(config, map, BTreeMap::new(), Vec::new());
+    let route = f
+        .create_route(&RouteRequest::between(Cell::new(0, 3), Cell::new(0, 0)))
+        .expect("route");
+    let members = [(1, 0.0), (2, -0.25)]
+        .into_iter()
+        .map(|(robot_id, offset_m)| MemberRequest {
+            robot_id,
+            offset_m,
+            gains: None,
+        })
+        .collect();
+    let id = f
+        .create_formation(&FormationRequest {
+            route_id: route.id,
+            members,
+            topology: Some(Topology::Bidirectional),
+            links: None,
+            coupling: None,
+            tolerances: None,
+            direction: None,
+        })
+        .expect("formation")
+        .id;
+    let t0 = Instant::now();
+    f.tick(t0, Some(&frame(&world, 0, t0)), 0.02);
+    f.start_formation(id).expect("start");
+    let dt = 0.02;
+    let mut blocked = None;
+    for k in 1..=3000u64 {
+        let now = t0 + Duration::from_secs_f64(k as f64 * dt);
+        for c in f.tick(now, Some(&frame(&world, k, now)), dt) {
+            let w = WheelSpeeds {
+                left: c.left,
+                right: c.right,
+            };
+            world.set_wheel_command(c.robot_id, w).expect("command");
+        }
+        world.step(dt).expect("step");
+        blocked = f.formation(id).expect("formation").blocked;
+        if blocked.is_some() {
+            break;
+        }
+    }
+    let reason = blocked.expect("blocked within 60 s");
+    assert!(
+        reason.contains("robot 2 at (")
+            && reason.contains("is left behind")
+            && reason.contains("from robot 1 at ("),
+        "{reason}"
+    );
+    assert_eq!(world.contact_events(), 0);
+}

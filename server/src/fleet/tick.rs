@@ -21,7 +21,7 @@ use crate::fleet::state::{
     FleetState, FormationRecord, GuardHold, RobotRecord, elapsed_s, ms, telemetry_frame,
 };
 use crate::fleet::telemetry::{EventKind, FaultCode, LinkStateView, TelemetryFrame};
-use crate::map::Grid;
+use crate::map::{Cell, Grid};
 use crate::pose::{Point, Pose};
 use crate::recording::RobotSample;
 use std::time::{Duration, Instant};
@@ -557,9 +557,14 @@ fn watch_progress(s: &mut FleetState, now: Instant, config: &Config, events: &mu
     }
 }
 
+/// Grid steps beyond its slot (its offset from the member ahead, in cells) at which a
+/// stalled follower is reported left behind.
+const LEFT_BEHIND_STEPS: u32 = 3;
+
 /// Why a formation makes no progress, in the operator's words: a member's stale pose or
-/// offline link first, then a robot standing on the rest of its route, then the safety
-/// filter holding members.
+/// offline link first, then a robot standing on the rest of its route, then a follower left
+/// behind (more than [`LEFT_BEHIND_STEPS`] beyond its slot), then the safety filter
+/// holding members.
 fn stall_reason(
     robots: &[RobotRecord],
     f: &FormationRecord,
@@ -611,6 +616,43 @@ fn stall_reason(
             return format!(
                 "robot {} at ({},{}) stands on the route",
                 r.config.id, c.x, c.y
+            );
+        }
+    }
+    // A follower left behind (a formation started where its members stood apart, or one that
+    // lost the trail round a shelf) follows no trail it can reach: say so, rather than that
+    // the filter holds it (any intervention since the mark counts as holding).
+    let placed: Vec<(u32, f64, Option<Cell>)> = f
+        .members
+        .iter()
+        .map(|m| {
+            let cell = robots
+                .iter()
+                .find(|r| r.config.id == m.robot_id)
+                .and_then(|r| r.pose)
+                .and_then(|p| map.free_cell_near_m(Point::new(p.x, p.y)));
+            (m.robot_id, m.offset_m, cell)
+        })
+        .collect();
+    for pair in placed.windows(2) {
+        let [
+            (ahead_id, ahead_offset, Some(ahead)),
+            (id, offset, Some(cell)),
+        ] = pair
+        else {
+            continue;
+        };
+        let slot_steps = ((ahead_offset - offset).abs() / map.cell_size_m()).ceil() as u32;
+        let steps = crate::plan::distances_to(map, *ahead)
+            .get(map.index(*cell))
+            .copied()
+            .flatten();
+        if steps.is_none_or(|s| s > slot_steps + LEFT_BEHIND_STEPS) {
+            let apart = steps.map_or("no way".to_string(), |s| format!("{s} cells"));
+            return format!(
+                "robot {id} at ({},{}) is left behind: {apart} from robot {ahead_id} at \
+                 ({},{}) ahead of it",
+                cell.x, cell.y, ahead.x, ahead.y
             );
         }
     }
