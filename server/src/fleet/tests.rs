@@ -17,15 +17,56 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 fn fleet() -> (Arc<Fleet>, World) {
+    let starts: BTreeMap<u32, Pose> = Config::default()
+        .robots
+        .iter()
+        .map(|r| (r.id, r.sim_start))
+        .collect();
+    fleet_starting_at(|id| starts[&id])
+}
+
+/// The fleet on environment 1 with the default robots, each simulated from `start(id)`.
+fn fleet_starting_at(start: impl Fn(u32) -> Pose) -> (Arc<Fleet>, World) {
     let config = Arc::new(Config::default());
     let map = embedded_map("env1.map").expect("env1");
     let mut world = World::new(WorldConfig::default()).expect("world");
     for r in &config.robots {
         world
-            .add_robot(r.id, r.sim_start, wheel_params(r))
+            .add_robot(r.id, start(r.id), wheel_params(r))
             .expect("robot");
     }
     (Fleet::new(config, map, BTreeMap::new(), Vec::new()), world)
+}
+
+/// A bidirectional formation of `members` (`(robot, offset_m)`, leader first) on a new route
+/// from `from` to `to`, the fleet given its poses by one frame of `world`; not started.
+fn formation_on(f: &Fleet, world: &World, from: Cell, to: Cell, members: &[(u32, f64)]) -> u64 {
+    let route = f
+        .create_route(&RouteRequest::between(from, to))
+        .expect("route");
+    let members = members
+        .iter()
+        .map(|&(robot_id, offset_m)| MemberRequest {
+            robot_id,
+            offset_m,
+            gains: None,
+        })
+        .collect();
+    let id = f
+        .create_formation(&FormationRequest {
+            route_id: route.id,
+            members,
+            topology: Some(Topology::Bidirectional),
+            links: None,
+            coupling: None,
+            tolerances: None,
+            direction: None,
+        })
+        .expect("formation")
+        .id;
+    let t0 = Instant::now();
+    f.tick(t0, Some(&frame(world, 0, t0)), 0.02);
+    id
 }
 
 fn frame(world: &World, seq: u64, at: Instant) -> ObservedPoses {
@@ -60,15 +101,23 @@ fn solo(route_id: u64, robot: u32) -> FormationRequest {
 /// Ticks the fleet in closed loop with `world` (50 Hz) while formation `id` runs; panics
 /// after `limit_s` simulated seconds.
 fn drive_while_running(f: &Fleet, world: &mut World, id: u64, limit_s: f64) {
+    let ran_out = drive_until(f, world, limit_s, || {
+        f.formation(id).expect("formation").state != FormationState::Running
+    });
+    assert!(!ran_out, "not complete after {limit_s} simulated seconds");
+}
+
+/// Ticks the fleet in closed loop with `world` (50 Hz) until `done()`; whether `limit_s`
+/// simulated seconds ran out first.
+fn drive_until(f: &Fleet, world: &mut World, limit_s: f64, mut done: impl FnMut() -> bool) -> bool {
     let t0 = Instant::now();
     let dt = 0.02;
     let mut k = 0u64;
-    while f.formation(id).expect("formation").state == FormationState::Running {
+    while !done() {
         k += 1;
-        assert!(
-            (k as f64) * dt < limit_s,
-            "not complete after {limit_s} simulated seconds"
-        );
+        if (k as f64) * dt >= limit_s {
+            return true;
+        }
         let now = t0 + Duration::from_secs_f64(k as f64 * dt);
         for c in f.tick(now, Some(&frame(world, k, now)), dt) {
             let w = WheelSpeeds {
@@ -79,6 +128,7 @@ fn drive_while_running(f: &Fleet, world: &mut World, id: u64, limit_s: f64) {
         }
         world.step(dt).expect("step");
     }
+    false
 }
 
 fn two_robot_formation(f: &Fleet) -> u64 {
@@ -333,47 +383,14 @@ fn a_robot_left_below_the_guard_distance_drives_away_without_its_formation_being
 /// rate the three stood there for good ("safety filter holding robots 1, 3 and 4").
 #[test]
 fn a_formation_leaves_a_dead_end_three_deep_without_contact() {
-    let config = Arc::new(Config::default());
-    let map = embedded_map("env1.map").expect("env1");
-    let mut world = World::new(WorldConfig::default()).expect("world");
-    let start = |id: u32| match id {
+    let (f, mut world) = fleet_starting_at(|id| match id {
         1 => Pose::new(3.655, 0.887, 0.0),
         3 => Pose::new(3.740, 0.549, (-115f64).to_radians()),
         4 => Pose::new(3.681, 0.206, (-76f64).to_radians()),
         _ => Pose::new(0.181, 1.904, (92f64).to_radians()),
-    };
-    for r in &config.robots {
-        world
-            .add_robot(r.id, start(r.id), wheel_params(r))
-            .expect("robot");
-    }
-    let f = Fleet::new(config, map, BTreeMap::new(), Vec::new());
-    let route = f
-        .create_route(&RouteRequest::between(Cell::new(10, 3), Cell::new(8, 3)))
-        .expect("route");
-    let members = [(1, 0.0), (3, -0.25), (4, -0.5)]
-        .into_iter()
-        .map(|(robot_id, offset_m)| MemberRequest {
-            robot_id,
-            offset_m,
-            gains: None,
-        })
-        .collect();
-    let id = f
-        .create_formation(&FormationRequest {
-            route_id: route.id,
-            members,
-            topology: Some(Topology::Bidirectional),
-            links: None,
-            coupling: None,
-            tolerances: None,
-            direction: None,
-        })
-        .expect("formation")
-        .id;
-    // The first frame gives the fleet its poses before the formation starts.
-    let t0 = Instant::now();
-    f.tick(t0, Some(&frame(&world, 0, t0)), 0.02);
+    });
+    let members = [(1, 0.0), (3, -0.25), (4, -0.5)];
+    let id = formation_on(&f, &world, Cell::new(10, 3), Cell::new(8, 3), &members);
     f.start_formation(id).expect("start");
     drive_while_running(&f, &mut world, id, 60.0);
     assert_eq!(
@@ -389,68 +406,30 @@ fn a_formation_leaves_a_dead_end_three_deep_without_contact() {
 /// warehouse soaks failed tasks so with a follower 6 m away on the far side of a shelf).
 #[test]
 fn a_follower_left_far_behind_is_named_as_such_when_its_formation_stalls() {
-    let config = Arc::new(Config::default());
     let map = embedded_map("env1.map").expect("env1");
-    let mut world = World::new(WorldConfig::default()).expect("world");
     let at = |x: u32, y: u32, theta: f64| {
         let c = map.cell_center_m(Cell::new(x, y));
         Pose::new(c.x, c.y, theta)
     };
-    let start = |id: u32| match id {
+    let (f, mut world) = fleet_starting_at(|id| match id {
         1 => at(0, 3, std::f64::consts::FRAC_PI_2),
         2 => at(10, 5, std::f64::consts::FRAC_PI_2),
         3 => at(4, 0, 0.0),
         _ => at(6, 2, 0.0),
-    };
-    for r in &config.robots {
-        world
-            .add_robot(r.id, start(r.id), wheel_params(r))
-            .expect("robot");
-    }
-    let f = Fleet::new(config, map, BTreeMap::new(), Vec::new());
-    let route = f
-        .create_route(&RouteRequest::between(Cell::new(0, 3), Cell::new(0, 0)))
-        .expect("route");
-    let members = [(1, 0.0), (2, -0.25)]
-        .into_iter()
-        .map(|(robot_id, offset_m)| MemberRequest {
-            robot_id,
-            offset_m,
-            gains: None,
-        })
-        .collect();
-    let id = f
-        .create_formation(&FormationRequest {
-            route_id: route.id,
-            members,
-            topology: Some(Topology::Bidirectional),
-            links: None,
-            coupling: None,
-            tolerances: None,
-            direction: None,
-        })
-        .expect("formation")
-        .id;
-    let t0 = Instant::now();
-    f.tick(t0, Some(&frame(&world, 0, t0)), 0.02);
+    });
+    let id = formation_on(
+        &f,
+        &world,
+        Cell::new(0, 3),
+        Cell::new(0, 0),
+        &[(1, 0.0), (2, -0.25)],
+    );
     f.start_formation(id).expect("start");
-    let dt = 0.02;
     let mut blocked = None;
-    for k in 1..=3000u64 {
-        let now = t0 + Duration::from_secs_f64(k as f64 * dt);
-        for c in f.tick(now, Some(&frame(&world, k, now)), dt) {
-            let w = WheelSpeeds {
-                left: c.left,
-                right: c.right,
-            };
-            world.set_wheel_command(c.robot_id, w).expect("command");
-        }
-        world.step(dt).expect("step");
+    drive_until(&f, &mut world, 60.0, || {
         blocked = f.formation(id).expect("formation").blocked;
-        if blocked.is_some() {
-            break;
-        }
-    }
+        blocked.is_some()
+    });
     let reason = blocked.expect("blocked within 60 s");
     assert!(
         reason.contains("robot 2 at (")
