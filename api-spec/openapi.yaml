@@ -1014,8 +1014,12 @@ paths:
       tags:
       - runs
       summary: |-
-        The run's signals as CSV: `t`, then per robot `rN_x, rN_y, rN_theta, rN_v, rN_omega,
-        rN_e_x, rN_e_y, rN_e_theta, rN_w_l, rN_w_r` (what was flushed so far while recording).
+        The run's signals as CSV, each column's unit in its header: `t [s]` (seconds since the
+        run's first sample), then per robot `rN_x [m]`, `rN_y [m]`, `rN_theta [rad]`, the
+        controller's `rN_v [m/s]` and `rN_omega [rad/s]`, the command after the safety stage
+        `rN_v_safe [m/s]` and `rN_omega_safe [rad/s]`, `rN_e_x [m]`, `rN_e_y [m]`,
+        `rN_e_theta [rad]`, and the wheel speeds sent `rN_w_l [rad/s]`, `rN_w_r [rad/s]` (what was
+        flushed so far while recording). Sent as an attachment `convoy-run-ID.csv`.
       operationId: run_csv
       parameters:
       - name: id
@@ -1028,7 +1032,7 @@ paths:
           minimum: 0
       responses:
         '200':
-          description: CSV
+          description: 'CSV, with `Content-Disposition: attachment; filename="convoy-run-ID.csv"`'
           content:
             text/csv:
               schema:

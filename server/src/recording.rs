@@ -1,19 +1,25 @@
-//! Recorded run signals (t and per robot x, y, θ, v, ω, e_x, e_y, e_θ, ω_l, ω_r) and CSV.
+//! Recorded run signals (t and per robot x, y, θ, v, ω, the command after the safety stage,
+//! e_x, e_y, e_θ, ω_l, ω_r) and CSV.
 //!
 //! Independent of how the run was produced: the experiments fill it from the simulator and
 //! the server's run recordings from the control loop.
 //!
-//! The CSV is one header line (`t`, then `LABEL_SIGNAL` per robot and signal) and one line per
-//! row: `t` with 4 decimals, every signal with 6, `\n` line ends, no quoting (labels are plain
-//! identifiers). Stored runs and the dashboard's reader (`web/src/csv.ts`) rely on that layout.
-//! Writing and reading both go through one serde row type, [`CsvRow`], with the `csv` crate.
+//! The CSV is one header line (`t [s]`, then `LABEL_SIGNAL [UNIT]` per robot and signal, in
+//! [`SIGNALS`] order) and one line per row, each value with the decimals of its [`Signal`]
+//! (`t` to the millisecond), `\n` line ends, no quoting (labels are plain identifiers). Stored
+//! runs and the dashboard's reader (`web/src/csv.ts`) rely on that layout.
+//! Writing and reading both go through one serde row type, [`CsvRow`], with the `csv` crate;
+//! [`Recording::read_csv`] finds the columns by name and hands the row type the fields in
+//! its order, so it also reads the layout written before units and the command after the
+//! safety stage were recorded (plain names, 10 signals; the missing ones read as NaN).
 
 use serde::{Deserialize, Serialize, Serializer};
 use std::borrow::Cow;
 use std::io::Write;
 
-/// One robot's signals at one instant.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+/// One robot's signals at one instant. Its fields are in [`SIGNALS`] order (the CSV row
+/// type reads them in that order).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Deserialize)]
 pub struct RobotSample {
     /// x, metres.
     pub x: f64,
@@ -21,42 +27,127 @@ pub struct RobotSample {
     pub y: f64,
     /// Heading θ, radians.
     pub theta: f64,
-    /// Linear velocity v, m/s.
+    /// Linear velocity v the controller commanded, m/s.
     pub v: f64,
-    /// Angular velocity ω, rad/s.
+    /// Angular velocity ω the controller commanded, rad/s.
     pub omega: f64,
+    /// Linear velocity after the safety stage (filter and guard), m/s: what the wheels were
+    /// sent, before saturation. Equal to `v` where no safety stage runs (the experiments).
+    pub v_safe: f64,
+    /// Angular velocity after the safety stage, rad/s (as [`RobotSample::v_safe`]).
+    pub omega_safe: f64,
     /// Error e_x, metres.
     pub e_x: f64,
     /// Error e_y, metres.
     pub e_y: f64,
     /// Error e_θ, radians.
     pub e_theta: f64,
-    /// Left wheel speed ω_l, rad/s.
+    /// Left wheel speed ω_l sent, rad/s (after the safety stage and saturation).
     pub wheel_left: f64,
-    /// Right wheel speed ω_r, rad/s.
+    /// Right wheel speed ω_r sent, rad/s (after the safety stage and saturation).
     pub wheel_right: f64,
 }
 
-/// The names of [`RobotSample`]'s signals, in CSV column order.
-pub const SIGNALS: [&str; 10] = [
-    "x", "y", "theta", "v", "omega", "e_x", "e_y", "e_theta", "w_l", "w_r",
+/// One recorded signal: its CSV name, its unit and the decimals it is written with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Signal {
+    /// Column name after the robot's label (`r1_` + name).
+    pub name: &'static str,
+    /// Unit, written in the header as `r1_x [m]`.
+    pub unit: &'static str,
+    /// Decimals written.
+    pub decimals: usize,
+    /// Whether recordings written before it existed lack it (it then reads as NaN).
+    pub optional: bool,
+}
+
+const fn signal(name: &'static str, unit: &'static str, decimals: usize) -> Signal {
+    Signal {
+        name,
+        unit,
+        decimals,
+        optional: false,
+    }
+}
+
+/// The recorded signals of [`RobotSample`], in CSV column order. Positions and errors are
+/// written to 0.1 mm and angles to 0.1 mrad: below the camera's noise (about 2 mm), but a
+/// step of 20 ms at 0.2 m/s is only 4 mm, and a speed differenced from the positions needs
+/// the digit. Speeds to 0.1 mm/s and 0.1 mrad/s, wheel speeds to 1 mrad/s (0.04 mm/s at
+/// the rim).
+pub const SIGNALS: [Signal; 12] = [
+    signal("x", "m", 4),
+    signal("y", "m", 4),
+    signal("theta", "rad", 4),
+    signal("v", "m/s", 4),
+    signal("omega", "rad/s", 4),
+    Signal {
+        optional: true,
+        ..signal("v_safe", "m/s", 4)
+    },
+    Signal {
+        optional: true,
+        ..signal("omega_safe", "rad/s", 4)
+    },
+    signal("e_x", "m", 4),
+    signal("e_y", "m", 4),
+    signal("e_theta", "rad", 4),
+    signal("w_l", "rad/s", 3),
+    signal("w_r", "rad/s", 3),
 ];
+
+/// Decimals of the time column (milliseconds).
+pub const TIME_DECIMALS: usize = 3;
 
 impl RobotSample {
     /// The signals in [`SIGNALS`] order.
-    pub fn values(&self) -> [f64; 10] {
+    pub fn values(&self) -> [f64; 12] {
         [
             self.x,
             self.y,
             self.theta,
             self.v,
             self.omega,
+            self.v_safe,
+            self.omega_safe,
             self.e_x,
             self.e_y,
             self.e_theta,
             self.wheel_left,
             self.wheel_right,
         ]
+    }
+
+    /// The sample with the signals of `values`, in [`SIGNALS`] order.
+    pub fn from_values(values: [f64; 12]) -> Self {
+        let [
+            x,
+            y,
+            theta,
+            v,
+            omega,
+            v_safe,
+            omega_safe,
+            e_x,
+            e_y,
+            e_theta,
+            wheel_left,
+            wheel_right,
+        ] = values;
+        Self {
+            x,
+            y,
+            theta,
+            v,
+            omega,
+            v_safe,
+            omega_safe,
+            e_x,
+            e_y,
+            e_theta,
+            wheel_left,
+            wheel_right,
+        }
     }
 }
 
@@ -82,7 +173,7 @@ pub enum RecordingError {
     /// Writing failed.
     #[error("writing the recording: {0}")]
     Io(#[from] std::io::Error),
-    /// The CSV writer failed (I/O underneath, or a row it could not serialise).
+    /// The CSV writer failed (I/O underneath).
     #[error("writing the recording as CSV: {0}")]
     Csv(#[from] csv::Error),
     /// The text to read has no header line.
@@ -98,13 +189,30 @@ pub enum RecordingError {
     },
 }
 
+/// `value` with `decimals` decimals; a value that rounds to zero is written `0.000…`, not
+/// `-0.000…`.
+struct Fixed(f64, usize);
+
+impl Serialize for Fixed {
+    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let Self(value, decimals) = *self;
+        let text = format!("{value:.decimals$}");
+        match text.strip_prefix('-') {
+            Some(rest) if rest.bytes().all(|b| b == b'0' || b == b'.') => {
+                serializer.serialize_str(rest)
+            }
+            _ => serializer.serialize_str(&text),
+        }
+    }
+}
+
 /// One CSV line of a [`Recording`]: the time, then each robot's signals in [`SIGNALS`] order.
 ///
 /// The one row type of both [`Recording::write_csv_from`] and [`Recording::read_csv`]. Written
-/// without headers (the header names depend on the labels, so it is written as its own record):
-/// serialising flattens `robots` into 10 fields per robot; deserialising reads the fields back
-/// in [`RobotSample`]'s field order, which is [`SIGNALS`] order (checked by the round-trip
-/// tests).
+/// without headers (the header names depend on the labels, so it is written as its own
+/// record): serialising flattens `robots` into [`SIGNALS`]`.len()` fields per robot, each with
+/// its decimals; deserialising reads the fields back in [`RobotSample`]'s field order, which
+/// is [`SIGNALS`] order (checked by the round-trip tests).
 #[derive(Debug, Serialize, Deserialize)]
 struct CsvRow<'a> {
     /// Sample time, seconds.
@@ -115,30 +223,35 @@ struct CsvRow<'a> {
     robots: Cow<'a, [RobotSample]>,
 }
 
-/// A number written with `D` decimals (the fixed layout of the recorded CSV).
-struct Fixed<const D: usize>(f64);
-
-impl<const D: usize> Serialize for Fixed<D> {
-    fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        serializer.collect_str(&format_args!("{:.*}", D, self.0))
-    }
-}
-
-/// Writes the time with 4 decimals.
+/// Writes the time with [`TIME_DECIMALS`] decimals.
 fn serialize_time<S: Serializer>(t: &f64, serializer: S) -> Result<S::Ok, S::Error> {
-    Fixed::<4>(*t).serialize(serializer)
+    Fixed(*t, TIME_DECIMALS).serialize(serializer)
 }
 
-/// Writes every robot's signals, in [`SIGNALS`] order, with 6 decimals.
+/// Writes every robot's signals, in [`SIGNALS`] order, each with its decimals.
 fn serialize_signals<S: Serializer>(
     robots: &[RobotSample],
     serializer: S,
 ) -> Result<S::Ok, S::Error> {
-    serializer.collect_seq(robots.iter().flat_map(RobotSample::values).map(Fixed::<6>))
+    serializer.collect_seq(robots.iter().flat_map(|r| {
+        SIGNALS
+            .iter()
+            .zip(r.values())
+            .map(|(s, v)| Fixed(v, s.decimals))
+    }))
+}
+
+/// A column name without its unit: `r1_x [m]` → `r1_x`.
+fn column_name(header: &str) -> &str {
+    let header = header.trim();
+    match header.rfind(" [") {
+        Some(at) if header.ends_with(']') => header[..at].trim_end(),
+        _ => header,
+    }
 }
 
 /// A table of samples: one row per instant, one [`RobotSample`] per robot.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Recording {
     labels: Vec<String>,
     t: Vec<f64>,
@@ -213,7 +326,7 @@ impl Recording {
             .filter_map(move |(k, t)| self.samples.get(k * n + robot).map(|s| (*t, s)))
     }
 
-    /// Writes the table as CSV: `t` then `LABEL_SIGNAL` columns per robot.
+    /// Writes the table as CSV: `t [s]` then `LABEL_SIGNAL [UNIT]` columns per robot.
     pub fn write_csv(&self, out: impl Write) -> Result<(), RecordingError> {
         self.write_csv_from(0, true, out)
     }
@@ -231,9 +344,13 @@ impl Recording {
             .from_writer(out);
         if with_header {
             let mut header = Vec::with_capacity(1 + self.labels.len() * SIGNALS.len());
-            header.push("t".to_string());
+            header.push("t [s]".to_string());
             for label in &self.labels {
-                header.extend(SIGNALS.iter().map(|s| format!("{label}_{s}")));
+                header.extend(
+                    SIGNALS
+                        .iter()
+                        .map(|s| format!("{label}_{} [{}]", s.name, s.unit)),
+                );
             }
             writer.write_record(&header)?;
         }
@@ -247,7 +364,9 @@ impl Recording {
         Ok(())
     }
 
-    /// Reads a table back from CSV as [`Recording::write_csv`] writes it. Blank lines are
+    /// Reads a table back from CSV as [`Recording::write_csv`] writes it, finding each
+    /// column by its name (units in brackets are ignored; a column of an
+    /// [optional](Signal::optional) signal may be missing and reads as NaN). Blank lines are
     /// skipped; a header with no row gives an empty recording. Robot labels are the header's
     /// `LABEL_x` column names without the `_x`.
     pub fn read_csv(text: &str) -> Result<Self, RecordingError> {
@@ -258,21 +377,49 @@ impl Recording {
         let mut records = reader.records();
         let header = records.next().ok_or(RecordingError::NoHeader)?;
         let header = header.map_err(|e| csv_line_error(&e, text))?;
-        let n = SIGNALS.len();
-        let width = header.len();
-        if header.get(0) != Some("t") || !(width - 1).is_multiple_of(n) {
-            return Err(RecordingError::BadCsv {
-                line: 1,
-                message: "header is not t then 10 columns per robot".into(),
-            });
+        let names: Vec<&str> = header.iter().map(column_name).collect();
+        let bad_header = |message: String| RecordingError::BadCsv { line: 1, message };
+        if names.first() != Some(&"t") {
+            return Err(bad_header("the first column is not t".into()));
         }
-        let labels = header
+        // A robot's label is its `LABEL_x` column's name without `_x`; `LABEL_e_x` is not one.
+        let x_columns: Vec<&str> = names
             .iter()
             .skip(1)
-            .step_by(n)
-            .map(|column| column.trim_end_matches("_x").to_string())
+            .filter_map(|n| n.strip_suffix("_x"))
+            .filter(|label| !label.is_empty())
             .collect();
+        let labels: Vec<String> = x_columns
+            .iter()
+            .filter(|c| {
+                c.strip_suffix("_e")
+                    .is_none_or(|robot| !x_columns.contains(&robot))
+            })
+            .map(|c| c.to_string())
+            .collect();
+        if labels.is_empty() && names.len() > 1 {
+            return Err(bad_header("no robot's x column (LABEL_x)".into()));
+        }
+        // columns[robot][signal]: the index of that column, if there is one.
+        let mut columns = Vec::with_capacity(labels.len());
+        for label in &labels {
+            let mut of_robot = [None; SIGNALS.len()];
+            for (slot, s) in of_robot.iter_mut().zip(&SIGNALS) {
+                let name = format!("{label}_{}", s.name);
+                *slot = names.iter().position(|n| *n == name);
+                if slot.is_none() && !s.optional {
+                    return Err(bad_header(format!("no column {name}")));
+                }
+            }
+            columns.push(of_robot);
+        }
+        // The row type's fields in its order: the column each comes from (None: NaN).
+        let source: Vec<Option<usize>> = std::iter::once(Some(0))
+            .chain(columns.iter().flatten().copied())
+            .collect();
+        let width = header.len();
         let mut recording = Self::new(labels);
+        let mut ordered = csv::StringRecord::with_capacity(width * 8, source.len());
         for record in records {
             let record = record.map_err(|e| csv_line_error(&e, text))?;
             let bad = |message: String| RecordingError::BadCsv {
@@ -282,12 +429,33 @@ impl Recording {
             if record.len() != width {
                 return Err(bad(format!("{} values, header has {width}", record.len())));
             }
-            let row: CsvRow = record.deserialize(None).map_err(|e| bad(field_error(&e)))?;
+            ordered.clear();
+            for column in &source {
+                ordered.push_field(column.and_then(|c| record.get(c)).unwrap_or("NaN"));
+            }
+            let row: CsvRow = ordered
+                .deserialize(None)
+                .map_err(|e| bad(field_error(&e, &source)))?;
             recording
                 .push(row.t, &row.robots)
                 .map_err(|e| bad(e.to_string()))?;
         }
         Ok(recording)
+    }
+}
+
+/// What is wrong with a row's field, at its column in the CSV (`source` maps the row type's
+/// fields to columns), without the record position (the line is reported separately).
+fn field_error(error: &csv::Error, source: &[Option<usize>]) -> String {
+    match error.kind() {
+        csv::ErrorKind::Deserialize { err, .. } => match err.field() {
+            Some(field) => match source.get(field as usize).copied().flatten() {
+                Some(column) => format!("column {}: {}", column + 1, err.kind()),
+                None => err.kind().to_string(),
+            },
+            None => err.kind().to_string(),
+        },
+        _ => error.to_string(),
     }
 }
 
@@ -315,24 +483,16 @@ fn csv_line_error(error: &csv::Error, text: &str) -> RecordingError {
     }
 }
 
-/// What is wrong with a row's field, without the record position (the line is reported
-/// separately).
-fn field_error(error: &csv::Error) -> String {
-    match error.kind() {
-        csv::ErrorKind::Deserialize { err, .. } => match err.field() {
-            Some(field) => format!("column {}: {}", field + 1, err.kind()),
-            None => err.kind().to_string(),
-        },
-        _ => error.to_string(),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    fn sample(base: f64) -> RobotSample {
+        RobotSample::from_values(std::array::from_fn(|k| base + k as f64 * 0.125))
+    }
+
     #[test]
-    fn csv_has_a_column_per_robot_signal_and_a_row_per_sample() {
+    fn csv_has_a_column_per_robot_signal_with_its_unit_and_a_row_per_sample() {
         let mut r = Recording::new(vec!["r1".into(), "r2".into()]);
         let s = RobotSample {
             x: 1.5,
@@ -348,11 +508,12 @@ mod tests {
         assert_eq!(lines.len(), 3);
         let header: Vec<&str> = lines[0].split(',').collect();
         assert_eq!(header.len(), 1 + 2 * SIGNALS.len());
-        assert_eq!(header[1], "r1_x");
-        assert_eq!(header[20], "r2_w_r");
+        assert_eq!(header[..2], ["t [s]", "r1_x [m]"]);
+        assert_eq!(header[6..8], ["r1_v_safe [m/s]", "r1_omega_safe [rad/s]"]);
+        assert_eq!(header[24], "r2_w_r [rad/s]");
         let row: Vec<f64> = lines[1].split(',').map(|v| v.parse().unwrap()).collect();
         assert_eq!(row[1], 1.5);
-        assert_eq!(row[10], -2.0);
+        assert_eq!(row[12], -2.0);
         assert_eq!(r.series(1).nth(1).unwrap().1.x, 0.0);
     }
 
@@ -366,50 +527,40 @@ mod tests {
             theta: std::f64::consts::PI,
             v: 0.1234567,
             omega: -0.0000004,
+            v_safe: 0.05,
+            omega_safe: 0.0,
             e_x: 2.0,
             e_y: 0.0,
             e_theta: -1.0,
             wheel_left: 6.0,
-            wheel_right: -6.0,
+            wheel_right: -5.99949,
         };
         r.push(0.0, &[s]).unwrap();
-        r.push(0.02, &[RobotSample::default()]).unwrap();
+        r.push(0.0201, &[RobotSample::default()]).unwrap();
         let mut buf = Vec::new();
         r.write_csv(&mut buf).unwrap();
         assert_eq!(
             String::from_utf8(buf).unwrap(),
-            "t,r7_x,r7_y,r7_theta,r7_v,r7_omega,r7_e_x,r7_e_y,r7_e_theta,r7_w_l,r7_w_r\n\
-             0.0000,1.500000,-0.250000,3.141593,0.123457,-0.000000,2.000000,0.000000,-1.000000,\
-             6.000000,-6.000000\n\
-             0.0200,0.000000,0.000000,0.000000,0.000000,0.000000,0.000000,0.000000,0.000000,\
-             0.000000,0.000000\n"
+            "t [s],r7_x [m],r7_y [m],r7_theta [rad],r7_v [m/s],r7_omega [rad/s],\
+             r7_v_safe [m/s],r7_omega_safe [rad/s],r7_e_x [m],r7_e_y [m],r7_e_theta [rad],\
+             r7_w_l [rad/s],r7_w_r [rad/s]\n\
+             0.000,1.5000,-0.2500,3.1416,0.1235,0.0000,0.0500,0.0000,2.0000,0.0000,-1.0000,\
+             6.000,-5.999\n\
+             0.020,0.0000,0.0000,0.0000,0.0000,0.0000,0.0000,0.0000,0.0000,0.0000,0.0000,\
+             0.000,0.000\n"
         );
     }
 
     /// Writing then reading gives the same labels, times and samples (values chosen to be
-    /// exact at the written precision: 4 decimals for t, 6 for the signals).
+    /// exact at the written precision: 3 decimals for t and the wheels, 4 for the rest).
     #[test]
     fn csv_round_trips_to_the_same_samples() {
-        let mut r = Recording::new(vec!["r1".into(), "r2".into(), "r3".into()]);
+        let mut r = Recording::new(vec!["r1".into(), "r2_R2".into(), "r3".into()]);
         for k in 0..50 {
             let row: Vec<RobotSample> = (0..3)
-                .map(|robot| {
-                    let base = f64::from(k * 3 + robot) * 0.015625;
-                    RobotSample {
-                        x: base,
-                        y: -base,
-                        theta: base * 3.0,
-                        v: 0.5 - base,
-                        omega: base * 2.0,
-                        e_x: base - 1.0,
-                        e_y: 0.125,
-                        e_theta: -0.0625,
-                        wheel_left: base * 4.0,
-                        wheel_right: -base * 4.0,
-                    }
-                })
+                .map(|robot| sample(f64::from(k * 3 + robot) * 0.125 - 2.0))
                 .collect();
-            r.push(f64::from(k) * 0.0625, &row).unwrap();
+            r.push(f64::from(k) * 0.125, &row).unwrap();
         }
         let mut buf = Vec::new();
         r.write_csv(&mut buf).unwrap();
@@ -423,6 +574,23 @@ mod tests {
         assert_eq!(String::from_utf8(tail).unwrap(), rest);
     }
 
+    /// Runs stored before units and the command after the safety stage were recorded (plain
+    /// names, 10 signals per robot) still read; the missing signals are NaN.
+    #[test]
+    fn csv_of_the_earlier_layout_reads_with_the_missing_signals_as_nan() {
+        let text = "t,r1_x,r1_y,r1_theta,r1_v,r1_omega,r1_e_x,r1_e_y,r1_e_theta,r1_w_l,r1_w_r\n\
+                    12.5000,1.500000,0.5,0,0.2,0.1,0.01,0.02,0.03,5.5,6.0\n";
+        let r = Recording::read_csv(text).unwrap();
+        assert_eq!(r.labels(), ["r1".to_string()]);
+        assert_eq!(r.times(), [12.5]);
+        let s = r.row(0).unwrap()[0];
+        assert_eq!(
+            (s.x, s.v, s.e_x, s.e_theta, s.wheel_right),
+            (1.5, 0.2, 0.01, 0.03, 6.0)
+        );
+        assert!(s.v_safe.is_nan() && s.omega_safe.is_nan());
+    }
+
     #[test]
     fn bad_csv_is_reported_with_its_line() {
         assert!(matches!(
@@ -433,17 +601,29 @@ mod tests {
             Recording::read_csv("t,a,b\n1,2,3\n"),
             Err(RecordingError::BadCsv { line: 1, .. })
         ));
-        let header = "t,r1_x,r1_y,r1_theta,r1_v,r1_omega,r1_e_x,r1_e_y,r1_e_theta,r1_w_l,r1_w_r";
-        let good = "0.0,1,2,3,4,5,6,7,8,9,10";
-        let err = Recording::read_csv(&format!("{header}\n{good}\n\n1.0,1,2,3,4,x,6,7,8,9,10\n"))
-            .unwrap_err();
+        let err = Recording::read_csv("t,r1_x,r1_y\n1,2,3\n").unwrap_err();
+        assert!(
+            matches!(&err, RecordingError::BadCsv { line: 1, message } if message == "no column r1_theta"),
+            "{err}"
+        );
+        let mut one = Recording::new(vec!["r1".into()]);
+        one.push(0.0, &[sample(1.0)]).unwrap();
+        let mut buf = Vec::new();
+        one.write_csv(&mut buf).unwrap();
+        let text = String::from_utf8(buf).unwrap();
+        let (header, good) = text.trim_end().split_once('\n').unwrap();
+        let mut fields: Vec<&str> = good.split(',').collect();
+        fields[0] = "1.0";
+        fields[5] = "x";
+        let bad_value = fields.join(",");
+        let err = Recording::read_csv(&format!("{header}\n{good}\n\n{bad_value}\n")).unwrap_err();
         assert!(
             matches!(&err, RecordingError::BadCsv { line: 4, message } if message.contains("column 6")),
             "{err}"
         );
         let err = Recording::read_csv(&format!("{header}\n{good}\n1.0,1,2\n")).unwrap_err();
         assert!(
-            matches!(&err, RecordingError::BadCsv { line: 3, message } if message == "3 values, header has 11"),
+            matches!(&err, RecordingError::BadCsv { line: 3, message } if message == "3 values, header has 13"),
             "{err}"
         );
         let err = Recording::read_csv(&format!("{header}\n{good}\n{good}\n")).unwrap_err();

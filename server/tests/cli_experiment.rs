@@ -65,8 +65,14 @@ fn out_writes_csv_and_plots() {
     let exp = dir.path().join("experiment-5");
     let csv = std::fs::read_to_string(exp.join("signals.csv")).unwrap();
     let header = csv.lines().next().unwrap();
-    assert!(header.starts_with("t,r1_R1_x,r1_R1_y,r1_R1_theta,r1_R1_v,r1_R1_omega"));
-    assert_eq!(header.split(',').count(), 1 + 4 * 10);
+    assert!(
+        header.starts_with(
+            "t [s],r1_R1_x [m],r1_R1_y [m],r1_R1_theta [rad],r1_R1_v [m/s],r1_R1_omega [rad/s],\
+             r1_R1_v_safe [m/s],r1_R1_omega_safe [rad/s]"
+        ),
+        "{header}"
+    );
+    assert_eq!(header.split(',').count(), 1 + 4 * 12);
     assert!(csv.lines().count() > 100);
     for png in ["paths", "velocities", "errors", "wheels"] {
         let bytes = std::fs::read(exp.join(format!("{png}.png"))).unwrap();

@@ -354,6 +354,8 @@ declare global {
       robotMarks: () => Record<string, string>;
       /** The y-axis labels each live chart drew last, by chart title. */
       plotTicks: () => Record<string, string[]>;
+      /** The runs page's charts of the shown run. */
+      runCharts: () => ReturnType<RunsPage['chartSummaries']>;
     };
   }
 }
@@ -364,4 +366,5 @@ window.convoy = {
   clientOfCell: (x, y) => renderer.clientOfCell({ x, y }),
   robotMarks: () => Object.fromEntries(renderer.marks),
   plotTicks: () => Object.fromEntries(plots.ticks),
+  runCharts: () => runs.chartSummaries(),
 };

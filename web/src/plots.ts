@@ -7,10 +7,11 @@ import uPlot from 'uplot';
 import 'uplot/dist/uPlot.min.css';
 import { HISTORY_S, type History, type Store } from './store';
 
-interface ChartSpec {
+/** One chart: its title, unit and series, each read from a record by `key`. */
+export interface ChartSpec<K extends string = keyof History> {
   title: string;
   unit: string;
-  series: { label: string; key: keyof History; colour: string }[];
+  series: { label: string; key: K; colour: string; dash?: number[] }[];
 }
 
 /** The three charts drawn per robot. */
@@ -78,7 +79,7 @@ export function movedWithin(h: History | undefined, nowS: number, seconds: numbe
 }
 
 /** Builds the uPlot options of one chart; `onTicks` sees the y-axis labels drawn. */
-export function chartOptions(spec: ChartSpec, width: number, height: number, xLabel = 't [s]', onTicks?: (labels: string[]) => void): uPlot.Options {
+export function chartOptions(spec: ChartSpec<string>, width: number, height: number, xLabel = 't [s]', onTicks?: (labels: string[]) => void): uPlot.Options {
   return {
     width,
     height,
@@ -101,7 +102,7 @@ export function chartOptions(spec: ChartSpec, width: number, height: number, xLa
     ],
     series: [
       { label: 't' },
-      ...spec.series.map((s) => ({ label: s.label, stroke: s.colour, width: 1.5, points: { show: false } })),
+      ...spec.series.map((s) => ({ label: s.label, stroke: s.colour, width: 1.5, points: { show: false }, ...(s.dash ? { dash: s.dash } : {}) })),
     ],
   };
 }

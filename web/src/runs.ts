@@ -9,13 +9,15 @@ import { API, ApiError, authedFetch, get } from './api';
 import { token } from './auth';
 import { parseCsv, type Table } from './csv';
 import type { RunView } from './model';
-import { CHARTS, chartOptions } from './plots';
+import { type ChartSpec, chartOptions } from './plots';
 import { runView } from './wire';
 
 /** CSV column names accepted for each plotted signal. */
 const SIGNAL_COLUMNS: Record<string, string[]> = {
   v: ['v'],
   omega: ['omega', 'w'],
+  vSafe: ['v_safe'],
+  omegaSafe: ['omega_safe'],
   ex: ['e_x', 'ex'],
   ey: ['e_y', 'ey'],
   etheta: ['e_theta', 'etheta'],
@@ -23,12 +25,51 @@ const SIGNAL_COLUMNS: Record<string, string[]> = {
   wr: ['omega_r', 'wr', 'wheel_right', 'w_r'],
 };
 
+/** The charts of a recorded run per robot: the controller's command with the command after
+ * the safety stage dashed beside it, the errors, and the wheel speeds sent. */
+export const RUN_CHARTS: ChartSpec<string>[] = [
+  {
+    title: 'Velocities (dashed: after the safety stage)',
+    unit: 'm/s · rad/s',
+    series: [
+      { label: 'v [m/s]', key: 'v', colour: '#2f80ed' },
+      { label: 'v after safety [m/s]', key: 'vSafe', colour: '#1b4f99', dash: [6, 4] },
+      { label: 'ω [rad/s]', key: 'omega', colour: '#eb5757' },
+      { label: 'ω after safety [rad/s]', key: 'omegaSafe', colour: '#9c2a2a', dash: [6, 4] },
+    ],
+  },
+  {
+    title: 'Errors (robot frame)',
+    unit: 'm · rad',
+    series: [
+      { label: 'e_x [m]', key: 'ex', colour: '#2f80ed' },
+      { label: 'e_y [m]', key: 'ey', colour: '#27ae60' },
+      { label: 'e_θ [rad]', key: 'etheta', colour: '#9b51e0' },
+    ],
+  },
+  {
+    title: 'Wheel speeds sent',
+    unit: 'rad/s',
+    series: [
+      { label: 'ω_l [rad/s]', key: 'wl', colour: '#f2994a' },
+      { label: 'ω_r [rad/s]', key: 'wr', colour: '#00a3a3' },
+    ],
+  },
+];
+
+/** Times on the run's own clock: seconds since its first sample (runs recorded before the
+ * server wrote them so counted from the server's start). */
+export function sinceStart(t: number[]): number[] {
+  const t0 = t.find((v) => Number.isFinite(v)) ?? 0;
+  return t.map((v) => v - t0);
+}
+
 /** Per-robot series extracted from a recording (long format with a robot column, or wide). */
 export function seriesByRobot(t: Table): Map<string, Record<string, number[]>> {
   const out = new Map<string, Record<string, number[]>>();
   const idx = (names: string[], suffix = ''): number =>
     t.header.findIndex((h) => names.some((n) => h.toLowerCase() === (suffix ? `${n}_${suffix}` : n) || h.toLowerCase() === (suffix ? `${suffix}.${n}` : n)));
-  const tCol = t.columns[idx(['t', 'time', 't_s'])] ?? [];
+  const tCol = sinceStart(t.columns[idx(['t', 'time', 't_s'])] ?? []);
   const robotCol = idx(['robot', 'robot_id', 'id']);
   if (robotCol >= 0) {
     const robots = t.columns[robotCol] as number[];
@@ -164,6 +205,20 @@ export class RunsPage {
   private selected: string | null = null;
   private causes: EndCauses = { aborts: new Map(), failures: new Map() };
 
+  /** The shown run's charts: title, series labels and the time span (for the browser
+   * tests). */
+  chartSummaries(): { title: string; labels: string[]; t0: number; t1: number }[] {
+    return this.charts.map((c) => {
+      const t = (c.data[0] ?? []) as number[];
+      return {
+        title: c.root.querySelector('.u-title')?.textContent ?? '',
+        labels: c.series.slice(1).map((s) => String(s.label ?? '')),
+        t0: t[0] ?? NaN,
+        t1: t[t.length - 1] ?? NaN,
+      };
+    });
+  }
+
   constructor(
     private readonly listRoot: HTMLElement,
     private readonly detail: HTMLElement,
@@ -273,7 +328,7 @@ export class RunsPage {
     const csv = document.createElement('a');
     csv.className = 'btn';
     csv.href = `${base}/telemetry.csv`;
-    csv.download = `run-${run.id}.csv`;
+    csv.download = `convoy-run-${run.id}.csv`;
     csv.textContent = 'Download CSV';
     csv.dataset.testid = 'csv-download';
     head.append(title, csv);
@@ -367,19 +422,19 @@ export class RunsPage {
       if (!res.ok) throw new Error(`HTTP ${res.status}`);
       const table = parseCsv(await res.text());
       const robots = seriesByRobot(table);
-      const width = Math.max(260, Math.floor((plots.clientWidth - 16) / CHARTS.length) - 8);
+      const width = Math.max(260, Math.floor((plots.clientWidth - 16) / RUN_CHARTS.length) - 8);
       for (const [robot, rec] of robots) {
         const h3 = document.createElement('h3');
         h3.textContent = `Robot ${robot}`;
         const row = document.createElement('div');
         row.className = 'chart-row';
         plots.append(h3, row);
-        for (const spec of CHARTS) {
+        for (const spec of RUN_CHARTS) {
           const host = document.createElement('div');
           host.className = 'chart';
           row.appendChild(host);
           const data: uPlot.AlignedData = [rec.t ?? [], ...spec.series.map((s) => rec[s.key] ?? [])];
-          this.charts.push(new uPlot(chartOptions(spec, width, 180), data, host));
+          this.charts.push(new uPlot(chartOptions(spec, width, 180, 'time since the start [s]'), data, host));
         }
       }
       if (robots.size === 0) plots.append(this.empty('The recording has no per-robot signals.'));

@@ -551,9 +551,20 @@ test('the runs page lists runs or explains why there are none', async () => {
     // A server with run recordings (issue 6): the runs of the tasks above, replotted.
     await waitFor(async () => (await page.$$('[data-testid=run-charts] .uplot')).length >= 3, 10000, 'recorded signals plotted');
     const href = await page.getAttribute('[data-testid=csv-download]', 'href');
-    const csv = await (await fetch(new URL(href, server.url))).text();
-    assert.match(csv.split('\n')[0], /^t,/, 'CSV header starts with t');
+    const runId = /runs\/(\d+)\//.exec(href)[1];
+    assert.equal(await page.getAttribute('[data-testid=csv-download]', 'download'), `convoy-run-${runId}.csv`);
+    const res = await fetch(new URL(href, server.url));
+    assert.equal(res.headers.get('content-disposition'), `attachment; filename="convoy-run-${runId}.csv"`);
+    const csv = await res.text();
+    assert.match(csv.split('\n')[0], /^t \[s\],r\d+_x \[m\],/, 'CSV header starts with t and its unit');
     assert.ok(csv.trim().split('\n').length > 10, 'CSV has samples');
+    // The charts run on the run's own time, the command after the safety stage beside the
+    // controller's.
+    const charts = await page.evaluate(() => window.convoy.runCharts());
+    assert.ok(charts.length >= 3, 'charts of the shown run');
+    for (const c of charts) assert.ok(c.t0 === 0 && c.t1 > 0, `${c.title}: time from 0 (${c.t0}..${c.t1})`);
+    const velocities = charts.find((c) => c.title.startsWith('Velocities'));
+    assert.deepEqual(velocities.labels, ['v [m/s]', 'v after safety [m/s]', 'ω [rad/s]', 'ω after safety [rad/s]']);
   }
   await screenshot(page, '07-runs');
   await page.goto(`${server.url}/#/`);

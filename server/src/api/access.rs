@@ -386,6 +386,7 @@ pub fn cors_layer(origins: &[String]) -> Result<Option<CorsLayer>, AccessError> 
             ])
             .expose_headers([
                 header::LINK,
+                header::CONTENT_DISPOSITION,
                 crate::api::listing::NEXT_CURSOR,
                 crate::api::tasks::IDEMPOTENT_REPLAYED,
             ]),

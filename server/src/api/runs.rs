@@ -16,18 +16,25 @@ use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use utoipa::IntoParams;
 
-/// A run's signals as a `text/csv` response.
-pub struct CsvView(pub String);
-
-impl From<String> for CsvView {
-    fn from(csv: String) -> Self {
-        Self(csv)
-    }
+/// A run's signals as a `text/csv` attachment named for the run (`convoy-run-12.csv`).
+pub struct CsvView {
+    /// The run's id (names the file).
+    pub run_id: u64,
+    /// The CSV text.
+    pub csv: String,
 }
 
 impl IntoResponse for CsvView {
     fn into_response(self) -> Response {
-        ([(header::CONTENT_TYPE, "text/csv; charset=utf-8")], self.0).into_response()
+        let disposition = format!("attachment; filename=\"convoy-run-{}.csv\"", self.run_id);
+        (
+            [
+                (header::CONTENT_TYPE, "text/csv; charset=utf-8".to_string()),
+                (header::CONTENT_DISPOSITION, disposition),
+            ],
+            self.csv,
+        )
+            .into_response()
     }
 }
 
@@ -148,11 +155,15 @@ pub async fn get_run(
     Ok(Json(s.runs.summary(id).await?))
 }
 
-/// The run's signals as CSV: `t`, then per robot `rN_x, rN_y, rN_theta, rN_v, rN_omega,
-/// rN_e_x, rN_e_y, rN_e_theta, rN_w_l, rN_w_r` (what was flushed so far while recording).
+/// The run's signals as CSV, each column's unit in its header: `t [s]` (seconds since the
+/// run's first sample), then per robot `rN_x [m]`, `rN_y [m]`, `rN_theta [rad]`, the
+/// controller's `rN_v [m/s]` and `rN_omega [rad/s]`, the command after the safety stage
+/// `rN_v_safe [m/s]` and `rN_omega_safe [rad/s]`, `rN_e_x [m]`, `rN_e_y [m]`,
+/// `rN_e_theta [rad]`, and the wheel speeds sent `rN_w_l [rad/s]`, `rN_w_r [rad/s]` (what was
+/// flushed so far while recording). Sent as an attachment `convoy-run-ID.csv`.
 #[utoipa::path(get, path = "/runs/{id}/telemetry.csv", tag = "runs",
     params(("id" = u64, Path, description = "Run id")),
-    responses((status = 200, description = "CSV", content_type = "text/csv", body = String),
+    responses((status = 200, description = "CSV, with `Content-Disposition: attachment; filename=\"convoy-run-ID.csv\"`", content_type = "text/csv", body = String),
               (status = 400, description = "Malformed id", body = ErrorBody),
               (status = 404, description = "No such run", body = ErrorBody)))]
 pub async fn run_csv(
@@ -160,7 +171,10 @@ pub async fn run_csv(
     id: Result<Path<u64>, PathRejection>,
 ) -> ApiResult<CsvView> {
     let Path(id) = id?;
-    Ok(CsvView::from(s.runs.csv(id).await?))
+    Ok(CsvView {
+        run_id: id,
+        csv: s.runs.csv(id).await?,
+    })
 }
 
 /// A plot of the run as PNG, drawn like `convoy experiment --out`: `paths`, `velocities`,

@@ -473,6 +473,9 @@ pub fn run(
                 theta: p.theta,
                 v: c.v,
                 omega: c.omega,
+                // No safety stage runs in the experiments: the command is the controller's.
+                v_safe: c.v,
+                omega_safe: c.omega,
                 e_x: c.error.x,
                 e_y: c.error.y,
                 e_theta: c.error.theta,

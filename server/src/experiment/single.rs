@@ -26,6 +26,8 @@ fn sample(p: Pose, u: Velocity, e: crate::control::RobotError) -> RobotSample {
         theta: p.theta,
         v: u.v,
         omega: u.omega,
+        v_safe: u.v,
+        omega_safe: u.omega,
         e_x: e.x,
         e_y: e.y,
         e_theta: e.theta,

@@ -1,5 +1,6 @@
-//! Run recordings: every formation run's signals (t and per robot x, y, θ, v, ω, e_x, e_y,
-//! e_θ, ω_l, ω_r — the thesis's plots) and its summary (completion time, RMS errors, minimum
+//! Run recordings: every formation run's signals (t since the run's first sample, and per
+//! robot x, y, θ, v, ω, the command after the safety stage, e_x, e_y, e_θ, ω_l, ω_r — the
+//! thesis's plots) and its summary (completion time, RMS errors, minimum
 //! distance between robots, faults).
 //!
 //! The control tick offers one [`RunSample`] per running formation through a [`RunSink`]
@@ -57,6 +58,18 @@ impl RunSink {
     /// Samples dropped so far because the recorder fell behind.
     pub fn dropped(&self) -> u64 {
         self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// A sink and the receiving end of its channel, for tests that read the samples a tick
+    /// offers.
+    #[cfg(test)]
+    pub(crate) fn channel(capacity: usize) -> (Self, mpsc::Receiver<RunSample>) {
+        let (tx, rx) = mpsc::sync_channel(capacity);
+        let sink = Self {
+            tx,
+            dropped: Arc::new(AtomicU64::new(0)),
+        };
+        (sink, rx)
     }
 }
 
@@ -180,8 +193,12 @@ impl RunRegistry {
 
 struct ActiveRun {
     summary: RunSummary,
+    /// Rows on the run's own time: seconds since its first sample.
     recording: Recording,
     flushed: usize,
+    /// The server time of the run's first sample, seconds.
+    t_start: Option<f64>,
+    /// The server time of the last sample kept, seconds.
     last_t: f64,
     sum_sq: Vec<[f64; 3]>,
 }
@@ -189,7 +206,8 @@ struct ActiveRun {
 impl ActiveRun {
     fn push(&mut self, sample: &RunSample) -> Result<(), RecordingError> {
         let row: Vec<RobotSample> = sample.robots.iter().map(|(_, s)| *s).collect();
-        self.recording.push(sample.t_s, &row)?;
+        let t_start = *self.t_start.get_or_insert(sample.t_s);
+        self.recording.push(sample.t_s - t_start, &row)?;
         self.last_t = sample.t_s;
         for (acc, s) in self.sum_sq.iter_mut().zip(&row) {
             acc[0] += s.e_x * s.e_x;
@@ -205,13 +223,7 @@ impl ActiveRun {
         }
         let n = self.recording.len();
         self.summary.samples = n;
-        let t0 = self
-            .recording
-            .times()
-            .first()
-            .copied()
-            .unwrap_or(sample.t_s);
-        self.summary.duration_s = sample.t_s - t0;
+        self.summary.duration_s = sample.t_s - t_start;
         self.summary.rms = self
             .summary
             .robots
@@ -423,6 +435,7 @@ impl Worker {
                 summary,
                 recording: Recording::new(labels),
                 flushed: 0,
+                t_start: None,
                 last_t: f64::NEG_INFINITY,
             },
         );
@@ -694,6 +707,7 @@ mod tests {
             },
             recording: Recording::new(vec!["r1".into(), "r2".into()]),
             flushed: 0,
+            t_start: None,
             last_t: f64::NEG_INFINITY,
             sum_sq: vec![[0.0; 3]; 2],
         }
@@ -718,7 +732,7 @@ mod tests {
         let mut r = run();
         r.push(&sample(1.0, 1.0, 0.1)).expect("row");
         let first = r.pending_csv().expect("first chunk");
-        assert!(first.starts_with("t,r1_x,"));
+        assert!(first.starts_with("t [s],r1_x [m],"), "{first}");
         assert!(r.pending_csv().is_none(), "nothing new");
         r.push(&sample(1.02, 1.5, 0.2)).expect("row");
         r.push(&sample(1.04, 2.0, 0.3)).expect("row");
@@ -726,6 +740,7 @@ mod tests {
         assert!(!second.starts_with('t'), "header only once");
         let table = parse_csv(&(first + &second)).expect("parses");
         assert_eq!(table.len(), 3);
+        assert_eq!(table.times(), [0.0, 0.02, 0.04], "on the run's own time");
         assert_eq!(table.labels(), ["r1", "r2"]);
         assert_eq!(table.row(2).expect("row")[0].x, 2.0);
         assert_eq!(table.row(2).expect("row")[1].e_x, -0.3);

@@ -2,6 +2,7 @@
 //! synthetic time.
 
 use crate::config::Config;
+use crate::control::Velocity;
 use crate::control::wheels::WheelSpeeds;
 use crate::fleet::maps::embedded_map;
 use crate::fleet::model::{FormationRequest, MemberRequest, RouteRequest, Topology};
@@ -398,6 +399,66 @@ fn a_formation_leaves_a_dead_end_three_deep_without_contact() {
         FormationState::Completed
     );
     assert_eq!(world.contact_events(), 0);
+}
+
+/// A run's samples record the command after the safety stage beside the controller's: in
+/// the dead end above the filter brakes the leader, and every sample's `v_safe`, `omega_safe`
+/// and wheel speeds are those the tick sent, where `v` and `omega` stay the controller's.
+#[test]
+fn run_samples_record_the_command_the_safety_stage_sent_beside_the_controllers() {
+    let (f, mut world) = fleet_starting_at(|id| match id {
+        1 => Pose::new(3.655, 0.887, 0.0),
+        3 => Pose::new(3.740, 0.549, (-115f64).to_radians()),
+        4 => Pose::new(3.681, 0.206, (-76f64).to_radians()),
+        _ => Pose::new(0.181, 1.904, (92f64).to_radians()),
+    });
+    let members = [(1, 0.0), (3, -0.25), (4, -0.5)];
+    let id = formation_on(&f, &world, Cell::new(10, 3), Cell::new(8, 3), &members);
+    let (sink, samples) = crate::fleet::runs::RunSink::channel(64);
+    f.set_run_sink(sink);
+    f.start_formation(id).expect("start");
+    let (t0, dt) = (Instant::now(), 0.02);
+    let (mut checked, mut braked) = (0, 0);
+    let params = wheel_params(&Config::default().robots[0]);
+    for k in 1..=500u64 {
+        let now = t0 + Duration::from_secs_f64(k as f64 * dt);
+        let commands = f.tick(now, Some(&frame(&world, k, now)), dt);
+        for sample in samples.try_iter() {
+            for (robot, s) in &sample.robots {
+                let sent = commands
+                    .iter()
+                    .find(|c| c.robot_id == *robot)
+                    .expect("sent");
+                assert_eq!((s.wheel_left, s.wheel_right), (sent.left, sent.right));
+                // The wheels sent are the command after the safety stage, saturated.
+                let (wheels, _) = params.saturated_wheels(Velocity {
+                    v: s.v_safe,
+                    omega: s.omega_safe,
+                });
+                assert!(
+                    (wheels.left - sent.left).abs() < 1e-9
+                        && (wheels.right - sent.right).abs() < 1e-9,
+                    "robot {robot}: ({}, {}) maps to {wheels:?}, sent {sent:?}",
+                    s.v_safe,
+                    s.omega_safe
+                );
+                checked += 1;
+                if (s.v - s.v_safe).abs() > 0.01 {
+                    braked += 1;
+                }
+            }
+        }
+        for c in commands {
+            let w = WheelSpeeds {
+                left: c.left,
+                right: c.right,
+            };
+            world.set_wheel_command(c.robot_id, w).expect("command");
+        }
+        world.step(dt).expect("step");
+    }
+    assert!(checked > 300, "{checked} robot samples");
+    assert!(braked > 0, "the filter braked the leader in no sample");
 }
 
 /// A formation whose follower stands far from the leader, walls between them (a formation

@@ -72,6 +72,10 @@ impl RunSample {
                         theta: p.theta,
                         v: s.v,
                         omega: s.omega,
+                        // The command after the safety stage: the controller's until
+                        // [`RunSample::take_sent`] fills in what the safety stage left.
+                        v_safe: s.v,
+                        omega_safe: s.omega,
                         e_x: s.error.x,
                         e_y: s.error.y,
                         e_theta: s.error.theta,
@@ -86,6 +90,19 @@ impl RunSample {
             t_s,
             robots,
             complete: false,
+        }
+    }
+
+    /// Fills in each robot's command after the safety stage (`v_safe`, `omega_safe` and the
+    /// wheel speeds sent) from `command_of(robot id)`.
+    pub fn take_sent(&mut self, command_of: impl Fn(u32) -> Option<MemberStep>) {
+        for (id, s) in &mut self.robots {
+            if let Some(c) = command_of(*id) {
+                s.v_safe = c.v;
+                s.omega_safe = c.omega;
+                s.wheel_left = c.wheels.left;
+                s.wheel_right = c.wheels.right;
+            }
         }
     }
 
@@ -145,6 +162,14 @@ impl FleetState {
         if !self.estop {
             self.step_laws(config, input, &mut events, &mut samples, &mut pose_ages_ms);
             apply_safety(self, input.now, &mut events);
+            for sample in &mut samples {
+                sample.take_sent(|id| {
+                    self.robots
+                        .iter()
+                        .find(|r| r.config.id == id)
+                        .map(|r| r.command)
+                });
+            }
             watch_progress(self, input.now, config, &mut events);
         }
         TickOutput {

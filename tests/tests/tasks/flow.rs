@@ -142,17 +142,34 @@ async fn task_with_return_trip_completes_records_runs_and_releases_its_reservati
     let (_, one) = api.get(&format!("/runs/{run_id}")).await;
     assert_eq!(one["id"], json!(run_id));
 
-    let (status, ct, csv) = api
-        .get_bytes(&format!("/runs/{run_id}/telemetry.csv"))
-        .await;
-    assert_eq!(status, 200);
+    let response = api
+        .http
+        .get(format!("{}/runs/{run_id}/telemetry.csv", api.base))
+        .send()
+        .await
+        .expect("GET csv");
+    assert_eq!(response.status(), 200);
+    let header_of = |name: &str| {
+        response
+            .headers()
+            .get(name)
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or("")
+            .to_string()
+    };
+    let ct = header_of("content-type");
     assert!(ct.starts_with("text/csv"), "{ct}");
-    let csv = String::from_utf8(csv).expect("utf-8 csv");
+    assert_eq!(
+        header_of("content-disposition"),
+        format!("attachment; filename=\"convoy-run-{run_id}.csv\"")
+    );
+    let csv = response.text().await.expect("utf-8 csv");
     let mut lines = csv.lines();
     let header: Vec<&str> = lines.next().expect("header").split(',').collect();
-    assert_eq!(header.len(), 11);
-    assert_eq!(header[..3], ["t", "r1_x", "r1_y"]);
-    assert_eq!(header[10], "r1_w_r");
+    assert_eq!(header.len(), 13, "{header:?}");
+    assert_eq!(header[..3], ["t [s]", "r1_x [m]", "r1_y [m]"]);
+    assert_eq!(header[6..8], ["r1_v_safe [m/s]", "r1_omega_safe [rad/s]"]);
+    assert_eq!(header[12], "r1_w_r [rad/s]");
     let rows: Vec<Vec<f64>> = lines
         .map(|l| l.split(',').map(|v| v.parse().expect("number")).collect())
         .collect();
@@ -161,7 +178,13 @@ async fn task_with_return_trip_completes_records_runs_and_releases_its_reservati
         samples,
         "every recorded row is in the CSV"
     );
+    assert_eq!(rows[0][0], 0.0, "time since the run's first sample");
     assert!(rows.windows(2).all(|w| w[1][0] > w[0][0]), "time increases");
+    let last = rows.last().expect("rows");
+    assert!(
+        (last[0] - leg["duration_s"].as_f64().expect("duration")).abs() < 0.002,
+        "the last sample at the run's duration"
+    );
     let dt = (rows[rows.len() - 1][0] - rows[0][0]) / (rows.len() - 1) as f64;
     assert!(
         (0.019..0.05).contains(&dt),
