@@ -1521,6 +1521,14 @@ components:
           items:
             type: string
           type: array
+        reason:
+          description: |-
+            Why an aborted run ended, as its formation said: `aborted by request` for an
+            operator's abort, `task 3 is blocked: …`, `task 3 failed: …` or `task 3 was cancelled`
+            for the task runner's; `None` otherwise (and for runs recorded before it was kept).
+          type:
+          - string
+          - 'null'
         rms:
           description: RMS errors per robot.
           items:

@@ -1081,7 +1081,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '404':
-          description: Not in simulated mode, or no such robot
+          description: Not in simulated mode (`not_simulated`)
           content:
             application/json:
               schema:
@@ -1105,7 +1105,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: Invalid fault parameters
+          description: Invalid fault parameters (`invalid_fault`), or a robot the simulator does not have (`unknown_robot`)
           content:
             application/json:
               schema:
@@ -2929,6 +2929,14 @@ components:
           items:
             type: string
           description: 'Plot names: `GET /api/v1/runs/{id}/plots/{name}.png`.'
+        reason:
+          type:
+          - string
+          - 'null'
+          description: |-
+            Why an aborted run ended, as its formation said: `aborted by request` for an
+            operator's abort, `task 3 is blocked: …`, `task 3 failed: …` or `task 3 was cancelled`
+            for the task runner's; `None` otherwise (and for runs recorded before it was kept).
         rms:
           type: array
           items:

@@ -7,7 +7,7 @@ import { onSignIn } from './auth';
 import { CameraView } from './camera';
 import { EventsPanel, loadEventHistory } from './events';
 import { MapRenderer } from './mapview';
-import { LivePlots } from './plots';
+import { LivePlots, tickLabels } from './plots';
 import { RobotTable } from './robots';
 import { RunsPage } from './runs';
 import { startBench } from './bench';
@@ -354,6 +354,8 @@ declare global {
       robotMarks: () => Record<string, string>;
       /** The y-axis labels each live chart drew last, by chart title. */
       plotTicks: () => Record<string, string[]>;
+      /** The chart tick labeller, for the browser tests. */
+      tickLabels: typeof tickLabels;
       /** The runs page's charts of the shown run. */
       runCharts: () => ReturnType<RunsPage['chartSummaries']>;
     };
@@ -367,4 +369,5 @@ window.convoy = {
   robotMarks: () => Object.fromEntries(renderer.marks),
   plotTicks: () => Object.fromEntries(plots.ticks),
   runCharts: () => runs.chartSummaries(),
+  tickLabels,
 };

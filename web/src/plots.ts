@@ -43,11 +43,22 @@ export const CHARTS: ChartSpec[] = [
   },
 ];
 
-/** Tick labels for `splits` spaced `incr` apart: as many decimals as the spacing needs, and
- * never "-0" (a split a rounding error below zero reads "0"). */
+/** The fewest decimals (at most 6) that write every multiple of `step` exactly: 0.25 → 2,
+ * 2.5 → 1, 0.1 → 1, 5 → 0. */
+export function stepDecimals(step: number): number {
+  for (let d = 0; d < 6; d++) {
+    const scaled = step * 10 ** d;
+    if (Math.abs(scaled - Math.round(scaled)) < 1e-6 * Math.max(1, scaled)) return d;
+  }
+  return 6;
+}
+
+/** Tick labels for `splits` spaced `incr` apart: as many decimals as the spacing needs (a
+ * 0.25 spacing reads 0.25, 0.50, not 0.3, 0.5), and never "-0" (a split a rounding error
+ * below zero reads "0"). */
 export function tickLabels(splits: number[], incr: number): string[] {
   const step = Number.isFinite(incr) && incr > 0 ? incr : 1;
-  const decimals = Math.min(6, Math.max(0, Math.ceil(-Math.log10(step) - 1e-9)));
+  const decimals = stepDecimals(step);
   return splits.map((v) => {
     const text = v.toFixed(decimals);
     return /^-0(\.0*)?$/.test(text) ? text.slice(1) : text;

@@ -161,7 +161,8 @@ export function endReason(run: RunView, causes: EndCauses): string {
     case 'completed':
       return 'The leader reached the end of the route.';
     case 'aborted': {
-      const why = causes.aborts.get(run.formationId) ?? (run.taskId !== null ? causes.failures.get(run.taskId) : undefined);
+      // Kept with the run since the server records it; older runs: from the event log.
+      const why = run.summary.reason ?? causes.aborts.get(run.formationId) ?? (run.taskId !== null ? causes.failures.get(run.taskId) : undefined);
       if (!why) return 'Aborted (the reason is no longer in the event log).';
       const sentence = /^aborted\b/i.test(why) ? why.charAt(0).toUpperCase() + why.slice(1) : `Aborted: ${why}`;
       return /[.!]$/.test(sentence) ? sentence : `${sentence}.`;

@@ -278,9 +278,23 @@ test('a chart without samples says so; tick labels never read -0', async () => {
   // On the live page every chart has samples (the note is hidden) and no label is "-0".
   await waitFor(async () => (await page.$$eval('[data-testid=chart-empty]', (els) => els.filter((e) => !e.hidden).length)) === 0, 5000, 'charts with samples');
   await waitFor(async () => Object.keys(await page.evaluate(() => window.convoy.plotTicks())).length === 3, 5000, 'tick labels drawn');
+  // Labels say the value of their split: a 0.25 spacing keeps its second decimal.
+  const labelled = await page.evaluate(() => [
+    window.convoy.tickLabels([0, 0.25, 0.5, 0.75, 1], 0.25),
+    window.convoy.tickLabels([0, 2.5, 5, 7.5], 2.5),
+    window.convoy.tickLabels([-0.1, -1e-12, 0.1], 0.1),
+    window.convoy.tickLabels([0, 20, 40], 20),
+  ]);
+  assert.deepEqual(labelled, [
+    ['0.00', '0.25', '0.50', '0.75', '1.00'],
+    ['0.0', '2.5', '5.0', '7.5'],
+    ['-0.1', '0.0', '0.1'],
+    ['0', '20', '40'],
+  ]);
   const ticks = await page.evaluate(() => window.convoy.plotTicks());
   for (const [title, labels] of Object.entries(ticks)) {
     assert.ok(labels.length > 0, `${title} has tick labels`);
+    assert.equal(new Set(labels).size, labels.length, `${title}: no two ticks read the same (${labels.join(', ')})`);
     for (const t of labels) assert.doesNotMatch(String(t), /^-0(\.0*)?$/, `${title} tick "${t}"`);
     // Robots standing still read 0: a band around it, not uPlot's 0–100 placeholder axis.
     assert.ok(!labels.map(String).includes('100'), `${title} ticks ${labels.join(', ')}`);
@@ -534,8 +548,16 @@ test('the camera view shows frames', async () => {
   await page.click('[data-testid=camera-enlarge]');
   await waitFor(async () => {
     const big = await page.locator('[data-testid=camera]').boundingBox();
+    const card = await page.locator('.camera-card').boundingBox();
     const vp = page.viewportSize();
-    return big.width > small.width * 1.3 && (big.width > vp.width * 0.8 || big.height > vp.height * 0.7);
+    // The image grows in both directions (a card collapsed to its header once passed on
+    // width alone), and the card covers the window.
+    return (
+      big.width > small.width * 1.3 &&
+      big.height > small.height * 1.3 &&
+      (big.width > vp.width * 0.8 || big.height > vp.height * 0.7) &&
+      card.height > vp.height * 0.8
+    );
   }, 3000, 'the camera enlarged');
   await screenshot(page, '06-camera-enlarged');
   await page.keyboard.press('Escape');
@@ -609,7 +631,12 @@ test('the runs page: newest first, runs of a task under it, labels with units, w
       const ofTask = runs.filter((r) => String(r.task_id) === g.task).map((r) => String(r.id)).sort();
       assert.deepEqual(g.runs.map((r) => r.id).sort(), ofTask, `the runs of task ${g.task} together`);
     }
-    for (const r of g.runs) assert.ok(r.why.length > 5, `run ${r.id} says why it ended: ${r.text}`);
+    for (const r of g.runs) {
+      assert.ok(r.why.length > 5, `run ${r.id} says why it ended: ${r.text}`);
+      // The reason the server kept with the run is the one shown.
+      const kept = runs.find((x) => String(x.id) === r.id)?.reason;
+      if (kept) assert.ok(r.why.toLowerCase().includes(kept.toLowerCase().replace(/\.$/, '')), `run ${r.id}: "${r.why}" shows "${kept}"`);
+    }
   }
   const all = groups.flatMap((g) => g.runs);
   const done = all.find((r) => r.state === 'completed');

@@ -35,7 +35,7 @@ where
             .map(JsonBody)
             .map_err(|e| {
                 let path = e.path().to_string();
-                let what = e.into_inner();
+                let what = crate::api::error::in_user_words(&e.into_inner().to_string());
                 let message = if path == "." {
                     format!("invalid request body: {what}")
                 } else {

@@ -220,9 +220,70 @@ impl From<axum::extract::ws::rejection::WebSocketUpgradeRejection> for ApiError 
     }
 }
 
+/// What serde and axum call a Rust type, in the user's words: `u32` is "a whole number of 0
+/// or more", `i32` "a whole number", `f64` "a number", a sequence "a list", a map or struct
+/// "an object".
+fn type_in_words(rust: &str) -> Option<&'static str> {
+    Some(match rust {
+        "u8" | "u16" | "u32" | "u64" | "u128" | "usize" => "a whole number of 0 or more",
+        "i8" | "i16" | "i32" | "i64" | "i128" | "isize" => "a whole number",
+        "f32" | "f64" | "floating point" => "a number",
+        "a sequence" => "a list",
+        "a map" => "an object",
+        "bool" => "true or false",
+        _ if rust.starts_with("struct ") || rust.starts_with("a struct ") => "an object",
+        _ if rust.starts_with("tuple struct ") => "a list",
+        _ => return None,
+    })
+}
+
+/// A serde or axum message in the user's words: the Rust type after "expected"
+/// (`expected u32`) becomes what a JSON or URL author would call it (see [`type_in_words`]),
+/// and the kind of value after "invalid type:" too (`sequence` → `list`, `map` → `object`,
+/// `floating point` → `number`); the rest is kept.
+pub fn in_user_words(message: &str) -> String {
+    let mut text = message.to_string();
+    for (rust, words) in [
+        ("invalid type: sequence", "invalid type: list"),
+        ("invalid type: map", "invalid type: object"),
+        ("invalid type: floating point", "invalid type: number"),
+    ] {
+        text = text.replace(rust, words);
+    }
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text.as_str();
+    while let Some(i) = rest.find("expected ") {
+        let after = i + "expected ".len();
+        out.push_str(&rest[..after]);
+        rest = &rest[after..];
+        // The type runs to the next ',' or the end (`expected u32`, `expected u32, found …`).
+        let word = &rest[..rest.find(',').unwrap_or(rest.len())];
+        if let Some(words) = type_in_words(word.trim_end()) {
+            out.push_str(words);
+            rest = &rest[word.trim_end().len()..];
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
+/// 400 `invalid_path`: a path segment that is not what the endpoint takes ("`abc` in the path
+/// is not a whole number of 0 or more", where axum says "Cannot parse `abc` to a `u64`").
 impl From<PathRejection> for ApiError {
     fn from(r: PathRejection) -> Self {
-        Self::new(StatusCode::BAD_REQUEST, "invalid_path", r.body_text())
+        let text = r.body_text();
+        let message = match text
+            .split_once("Cannot parse `")
+            .and_then(|(_, tail)| tail.split_once("` to a `"))
+            .and_then(|(value, tail)| Some((value, tail.strip_suffix('`')?)))
+        {
+            Some((value, rust)) => match type_in_words(rust) {
+                Some(words) => format!("`{value}` in the path is not {words}"),
+                None => in_user_words(&text),
+            },
+            None => in_user_words(&text),
+        };
+        Self::new(StatusCode::BAD_REQUEST, "invalid_path", message)
     }
 }
 
@@ -237,7 +298,7 @@ impl From<QueryRejection> for ApiError {
         Self::new(
             StatusCode::BAD_REQUEST,
             "invalid_query",
-            format!("bad query: {detail}"),
+            format!("bad query: {}", in_user_words(detail)),
         )
     }
 }
@@ -265,6 +326,43 @@ pub type ApiResult<T> = Result<T, ApiError>;
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn rust_type_names_read_as_the_user_would_say_them() {
+        use super::in_user_words as words;
+        assert_eq!(
+            words("invalid type: string \"high\", expected i32"),
+            "invalid type: string \"high\", expected a whole number"
+        );
+        assert_eq!(
+            words("invalid value: integer `-1`, expected u64"),
+            "invalid value: integer `-1`, expected a whole number of 0 or more"
+        );
+        assert_eq!(
+            words("invalid type: sequence, expected u32"),
+            "invalid type: list, expected a whole number of 0 or more"
+        );
+        assert_eq!(
+            words("invalid type: floating point `1.5`, expected u32"),
+            "invalid type: number `1.5`, expected a whole number of 0 or more"
+        );
+        assert_eq!(
+            words("invalid type: string \"a\", expected f64"),
+            "invalid type: string \"a\", expected a number"
+        );
+        assert_eq!(
+            words("invalid type: map, expected a sequence"),
+            "invalid type: object, expected a list"
+        );
+        assert_eq!(
+            words("invalid type: integer `3`, expected struct FormationRequest"),
+            "invalid type: integer `3`, expected an object"
+        );
+        assert_eq!(
+            words("unknown variant `x`, expected one of `a`, `b`"),
+            "unknown variant `x`, expected one of `a`, `b`"
+        );
+    }
+
     use super::*;
 
     #[test]

@@ -19,9 +19,11 @@ impl From<FaultCommandError> for ApiError {
             FaultCommandError::Invalid(_) => {
                 ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_fault", message)
             }
+            // As on `/formations` and `/tasks`: a robot the fleet does not have is a bad
+            // value in the body, not a missing resource.
             FaultCommandError::UnknownRobot(_)
             | FaultCommandError::Sim(FaultError::UnknownRobot(_)) => {
-                ApiError::new(StatusCode::NOT_FOUND, "not_found", message)
+                ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, "unknown_robot", message)
             }
             // The simulator could not apply it (e.g. the pty could not be recreated).
             FaultCommandError::Sim(_) => {
@@ -36,11 +38,11 @@ impl From<FaultCommandError> for ApiError {
     responses((status = 200, description = "Fault applied", body = FaultAck),
               (status = 400, description = "Malformed JSON", body = ErrorBody),
               (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
-              (status = 404, description = "Not in simulated mode, or no such robot", body = ErrorBody),
+              (status = 404, description = "Not in simulated mode (`not_simulated`)", body = ErrorBody),
               (status = 409, description = "The simulator could not apply it", body = ErrorBody),
               (status = 413, description = "Body too large", body = ErrorBody),
               (status = 415, description = "Not JSON", body = ErrorBody),
-              (status = 422, description = "Invalid fault parameters", body = ErrorBody)))]
+              (status = 422, description = "Invalid fault parameters (`invalid_fault`), or a robot the simulator does not have (`unknown_robot`)", body = ErrorBody)))]
 pub async fn inject_fault(
     injector: Option<Extension<Arc<FaultInjector>>>,
     JsonBody(body): JsonBody<FaultRequest>,

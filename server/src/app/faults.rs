@@ -116,7 +116,7 @@ pub enum FaultCommandError {
     #[error("{0}")]
     Invalid(String),
     /// No simulated robot has this id.
-    #[error("robot {0} not found")]
+    #[error("unknown robot {0}")]
     UnknownRobot(u32),
     /// The simulator could not apply it.
     #[error(transparent)]

@@ -134,6 +134,11 @@ pub struct RunSummary {
     pub rms: Vec<RobotRms>,
     /// Smallest distance between any two robots of the formation during the run, metres.
     pub min_pair_distance_m: Option<f64>,
+    /// Why an aborted run ended, as its formation said: `aborted by request` for an
+    /// operator's abort, `task 3 is blocked: …`, `task 3 failed: …` or `task 3 was cancelled`
+    /// for the task runner's; `None` otherwise (and for runs recorded before it was kept).
+    #[serde(default)]
+    pub reason: Option<String>,
     /// Faults reported for the formation or its robots during the run.
     pub faults: Vec<String>,
     /// Samples lost because the recorder fell behind (the control loop never waits).
@@ -408,6 +413,7 @@ impl Worker {
             samples: 0,
             rms: Vec::new(),
             min_pair_distance_m: None,
+            reason: None,
             faults: Vec::new(),
             dropped_samples: 0,
             safety: Default::default(),
@@ -463,9 +469,12 @@ impl Worker {
     /// or aborted closes its run, once the samples its last tick offered (sent before the
     /// event) are taken.
     fn on_event(&mut self, event: &EventKind, rx: &mpsc::Receiver<RunSample>) {
-        let (fid, state) = match event {
-            EventKind::Completed { formation_id, .. } => (*formation_id, "completed"),
-            EventKind::Aborted { formation_id, .. } => (*formation_id, "aborted"),
+        let (fid, state, reason) = match event {
+            EventKind::Completed { formation_id, .. } => (*formation_id, "completed", None),
+            EventKind::Aborted {
+                formation_id,
+                reason,
+            } => (*formation_id, "aborted", Some(reason.clone())),
             _ => {
                 self.fault(event);
                 return;
@@ -474,7 +483,8 @@ impl Worker {
         while let Ok(sample) = rx.try_recv() {
             self.take(sample);
         }
-        if self.active.contains_key(&fid) {
+        if let Some(run) = self.active.get_mut(&fid) {
+            run.summary.reason = reason;
             self.finish(fid, state);
         }
     }
@@ -484,9 +494,15 @@ impl Worker {
     fn reconcile(&mut self) {
         let open: Vec<u64> = self.active.keys().copied().collect();
         for fid in open {
-            match self.fleet.formation(fid).map(|f| f.state) {
+            let formation = self.fleet.formation(fid);
+            match formation.as_ref().map(|f| f.state) {
                 Some(FormationState::Completed) => self.finish(fid, "completed"),
-                Some(FormationState::Aborted) | None => self.finish(fid, "aborted"),
+                Some(FormationState::Aborted) | None => {
+                    if let Some(run) = self.active.get_mut(&fid) {
+                        run.summary.reason = formation.and_then(|f| f.reason);
+                    }
+                    self.finish(fid, "aborted");
+                }
                 Some(_) => {}
             }
         }
@@ -698,6 +714,7 @@ mod tests {
                 samples: 0,
                 rms: Vec::new(),
                 min_pair_distance_m: None,
+                reason: None,
                 faults: Vec::new(),
                 dropped_samples: 0,
                 safety: Default::default(),

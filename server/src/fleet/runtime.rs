@@ -978,12 +978,22 @@ impl Fleet {
         id: u64,
         action: FormationAction,
     ) -> Result<FormationView, FleetError> {
+        self.preview_action_for(id, action, ABORT_REASON)
+    }
+
+    /// [`Fleet::preview_action`], an abort saying `reason`.
+    pub fn preview_action_for(
+        &self,
+        id: u64,
+        action: FormationAction,
+        reason: &str,
+    ) -> Result<FormationView, FleetError> {
         let s = self.lock();
         let (f, to) = Self::action_allowed(&s, id, action)?;
         let mut view = self.formation_view(f, self.now());
         view.state = to;
         if action == FormationAction::Abort {
-            view.reason = Some(ABORT_REASON.into());
+            view.reason = Some(reason.into());
         }
         Ok(view)
     }
@@ -994,6 +1004,17 @@ impl Fleet {
         &self,
         id: u64,
         action: FormationAction,
+    ) -> Result<FormationView, FleetError> {
+        self.apply_action_for(id, action, ABORT_REASON)
+    }
+
+    /// [`Fleet::apply_action`], an abort saying `reason` (in the formation, its `aborted`
+    /// event and so its run).
+    fn apply_action_for(
+        &self,
+        id: u64,
+        action: FormationAction,
+        reason: &str,
     ) -> Result<FormationView, FleetError> {
         let now = self.now();
         let mut s = self.lock();
@@ -1017,10 +1038,10 @@ impl Fleet {
             FormationState::Paused => EventKind::Paused { formation_id: id },
             _ => {
                 f.finished_at = Some(now);
-                f.reason = Some(ABORT_REASON.into());
+                f.reason = Some(reason.into());
                 EventKind::Aborted {
                     formation_id: id,
-                    reason: ABORT_REASON.into(),
+                    reason: reason.into(),
                 }
             }
         };
@@ -1085,6 +1106,12 @@ impl Fleet {
     /// Aborts a formation that has not ended; its robots are freed and its route released.
     pub fn abort_formation(&self, id: u64) -> Result<FormationView, FleetError> {
         self.apply_action(id, FormationAction::Abort)
+    }
+
+    /// Aborts a formation as [`Fleet::abort_formation`] does, saying why (the task runner
+    /// stopping a blocked, failed or cancelled task's formation).
+    pub fn abort_formation_for(&self, id: u64, reason: &str) -> Result<FormationView, FleetError> {
+        self.apply_action_for(id, FormationAction::Abort, reason)
     }
 
     /// Engages the emergency stop: from the next tick on every robot gets zero wheel speeds;

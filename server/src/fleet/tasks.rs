@@ -691,10 +691,11 @@ impl TaskRunner {
             .map_err(|e| FleetError::conflict("invalid_state", e.to_string()))?;
         // Stored first, then done: a refused commit leaves the formation and its routes as
         // they were, so memory and database agree.
-        let record = self.preview_stop(entry.formation, entry.task.id);
+        let why = format!("task {id} was cancelled");
+        let record = self.preview_stop(entry.formation, entry.task.id, &why);
         self.store_teardown(task.route_ids.clone(), record, task.clone())
             .await?;
-        self.stop_formation(entry.formation, entry.task.id);
+        self.stop_formation(entry.formation, entry.task.id, &why);
         self.release_routes(&task.route_ids);
         self.park_later(&task.robots);
         entry.task = task;
@@ -761,7 +762,11 @@ impl TaskRunner {
             .into());
         }
         // Replan: drop the old formation and routes, then plan from where the robots are.
-        let formation = self.stop_formation(entry.formation, entry.task.id);
+        let why = format!(
+            "task {} resumed: it replans from where its robots stand",
+            entry.task.id
+        );
+        let formation = self.stop_formation(entry.formation, entry.task.id, &why);
         let released = self.release_routes(&entry.task.route_ids);
         let mut task = entry.task.clone();
         task.apply(&TaskEvent::Plan, now_ms())
@@ -808,10 +813,7 @@ impl TaskRunner {
             .failure
             .clone()
             .or_else(|| view.wait_message.clone())
-            .or_else(|| {
-                view.pause_cause
-                    .map(|c| format!("paused: {}", serde_json::to_string(&c).unwrap_or_default()))
-            });
+            .or_else(|| view.pause_cause.map(|c| c.describe().to_string()));
         self.inner.fleet.emit_event(EventKind::TaskChanged {
             task_id: view.id,
             state: view.state,
@@ -819,13 +821,15 @@ impl TaskRunner {
         });
     }
 
-    /// Aborts the formation if it has not ended; returns its record to store.
+    /// Aborts the formation if it has not ended, saying `why` ("task 3 is blocked: …");
+    /// returns its record to store.
     fn stop_formation(
         &self,
         formation: Option<u64>,
         task: TaskId,
+        why: &str,
     ) -> Option<crate::store::FormationRecord> {
-        self.formation_end(formation, task, true)
+        self.formation_end(formation, task, why, true)
     }
 
     /// The record `stop_formation` will leave, without stopping anything.
@@ -833,8 +837,9 @@ impl TaskRunner {
         &self,
         formation: Option<u64>,
         task: TaskId,
+        why: &str,
     ) -> Option<crate::store::FormationRecord> {
-        self.formation_end(formation, task, false)
+        self.formation_end(formation, task, why, false)
     }
 
     /// The record of the formation once ended: aborted now (`abort`), or as an abort would
@@ -843,15 +848,16 @@ impl TaskRunner {
         &self,
         formation: Option<u64>,
         task: TaskId,
+        why: &str,
         abort: bool,
     ) -> Option<crate::store::FormationRecord> {
         let fid = formation?;
         let fleet = &self.inner.fleet;
         let view = match fleet.formation(fid) {
             Ok(f) if !f.state.is_terminal() => if abort {
-                fleet.abort_formation(fid)
+                fleet.abort_formation_for(fid, why)
             } else {
-                fleet.preview_action(fid, crate::fleet::lifecycle::FormationAction::Abort)
+                fleet.preview_action_for(fid, crate::fleet::lifecycle::FormationAction::Abort, why)
             }
             .ok()?,
             Ok(f) => f,
@@ -980,7 +986,8 @@ impl TaskRunner {
     }
 
     async fn fail(&self, entry: &mut Entry, reason: String) {
-        let formation = self.stop_formation(entry.formation, entry.task.id);
+        let why = format!("task {} failed: {reason}", entry.task.id);
+        let formation = self.stop_formation(entry.formation, entry.task.id, &why);
         let released = self.release_routes(&entry.task.route_ids);
         if entry
             .task
@@ -1974,7 +1981,8 @@ impl TaskRunner {
                 // The progress watchdog fired: stop this formation and recover from where
                 // the robots stand (the pass retries the task).
                 let reason = f.blocked.clone().unwrap_or_default();
-                let formation = self.stop_formation(entry.formation, entry.task.id);
+                let why = format!("task {} is blocked: {reason}", entry.task.id);
+                let formation = self.stop_formation(entry.formation, entry.task.id, &why);
                 let released = self.release_routes(&entry.task.route_ids);
                 let robots = entry.task.robots.clone();
                 let mut task = entry.task.clone();

@@ -127,6 +127,18 @@ pub enum PauseCause {
     MemberLost,
 }
 
+impl PauseCause {
+    /// Why the task is paused, in words ("paused by the e-stop").
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::Operator => "paused by an operator",
+            Self::Estop => "paused by the e-stop",
+            Self::Restart => "paused by a server restart (robots may have moved)",
+            Self::MemberLost => "paused by a lost robot (unseen by the camera or offline)",
+        }
+    }
+}
+
 /// Something that happens to a task.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "snake_case", tag = "event")]

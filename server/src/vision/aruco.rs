@@ -734,6 +734,12 @@ fn finite(points: &[Point]) -> bool {
         .all(|p| p.x.is_finite() && p.y.is_finite() && p.x.abs() < 1e6 && p.y.abs() < 1e6)
 }
 
+/// The font scale of overlay labels on a frame `width` pixels wide: 1.4 (about 30 px high)
+/// on a 1280 px frame, never below 0.6.
+fn text_scale(width: i32) -> f64 {
+    (f64::from(width) / 900.0).max(0.6)
+}
+
 /// Draws overlay shapes on a colour copy of `frame` (Fig. 4.6 of the thesis): filled shapes
 /// are blended at 40 % under the outlines, lines, circles, arrows and labels.
 pub fn draw_overlay(frame: &Frame, shapes: &[Shape]) -> Result<Frame> {
@@ -844,20 +850,53 @@ pub fn draw_overlay(frame: &Frame, shapes: &[Shape]) -> Result<Frame> {
             }
             Shape::Text { at, text, colour } => {
                 if finite(&[*at]) {
-                    imgproc::put_text(
-                        &mut out,
-                        text,
-                        cv_point(*at),
-                        imgproc::FONT_HERSHEY_SIMPLEX,
-                        0.5,
-                        bgr(*colour),
-                        1,
-                        imgproc::LINE_AA,
-                        false,
-                    )?;
+                    // Legible where the dashboard shows the frame (a card about 500 px wide
+                    // for a 1280 px frame): the font scales with the frame, in the colour
+                    // over a dark outline so it reads on the light floor and the dark markers.
+                    let scale = text_scale(out.cols());
+                    let thickness = (scale * 1.5).round().max(1.0) as i32;
+                    for (c, t) in [(Scalar::all(0.0), thickness + 3), (bgr(*colour), thickness)] {
+                        imgproc::put_text(
+                            &mut out,
+                            text,
+                            cv_point(*at),
+                            imgproc::FONT_HERSHEY_SIMPLEX,
+                            scale,
+                            c,
+                            t,
+                            imgproc::LINE_AA,
+                            false,
+                        )?;
+                    }
                 }
             }
         }
     }
     Ok(Frame { mat: out })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vision::overlay::{MARKER_COLOUR, Shape};
+
+    /// A robot's label on a 1280 × 720 frame is about 30 px high: legible once the
+    /// dashboard shrinks the frame to its card (it was 0.5 scale, 11 px, 4 px on screen).
+    #[test]
+    fn overlay_labels_are_drawn_large_enough_to_read_in_the_dashboard() {
+        let frame = Frame::filled(1280, 720, 60).expect("frame");
+        let label = Shape::Text {
+            at: Point::new(600.0, 360.0),
+            text: "R3".into(),
+            colour: MARKER_COLOUR,
+        };
+        let drawn = draw_overlay(&frame, &[label]).expect("drawn");
+        let jpeg = drawn.encode_jpeg(95).expect("jpeg");
+        let gray = Frame::decode_gray(&jpeg).expect("gray");
+        let rows: Vec<u32> = (0..gray.height())
+            .filter(|&y| (500..760).any(|x| gray.gray_at(x, y).is_some_and(|g| g > 100)))
+            .collect();
+        let height = rows.last().expect("label pixels") - rows.first().expect("label pixels");
+        assert!(height >= 25, "label {height} px high");
+    }
 }

@@ -193,7 +193,44 @@ async fn bad_requests_get_clear_4xx_errors() -> anyhow::Result<()> {
     let (st, b) = s.get("/routes/999").await?;
     assert_error(st, &b, 404, "not_found", "route 999");
     let (st, b) = s.get("/routes/abc").await?;
-    assert_error(st, &b, 400, "invalid_path", "");
+    assert_error(
+        st,
+        &b,
+        400,
+        "invalid_path",
+        "`abc` in the path is not a whole number of 0 or more",
+    );
+    // Values of the wrong type are named in JSON's words, never Rust's (`u32`, `i32`, `u64`,
+    // `f64`, `sequence`).
+    for (path, body, expected) in [
+        (
+            "/tasks",
+            json!({"from": "start", "to": "goal", "priority": "high"}),
+            "priority: invalid type: string \"high\", expected a whole number",
+        ),
+        (
+            "/formations",
+            json!({"route_id": 1, "members": [{"robot_id": "a"}]}),
+            "expected a whole number of 0 or more",
+        ),
+        (
+            "/formations",
+            json!({"route_id": -1, "members": [{"robot_id": 1}]}),
+            "route_id: invalid value: integer `-1`, expected a whole number of 0 or more",
+        ),
+        (
+            "/tasks",
+            json!({"from": "start", "to": "goal", "offset_m": "wide"}),
+            "expected a number",
+        ),
+    ] {
+        let (st, b) = s.post(path, &body).await?;
+        assert_error(st, &b, 422, "invalid_body", expected);
+        let message = b["message"].as_str().unwrap_or_default();
+        for rust in ["u32", "i32", "u64", "f64", "sequence", "struct "] {
+            assert!(!message.contains(rust), "{path} {body}: {message}");
+        }
+    }
     let (st, b) = s.get("/robots/77").await?;
     assert_error(st, &b, 404, "not_found", "robot 77");
     let (st, b) = s.get("/nope").await?;

@@ -794,14 +794,19 @@ async fn body_and_websocket_limits_and_client_cap() -> anyhow::Result<()> {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn faults_are_validated_and_unknown_robots_are_404() -> anyhow::Result<()> {
+async fn faults_are_validated_and_unknown_robots_are_422_as_elsewhere() -> anyhow::Result<()> {
     let s = TestServer::start(sim_config()).await?;
     let (st, b) = fault(
         &s,
         json!({"kind": "hide_marker", "robot_id": 99, "duration_s": 1.0}),
     )
     .await?;
-    assert_eq!((st, b["error"].as_str()), (404, Some("not_found")), "{b}");
+    assert_eq!(
+        (st, b["error"].as_str()),
+        (422, Some("unknown_robot")),
+        "{b}"
+    );
+    assert_eq!(b["message"], "unknown robot 99", "{b}");
     let (st, b) = fault(
         &s,
         json!({"kind": "hide_marker", "robot_id": 1, "duration_s": -1.0}),

@@ -288,6 +288,24 @@ async fn conflicting_task_waits_with_its_reason_starts_after_and_cancels() {
     let (_, robot) = api.get("/robots/3").await;
     assert!(robot["formation_id"].is_null());
     assert_eq!(robot["v"], 0.0);
+    // Its run says why it ended, kept with the run (not only in the event log).
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
+    let run = loop {
+        let (_, runs) = api.get(&format!("/runs?task={second}&state=aborted")).await;
+        if let Some(r) = runs.as_array().and_then(|r| r.last()).cloned() {
+            break r;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no aborted run of task {second}"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    assert_eq!(
+        run["reason"],
+        format!("task {second} was cancelled"),
+        "{run}"
+    );
     let (status, again) = api.post_empty(&format!("/tasks/{second}/cancel")).await;
     assert_eq!(status, 409, "{again}");
     assert_eq!(again["error"], "invalid_state");
