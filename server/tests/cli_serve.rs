@@ -86,14 +86,32 @@ impl Serve {
 
     /// A bodiless `method` request for `path` over HTTP/1.1: status code and JSON body.
     fn request(&self, method: &str, path: &str) -> (u16, serde_json::Value) {
+        self.send(method, path, None)
+    }
+
+    /// A `method` request for `path` over HTTP/1.1 with an optional JSON body: status code
+    /// and JSON body.
+    fn send(
+        &self,
+        method: &str,
+        path: &str,
+        json: Option<&serde_json::Value>,
+    ) -> (u16, serde_json::Value) {
         let mut stream = TcpStream::connect(&self.addr).unwrap();
         stream
             .set_read_timeout(Some(Duration::from_secs(10)))
             .unwrap();
+        let body = json.map(|j| j.to_string()).unwrap_or_default();
+        let content_type = if json.is_some() {
+            "Content-Type: application/json\r\n"
+        } else {
+            ""
+        };
         write!(
             stream,
-            "{method} {path} HTTP/1.1\r\nHost: {}\r\nContent-Length: 0\r\nConnection: close\r\n\r\n",
-            self.addr
+            "{method} {path} HTTP/1.1\r\nHost: {}\r\n{content_type}Content-Length: {}\r\nConnection: close\r\n\r\n{body}",
+            self.addr,
+            body.len()
         )
         .unwrap();
         let mut response = String::new();
@@ -154,7 +172,15 @@ fn sigterm_stops_robots_and_exits_cleanly() {
         "{}",
         s.banner
     );
-    // Fleet events are logged (structured, on standard error): here the e-stop.
+    // Fleet events are logged (structured, on standard error): a task's lifecycle at info,
+    // a fault at warn and its recovery at info, the e-stop at warn.
+    let task = serde_json::json!({"from": "start", "to": "goal", "robots": 2});
+    let (status, created) = s.send("POST", "/api/v1/tasks", Some(&task));
+    assert_eq!(status, 201, "{created}");
+    let fault = serde_json::json!({"kind": "hide_marker", "robot_id": 4, "duration_s": 0.6});
+    let (status, ack) = s.send("POST", "/api/v1/sim/faults", Some(&fault));
+    assert_eq!(status, 200, "{ack}");
+    std::thread::sleep(Duration::from_millis(1500));
     let (status, estop) = s.request("POST", "/api/v1/estop");
     assert_eq!((status, &estop["engaged"]), (200, &serde_json::json!(true)));
     std::thread::sleep(Duration::from_millis(300));
@@ -173,6 +199,28 @@ fn sigterm_stops_robots_and_exits_cleanly() {
     assert!(stdout.contains("/api/v1/openapi.json"), "{stdout}");
     assert!(
         stderr.contains("WARN") && stderr.contains("emergency stop engaged"),
+        "{stderr}"
+    );
+    let lines: Vec<&str> = stderr.lines().collect();
+    let logged = |level: &str, words: &[&str]| {
+        lines
+            .iter()
+            .any(|l| l.contains(level) && words.iter().all(|w| l.contains(w)))
+    };
+    assert!(
+        logged("INFO", &["task changed", "task=1", "state=\"queued\""]),
+        "{stderr}"
+    );
+    assert!(
+        logged("INFO", &["task changed", "task=1", "state=\"running\""]),
+        "{stderr}"
+    );
+    assert!(
+        logged("WARN", &["code=\"pose_stale\"", "robot=4"]),
+        "{stderr}"
+    );
+    assert!(
+        logged("INFO", &["recovered", "code=\"pose_stale\"", "robot=4"]),
         "{stderr}"
     );
     assert!(dir.path().join("convoy.db").exists(), "--db not used");

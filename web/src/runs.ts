@@ -9,7 +9,7 @@ import { API, ApiError, authedFetch, get } from './api';
 import { token } from './auth';
 import { parseCsv, type Table } from './csv';
 import type { RunView } from './model';
-import { type ChartSpec, chartOptions } from './plots';
+import { CHARTS, type ChartSpec, chartOptions } from './plots';
 import { runView } from './wire';
 
 /** CSV column names accepted for each plotted signal. */
@@ -38,23 +38,9 @@ export const RUN_CHARTS: ChartSpec<string>[] = [
       { label: 'ω after safety [rad/s]', key: 'omegaSafe', colour: '#9c2a2a', dash: [6, 4] },
     ],
   },
-  {
-    title: 'Errors (robot frame)',
-    unit: 'm · rad',
-    series: [
-      { label: 'e_x [m]', key: 'ex', colour: '#2f80ed' },
-      { label: 'e_y [m]', key: 'ey', colour: '#27ae60' },
-      { label: 'e_θ [rad]', key: 'etheta', colour: '#9b51e0' },
-    ],
-  },
-  {
-    title: 'Wheel speeds sent',
-    unit: 'rad/s',
-    series: [
-      { label: 'ω_l [rad/s]', key: 'wl', colour: '#f2994a' },
-      { label: 'ω_r [rad/s]', key: 'wr', colour: '#00a3a3' },
-    ],
-  },
+  // The errors as the live charts show them; the wheel speeds are those sent.
+  CHARTS[1] as ChartSpec<string>,
+  { ...(CHARTS[2] as ChartSpec<string>), title: 'Wheel speeds sent' },
 ];
 
 /** Times on the run's own clock: seconds since its first sample (runs recorded before the

@@ -375,6 +375,20 @@ fn a_robot_left_below_the_guard_distance_drives_away_without_its_formation_being
     assert_eq!(world.contact_events(), 0);
 }
 
+/// The fleet and formation of the dead-end case below: robots 1, 3 and 4 in column 10 as a
+/// soak left them, their formation (not started) on a route from (10,3) to (8,3).
+fn formation_in_the_dead_end() -> (Arc<Fleet>, World, u64) {
+    let (f, world) = fleet_starting_at(|id| match id {
+        1 => Pose::new(3.655, 0.887, 0.0),
+        3 => Pose::new(3.740, 0.549, (-115f64).to_radians()),
+        4 => Pose::new(3.681, 0.206, (-76f64).to_radians()),
+        _ => Pose::new(0.181, 1.904, (92f64).to_radians()),
+    });
+    let members = [(1, 0.0), (3, -0.25), (4, -0.5)];
+    let id = formation_on(&f, &world, Cell::new(10, 3), Cell::new(8, 3), &members);
+    (f, world, id)
+}
+
 /// Leaving a dead end three deep: in environment 1's column 10 (cells (10,3) to (10,5), the
 /// column closed below and on both sides) a formation that drove in leaves with its last
 /// robot leading. The poses are those a 200-task soak (seed 1) left there: the leader faces
@@ -384,14 +398,7 @@ fn a_robot_left_below_the_guard_distance_drives_away_without_its_formation_being
 /// rate the three stood there for good ("safety filter holding robots 1, 3 and 4").
 #[test]
 fn a_formation_leaves_a_dead_end_three_deep_without_contact() {
-    let (f, mut world) = fleet_starting_at(|id| match id {
-        1 => Pose::new(3.655, 0.887, 0.0),
-        3 => Pose::new(3.740, 0.549, (-115f64).to_radians()),
-        4 => Pose::new(3.681, 0.206, (-76f64).to_radians()),
-        _ => Pose::new(0.181, 1.904, (92f64).to_radians()),
-    });
-    let members = [(1, 0.0), (3, -0.25), (4, -0.5)];
-    let id = formation_on(&f, &world, Cell::new(10, 3), Cell::new(8, 3), &members);
+    let (f, mut world, id) = formation_in_the_dead_end();
     f.start_formation(id).expect("start");
     drive_while_running(&f, &mut world, id, 60.0);
     assert_eq!(
@@ -406,14 +413,7 @@ fn a_formation_leaves_a_dead_end_three_deep_without_contact() {
 /// and wheel speeds are those the tick sent, where `v` and `omega` stay the controller's.
 #[test]
 fn run_samples_record_the_command_the_safety_stage_sent_beside_the_controllers() {
-    let (f, mut world) = fleet_starting_at(|id| match id {
-        1 => Pose::new(3.655, 0.887, 0.0),
-        3 => Pose::new(3.740, 0.549, (-115f64).to_radians()),
-        4 => Pose::new(3.681, 0.206, (-76f64).to_radians()),
-        _ => Pose::new(0.181, 1.904, (92f64).to_radians()),
-    });
-    let members = [(1, 0.0), (3, -0.25), (4, -0.5)];
-    let id = formation_on(&f, &world, Cell::new(10, 3), Cell::new(8, 3), &members);
+    let (f, mut world, id) = formation_in_the_dead_end();
     let (sink, samples) = crate::fleet::runs::RunSink::channel(64);
     f.set_run_sink(sink);
     f.start_formation(id).expect("start");

@@ -182,6 +182,14 @@ async fn tasks_and_runs_list_by_state_and_robot_in_pages_and_ended_tasks_are_pru
             .as_array()
             .is_some_and(|rs| rs.contains(&json!(1)))
     }));
+    // Runs page as tasks do: pages of one, followed by their cursor, give every run once.
+    let (_, all_runs) = api.get("/runs").await;
+    let all_runs = ids(&all_runs);
+    assert!(all_runs.len() >= 2, "two legs, two runs: {all_runs:?}");
+    assert_eq!(
+        follow(&api, "/runs?limit=1").await,
+        (all_runs.clone(), all_runs.len())
+    );
     let robot_1_runs: BTreeSet<u64> = ids(&Value::Array(by_robot)).into_iter().collect();
     assert!(
         ids(&Value::Array(runs))
