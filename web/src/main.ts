@@ -354,6 +354,8 @@ declare global {
       robotMarks: () => Record<string, string>;
       /** The y-axis labels each live chart drew last, by chart title. */
       plotTicks: () => Record<string, string[]>;
+      /** The station labels the map drew last, by station name. */
+      stationLabels: () => Record<string, string>;
       /** The chart tick labeller, for the browser tests. */
       tickLabels: typeof tickLabels;
       /** The runs page's charts of the shown run. */
@@ -369,5 +371,6 @@ window.convoy = {
   robotMarks: () => Object.fromEntries(renderer.marks),
   plotTicks: () => Object.fromEntries(plots.ticks),
   runCharts: () => runs.chartSummaries(),
+  stationLabels: () => Object.fromEntries(renderer.stationLabels),
   tickLabels,
 };

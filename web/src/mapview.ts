@@ -151,6 +151,8 @@ export class MapRenderer {
    * marks it (`estopped`, `observed`, `offline`, `lost`, `blocked`, `yielding`, `parking`),
    * else `ok`. */
   readonly marks = new Map<string, RobotStatus | 'ok'>();
+  /** The station labels drawn last, by station name (browser tests). */
+  readonly stationLabels = new Map<string, string>();
   /** Called with the clicked cell and the robot under the pointer (if any). */
   onClick: ((cell: Cell | null, robot: string | null) => void) | null = null;
   /** Cursor hint shown while the task form picks cells. */
@@ -358,21 +360,28 @@ export class MapRenderer {
   }
 
   /** Station names, drawn over the robots on a light pill at the bottom of their cell so a
-   * robot standing there never hides them; a long name is shortened to fit the cell. */
+   * robot standing there never hides them. A name wider than its cell (small cells on a
+   * phone) overflows it onto the neighbours rather than being cut to "p…", kept inside the
+   * map; only a name over 120 px is shortened. */
   private drawStationLabels(g: CanvasRenderingContext2D, vp: Viewport, map: MapView): void {
     const side = map.cellSizeM * vp.scale;
     const size = Math.max(9, Math.min(12, side * 0.3));
     g.font = `600 ${size}px system-ui, sans-serif`;
     g.textAlign = 'center';
     g.textBaseline = 'middle';
+    this.stationLabels.clear();
+    const room = 120;
     for (const s of map.stations) {
       const r = vp.cellRect(s.cell);
-      const room = Math.max(r.side - 4, size * 2);
       let text = s.name;
       while (text.length > 1 && g.measureText(text).width > room - 6) text = text.slice(0, -1);
       if (text !== s.name) text = `${text.slice(0, -1)}…`;
+      this.stationLabels.set(s.name, text);
       const w = Math.min(room, g.measureText(text).width + 6);
-      const cx = r.x + r.side / 2;
+      const mapRight = vp.cellRect({ x: map.width - 1, y: s.cell.y });
+      const left = vp.cellRect({ x: 0, y: s.cell.y }).x;
+      const right = mapRight.x + mapRight.side;
+      const cx = Math.min(Math.max(r.x + r.side / 2, left + w / 2), right - w / 2);
       const cy = r.y + r.side - size * 0.75 - 2;
       g.fillStyle = 'rgba(255,255,255,0.85)';
       g.fillRect(cx - w / 2, cy - size * 0.65, w, size * 1.3);

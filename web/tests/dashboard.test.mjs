@@ -241,6 +241,11 @@ test('phone, tablet and desktop widths: no sideways scroll, E-STOP on screen, ma
         return { map: m.width / m.height, canvas: r.width / r.height, capped: r.height >= innerHeight * 0.75 - 1 };
       });
       if (!fit.capped) assert.ok(Math.abs(fit.canvas / fit.map - 1) < 0.03, `map canvas ${fit.canvas.toFixed(2)} vs map ${fit.map.toFixed(2)} ${at}`);
+      // Station names read whole at every width (a phone's cells are narrower than "park-1").
+      const labels = await p.evaluate(() => window.convoy.stationLabels());
+      const names = await p.evaluate(() => window.convoy.store.map.stations.map((s) => s.name));
+      assert.ok(names.length > 0, 'the map has stations');
+      for (const n of names) assert.equal(labels[n], n, `station ${n} labelled whole ${at}`);
       // The E-STOP works by touch at this width: a tap engages it, the clear releases it.
       if (width === 390) {
         // The camera card is below the fold here: the stream is paused and says why.
