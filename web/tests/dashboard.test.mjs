@@ -402,6 +402,12 @@ test('a robot whose marker is hidden reads lost (table, map, banner); its stalle
   await waitFor(async () => (await statusOf(lost)) === 'lost', 5000, `robot ${lost} reading lost in the table`);
   assert.notEqual(await statusOf(lost), 'online');
   await waitFor(() => page.evaluate((id) => window.convoy.robotMarks()[id] === 'lost', lost), 3000, `robot ${lost} drawn as lost on the map`);
+  // The member it holds reads blocked, in the table and on the map.
+  const held = f.members.find((m) => m !== lost);
+  if (held) {
+    await waitFor(async () => (await statusOf(held)) === 'blocked', 3000, `robot ${held} reading blocked in the table`);
+    await waitFor(() => page.evaluate((id) => window.convoy.robotMarks()[id] === 'blocked', held), 3000, `robot ${held} drawn as blocked on the map`);
+  }
   await waitFor(async () => new RegExp(`robot ${lost} lost`, 'i').test(await alertsText()), 3000, 'the banner naming the lost robot');
   const card0 = `[data-testid=task-${task.id}]`;
   await waitFor(async () => new RegExp(`robot ${lost} lost`).test((await page.textContent(`${card0} [data-testid=op-trouble]`)) ?? ''), 3000, 'the task card naming the lost robot');
@@ -444,6 +450,12 @@ test('clearing the e-stop leaves the formation paused; Resume all starts it agai
   await page.click('[data-testid=estop]');
   await waitFor(() => page.isVisible('[data-testid=estop-banner]'), 2000, 'e-stop banner');
   assert.match(await alertsText(), /Emergency stop active/);
+  // Every robot reads e-stopped in the table and on the map; the task card says why it waits.
+  for (const r of await robots()) {
+    await waitFor(async () => (await statusOf(r.id)) === 'estopped', 3000, `robot ${r.id} reading e-stopped in the table`);
+    await waitFor(() => page.evaluate((id) => window.convoy.robotMarks()[id] === 'estopped', r.id), 3000, `robot ${r.id} drawn e-stopped on the map`);
+  }
+  await waitFor(async () => /paused by the e-stop/.test((await page.textContent(`[data-testid=task-${f.task}]`)) ?? ''), 3000, `task ${f.task}'s card saying the e-stop paused it`);
   await page.click('[data-testid=estop-clear]');
   await waitFor(() => page.isHidden('[data-testid=estop-banner]'), 5000, 'e-stop cleared');
   await waitFor(() => page.isVisible('[data-testid=resume-all]'), 3000, 'the Resume all button');
