@@ -1064,12 +1064,17 @@ components:
       description: |-
         How far a task is: which phase, and how many of the phase's route points were reached.
 
-        `fraction` weights every phase equally (a phase counts `reached / total` of its share);
-        it is a display figure, not a distance.
+        `current` always indexes a phase: once every phase is done it stays on the last one,
+        with `done` set. `fraction` weights every phase equally (a phase counts `reached / total`
+        of its share); it is a display figure, not a distance.
       properties:
         current:
+          description: The phase being driven (the last one once `done`).
           minimum: 0
           type: integer
+        done:
+          description: Whether every phase is done.
+          type: boolean
         fraction:
           format: double
           type: number

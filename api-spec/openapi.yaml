@@ -2459,8 +2459,9 @@ components:
       description: |-
         How far a task is: which phase, and how many of the phase's route points were reached.
 
-        `fraction` weights every phase equally (a phase counts `reached / total` of its share);
-        it is a display figure, not a distance.
+        `current` always indexes a phase: once every phase is done it stays on the last one,
+        with `done` set. `fraction` weights every phase equally (a phase counts `reached / total`
+        of its share); it is a display figure, not a distance.
       required:
       - phases
       - current
@@ -2470,7 +2471,11 @@ components:
       properties:
         current:
           type: integer
+          description: The phase being driven (the last one once `done`).
           minimum: 0
+        done:
+          type: boolean
+          description: Whether every phase is done.
         fraction:
           type: number
           format: double

@@ -18,15 +18,48 @@ pub enum Phase {
 
 /// How far a task is: which phase, and how many of the phase's route points were reached.
 ///
-/// `fraction` weights every phase equally (a phase counts `reached / total` of its share);
-/// it is a display figure, not a distance.
+/// `current` always indexes a phase: once every phase is done it stays on the last one,
+/// with `done` set. `fraction` weights every phase equally (a phase counts `reached / total`
+/// of its share); it is a display figure, not a distance.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(from = "ProgressFields")]
 pub struct Progress {
+    phases: Vec<Phase>,
+    /// The phase being driven (the last one once `done`).
+    current: usize,
+    reached: usize,
+    total: usize,
+    fraction: f64,
+    /// Whether every phase is done.
+    #[serde(default)]
+    done: bool,
+}
+
+/// [`Progress`] as stored: records written before `done` existed said so with `current`
+/// equal to the phase count.
+#[derive(Deserialize)]
+struct ProgressFields {
     phases: Vec<Phase>,
     current: usize,
     reached: usize,
     total: usize,
     fraction: f64,
+    #[serde(default)]
+    done: bool,
+}
+
+impl From<ProgressFields> for Progress {
+    fn from(f: ProgressFields) -> Self {
+        let done = f.done || f.current >= f.phases.len();
+        Self {
+            current: f.current.min(f.phases.len().saturating_sub(1)),
+            done,
+            phases: f.phases,
+            reached: f.reached,
+            total: f.total,
+            fraction: f.fraction,
+        }
+    }
 }
 
 /// A progress update that does not fit the progress so far.
@@ -59,6 +92,7 @@ impl Progress {
             reached: 0,
             total: 0,
             fraction: 0.0,
+            done: false,
         }
     }
 
@@ -69,11 +103,17 @@ impl Progress {
 
     /// The leg being driven, or `None` when every leg is done.
     pub fn phase(&self) -> Option<Phase> {
+        if self.done {
+            return None;
+        }
         self.phases.get(self.current).copied()
     }
 
     /// The current phase and those after it, in order (empty once every phase is done).
     pub fn remaining(&self) -> &[Phase] {
+        if self.done {
+            return &[];
+        }
         self.phases.get(self.current..).unwrap_or(&[])
     }
 
@@ -89,7 +129,7 @@ impl Progress {
 
     /// Whether every leg is done.
     pub fn is_done(&self) -> bool {
-        self.current >= self.phases.len()
+        self.done
     }
 
     /// Records that `reached` of the current leg's `total` route points were reached.
@@ -111,14 +151,24 @@ impl Progress {
         if self.is_done() {
             return Err(ProgressError::AllPhasesDone);
         }
-        self.current += 1;
-        self.reached = 0;
-        self.total = 0;
+        if self.current + 1 < self.phases.len() {
+            self.current += 1;
+            self.reached = 0;
+            self.total = 0;
+        } else {
+            // The last leg is done: `current` stays on it, every point of it reached.
+            self.done = true;
+            self.reached = self.total;
+        }
         self.update_fraction();
         Ok(self.phase())
     }
 
     fn update_fraction(&mut self) {
+        if self.done {
+            self.fraction = 1.0;
+            return;
+        }
         let n = self.phases.len() as f64;
         let within = if self.total == 0 {
             0.0
@@ -150,6 +200,14 @@ mod tests {
         assert_eq!(p.finish_phase(), Ok(None));
         assert!(p.is_done());
         assert_eq!(p.fraction(), 1.0);
+        // Done, `current` still names a phase: the last one, fully reached.
+        let json = serde_json::to_value(&p).unwrap();
+        assert_eq!(
+            (&json["current"], &json["done"]),
+            (&serde_json::json!(2), &serde_json::json!(true))
+        );
+        assert_eq!(p.remaining(), &[] as &[Phase]);
+        assert_eq!(serde_json::from_value::<Progress>(json).unwrap(), p);
         assert_eq!(p.finish_phase(), Err(ProgressError::AllPhasesDone));
         assert_eq!(p.set_waypoints(0, 1), Err(ProgressError::AllPhasesDone));
     }
@@ -168,5 +226,25 @@ mod tests {
         assert_eq!(p.fraction(), 0.0);
         p.finish_phase().unwrap();
         assert_eq!(p.finish_phase(), Ok(None));
+    }
+
+    /// A record stored before `done` existed said "done" with `current` equal to the phase
+    /// count; it reads as done, `current` on the last phase.
+    #[test]
+    fn a_progress_stored_the_earlier_way_reads_as_done_on_its_last_phase() {
+        let old = serde_json::json!({
+            "phases": ["to_pickup", "to_dropoff"], "current": 2, "reached": 0, "total": 0,
+            "fraction": 1.0
+        });
+        let p: Progress = serde_json::from_value(old).unwrap();
+        assert!(p.is_done());
+        assert_eq!(p.phase(), None);
+        assert_eq!(serde_json::to_value(&p).unwrap()["current"], 1);
+        let running = serde_json::json!({
+            "phases": ["to_pickup", "to_dropoff"], "current": 1, "reached": 3, "total": 9,
+            "fraction": 0.66
+        });
+        let p: Progress = serde_json::from_value(running).unwrap();
+        assert_eq!((p.is_done(), p.phase()), (false, Some(Phase::ToDropoff)));
     }
 }

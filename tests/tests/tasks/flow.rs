@@ -85,6 +85,13 @@ async fn task_with_return_trip_completes_records_runs_and_releases_its_reservati
 
     let done = api.wait_task(id, DRIVE, state_is("completed")).await;
     assert_eq!(done["progress"]["fraction"], 1.0);
+    // Done, `current` still indexes a phase: the last (the return), with `done` set.
+    assert_eq!(
+        (&done["progress"]["current"], &done["progress"]["done"]),
+        (&json!(2), &json!(true)),
+        "{}",
+        done["progress"]
+    );
     assert!(done["times"]["finished_ms"].as_u64() >= done["times"]["started_ms"].as_u64());
     assert!(
         api.route_ids().await.is_empty(),
