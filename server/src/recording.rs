@@ -117,38 +117,6 @@ impl RobotSample {
             self.wheel_right,
         ]
     }
-
-    /// The sample with the signals of `values`, in [`SIGNALS`] order.
-    pub fn from_values(values: [f64; 12]) -> Self {
-        let [
-            x,
-            y,
-            theta,
-            v,
-            omega,
-            v_safe,
-            omega_safe,
-            e_x,
-            e_y,
-            e_theta,
-            wheel_left,
-            wheel_right,
-        ] = values;
-        Self {
-            x,
-            y,
-            theta,
-            v,
-            omega,
-            v_safe,
-            omega_safe,
-            e_x,
-            e_y,
-            e_theta,
-            wheel_left,
-            wheel_right,
-        }
-    }
 }
 
 /// Errors recording or writing.
@@ -487,8 +455,23 @@ fn csv_line_error(error: &csv::Error, text: &str) -> RecordingError {
 mod tests {
     use super::*;
 
+    /// A sample whose signals, in [`SIGNALS`] order, are `base`, `base + 0.125`, …
     fn sample(base: f64) -> RobotSample {
-        RobotSample::from_values(std::array::from_fn(|k| base + k as f64 * 0.125))
+        let v = |k: u32| base + f64::from(k) * 0.125;
+        RobotSample {
+            x: v(0),
+            y: v(1),
+            theta: v(2),
+            v: v(3),
+            omega: v(4),
+            v_safe: v(5),
+            omega_safe: v(6),
+            e_x: v(7),
+            e_y: v(8),
+            e_theta: v(9),
+            wheel_left: v(10),
+            wheel_right: v(11),
+        }
     }
 
     #[test]

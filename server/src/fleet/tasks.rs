@@ -1532,8 +1532,7 @@ impl TaskRunner {
                 return self.block(entry, reason, keep).await;
             }
             Err(FleetError::NoPath { .. }) | Err(FleetError::Conflict { .. }) => {
-                let steps = crate::plan::distances_to(&grid, target);
-                if steps.get(grid.index(lead)).copied().flatten().is_none() {
+                if crate::plan::steps_between(&grid, lead, target).is_none() {
                     return self
                         .fail(
                             entry,

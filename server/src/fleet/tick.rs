@@ -668,10 +668,7 @@ fn stall_reason(
             continue;
         };
         let slot_steps = ((ahead_offset - offset).abs() / map.cell_size_m()).ceil() as u32;
-        let steps = crate::plan::distances_to(map, *ahead)
-            .get(map.index(*cell))
-            .copied()
-            .flatten();
+        let steps = crate::plan::steps_between(map, *cell, *ahead);
         if steps.is_none_or(|s| s > slot_steps + LEFT_BEHIND_STEPS) {
             let apart = steps.map_or("no way".to_string(), |s| format!("{s} cells"));
             return format!(

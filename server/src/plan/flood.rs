@@ -18,6 +18,15 @@ pub fn neighbours(grid: &Grid, c: Cell) -> impl Iterator<Item = Cell> + '_ {
         })
 }
 
+/// Steps from `from` to `to` over free cells (4-connected); `None` when `to` cannot be
+/// reached from `from` (or either is blocked).
+pub fn steps_between(grid: &Grid, from: Cell, to: Cell) -> Option<u32> {
+    distances_to(grid, to)
+        .get(grid.index(from))
+        .copied()
+        .flatten()
+}
+
 /// Steps from every free cell to `target` over free cells (4-connected), indexed by
 /// [`Grid::index`]; `None` where `target` cannot be reached (or is blocked).
 pub fn distances_to(grid: &Grid, target: Cell) -> Vec<Option<u32>> {

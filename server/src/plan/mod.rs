@@ -12,7 +12,7 @@ pub mod trim;
 
 pub use astar::{Connectivity, Heuristic, Path, PlanError, PlanOptions, Planner, astar};
 pub use cellset::CellSet;
-pub use flood::{distances_to, nearest_where};
+pub use flood::{distances_to, nearest_where, steps_between};
 pub use reservations::{Direction, Reservations, ReservedRoute, Route, RouteId};
 pub use trim::{DEFAULT_TRIM_M, trim_corners, waypoints_m};
 

@@ -12,8 +12,8 @@
 //! Pure: grid floods only.
 
 use crate::map::{Cell, Grid};
-use crate::plan::distances_to;
 use crate::plan::flood::neighbours;
+use crate::plan::{distances_to, steps_between};
 use std::collections::{BTreeSet, VecDeque};
 
 /// Members stand in a chain when each is at most this many grid steps from the one ahead.
@@ -22,13 +22,9 @@ pub const CHAIN_STEPS: u32 = 2;
 /// Whether `cells` (members in formation order, leader first) stand in a chain: each within
 /// [`CHAIN_STEPS`] steps of the one ahead, over the map's free cells.
 pub fn is_assembled(grid: &Grid, cells: &[Cell]) -> bool {
-    cells.windows(2).all(|pair| {
-        distances_to(grid, pair[0])
-            .get(grid.index(pair[1]))
-            .copied()
-            .flatten()
-            .is_some_and(|d| d <= CHAIN_STEPS)
-    })
+    cells
+        .windows(2)
+        .all(|pair| steps_between(grid, pair[1], pair[0]).is_some_and(|d| d <= CHAIN_STEPS))
 }
 
 /// Where a member standing at `from` should gather: of the cells it can reach through free

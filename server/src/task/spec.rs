@@ -191,8 +191,7 @@ impl TaskSpec {
                 cell: [from.x, from.y],
             });
         }
-        let steps = crate::plan::distances_to(grid, to);
-        if steps.get(grid.index(from)).copied().flatten().is_none() {
+        if crate::plan::steps_between(grid, from, to).is_none() {
             return Err(TaskError::Unroutable {
                 from: [from.x, from.y],
                 to: [to.x, to.y],
